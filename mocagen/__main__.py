@@ -1,0 +1,3 @@
+from mocagen.cli import main
+
+main()

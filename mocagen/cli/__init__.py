@@ -1,0 +1,95 @@
+"""The ``mocagen`` command line. Subcommands live one per module and are imported
+only when invoked, so ``mocagen --help`` starts fast and works without GL or torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+from typing import Any
+
+import click
+
+from mocagen import __version__
+from mocagen.errors import MocagenError
+
+# name -> (module, attribute, one-line help). Each module defines a click command/group.
+SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
+    "template": ("mocagen.cli.template", "template", "Build, check and show the body template."),
+    "shapes": ("mocagen.cli.shapes", "shapes", "Sample and check identity banks (shape coefficients)."),
+    "motions": ("mocagen.cli.motions", "motions", "Inspect, convert, check and synthesize motion clips."),
+    "build": ("mocagen.cli.build", "build", "Build a dataset from a recipe."),
+    "preview": ("mocagen.cli.preview", "preview", "Contact sheet of a dataset or a recipe."),
+    "inspect": ("mocagen.cli.inspect", "inspect_cmd", "Summarize a built dataset."),
+    "validate": ("mocagen.cli.validate", "validate", "Check a built dataset against its manifest."),
+    "export": ("mocagen.cli.export", "export", "Export shards for other trainers (SPIN)."),
+    "train": ("mocagen.cli.train", "train", "Train the DenseRaC model on shards."),
+    "evaluate": ("mocagen.cli.evaluate", "evaluate", "Evaluate a checkpoint on a dataset split."),
+    "match": ("mocagen.cli.match", "match", "Dense correspondences for DensePose IUV images."),
+    "bench": ("mocagen.cli.bench", "bench", "Benchmarks: skinning, motion, render, build, train."),
+}
+
+
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(SUBCOMMANDS)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in SUBCOMMANDS:
+            return None
+        module_name, attr, help_text = SUBCOMMANDS[cmd_name]
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as exc:
+            if exc.name != module_name:
+                raise
+
+            @click.command(cmd_name, help=f"{help_text} (not available in this build)")
+            def missing() -> None:
+                raise MocagenError(f"'mocagen {cmd_name}' is not available in this build")
+
+            return missing
+        cmd: click.Command = getattr(module, attr)
+        return cmd
+
+
+@click.group(cls=LazyGroup)
+@click.version_option(__version__, prog_name="mocagen")
+@click.option("--debug", is_flag=True, help="Show tracebacks and debug logging.")
+@click.pass_context
+def cli(ctx: click.Context, debug: bool) -> None:
+    """mocagen: synthetic IUV datasets of posed human bodies (DenseRaC / MOCA style)."""
+    ctx.ensure_object(dict)
+    ctx.obj["debug"] = debug
+    logging.basicConfig(
+        level=logging.DEBUG if debug else logging.INFO,
+        format="%(levelname)s %(name)s: %(message)s" if debug else "%(message)s",
+    )
+
+
+def main(argv: list[str] | None = None) -> Any:
+    """Entry point: mocagen errors become one line on stderr and a non-zero exit."""
+    args = sys.argv[1:] if argv is None else argv
+    debug = "--debug" in args
+    try:
+        return cli.main(args=args, prog_name="mocagen", standalone_mode=False)
+    except click.exceptions.Exit as exc:
+        return exc.exit_code
+    except click.ClickException as exc:
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        click.echo("Aborted.", err=True)
+        sys.exit(130)
+    except MocagenError as exc:
+        if debug:
+            raise
+        click.echo(f"error: {exc}", err=True)
+        sys.exit(exc.exit_code)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

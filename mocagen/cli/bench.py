@@ -1,0 +1,42 @@
+"""``mocagen bench STAGE``: benchmarks, one module per stage under mocagen.bench."""
+
+from __future__ import annotations
+
+import importlib
+
+import click
+
+# stage -> module defining a click command named ``bench``
+STAGES = {
+    "skinning": "mocagen.bench.skinning",
+    "motion": "mocagen.bench.motion",
+    "render": "mocagen.bench.render",
+    "build": "mocagen.bench.build",
+    "train": "mocagen.bench.train",
+}
+
+
+class _StageGroup(click.Group):
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return list(STAGES)
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in STAGES:
+            return None
+        cmd: click.Command = importlib.import_module(STAGES[cmd_name]).bench
+        return cmd
+
+
+@click.group(cls=_StageGroup, invoke_without_command=True)
+@click.pass_context
+def bench(ctx: click.Context) -> None:
+    """Run benchmarks (no stage: all of them, --json not available)."""
+    if ctx.invoked_subcommand is None:
+        for name in STAGES:
+            click.echo(f"== bench {name}")
+            try:
+                cmd = importlib.import_module(STAGES[name]).bench
+            except ModuleNotFoundError as exc:
+                click.echo(f"  unavailable: {exc}")
+                continue
+            ctx.invoke(cmd)

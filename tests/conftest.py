@@ -1,0 +1,34 @@
+"""Shared fixtures. The body template is derived once per machine (cached in
+MOCAGEN_CACHE) and reused by every test that needs it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+MOTION_DIR = SHARED / "data" / "motion"
+
+
+@pytest.fixture(scope="session")
+def shared_motion() -> Path:
+    """../shared/data/motion, or skip when it is absent."""
+    if not MOTION_DIR.is_dir():
+        pytest.skip(f"shared motion corpus not found at {MOTION_DIR}")
+    return MOTION_DIR
+
+
+@pytest.fixture(scope="session")
+def template():
+    """The cached body template, built on first use (needs the 'template' extra)."""
+    from mocagen.body.template import default_template_path, load_template
+
+    path = default_template_path()
+    if not path.exists():
+        try:
+            from mocagen.body.derive import build_template
+        except ImportError as exc:  # pragma: no cover
+            pytest.skip(f"no template at {path} and cannot derive one: {exc}")
+        build_template(path)
+    return load_template(path)
