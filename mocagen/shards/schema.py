@@ -1,0 +1,206 @@
+"""The shard schema: what one HDF5 shard file holds, field by field.
+
+A dataset directory (``mocagen build`` output) holds ``manifest.json``, the plan
+files under ``plan/`` and shards ``shards/{split}-{index:05d}.h5``. One shard
+holds whole (sequence, identity) clips, frames stored contiguously clip by clip.
+
+Layout of a shard (HDF5, every dataset has N = number of frames as first axis):
+
+* ``/<field>`` for every entry of :data:`FRAME_FIELDS` present in the shard
+  (image fields only when their channel is enabled in the recipe);
+* ``/clips/<name>`` for every entry of :data:`CLIP_FIELDS` (C = number of clips);
+* file attributes :data:`SHARD_ATTRS`.
+
+Conventions (also in the README, "Shard schema"):
+
+* World frame: metres, Y up, body faces +Z, person's left = +X (mocagen.body.skeleton).
+* Camera frame: OpenCV, x right, y down, z forward (into the scene), metres.
+  ``x_cam = R @ x_world + t``; pixel ``(u, v, 1) ~ K @ x_cam``; pixel (0, 0) is the
+  centre of the top-left pixel; u grows to the right, v downwards (image rows).
+* ``K`` is the intrinsic matrix of the *stored* (cropped, resized) image of H x W px.
+* Weak perspective (HMR / DenseRaC): with ``X = joints3d_cam - joints3d_cam[:, :1]``
+  (root-relative, camera axes) and normalised crop coordinates
+  ``x_norm = 2 * joints2d / [W, H] - 1``: ``x_norm ~= s * X[..., :2] + [tx, ty]``.
+  ``weak_persp_residual`` is the RMS of that fit in pixels over visible joints.
+* ``crop_box`` = (x0, y0, x1, y1): the region of the full virtual sensor image
+  (before cropping to the person) that the stored frame covers, in sensor pixels.
+* IUV: channel 0 = I (part 0..24, 0 = background), 1 = round(U * 255), 2 = round(V * 255),
+  DensePose part numbering (README, "Rendering").
+
+Names and dtypes here are stable within a SCHEMA_VERSION; readers
+(``mocagen.shards.reader``) check ``schema_version`` and refuse other versions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+
+# Symbolic dimensions in shapes: H, W = image height, width (pixels).
+Dim = int | str
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """One per-frame (or per-clip) dataset.
+
+    Attributes:
+        name: dataset name in the shard.
+        dtype: numpy dtype string.
+        shape: per-item shape; "H" / "W" stand for the image height / width.
+        channel: recipe channel that enables it (``render.channels``), or None when
+            the field is always present.
+        units: physical unit or encoding.
+        doc: one-line description.
+    """
+
+    name: str
+    dtype: str
+    shape: tuple[Dim, ...]
+    channel: str | None
+    units: str
+    doc: str
+
+    def resolved_shape(self, height: int, width: int) -> tuple[int, ...]:
+        """Per-item shape with H, W substituted."""
+        dims = {"H": height, "W": width}
+        return tuple(dims[d] if isinstance(d, str) else d for d in self.shape)
+
+    @property
+    def is_image(self) -> bool:
+        return "H" in self.shape
+
+
+def _f(name: str, dtype: str, shape: tuple[Dim, ...], channel: str | None, units: str, doc: str) -> FieldSpec:
+    return FieldSpec(name, dtype, shape, channel, units, doc)
+
+
+# Per-frame datasets, in the order they are written.
+FRAME_FIELDS: dict[str, FieldSpec] = {
+    f.name: f
+    for f in (
+        # -- images
+        _f("iuv", "uint8", ("H", "W", 3), "iuv", "I 0..24, U*255, V*255", "DensePose-style IUV image"),
+        _f("depth", "uint16", ("H", "W"), "depth", "millimetres, 0 = background", "camera-frame z of the visible surface"),
+        _f("face_id", "int32", ("H", "W"), "face_id", "template face index, -1 = background", "visible triangle per pixel"),
+        _f("barycentric", "float16", ("H", "W", 3), "face_id", "barycentric weights (sum 1)", "position inside face_id's triangle"),
+        # -- body
+        _f("pose", "float32", (58, 3), None, "radians, axis-angle", "local joint rotations theta (mocagen.body.skeleton order)"),
+        _f("shape", "float32", (50,), None, "unit-variance PCA coefficients", "body shape beta (constant within a clip)"),
+        _f("root_translation", "float32", (3,), None, "metres, world", "offset of joint 0 from its rest position"),
+        _f("joints3d_world", "float32", (58, 3), None, "metres, world", "posed joint positions"),
+        _f("joints3d_cam", "float32", (58, 3), None, "metres, camera", "posed joints in the camera frame"),
+        _f("joints2d", "float32", (58, 2), None, "pixels (u, v)", "projection of joints3d_cam through K"),
+        _f("joints_vis", "uint8", (58,), None, "1 = visible", "inside the image and not hidden by the body"),
+        _f("lsp14_2d", "float32", (14, 2), None, "pixels (u, v)", "LSP-14 keypoints (template.lsp14_regressor) projected"),
+        _f("lsp14_3d", "float32", (14, 3), None, "metres, camera", "LSP-14 keypoints in the camera frame"),
+        _f("coco17_2d", "float32", (17, 2), None, "pixels (u, v)", "COCO-17 keypoints (template.coco17_regressor) projected"),
+        _f("coco17_3d", "float32", (17, 3), None, "metres, camera", "COCO-17 keypoints in the camera frame"),
+        # -- camera
+        _f("K", "float32", (3, 3), None, "pixels", "intrinsics of the stored image"),
+        _f("R", "float32", (3, 3), None, "rotation world -> camera", "x_cam = R @ x_world + t"),
+        _f("t", "float32", (3,), None, "metres", "translation world -> camera"),
+        _f("weak_persp", "float32", (3,), None, "(s, tx, ty), normalised crop coords", "weak-perspective camera fit"),
+        _f("weak_persp_residual", "float32", (), None, "pixels RMS", "residual of the weak-perspective fit"),
+        _f("crop_box", "float32", (4,), None, "sensor pixels (x0, y0, x1, y1)", "region of the sensor image stored"),
+        # -- ids
+        _f("sequence_index", "int32", (), None, "index into plan/sequences.csv", "which motion sequence"),
+        _f("identity_index", "int32", (), None, "index into plan/identities.csv", "which body identity"),
+        _f("frame_index", "int32", (), None, "frame of the 30 fps retargeted clip", "frame within the sequence"),
+        _f("source_fps", "float32", (), None, "frames per second", "frame rate of the source motion file"),
+    )
+}
+
+# Per-clip datasets under /clips (one row per (sequence, identity) clip in the shard).
+CLIP_FIELDS: dict[str, FieldSpec] = {
+    f.name: f
+    for f in (
+        _f("sequence_index", "int32", (), None, "index into plan/sequences.csv", "sequence of the clip"),
+        _f("identity_index", "int32", (), None, "index into plan/identities.csv", "identity of the clip"),
+        _f("frame_start", "int64", (), None, "row in this shard", "first frame of the clip"),
+        _f("num_frames", "int32", (), None, "frames", "frames of the clip in this shard"),
+        _f("sequence_id", "str", (), None, "utf-8", "sequence id (path relative to the motion root)"),
+        _f("identity_id", "str", (), None, "utf-8", "identity id from the identity bank"),
+    )
+}
+
+# Image channels a recipe may enable (render.channels); "iuv" is mandatory.
+CHANNELS: tuple[str, ...] = ("iuv", "depth", "face_id")
+
+# File attributes of every shard: name -> (type, meaning).
+SHARD_ATTRS: dict[str, tuple[str, str]] = {
+    "schema_version": ("int", "SCHEMA_VERSION of this file"),
+    "template_hash": ("str", "Template.content_hash of the body template used"),
+    "recipe_hash": ("str", "sha256 of the resolved recipe (plan/recipe.json)"),
+    "mocagen_version": ("str", "mocagen.__version__ that wrote it"),
+    "split": ("str", "'train' or 'test'"),
+    "shard_index": ("int", "index within the split"),
+    "num_frames": ("int", "N"),
+    "num_clips": ("int", "C"),
+    "height": ("int", "image height H, pixels"),
+    "width": ("int", "image width W, pixels"),
+    "channels": ("str", "JSON list of the image channels present"),
+    "compression": ("str", "JSON of the compression settings used"),
+}
+
+SPLITS: tuple[str, ...] = ("train", "test")
+SHARD_DIR = "shards"
+SHARD_SUFFIX = ".h5"
+INCOMPLETE_SUFFIX = ".incomplete"
+MANIFEST_NAME = "manifest.json"
+PLAN_DIR = "plan"
+
+
+def shard_name(split: str, index: int) -> str:
+    """File name of shard ``index`` of ``split``: ``train-00003.h5``."""
+    return f"{split}-{index:05d}{SHARD_SUFFIX}"
+
+
+def fields_for_channels(channels: tuple[str, ...] | list[str]) -> list[FieldSpec]:
+    """Per-frame fields present in a shard with image ``channels`` enabled."""
+    return [f for f in FRAME_FIELDS.values() if f.channel is None or f.channel in channels]
+
+
+def numpy_dtype(spec: FieldSpec) -> Any:
+    """numpy / h5py dtype of a field (variable-length UTF-8 for "str")."""
+    if spec.dtype == "str":
+        import h5py
+
+        return h5py.string_dtype("utf-8")
+    return np.dtype(spec.dtype)
+
+
+def frame_nbytes(channels: tuple[str, ...] | list[str], height: int, width: int) -> dict[str, int]:
+    """Uncompressed bytes a frame of each field occupies."""
+    out: dict[str, int] = {}
+    for f in fields_for_channels(channels):
+        out[f.name] = int(np.prod(f.resolved_shape(height, width), dtype=np.int64)) * np.dtype(f.dtype).itemsize
+    return out
+
+
+@dataclass(frozen=True)
+class Compression:
+    """How shard datasets are compressed (recipe ``output.compression``).
+
+    Attributes:
+        codec: "zstd" (hdf5plugin Zstd, default), "gzip", "lzf" or "none". Readable with
+            plain h5py (gzip, lzf, none) or h5py + ``import hdf5plugin`` (zstd).
+        level: codec level (zstd 1..22, gzip 1..9; ignored by lzf / none).
+        chunk_frames: frames per chunk of the image datasets; ground-truth datasets use
+            ``gt_chunk_frames``. Bigger chunks compress better and read randomly slower.
+        gt_shuffle: HDF5 byte-shuffle before compressing float ground truth (helps float32).
+    """
+
+    codec: str = "zstd"
+    level: int = 3
+    chunk_frames: int = 16
+    gt_chunk_frames: int = 256
+    gt_shuffle: bool = True
+
+
+CODECS: tuple[str, ...] = ("zstd", "gzip", "lzf", "none")
+DEFAULT_COMPRESSION = Compression()
