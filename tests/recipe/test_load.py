@@ -1,0 +1,98 @@
+"""Recipe loading: types, unknown keys with suggestions, overrides, hash."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mocagen.errors import RecipeError
+from mocagen.recipe import load_recipe, recipe_from_dict, recipe_hash
+
+BASE = {"sources": {"motions": "data/*.bvh", "identities": {"random": 4}}}
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "r.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_defaults_and_types(tmp_path: Path) -> None:
+    p = _write(tmp_path, "sources: {motions: 'a/*.bvh', identities: bank.csv}\nrender: {resolution: [512, 256]}\n")
+    r = load_recipe(p)
+    assert r.render.resolution == (512, 256)
+    assert r.sources.motions == ("a/*.bvh",)
+    assert r.sources.identities.path == "bank.csv"
+    assert r.sampling.shapes_per_sequence == 8
+    assert r.sampling.camera.fov_deg == (40.0, 60.0)
+    assert r.source_path == str(p)
+
+
+def test_unknown_key_suggests(tmp_path: Path) -> None:
+    p = _write(tmp_path, "sources: {motions: x}\nsampling: {shapes_per_seqence: 3}\n")
+    with pytest.raises(RecipeError) as err:
+        load_recipe(p)
+    msg = str(err.value)
+    assert str(p) in msg and "sampling.shapes_per_seqence" in msg
+    assert "did you mean 'sampling.shapes_per_sequence'" in msg
+
+
+def test_unknown_section_lists_choices() -> None:
+    with pytest.raises(RecipeError, match="unknown key 'zzz'.*expected one of: name, seed"):
+        recipe_from_dict({**BASE, "zzz": 1}, "r.yaml")
+
+
+@pytest.mark.parametrize(
+    ("patch", "needle"),
+    [
+        ({"render": {"resolution": 512}}, "render.resolution: expected [an int, an int], found 512"),
+        ({"seed": "x"}, "seed: expected an int, found 'x'"),
+        ({"sampling": {"frame_stride": 0}}, "sampling.frame_stride: expected an int >= 1, found 0"),
+        ({"parallel": {"backend": "dusk"}}, "did you mean 'dask'"),
+        ({"render": {"channels": ["iuv", "deph"]}}, "did you mean 'depth'"),
+        ({"output": {"compression": {"codec": "zstdd"}}}, "did you mean 'zstd'"),
+        ({"split": {"train_fraction": 1.5}}, "strictly between 0 and 1"),
+        ({"strict": "yes"}, "strict: expected true/false"),
+    ],
+)
+def test_bad_values(patch: dict, needle: str) -> None:
+    raw = {**BASE, **patch}
+    with pytest.raises(RecipeError) as err:
+        recipe_from_dict(raw, "r.yaml")
+    assert needle in str(err.value)
+    assert str(err.value).startswith("r.yaml: ")
+
+
+def test_overrides_and_hash() -> None:
+    r0 = recipe_from_dict(BASE, "r.yaml")
+    r1 = recipe_from_dict(BASE, "r.yaml", ["render.resolution=[64, 48]", "parallel.workers=7", "sources.identities=bank.npz"])
+    assert r1.render.resolution == (64, 48)
+    assert r1.parallel.workers == 7
+    assert r1.sources.identities.path == "bank.npz"
+    # parallel settings and output dir do not change the content hash; resolution does
+    r2 = recipe_from_dict(BASE, "r.yaml", ["parallel.workers=7", "output.dir=/tmp/x"])
+    assert recipe_hash(r2) == recipe_hash(r0)
+    assert recipe_hash(r1) != recipe_hash(r0)
+    with pytest.raises(RecipeError, match="unknown key 'render.resolutoin'"):
+        recipe_from_dict(BASE, "r.yaml", ["render.resolutoin=[1,2]"])
+    with pytest.raises(RecipeError, match="expected KEY=VALUE"):
+        recipe_from_dict(BASE, "r.yaml", ["render.resolution"])
+
+
+def test_range_accepts_scalar_and_rejects_reversed() -> None:
+    r = recipe_from_dict({**BASE, "sampling": {"camera": {"fov_deg": 50}}})
+    assert r.sampling.camera.fov_deg == (50.0, 50.0)
+    with pytest.raises(RecipeError, match="fov_deg: expected \\[lo, hi\\]"):
+        recipe_from_dict({**BASE, "sampling": {"camera": {"fov_deg": [60, 40]}}})
+
+
+def test_yaml_syntax_error_names_line(tmp_path: Path) -> None:
+    p = _write(tmp_path, "sources:\n  motions: [a\nseed: 1\n")
+    with pytest.raises(RecipeError, match=r"r\.yaml:\d+: not valid YAML"):
+        load_recipe(p)
+
+
+def test_identities_exactly_one() -> None:
+    with pytest.raises(RecipeError, match="sources.identities: expected exactly one"):
+        recipe_from_dict({"sources": {"motions": "x", "identities": {"sample": 3, "random": 3}}})
