@@ -52,14 +52,26 @@ class Sources:
 
 @dataclass(frozen=True)
 class CameraSampling:
-    """Camera distribution, one camera per (sequence, identity) clip. Ranges are uniform."""
+    """Camera distribution (mocagen.sampling.camera.CameraSpec); ranges are uniform
+    [low, high] or one number.
+
+    azimuth_deg: around the body, 0 = in front. elevation_deg: above the horizon.
+    distance_m: camera to look-at point. fov_deg: vertical field of view of the full frame.
+    roll_deg: around the optical axis. person_px: longer side of the person's box in the
+    crop (None: [150, 180] scaled by resolution / 224). image_size: [width, height] of the
+    full frame filmed. projection: "perspective" or "orthographic". per: one camera per
+    "sequence" (MOCA; shared by its identities) or per "clip" (sequence, identity).
+    """
 
     azimuth_deg: tuple[float, float] = (-180.0, 180.0)
     elevation_deg: tuple[float, float] = (-10.0, 30.0)
-    distance_m: tuple[float, float] = (2.5, 6.0)
-    fov_deg: tuple[float, float] = (40.0, 60.0)
-    roll_deg: tuple[float, float] = (-5.0, 5.0)
-    framing: Literal["track", "fixed"] = "track"
+    distance_m: tuple[float, float] = (3.0, 8.0)
+    fov_deg: tuple[float, float] = (30.0, 60.0)
+    roll_deg: tuple[float, float] = (0.0, 0.0)
+    person_px: tuple[float, float] | None = None
+    image_size: tuple[int, int] = (1920, 1080)
+    projection: Literal["perspective", "orthographic"] = "perspective"
+    per: Literal["sequence", "clip"] = "sequence"
 
 
 @dataclass(frozen=True)
@@ -92,13 +104,12 @@ class Split:
 
 @dataclass(frozen=True)
 class Render:
-    """resolution: [width, height] pixels. person_height_px: the person's height in the
-    frame (None: the camera sampler's default framing). channels: image channels
+    """resolution: [width, height] pixels (square for the "gl" engine: the crop is square).
+    channels: image channels
     (iuv always; depth, face_id). platform: GL platform. engine: "gl" (the IUV rasterizer)
     or "stub" (a no-GL stand-in drawing joint discs, for pipeline tests only)."""
 
     resolution: tuple[int, int] = (224, 224)
-    person_height_px: float | None = None
     channels: tuple[str, ...] = ("iuv",)
     platform: Literal["auto", "egl", "osmesa"] = "auto"
     engine: Literal["gl", "stub"] = "gl"

@@ -18,8 +18,8 @@ Conventions (also in the README, "Shard schema"):
   ``x_cam = R @ x_world + t``; pixel ``(u, v, 1) ~ K @ x_cam``; pixel (0, 0) is the
   centre of the top-left pixel; u grows to the right, v downwards (image rows).
 * ``K`` is the intrinsic matrix of the *stored* (cropped, resized) image of H x W px.
-* Weak perspective (HMR / DenseRaC): with ``X = joints3d_cam - joints3d_cam[:, :1]``
-  (root-relative, camera axes) and normalised crop coordinates
+* Weak perspective (HMR / DenseRaC): with ``X = R @ (joints3d_world - joints3d_world[1])``
+  (pelvis-relative, joint 1, camera axes) and normalised crop coordinates
   ``x_norm = 2 * joints2d / [W, H] - 1``: ``x_norm ~= s * X[..., :2] + [tx, ty]``.
   ``weak_persp_residual`` is the RMS of that fit in pixels over visible joints.
 * ``crop_box`` = (x0, y0, x1, y1): the region of the full virtual sensor image

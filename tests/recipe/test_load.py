@@ -25,7 +25,7 @@ def test_defaults_and_types(tmp_path: Path) -> None:
     assert r.sources.motions == ("a/*.bvh",)
     assert r.sources.identities.path == "bank.csv"
     assert r.sampling.shapes_per_sequence == 8
-    assert r.sampling.camera.fov_deg == (40.0, 60.0)
+    assert r.sampling.camera.fov_deg == (30.0, 60.0)
     assert r.source_path == str(p)
 
 
