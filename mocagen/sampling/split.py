@@ -1,0 +1,120 @@
+"""The train/test split, disjoint by sequence AND by identity, and seeded generators.
+
+MOCA: the first 90% of sequences and of bodies are train, the rest test; a train
+sequence is rendered with train bodies only. ``make_split`` does that for any
+counts; ``assign_identities`` gives every sequence ``k`` distinct bodies of its own
+split, cycling through a seeded permutation so each body is used about equally.
+
+Every random choice of a build draws from ``derive_rng(seed, purpose, *ids)``: a
+generator seeded from the recipe seed and stable hashes of the ids (sequence id,
+identity id), never from call order or worker count.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mocagen.errors import RecipeError
+
+SPLITS = ("train", "test")
+
+
+def stable_int(text: str) -> int:
+    """A 64-bit integer fixed by ``text`` (sha256), the same on every machine."""
+    return int.from_bytes(hashlib.sha256(text.encode("utf-8")).digest()[:8], "little")
+
+
+def derive_rng(seed: int, purpose: str, *ids: str) -> np.random.Generator:
+    """Generator for one random choice, e.g. ``derive_rng(seed, "camera", seq_id)``."""
+    return np.random.default_rng([int(seed) & 0xFFFFFFFFFFFFFFFF, stable_int(purpose), *(stable_int(i) for i in ids)])
+
+
+def train_count(n: int, train_fraction: float, explicit: int | None = None, what: str = "items") -> int:
+    """Number of train items among ``n``: ``explicit`` or floor(n * fraction), keeping at
+    least one item in each split when n >= 2 (MOCA: 2,446 -> 2,201; 2,781 -> 2,502)."""
+    if explicit is not None:
+        if not 0 < explicit < n:
+            raise RecipeError(f"split.train_{what}: expected 1..{n - 1} (there are {n} {what}), found {explicit}")
+        return explicit
+    if n < 2:
+        return n
+    return min(max(int(math.floor(n * train_fraction + 1e-9)), 1), n - 1)
+
+
+@dataclass(frozen=True)
+class SplitPlan:
+    """Split of every sequence and identity, and the identities of every sequence.
+
+    Attributes:
+        sequence_split: (S,) "train" / "test" per sequence (input order).
+        identity_split: (N,) "train" / "test" per identity.
+        assignments: (S, k) int64 identity indices rendered with each sequence.
+    """
+
+    sequence_split: tuple[str, ...]
+    identity_split: tuple[str, ...]
+    assignments: np.ndarray
+
+
+def split_indices(n: int, n_train: int, order: str, rng: np.random.Generator) -> list[str]:
+    """Split label per item: the first ``n_train`` (given order, or a seeded shuffle) train."""
+    labels = ["test"] * n
+    rank = np.arange(n) if order == "given" else rng.permutation(n)
+    for i in rank[:n_train]:
+        labels[int(i)] = "train"
+    return labels
+
+
+def assign_identities(
+    sequence_split: list[str] | tuple[str, ...],
+    identity_split: list[str] | tuple[str, ...],
+    k: int,
+    seed: int,
+) -> np.ndarray:
+    """(S, k) identity indices per sequence: k distinct identities of the sequence's split.
+
+    Slot j of the p-th sequence of a split takes identity ``perm[(p * k + j) % N]`` of that
+    split's N identities, ``perm`` a permutation seeded by (seed, split).
+    """
+    out = np.zeros((len(sequence_split), k), dtype=np.int64)
+    for split in SPLITS:
+        seqs = [i for i, s in enumerate(sequence_split) if s == split]
+        ids = np.array([i for i, s in enumerate(identity_split) if s == split], dtype=np.int64)
+        if not seqs:
+            continue
+        if len(ids) < k:
+            raise RecipeError(
+                f"sampling.shapes_per_sequence: expected at most {len(ids)} (the {split} split has "
+                f"{len(ids)} identities), found {k}; lower it or add identities"
+            )
+        perm = ids[derive_rng(seed, "identities", split).permutation(len(ids))]
+        for p, s in enumerate(seqs):
+            out[s] = perm[(p * k + np.arange(k)) % len(ids)]
+    return out
+
+
+def make_split(
+    sequence_ids: list[str],
+    identity_ids: list[str],
+    train_fraction: float,
+    shapes_per_sequence: int,
+    seed: int,
+    train_sequences: int | None = None,
+    train_identities: int | None = None,
+    order: str = "given",
+) -> SplitPlan:
+    """Split sequences and identities, and give each sequence its identities."""
+    n_seq = train_count(len(sequence_ids), train_fraction, train_sequences, "sequences")
+    n_id = train_count(len(identity_ids), train_fraction, train_identities, "identities")
+    seq_split = split_indices(len(sequence_ids), n_seq, order, derive_rng(seed, "split-sequences"))
+    id_split = split_indices(len(identity_ids), n_id, order, derive_rng(seed, "split-identities"))
+    if len(sequence_ids) >= 2 and len(identity_ids) < 2:
+        raise RecipeError(
+            f"sources.identities: expected at least 2 identities to split by identity, found {len(identity_ids)}"
+        )
+    assignments = assign_identities(seq_split, id_split, shapes_per_sequence, seed)
+    return SplitPlan(tuple(seq_split), tuple(id_split), assignments)
