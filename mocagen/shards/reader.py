@@ -1,0 +1,327 @@
+"""Read a built dataset: ``open_dataset(DIR) -> Dataset``; numpy + h5py only.
+
+A dataset directory holds ``manifest.json`` and ``shards/{split}-{index:05d}.h5``
+(:mod:`mocagen.shards.schema`). The reader lists splits, gives random access to
+frames by global index within a split, and iterates clips. Every shard's
+``schema_version`` is checked when the dataset is opened.
+
+Multi-process data loaders: a :class:`Dataset` holds no open HDF5 handle until a
+frame is read, and reopens its handles in every new process (it remembers the pid
+that opened them; pickling drops them), so it can be handed to forked or spawned
+workers as is.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mocagen.errors import ShardError
+from mocagen.shards.schema import (
+    CLIP_FIELDS,
+    FRAME_FIELDS,
+    INCOMPLETE_SUFFIX,
+    MANIFEST_NAME,
+    SCHEMA_VERSION,
+    SHARD_DIR,
+    SHARD_SUFFIX,
+)
+
+# Chunk cache per open dataset: one chunk of 16 frames of 512x512 IUV is 12 MiB.
+_RDCC_NBYTES = 16 << 20
+_MAX_CLIPS = 10_000_000  # refuse clip tables a damaged header could make huge
+
+
+def _h5py() -> Any:
+    import h5py
+
+    try:  # Zstd (and other) filters; plain gzip/lzf shards read without it
+        import hdf5plugin  # noqa: F401
+    except ImportError:  # pragma: no cover - hdf5plugin is a core dependency
+        pass
+    return h5py
+
+
+@dataclass(frozen=True)
+class Clip:
+    """One (sequence, identity) clip: frames ``start .. start + num_frames - 1`` of its split."""
+
+    split: str
+    shard: str
+    row: int  # first row in the shard
+    start: int  # first global index in the split
+    num_frames: int
+    sequence_index: int
+    identity_index: int
+    sequence_id: str
+    identity_id: str
+
+
+@dataclass
+class ShardMeta:
+    """Header of one shard (read once when the dataset is opened)."""
+
+    path: Path
+    split: str
+    index: int
+    num_frames: int
+    height: int
+    width: int
+    channels: tuple[str, ...]
+    fields: tuple[str, ...]
+    attrs: dict[str, Any] = field(default_factory=dict)
+    clips: list[Clip] = field(default_factory=list)
+
+
+def _attr(attrs: Any, key: str, path: Path, default: Any = None) -> Any:
+    if key not in attrs:
+        if default is not None:
+            return default
+        raise ShardError(f"{path}: attribute {key!r}: expected it (schema v{SCHEMA_VERSION}), found none")
+    val = attrs[key]
+    return val.decode() if isinstance(val, bytes) else val.item() if hasattr(val, "item") else val
+
+
+def read_shard_meta(path: Path, split_hint: str | None = None) -> ShardMeta:
+    """Open ``path``, check its schema version and read its header and clip table."""
+    h5py = _h5py()
+    try:
+        fh = h5py.File(path, "r", locking=False)
+    except OSError as exc:
+        raise ShardError(f"{path}: not a readable HDF5 shard ({exc})") from exc
+    with fh:
+        version = int(_attr(fh.attrs, "schema_version", path))
+        if version != SCHEMA_VERSION:
+            raise ShardError(
+                f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
+                "rebuild the dataset with this mocagen or read it with the version that wrote it"
+            )
+        split = str(_attr(fh.attrs, "split", path, split_hint or ""))
+        n = int(fh["iuv"].shape[0]) if "iuv" in fh else 0
+        meta = ShardMeta(
+            path=path, split=split, index=int(_attr(fh.attrs, "shard_index", path, -1)), num_frames=n,
+            height=int(_attr(fh.attrs, "height", path)), width=int(_attr(fh.attrs, "width", path)),
+            channels=tuple(json.loads(_attr(fh.attrs, "channels", path, '["iuv"]'))),
+            fields=tuple(k for k in FRAME_FIELDS if k in fh),
+            attrs={k: _attr(fh.attrs, k, path) for k in fh.attrs},
+        )  # fmt: skip
+        if "iuv" not in fh:
+            raise ShardError(f"{path}: dataset 'iuv': expected (N, H, W, 3) uint8, found none")
+        for name in meta.fields:
+            if fh[name].shape[0] != n:
+                raise ShardError(f"{path}: dataset {name!r}: expected {n} rows like 'iuv', found {fh[name].shape[0]}")
+        meta.clips = _read_clips(fh, meta)
+    return meta
+
+
+def _read_clips(fh: Any, meta: ShardMeta) -> list[Clip]:
+    if "clips" not in fh:
+        raise ShardError(f"{meta.path}: group 'clips': expected it, found none")
+    g = fh["clips"]
+    missing = [k for k in CLIP_FIELDS if k not in g]
+    if missing:
+        raise ShardError(f"{meta.path}: clips: expected fields {list(CLIP_FIELDS)}, missing {missing}")
+    count = int(g["frame_start"].shape[0])
+    if count > _MAX_CLIPS:
+        raise ShardError(f"{meta.path}: clips: expected at most {_MAX_CLIPS}, found {count}")
+    cols = {k: g[k][()] for k in CLIP_FIELDS}
+    clips = []
+    for i in range(count):
+        row, num = int(cols["frame_start"][i]), int(cols["num_frames"][i])
+        if row < 0 or num < 0 or row + num > meta.num_frames:
+            raise ShardError(f"{meta.path}: clips[{i}]: frames {row}..{row + num} outside 0..{meta.num_frames}")
+        sid, iid = cols["sequence_id"][i], cols["identity_id"][i]
+        clips.append(Clip(
+            split=meta.split, shard=meta.path.name, row=row, start=row, num_frames=num,
+            sequence_index=int(cols["sequence_index"][i]), identity_index=int(cols["identity_index"][i]),
+            sequence_id=sid.decode() if isinstance(sid, bytes) else str(sid),
+            identity_id=iid.decode() if isinstance(iid, bytes) else str(iid),
+        ))  # fmt: skip
+    return clips
+
+
+def _manifest_shard_names(manifest: Any) -> list[str]:
+    """Every shard file name the manifest lists (any dict with a ``name`` ending .h5)."""
+    found: list[str] = []
+
+    def walk(node: Any) -> None:
+        if isinstance(node, dict):
+            name = node.get("name") or node.get("file")
+            if isinstance(name, str) and name.endswith(SHARD_SUFFIX):
+                found.append(Path(name).name)
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+
+    walk(manifest.get("shards", manifest) if isinstance(manifest, dict) else manifest)
+    return sorted(set(found))
+
+
+class Split(Sequence[dict[str, np.ndarray]]):
+    """The frames of one split, indexed 0 .. len - 1 across its shards (in shard order).
+
+    ``split[i]`` reads one frame as a dict field -> array (per-frame shape of the schema),
+    plus ``"index"`` (the global index). ``read(i, fields)`` reads only some fields.
+    """
+
+    def __init__(self, name: str, shards: list[ShardMeta]) -> None:
+        self.name = name
+        self.shards = shards
+        self._offsets = [0]
+        for s in shards:
+            self._offsets.append(self._offsets[-1] + s.num_frames)
+        self._clips = [
+            Clip(**{**c.__dict__, "start": off + c.row}) for s, off in zip(shards, self._offsets[:-1], strict=True) for c in s.clips
+        ]
+        self.fields: tuple[str, ...] = tuple(k for k in FRAME_FIELDS if all(k in s.fields for s in shards))
+        self._handles: dict[int, Any] = {}
+        self._pid = -1
+
+    def __len__(self) -> int:
+        return self._offsets[-1]
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_handles"], state["_pid"] = {}, -1
+        return state
+
+    def __repr__(self) -> str:
+        return f"Split({self.name!r}, frames={len(self)}, shards={len(self.shards)}, clips={len(self._clips)})"
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(H, W) of the split's images."""
+        return (self.shards[0].height, self.shards[0].width) if self.shards else (0, 0)
+
+    def locate(self, index: int) -> tuple[int, int]:
+        """Global index -> (shard number, row in the shard)."""
+        n = len(self)
+        if index < 0:
+            index += n
+        if not 0 <= index < n:
+            raise IndexError(f"split {self.name!r}: index {index} outside 0..{n - 1}")
+        k = bisect.bisect_right(self._offsets, index) - 1
+        return k, index - self._offsets[k]
+
+    def _file(self, k: int) -> Any:
+        if self._pid != os.getpid():  # new process (fork): never reuse the parent's handles
+            self._handles, self._pid = {}, os.getpid()
+        fh = self._handles.get(k)
+        if fh is None:
+            fh = _h5py().File(self.shards[k].path, "r", rdcc_nbytes=_RDCC_NBYTES, locking=False)
+            self._handles[k] = fh
+        return fh
+
+    def read(self, index: int | np.integer, fields: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """One frame: field -> array. Unknown or absent fields raise ShardError."""
+        k, row = self.locate(int(index))
+        names = self.fields if fields is None else tuple(fields)
+        absent = [f for f in names if f not in self.fields]
+        if absent:
+            raise ShardError(f"{self.shards[k].path}: fields {absent}: not in this split (has {list(self.fields)})")
+        fh = self._file(k)
+        out = {name: np.asarray(fh[name][row]) for name in names}
+        out["index"] = np.asarray(int(index) % max(len(self), 1))
+        return out
+
+    def __getitem__(self, index: Any) -> Any:
+        if isinstance(index, slice):
+            return [self.read(i) for i in range(*index.indices(len(self)))]
+        return self.read(index)
+
+    def clips(self) -> list[Clip]:
+        """Every clip of the split, in storage order (``Clip.start`` is its global index)."""
+        return list(self._clips)
+
+    def read_clip(self, clip: Clip, fields: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """All frames of one clip in one read per field: field -> (T, ...) array."""
+        k, row = self.locate(clip.start)
+        names = self.fields if fields is None else tuple(fields)
+        fh = self._file(k)
+        return {name: np.asarray(fh[name][row : row + clip.num_frames]) for name in names}
+
+    def iter_clips(self, fields: Sequence[str] | None = None) -> Iterator[tuple[Clip, dict[str, np.ndarray]]]:
+        for clip in self._clips:
+            yield clip, self.read_clip(clip, fields)
+
+    def close(self) -> None:
+        for fh in self._handles.values():
+            try:
+                fh.close()
+            except Exception:  # noqa: BLE001 - closing is best effort
+                pass
+        self._handles = {}
+
+
+class Dataset:
+    """A dataset directory opened for reading. ``dataset["train"]`` is a :class:`Split`."""
+
+    def __init__(self, root: Path, manifest: dict[str, Any], shards: list[ShardMeta]) -> None:
+        self.root = root
+        self.manifest = manifest
+        by_split: dict[str, list[ShardMeta]] = {}
+        for s in sorted(shards, key=lambda s: (s.split, s.index, s.path.name)):
+            by_split.setdefault(s.split, []).append(s)
+        self._splits = {name: Split(name, metas) for name, metas in by_split.items()}
+
+    @property
+    def splits(self) -> list[str]:
+        """Names of the splits that have at least one shard."""
+        return sorted(self._splits)
+
+    def __getitem__(self, split: str) -> Split:
+        if split not in self._splits:
+            raise ShardError(f"{self.root}: split {split!r}: expected one of {self.splits}, found none")
+        return self._splits[split]
+
+    def __contains__(self, split: object) -> bool:
+        return split in self._splits
+
+    def __repr__(self) -> str:
+        return f"Dataset({str(self.root)!r}, " + ", ".join(f"{k}={len(v)}" for k, v in self._splits.items()) + ")"
+
+    def close(self) -> None:
+        for s in self._splits.values():
+            s.close()
+
+
+def open_dataset(root: str | os.PathLike[str]) -> Dataset:
+    """Open a ``mocagen build`` output directory (``manifest.json`` + ``shards/``).
+
+    Raises ShardError naming the file when the manifest is missing or unreadable, a
+    shard it lists is missing, or a shard is of another schema version.
+    """
+    root = Path(root)
+    mpath = root / MANIFEST_NAME
+    if not mpath.is_file():
+        raise ShardError(f"{mpath}: expected a dataset manifest, found none; is {root} a 'mocagen build' output?")
+    try:
+        manifest = json.loads(mpath.read_text())
+    except (OSError, ValueError) as exc:
+        raise ShardError(f"{mpath}: not readable JSON ({exc})") from exc
+    version = manifest.get("schema_version") if isinstance(manifest, dict) else None
+    if version is not None and int(version) != SCHEMA_VERSION:
+        raise ShardError(
+            f"{mpath}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
+            "rebuild the dataset with this mocagen"
+        )
+    shard_dir = root / SHARD_DIR
+    names = _manifest_shard_names(manifest)
+    if names:
+        missing = [n for n in names if not (shard_dir / n).is_file()]
+        if missing:
+            raise ShardError(f"{shard_dir}: manifest lists {len(names)} shards, missing {missing[:5]}")
+        paths = [shard_dir / n for n in names]
+    else:
+        paths = sorted(p for p in shard_dir.glob(f"*{SHARD_SUFFIX}") if not p.name.endswith(INCOMPLETE_SUFFIX))
+    shards = [read_shard_meta(p, split_hint=p.name.split("-")[0]) for p in paths]
+    return Dataset(root, manifest if isinstance(manifest, dict) else {}, shards)
