@@ -1,0 +1,360 @@
+"""Cameras: one random camera per sequence, one tracking crop per frame.
+
+Conventions (also in the README, section "Rendering"):
+
+* World frame: metres, Y up, the body faces +Z (mocagen.body.skeleton).
+* Camera frame: OpenCV, x right, y down, z forward (z > 0 in front of the camera).
+  ``X_cam = R @ X_world + t``; R (3, 3) and t (3,) are world-to-camera.
+* Pixels: OpenCV, the centre of pixel (row i, column j) is at (u, v) = (j, i); an image
+  of width W spans u in [-0.5, W - 0.5]. Perspective: ``u = fx x / z + cx``;
+  orthographic: ``u = fx x + cx`` (fx in pixels per metre).
+* Weak perspective (HMR / SPIN / DenseRaC): ``x_n = s * X[:2] + [tx, ty]`` where
+  ``X = R @ (J_world - root_world)`` (camera-aligned, root-centred, y down) and
+  ``x_n = 2 * u / out_size - 1`` (SPIN's keypoint normalisation).
+
+Per sequence: ``sample_camera(rng, spec, look_at) -> Camera`` (azimuth around the
+look-at point, 0 = in front of the body, elevation, distance, field of view, roll,
+person height in the crop). Per frame: ``frame_camera(camera, vertices, joints) ->
+FrameCamera`` frames the person's projected box so that its longer side is
+``camera.person_px`` pixels in an ``out_size`` square crop and fits the weak-perspective
+camera to the projected joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocagen.errors import RecipeError, RenderError
+
+PROJECTIONS = ("perspective", "orthographic")
+MIN_DEPTH_M = 0.05  # near clip of the renderer; a body closer than this cannot be framed
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """A uniform distribution on [low, high] (low == high: a constant)."""
+
+    low: float
+    high: float
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.low) and np.isfinite(self.high)) or self.high < self.low:
+            raise RecipeError(f"camera range: expected low <= high (finite), found [{self.low}, {self.high}]")
+
+    def sample(self, rng: np.random.Generator) -> float:
+        return float(self.low) if self.high == self.low else float(rng.uniform(self.low, self.high))
+
+
+def _u(low: float, high: float) -> Uniform:
+    return Uniform(float(low), float(high))
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """Distributions of the per-sequence camera (all uniform, degrees / metres / pixels).
+
+    Attributes:
+        azimuth_deg: rotation of the camera around the world Y axis through the look-at
+            point; 0 = in front of the body (camera on +Z), 90 = on the person's left (+X).
+        elevation_deg: angle above the horizontal plane, clipped to [-85, 85].
+        distance_m: camera centre to look-at point.
+        fov_deg: vertical field of view of the full frame (``image_size``).
+        roll_deg: rotation around the optical axis.
+        person_px: longer side of the person's box in the output crop, pixels.
+        image_size: (width, height) of the full frame the camera films, pixels.
+        out_size: side of the square crop that is rendered, pixels.
+        projection: "perspective" or "orthographic" (same scale at the look-at point).
+    """
+
+    azimuth_deg: Uniform = field(default_factory=lambda: _u(-180, 180))
+    elevation_deg: Uniform = field(default_factory=lambda: _u(-10, 30))
+    distance_m: Uniform = field(default_factory=lambda: _u(3.0, 8.0))
+    fov_deg: Uniform = field(default_factory=lambda: _u(30, 60))
+    roll_deg: Uniform = field(default_factory=lambda: _u(0, 0))
+    person_px: Uniform = field(default_factory=lambda: _u(150, 180))
+    image_size: tuple[int, int] = (1920, 1080)
+    out_size: int = 224
+    projection: str = "perspective"
+
+    def __post_init__(self) -> None:
+        if self.projection not in PROJECTIONS:
+            raise RecipeError(f"camera.projection: expected one of {PROJECTIONS}, found {self.projection!r}")
+        if self.distance_m.low <= MIN_DEPTH_M:
+            raise RecipeError(f"camera.distance_m: expected > {MIN_DEPTH_M} m, found {self.distance_m.low}")
+        if not (0 < self.fov_deg.low and self.fov_deg.high < 180):
+            raise RecipeError(f"camera.fov_deg: expected within (0, 180), found [{self.fov_deg.low}, {self.fov_deg.high}]")
+        if not 0 < self.person_px.low <= self.person_px.high <= self.out_size:
+            raise RecipeError(
+                f"camera.person_px: expected within (0, out_size={self.out_size}], found "
+                f"[{self.person_px.low}, {self.person_px.high}]"
+            )
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "camera") -> CameraSpec:
+        """Build from a recipe mapping: ranges as [low, high] or a number; unknown keys raise."""
+        known = {f for f in cls.__dataclass_fields__}
+        kw: dict = {}
+        for key, value in d.items():
+            if key not in known:
+                raise RecipeError(f"{where}: unknown key {key!r}; expected one of {sorted(known)}")
+            if key in ("image_size",):
+                kw[key] = (int(value[0]), int(value[1]))
+            elif key in ("out_size",):
+                kw[key] = int(value)
+            elif key == "projection":
+                kw[key] = str(value)
+            elif isinstance(value, (int, float)):
+                kw[key] = _u(value, value)
+            elif isinstance(value, (list, tuple)) and len(value) == 2:
+                kw[key] = _u(*value)
+            else:
+                raise RecipeError(f"{where}.{key}: expected [low, high] or a number, found {value!r}")
+        return cls(**kw)
+
+
+@dataclass(frozen=True)
+class Camera:
+    """The camera of one sequence (full frame).
+
+    Attributes:
+        R: (3, 3) float64 world-to-camera rotation (rows: camera x, y, z axes in world).
+        t: (3,) float64 world-to-camera translation; camera centre = -R.T @ t.
+        K: (3, 3) float64 full-frame intrinsics (orthographic: fx, fy in px per metre).
+        image_size: (width, height) of the full frame.
+        projection: "perspective" or "orthographic".
+        person_px: longer side of the person's box in the crop, pixels.
+        out_size: side of the square crop, pixels.
+        azimuth_deg, elevation_deg, distance_m, fov_deg, roll_deg: the sampled values.
+    """
+
+    R: np.ndarray
+    t: np.ndarray
+    K: np.ndarray
+    image_size: tuple[int, int]
+    projection: str
+    person_px: float
+    out_size: int
+    azimuth_deg: float = 0.0
+    elevation_deg: float = 0.0
+    distance_m: float = 0.0
+    fov_deg: float = 0.0
+    roll_deg: float = 0.0
+
+    @property
+    def center(self) -> np.ndarray:
+        """(3,) camera centre in world coordinates."""
+        return -self.R.T @ self.t
+
+
+@dataclass(frozen=True)
+class FrameCamera:
+    """The camera of one rendered frame: the sequence camera cropped around the person.
+
+    Attributes:
+        K: (3, 3) float64 intrinsics of the ``out_size`` crop (what the renderer uses).
+        R, t: (3, 3), (3,) float64 world-to-camera, as the sequence camera.
+        box: (4,) float64 crop box [x0, y0, x1, y1] in full-frame pixel coordinates
+            (edges: the crop covers u in [x0, x1]); always square.
+        out_size: crop side in pixels.
+        projection: "perspective" or "orthographic".
+        weak_perspective: (3,) float64 (s, tx, ty), see the module docstring.
+        wp_residual_px: RMS distance in crop pixels between the weak-perspective and the
+            true projection of the joints.
+        joints2d: (J, 2) float64 projected joints in crop pixels.
+        joints_depth: (J,) float64 camera z of the joints, metres.
+        min_depth_m: smallest camera z of the vertices.
+    """
+
+    K: np.ndarray
+    R: np.ndarray
+    t: np.ndarray
+    box: np.ndarray
+    out_size: int
+    projection: str
+    weak_perspective: np.ndarray
+    wp_residual_px: float
+    joints2d: np.ndarray
+    joints_depth: np.ndarray
+    min_depth_m: float
+
+
+def look_at_rotation(eye: np.ndarray, target: np.ndarray, roll_deg: float = 0.0) -> np.ndarray:
+    """(3, 3) world-to-camera rotation of an OpenCV camera at ``eye`` looking at ``target``,
+    world +Y up in the image (before roll)."""
+    forward = np.asarray(target, np.float64) - np.asarray(eye, np.float64)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    down = np.cross(forward, right)
+    R = np.stack([right, down, forward])
+    if roll_deg:
+        c, s = np.cos(np.radians(roll_deg)), np.sin(np.radians(roll_deg))
+        R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ R
+    return R
+
+
+def make_camera(
+    azimuth_deg: float,
+    elevation_deg: float,
+    distance_m: float,
+    fov_deg: float,
+    look_at: np.ndarray | None = None,
+    roll_deg: float = 0.0,
+    person_px: float = 165.0,
+    image_size: tuple[int, int] = (1920, 1080),
+    out_size: int = 224,
+    projection: str = "perspective",
+) -> Camera:
+    """A camera from explicit parameters (see CameraSpec for their meaning).
+
+    ``look_at`` (3,) world point the optical axis passes through; default (0, 1, 0).
+    """
+    target = np.array([0.0, 1.0, 0.0]) if look_at is None else np.asarray(look_at, np.float64)
+    az, el = np.radians(azimuth_deg), np.radians(np.clip(elevation_deg, -85.0, 85.0))
+    eye = target + distance_m * np.array([np.sin(az) * np.cos(el), np.sin(el), np.cos(az) * np.cos(el)])
+    R = look_at_rotation(eye, target, roll_deg)
+    width, height = image_size
+    f = 0.5 * height / np.tan(np.radians(fov_deg) / 2)
+    if projection == "orthographic":
+        f = f / distance_m  # px per metre equal to the perspective scale at the look-at point
+    K = np.array([[f, 0.0, (width - 1) / 2], [0.0, f, (height - 1) / 2], [0.0, 0.0, 1.0]])
+    return Camera(
+        R=R, t=-R @ eye, K=K, image_size=(int(width), int(height)), projection=projection,
+        person_px=float(person_px), out_size=int(out_size), azimuth_deg=float(azimuth_deg),
+        elevation_deg=float(elevation_deg), distance_m=float(distance_m), fov_deg=float(fov_deg),
+        roll_deg=float(roll_deg),
+    )  # fmt: skip
+
+
+def sample_camera(rng: np.random.Generator, spec: CameraSpec | None = None, look_at: np.ndarray | None = None) -> Camera:
+    """Sample the camera of one sequence.
+
+    Args:
+        rng: the sequence's generator (seeded from recipe seed + sequence id).
+        spec: distributions; None = CameraSpec() defaults.
+        look_at: (3,) world point the camera aims at, e.g. the mean pelvis position of the
+            sequence; default (0, 1, 0).
+    """
+    spec = spec or CameraSpec()
+    # Fixed draw order, so adding a field later never reshuffles the others.
+    az, el, dist, fov, roll, px = (
+        spec.azimuth_deg.sample(rng), spec.elevation_deg.sample(rng), spec.distance_m.sample(rng),
+        spec.fov_deg.sample(rng), spec.roll_deg.sample(rng), spec.person_px.sample(rng),
+    )  # fmt: skip
+    return make_camera(az, el, dist, fov, look_at, roll, px, spec.image_size, spec.out_size, spec.projection)
+
+
+def to_camera_frame(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(N, 3) world points -> (N, 3) float64 camera coordinates."""
+    return np.asarray(points, np.float64) @ np.asarray(R, np.float64).T + np.asarray(t, np.float64)
+
+
+def project(
+    points: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Project world points.
+
+    Args:
+        points: (N, 3) world coordinates, metres.
+        K: (3, 3) intrinsics; R (3, 3), t (3,) world-to-camera.
+    Returns:
+        uv: (N, 2) float64 pixel coordinates (pixel centres at integers).
+        z: (N,) float64 camera depth, metres.
+    """
+    cam = to_camera_frame(points, R, t)
+    z = cam[:, 2]
+    if projection == "orthographic":
+        xy = cam[:, :2]
+    else:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = cam[:, :2] / z[:, None]
+    uv = xy * np.array([K[0, 0], K[1, 1]]) + np.array([K[0, 2], K[1, 2]])
+    uv[:, 0] += K[0, 1] * xy[:, 1]
+    return uv, z
+
+
+def crop_intrinsics(K: np.ndarray, box: np.ndarray, out_size: int) -> np.ndarray:
+    """(3, 3) intrinsics of the square crop ``box`` = [x0, y0, x1, y1] resized to ``out_size``.
+
+    Pixel edges map to edges: full-frame u = x0 is crop u' = -0.5, so
+    ``u' = s (u - x0) - 0.5`` with ``s = out_size / (x1 - x0)``.
+    """
+    s = out_size / float(box[2] - box[0])
+    A = np.array([[s, 0.0, -s * box[0] - 0.5], [0.0, s, -s * box[1] - 0.5], [0.0, 0.0, 1.0]])
+    return A @ np.asarray(K, np.float64)
+
+
+def fit_weak_perspective(X: np.ndarray, x_n: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares (s, tx, ty) with ``x_n ~ s * X[:, :2] + [tx, ty]``.
+
+    Args:
+        X: (N, 3) camera-aligned root-centred joints; x_n: (N, 2) normalised crop coordinates.
+    Returns:
+        (3,) float64 (s, tx, ty) and the RMS residual in normalised units.
+    """
+    N = X.shape[0]
+    A = np.zeros((2 * N, 3))
+    A[0::2, 0], A[1::2, 0] = X[:, 0], X[:, 1]
+    A[0::2, 1] = 1.0
+    A[1::2, 2] = 1.0
+    b = np.asarray(x_n, np.float64).reshape(-1)
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    res = (A @ sol - b).reshape(N, 2)
+    return sol, float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
+
+
+def person_box(uv: np.ndarray, person_px: float, out_size: int) -> np.ndarray:
+    """Square crop box [x0, y0, x1, y1] centred on the bounding box of ``uv`` (N, 2)
+    whose longer side becomes ``person_px`` of ``out_size`` pixels."""
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    extent = float(np.max(hi - lo))
+    side = extent * out_size / person_px
+    c = (lo + hi) / 2
+    return np.array([c[0] - side / 2, c[1] - side / 2, c[0] + side / 2, c[1] + side / 2])
+
+
+def frame_camera(
+    camera: Camera,
+    joints3d: np.ndarray,
+    vertices: np.ndarray,
+    out_size: int | None = None,
+    person_px: float | None = None,
+    root_index: int = 1,
+) -> FrameCamera:
+    """Frame one posed body: tracking crop, crop intrinsics, weak-perspective fit.
+
+    Args:
+        camera: the sequence camera (sample_camera / make_camera).
+        joints3d: (J, 3) world joints of this frame (e.g. PosedBody.joints[i]).
+        vertices: (V, 3) world vertices of this frame (their projected box is the person box).
+        out_size, person_px: override the camera's values.
+        root_index: joint the weak-perspective 3D joints are centred on (1 = pelvis).
+    Raises:
+        RenderError when part of the body is closer than MIN_DEPTH_M or behind the camera.
+    """
+    out = int(out_size or camera.out_size)
+    px = float(person_px or camera.person_px)
+    # 1. Person box in the full frame from the projected vertices.
+    uv_full, z = project(vertices, camera.K, camera.R, camera.t, camera.projection)
+    zmin = float(z.min())
+    if camera.projection == "perspective" and not zmin > MIN_DEPTH_M:
+        raise RenderError(f"frame_camera: body reaches {zmin:.3f} m from the camera; expected > {MIN_DEPTH_M} m")
+    box = person_box(uv_full, px, out)
+    K = crop_intrinsics(camera.K, box, out)
+    # 2. Joints in the crop, and the weak-perspective camera fitted to them.
+    j2d, jz = project(joints3d, K, camera.R, camera.t, camera.projection)
+    X = (np.asarray(joints3d, np.float64) - np.asarray(joints3d[root_index], np.float64)) @ camera.R.T
+    wp, res_n = fit_weak_perspective(X, 2.0 * j2d / out - 1.0)
+    return FrameCamera(
+        K=K, R=camera.R, t=camera.t, box=box, out_size=out, projection=camera.projection,
+        weak_perspective=wp, wp_residual_px=res_n * out / 2.0, joints2d=j2d, joints_depth=jz,
+        min_depth_m=zmin,
+    )  # fmt: skip
+
+
+def weak_perspective_project(wp: np.ndarray, X: np.ndarray, out_size: int) -> np.ndarray:
+    """(N, 3) camera-aligned root-centred points -> (N, 2) crop pixels under (s, tx, ty)."""
+    x_n = wp[0] * np.asarray(X, np.float64)[:, :2] + wp[1:3]
+    return (x_n + 1.0) * out_size / 2.0

@@ -1,0 +1,113 @@
+"""Camera sampling and per-frame framing (pure numpy)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mocagen.errors import RecipeError, RenderError
+from mocagen.sampling.camera import (
+    CameraSpec,
+    Uniform,
+    crop_intrinsics,
+    frame_camera,
+    make_camera,
+    project,
+    sample_camera,
+    weak_perspective_project,
+)
+
+
+def _body(rng: np.random.Generator, n: int = 400) -> np.ndarray:
+    return rng.normal(size=(n, 3)) * [0.25, 0.45, 0.15] + [0.0, 1.0, 0.0]
+
+
+def test_frontal_camera_axes() -> None:
+    cam = make_camera(0, 0, 5, 45, image_size=(1000, 1000))
+    np.testing.assert_allclose(cam.center, [0, 1, 5], atol=1e-12)
+    np.testing.assert_allclose(cam.R @ cam.R.T, np.eye(3), atol=1e-12)
+    uv, z = project(np.array([[0.3, 1, 0], [-0.3, 1, 0], [0, 1.8, 0]]), cam.K, cam.R, cam.t)
+    # person's left (+X) appears on the image right; up is smaller v; depth is the distance
+    assert uv[0, 0] > 499.5 > uv[1, 0]
+    assert uv[2, 1] < 499.5
+    np.testing.assert_allclose(z, 5.0)
+    assert np.linalg.det(cam.R) == pytest.approx(1.0)
+
+
+def test_azimuth_90_sees_left_side() -> None:
+    cam = make_camera(90, 0, 4, 45)
+    np.testing.assert_allclose(cam.center, [4, 1, 0], atol=1e-12)
+    # from the person's left, their front (+Z) is on the image right... (camera looks along -X)
+    uv, _ = project(np.array([[0, 1, 0.2], [0, 1, -0.2]]), cam.K, cam.R, cam.t)
+    assert uv[0, 0] < uv[1, 0]  # the body's front is image-left when seen from its left side
+
+
+def test_sample_camera_ranges_and_determinism() -> None:
+    spec = CameraSpec(elevation_deg=Uniform(5, 20), distance_m=Uniform(3, 4), person_px=Uniform(150, 180))
+    cams = [sample_camera(np.random.default_rng(s), spec) for s in range(50)]
+    d = np.array([np.linalg.norm(c.center - [0, 1, 0]) for c in cams])
+    assert d.min() >= 3 - 1e-9 and d.max() <= 4 + 1e-9
+    el = np.array([c.elevation_deg for c in cams])
+    assert el.min() >= 5 and el.max() <= 20
+    assert all(c.center[1] > 1.0 for c in cams)  # positive elevation: above the look-at point
+    a = sample_camera(np.random.default_rng(7), spec)
+    b = sample_camera(np.random.default_rng(7), spec)
+    np.testing.assert_array_equal(a.R, b.R)
+    assert a.person_px == b.person_px
+
+
+def test_frame_camera_person_height_and_crop_mapping() -> None:
+    rng = np.random.default_rng(0)
+    V = _body(rng)
+    for seed in range(10):
+        cam = sample_camera(np.random.default_rng(seed))
+        fc = frame_camera(cam, V[:20], V)
+        uv, _ = project(V, fc.K, fc.R, fc.t)
+        extent = (uv.max(0) - uv.min(0)).max()
+        assert extent == pytest.approx(cam.person_px, abs=1e-6)
+        centre = (uv.max(0) + uv.min(0)) / 2
+        np.testing.assert_allclose(centre, [111.5, 111.5], atol=1e-6)
+        # crop K relates to the full-frame K through the box
+        full, _ = project(V[:5], cam.K, cam.R, cam.t)
+        s = 224 / (fc.box[2] - fc.box[0])
+        np.testing.assert_allclose(uv[:5], s * (full - fc.box[:2]) - 0.5, atol=1e-6)
+        assert fc.box[2] - fc.box[0] == pytest.approx(fc.box[3] - fc.box[1])
+
+
+def test_weak_perspective_fit() -> None:
+    V = _body(np.random.default_rng(1))
+    J = V[:30]
+    # orthographic: weak perspective is exact
+    cam = make_camera(30, 10, 5, 40, projection="orthographic")
+    fc = frame_camera(cam, J, V)
+    assert fc.wp_residual_px < 1e-6
+    X = (J - J[1]) @ cam.R.T
+    np.testing.assert_allclose(weak_perspective_project(fc.weak_perspective, X, 224), fc.joints2d, atol=1e-6)
+    # perspective from far away: small residual; from close: larger
+    far = frame_camera(make_camera(30, 10, 30, 10), J, V).wp_residual_px
+    near = frame_camera(make_camera(30, 10, 1.5, 90), J, V).wp_residual_px
+    assert far < 0.5 < near
+    assert fc.weak_perspective[0] > 0
+
+
+def test_crop_intrinsics_maps_edges() -> None:
+    K = np.array([[1000.0, 0, 960], [0, 1000, 540], [0, 0, 1]])
+    box = np.array([100.0, 50.0, 500.0, 450.0])
+    Kc = crop_intrinsics(K, box, 200)
+    # the full-frame point at the box's top-left edge maps to crop (-0.5, -0.5)
+    x = np.linalg.solve(K, [100.0, 50.0, 1.0])
+    np.testing.assert_allclose((Kc @ x)[:2], [-0.5, -0.5], atol=1e-9)
+
+
+def test_errors() -> None:
+    with pytest.raises(RecipeError, match="projection"):
+        CameraSpec(projection="fisheye")
+    with pytest.raises(RecipeError, match="low <= high"):
+        Uniform(3, 1)
+    with pytest.raises(RecipeError, match="unknown key 'fov'"):
+        CameraSpec.from_dict({"fov": 3})
+    spec = CameraSpec.from_dict({"fov_deg": [40, 50], "distance_m": 5, "projection": "orthographic"})
+    assert spec.distance_m == Uniform(5, 5) and spec.projection == "orthographic"
+    V = _body(np.random.default_rng(2))
+    with pytest.raises(RenderError, match="from the camera"):
+        frame_camera(make_camera(0, 0, 0.3, 45), V[:5], V)
