@@ -30,7 +30,7 @@ import numpy as np
 
 _KEEP: list[Any] = []  # never freed: see the module docstring
 ERROR_TAG = "MOCAGEN_UFBX_ERROR"
-MAX_FRAMES = 1_000_000
+MAX_SAMPLES = 5_000_000  # frames x joints: bounds memory (~400 MB) and time (~30 s)
 BONE = 5  # ufbx.ElementType.BONE
 
 
@@ -142,10 +142,11 @@ def extract(ufbx: Any, scene: Any, oracle_frames: list[int]) -> dict[str, np.nda
     if not (np.isfinite(fps) and fps > 0 and np.isfinite(span) and span >= 0):
         raise ContentError(f"frame rate {fps} and stack length {span} s")
     num_frames = int(round(span * fps)) + 1
-    if num_frames > MAX_FRAMES:
-        raise ContentError(f"{num_frames} frames (more than {MAX_FRAMES})")
-    times = stack.time_begin + np.arange(num_frames) / fps
     jn = [nodes[i] for i in joints]
+    if num_frames * len(jn) > MAX_SAMPLES:
+        raise ContentError(f"{num_frames} frames x {len(jn)} joints (more than {MAX_SAMPLES:,} samples; "
+                           f"stack '{stack.name}' lasts {span:g} s at {fps:g} fps)")  # fmt: skip
+    times = stack.time_begin + np.arange(num_frames) / fps
     an = [nodes[i] for i in ancestors]
     rest = [_trs(_keep(n.local_transform)) for n in jn]
     anc_rest = [_trs(_keep(n.local_transform)) for n in an] or [([0.0] * 3, [0, 0, 0, 1.0], [1.0] * 3)]
