@@ -1,0 +1,91 @@
+"""A PNG of the IUV atlas for people to look at: the body coloured by part (front and
+back, orthographic, painter's algorithm with cv2, no GL) above the 24 UV charts.
+
+``write_atlas_png(vertices, faces, face_parts, corner_uv, path)``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from mocagen.body.atlas import NUM_PARTS, PART_NAMES
+
+
+def part_colours() -> np.ndarray:
+    """(25, 3) uint8 BGR colour of each part (0 = background, white)."""
+    import cv2
+    hues = (np.arange(NUM_PARTS) * 0.381966 * 180) % 180
+    hsv = np.stack([hues, np.full(NUM_PARTS, 170), np.where(np.arange(NUM_PARTS) % 2, 235, 175)], 1)
+    bgr = cv2.cvtColor(hsv.astype(np.uint8)[None], cv2.COLOR_HSV2BGR)[0]
+    return np.vstack([[255, 255, 255], bgr]).astype(np.uint8)
+
+
+def _draw_view(vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, size: int, back: bool) -> np.ndarray:
+    """(size, size, 3) uint8: orthographic view along -Z (front) or +Z (back), shaded."""
+    import cv2
+    v = vertices.astype(np.float64) * (np.array([-1.0, 1.0, -1.0]) if back else 1.0)
+    tri = v[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1), 1e-30)[:, None]
+    lo, hi = v.min(0), v.max(0)
+    scale = 0.94 * size / max(hi[0] - lo[0], hi[1] - lo[1])
+    centre = 0.5 * (lo + hi)
+    px = np.stack([(tri[..., 0] - centre[0]) * scale + size / 2, (centre[1] - tri[..., 1]) * scale + size / 2], -1)
+    img = np.full((size, size, 3), 255, np.uint8)
+    colours = part_colours()[face_parts].astype(np.float64)
+    shade = 0.45 + 0.55 * np.clip(normal[:, 2], 0, 1)
+    # 1. Far to near; faces turned away are never drawn.
+    order = np.argsort(tri[..., 2].mean(1))
+    order = order[normal[order, 2] > 0]
+    pts = np.round(px * 16).astype(np.int32)
+    for f in order:
+        cv2.fillConvexPoly(img, pts[f], (colours[f] * shade[f]).tolist(), cv2.LINE_8, 4)
+    cv2.putText(img, "back" if back else "front", (10, 30), cv2.FONT_HERSHEY_SIMPLEX, 0.9, (0, 0, 0), 2)
+    return img
+
+
+def _draw_chart(faces_uv: np.ndarray, part: int, size: int) -> np.ndarray:
+    """(size, size, 3) uint8: one part's chart, V up, with its triangle edges."""
+    import cv2
+    img = np.full((size, size, 3), 255, np.uint8)
+    cv2.rectangle(img, (0, 0), (size - 1, size - 1), (200, 200, 200), 1)
+    pts = np.stack([faces_uv[..., 0] * (size - 1), (1.0 - faces_uv[..., 1]) * (size - 1)], -1)
+    pts = np.round(pts * 16).astype(np.int32)
+    light = (0.55 * part_colours()[part] + 0.45 * 255).tolist()
+    for tri in pts:
+        cv2.fillConvexPoly(img, tri, light, cv2.LINE_8, 4)
+    cv2.polylines(img, list(pts), True, (60, 60, 60), 1, cv2.LINE_AA, 4)
+    cv2.putText(img, f"{part} {PART_NAMES[part]}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.38, (0, 0, 0), 1)
+    return img
+
+
+def atlas_image(
+    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, cell: int = 220
+) -> np.ndarray:
+    """The whole picture as a (H, W, 3) uint8 BGR array: views on top, 6 x 4 charts below."""
+    faces = np.asarray(faces, np.int64)
+    face_parts = np.asarray(face_parts).astype(np.int64)
+    cols, rows = 6, 4
+    width = cols * cell
+    view = width // 2
+    top = np.hstack([_draw_view(vertices, faces, face_parts, view, back) for back in (False, True)])
+    grid = np.full((rows * cell, width, 3), 255, np.uint8)
+    for p in range(1, NUM_PARTS + 1):
+        r, c = divmod(p - 1, cols)
+        grid[r * cell:(r + 1) * cell, c * cell:(c + 1) * cell] = _draw_chart(corner_uv[face_parts == p], p, cell)
+    return np.vstack([top, grid])
+
+
+def write_atlas_png(
+    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, path: str | os.PathLike[str]
+) -> Path:
+    """Write the atlas picture (front/back views coloured by part, the 24 UV charts) to ``path``."""
+    import cv2
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not cv2.imwrite(str(path), atlas_image(vertices, faces, face_parts, corner_uv)):
+        raise OSError(f"{path}: cv2.imwrite could not write the PNG")
+    return path

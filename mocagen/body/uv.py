@@ -1,0 +1,190 @@
+"""Triangle-mesh topology and conformal (LSCM) parameterization, numpy + scipy.sparse only.
+
+The IUV atlas (``mocagen.body.atlas``) cuts the body into 24 disc-shaped charts; this
+module holds the geometry it needs: edge adjacency, connected components, the disc
+test, least-squares conformal maps (Lévy et al. 2002) and the distortion figures.
+Shapes: V vertices, F faces (int, counter-clockwise seen from outside).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import spsolve
+
+
+@dataclass(frozen=True)
+class EdgeTopology:
+    """Unique undirected edges of a face set.
+
+    edges: (E, 2) int64 sorted vertex pairs; face_edges: (F, 3) edge of corner pair
+    (0,1), (1,2), (2,0); edge_faces: (E,) number of faces using each edge.
+    """
+
+    edges: np.ndarray
+    face_edges: np.ndarray
+    edge_faces: np.ndarray
+
+
+def edge_topology(faces: np.ndarray) -> EdgeTopology:
+    """Edges of ``faces`` (F, 3) -> EdgeTopology."""
+    half = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1).reshape(-1, 2)
+    half = np.sort(half, axis=1)
+    edges, inverse, counts = np.unique(half, axis=0, return_inverse=True, return_counts=True)
+    return EdgeTopology(edges.astype(np.int64), inverse.reshape(-1, 3).astype(np.int64), counts)
+
+
+def face_adjacency(faces: np.ndarray) -> sp.csr_matrix:
+    """(F, F) symmetric 0/1 matrix: faces sharing an edge (manifold edges only)."""
+    topo = edge_topology(faces)
+    F = len(faces)
+    owner = np.repeat(np.arange(F), 3)
+    order = np.argsort(topo.face_edges.ravel(), kind="stable")
+    e_sorted = topo.face_edges.ravel()[order]
+    same = e_sorted[1:] == e_sorted[:-1]
+    a, b = owner[order][:-1][same], owner[order][1:][same]
+    adj = sp.coo_matrix((np.ones(len(a)), (a, b)), shape=(F, F)).tocsr()
+    return ((adj + adj.T) > 0).astype(np.int8).tocsr()
+
+
+def face_components(adjacency: sp.csr_matrix, mask: np.ndarray) -> tuple[int, np.ndarray]:
+    """Edge-connected components of the faces in ``mask`` (F,) bool.
+
+    Returns (count, labels (F,) int64 with -1 outside the mask)."""
+    idx = np.flatnonzero(mask)
+    labels = np.full(mask.shape[0], -1, dtype=np.int64)
+    if len(idx) == 0:
+        return 0, labels
+    n, lab = connected_components(adjacency[idx][:, idx], directed=False)
+    labels[idx] = lab
+    return int(n), labels
+
+
+@dataclass(frozen=True)
+class DiscCheck:
+    """Topology of one face set: a disc has components 1, euler 1, boundary_loops 1, pinches 0."""
+
+    components: int
+    euler: int
+    boundary_loops: int
+    pinches: int
+
+    @property
+    def is_disc(self) -> bool:
+        return (self.components, self.euler, self.boundary_loops, self.pinches) == (1, 1, 1, 0)
+
+
+def disc_check(faces: np.ndarray) -> DiscCheck:
+    """Connected components, Euler characteristic V - E + F, boundary loops and pinch
+    vertices (a vertex with more than two boundary edges) of ``faces`` (F, 3)."""
+    if len(faces) == 0:
+        return DiscCheck(0, 0, 0, 0)
+    topo = edge_topology(faces)
+    verts = np.unique(faces)
+    euler = len(verts) - len(topo.edges) + len(faces)
+    n_comp, _ = face_components(face_adjacency(faces), np.ones(len(faces), bool))
+    boundary = topo.edges[topo.edge_faces == 1]
+    if len(boundary) == 0:
+        return DiscCheck(n_comp, int(euler), 0, 0)
+    bv, inv = np.unique(boundary.ravel(), return_inverse=True)
+    pinches = int((np.bincount(inv) > 2).sum())
+    inv = inv.reshape(-1, 2)
+    g = sp.coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(len(bv), len(bv)))
+    loops, _ = connected_components(g, directed=False)
+    return DiscCheck(n_comp, int(euler), int(loops), pinches)
+
+
+def _local_triangles(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Each triangle in its own plane: (F, 3, 2) float64 with corner 0 at the origin."""
+    p = vertices[faces].astype(np.float64)
+    e1 = p[:, 1] - p[:, 0]
+    e2 = p[:, 2] - p[:, 0]
+    len1 = np.linalg.norm(e1, axis=1)
+    x_axis = e1 / np.maximum(len1, 1e-30)[:, None]
+    normal = np.cross(e1, e2)
+    y_axis = np.cross(normal, x_axis)
+    y_axis /= np.maximum(np.linalg.norm(y_axis, axis=1), 1e-30)[:, None]
+    q = np.zeros((len(faces), 3, 2))
+    q[:, 1, 0] = len1
+    q[:, 2, 0] = (e2 * x_axis).sum(1)
+    q[:, 2, 1] = (e2 * y_axis).sum(1)
+    return q
+
+
+def lscm(vertices: np.ndarray, faces: np.ndarray, pins: np.ndarray, pin_uv: np.ndarray) -> np.ndarray:
+    """Least-squares conformal map of a disc-like face set.
+
+    Args:
+        vertices: (V, 3); faces: (F, 3) using only some vertices (others get uv 0);
+        pins: (P >= 2,) vertex indices; pin_uv: (P, 2) their fixed coordinates.
+    Returns:
+        (V, 2) float64 uv; orientation-preserving (counter-clockwise faces stay
+        counter-clockwise) wherever the map is locally injective.
+    """
+    # 1. Per triangle, the complex Cauchy-Riemann residual sum_j W_j (u_j + i v_j) / sqrt(2 A).
+    q = _local_triangles(vertices, faces)
+    area2 = q[:, 1, 0] * q[:, 2, 1]
+    scale = 1.0 / np.sqrt(np.maximum(np.abs(area2), 1e-30))
+    w = np.stack([q[:, 2] - q[:, 1], q[:, 0] - q[:, 2], q[:, 1] - q[:, 0]], axis=1)  # (F, 3, 2)
+    wr, wi = w[..., 0] * scale[:, None], w[..., 1] * scale[:, None]
+    used = np.unique(faces)
+    local = np.full(len(vertices), -1, dtype=np.int64)
+    local[used] = np.arange(len(used))
+    n, F = len(used), len(faces)
+    rows = np.repeat(np.arange(F), 3)
+    cols = local[faces].ravel()
+    mr = sp.csr_matrix((wr.ravel(), (rows, cols)), shape=(F, n))
+    mi = sp.csr_matrix((wi.ravel(), (rows, cols)), shape=(F, n))
+    # 2. Real form on [u; v]: Re = Mr u - Mi v, Im = Mi u + Mr v.
+    a = sp.bmat([[mr, -mi], [mi, mr]]).tocsc()
+    fixed = np.concatenate([local[pins], local[pins] + n])
+    x_fixed = np.concatenate([pin_uv[:, 0], pin_uv[:, 1]]).astype(np.float64)
+    free = np.setdiff1d(np.arange(2 * n), fixed)
+    a_free, a_fixed = a[:, free], a[:, fixed]
+    rhs = -(a_fixed @ x_fixed)
+    # 3. Normal equations; the pinned system is positive definite for a connected disc.
+    x = np.empty(2 * n)
+    x[fixed] = x_fixed
+    x[free] = spsolve((a_free.T @ a_free).tocsc(), a_free.T @ rhs)
+    uv = np.zeros((len(vertices), 2))
+    uv[used, 0], uv[used, 1] = x[:n], x[n:]
+    return uv
+
+
+def signed_uv_area(corner_uv: np.ndarray) -> np.ndarray:
+    """(F, 3, 2) corner uv -> (F,) twice the signed area (positive = counter-clockwise)."""
+    d1 = corner_uv[:, 1] - corner_uv[:, 0]
+    d2 = corner_uv[:, 2] - corner_uv[:, 0]
+    return d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+
+
+def _corner_angles(tri: np.ndarray) -> np.ndarray:
+    """(F, 3, D) triangle corners -> (F, 3) interior angles in degrees."""
+    out = np.empty(tri.shape[:2])
+    for k in range(3):
+        a = tri[:, (k + 1) % 3] - tri[:, k]
+        b = tri[:, (k + 2) % 3] - tri[:, k]
+        cos = (a * b).sum(1) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-30)
+        out[:, k] = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    return out
+
+
+def angle_distortion_deg(vertices: np.ndarray, faces: np.ndarray, corner_uv: np.ndarray) -> np.ndarray:
+    """(F, 3) |3D corner angle - uv corner angle| in degrees."""
+    return np.abs(_corner_angles(vertices[faces].astype(np.float64)) - _corner_angles(corner_uv.astype(np.float64)))
+
+
+def face_neighbours(faces: np.ndarray) -> np.ndarray:
+    """(F, 3) int64: the face across corner edge (0,1), (1,2), (2,0); -1 on a boundary edge."""
+    topo = edge_topology(faces)
+    fe = topo.face_edges.ravel()
+    order = np.argsort(fe, kind="stable")
+    out = np.full(len(fe), -1, dtype=np.int64)
+    owner = np.repeat(np.arange(len(faces)), 3)
+    same = fe[order][1:] == fe[order][:-1]
+    a, b = order[:-1][same], order[1:][same]
+    out[a], out[b] = owner[b], owner[a]
+    return out.reshape(-1, 3)

@@ -1,0 +1,149 @@
+"""The IUV atlas: DensePose parts, disc charts, mirror symmetry, the flip rule, the PNG."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mocagen.body import atlas, uv
+from mocagen.body.atlas import PART_FLIP, TORSO_PARTS, atlas_report, build_atlas, flip_iuv
+
+# Measured on template v1 (anny mean body, 27,420 faces): 0.7 deg mean and 2.6 deg p95 of
+# angle distortion over all skin corners; the head (ears, nostrils, lips) is the worst part.
+# The bounds leave ~2x room for a re-derived template, not for a broken parameterization
+# (a chart with flipped or collapsed triangles measures 10 to 40 deg).
+DISTORTION_MEAN_BOUND_DEG = 1.5
+DISTORTION_P95_BOUND_DEG = 5.0
+
+
+def _grid(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """An n x n vertex unit square in the z = 0 plane, counter-clockwise triangles."""
+    x, y = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    verts = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], 1)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return verts, faces
+
+
+def test_part_flip_is_densepose_symmetry_and_an_involution():
+    want = [0, 1, 2, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15, 18, 17, 20, 19, 22, 21, 24, 23]
+    assert PART_FLIP.tolist() == want
+    assert (PART_FLIP[PART_FLIP] == np.arange(25)).all()
+    for p in range(1, 25):  # a left part's mirror is the right part of the same kind
+        name, other = atlas.PART_NAMES[p], atlas.PART_NAMES[PART_FLIP[p]]
+        assert name.replace("left", "X").replace("right", "X") == other.replace("left", "X").replace("right", "X")
+
+
+def test_disc_check_tells_disc_annulus_and_sphere_apart():
+    verts, faces = _grid(6)
+    assert uv.disc_check(faces).is_disc
+    ring = faces[np.abs(verts[faces].mean(1)[:, :2] - 0.5).max(1) > 0.25]  # square with a hole
+    chk = uv.disc_check(ring)
+    assert (chk.components, chk.euler, chk.boundary_loops) == (1, 0, 2)
+    tetra = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
+    assert (uv.disc_check(tetra).euler, uv.disc_check(tetra).boundary_loops) == (2, 0)
+
+
+def test_lscm_of_a_flat_square_is_a_similarity():
+    verts, faces = _grid(8)
+    out = uv.lscm(verts, faces, np.array([0, 63]), np.array([[0.0, 0.0], [2.0, 2.0]]))
+    np.testing.assert_allclose(out, 2.0 * verts[:, :2], atol=1e-9)
+    assert uv.angle_distortion_deg(verts, faces, out[faces]).max() < 1e-6
+
+
+def test_flip_iuv_permutes_labels_and_mirrors_torso_u():
+    iuv = np.zeros((2, 3, 3), np.uint8)
+    iuv[0, 0] = (4, 10, 20)  # left hand at the left edge
+    iuv[1, 2] = (2, 200, 30)  # torso front at the right edge
+    out = flip_iuv(iuv)
+    assert tuple(out[0, 2]) == (3, 10, 20)  # right hand, uv kept
+    assert tuple(out[1, 0]) == (2, 55, 30)  # torso: U -> 255 - U
+    assert (out[0, 0] == 0).all() and (flip_iuv(out) == iuv).all()
+
+
+@pytest.fixture(scope="module")
+def built(template):
+    """build_atlas on the template's own mesh, weights and joints (the builder's call)."""
+    return build_atlas(template.vertices, template.faces, template.skin_matrix.toarray(), template.joint_template)
+
+
+def _assert_atlas_figures(report: dict) -> None:
+    assert report["empty_parts"] == [] and report["disconnected_parts"] == []
+    assert report["non_disc_parts"] == []
+    assert sorted(report["parts"]) == list(range(1, 25))
+    assert all(r["faces"] >= 100 for r in report["parts"].values())
+    assert 0.0 <= report["uv_min"] and report["uv_max"] <= 1.0
+    assert report["flipped_triangles"] == 0 and report["degenerate_triangles"] == 0
+    assert report["mirror_error"] < 1e-4 and report["mirror_label_mismatches"] == 0
+    assert report["distortion_mean_deg"] < DISTORTION_MEAN_BOUND_DEG
+    assert report["distortion_p95_deg"] < DISTORTION_P95_BOUND_DEG
+
+
+def test_template_build_atlas_figures(template, built):
+    assert built.face_parts.shape == (len(template.faces),) and built.face_parts.dtype == np.uint8
+    assert built.corner_uv.shape == (len(template.faces), 3, 2) and built.corner_uv.dtype == np.float32
+    assert set(np.unique(built.face_parts)) == set(range(1, 25))
+    _assert_atlas_figures(built.report)
+
+
+def test_template_stored_atlas_figures(template):
+    report = atlas_report(template.vertices, template.faces, template.face_parts, template.corner_uv,
+                          template.vertex_flip)  # fmt: skip
+    _assert_atlas_figures(report)
+    assert (template.part_flip == PART_FLIP).all()
+
+
+def test_template_build_atlas_is_deterministic(template, built):
+    again = build_atlas(template.vertices, template.faces, template.skin_matrix.toarray(), template.joint_template)
+    assert (again.face_parts == built.face_parts).all()
+    assert np.array_equal(again.corner_uv, built.corner_uv)
+
+
+def test_template_parts_sit_where_densepose_puts_them(template, built):
+    v, f, parts = template.vertices, template.faces, built.face_parts
+    centre = v[f].mean(1)
+    x, z = centre[:, 0], centre[:, 2]
+    for p, name in enumerate(atlas.PART_NAMES[1:], start=1):
+        m = parts == p
+        if "left" in name:
+            assert np.median(x[m]) > 0.05, name
+        if "right" in name:
+            assert np.median(x[m]) < -0.05, name
+    # front parts lie in front of their back partners (median depth), torso and legs included
+    for back, front in ((1, 2), (7, 9), (8, 10), (11, 13), (12, 14), (17, 15), (18, 16), (19, 21), (20, 22)):
+        assert np.median(z[parts == front]) > np.median(z[parts == back]) + 0.02, (back, front)
+    top = centre[:, 1] > np.percentile(v[:, 1], 95)  # the top 5 % of the body is head
+    assert np.isin(parts[top], (23, 24)).all()
+
+
+def test_template_flip_iuv_matches_the_mirror_mesh(template, built):
+    """An 'image' holding every skin corner's IUV at column c and its mirror corner's at
+    W-1-c is its own horizontal flip, exactly, after 8-bit rounding."""
+    faces = np.asarray(template.faces, np.int64)
+    mirror, corner = atlas.mirror_corners(faces, built.vertex_flip)
+    assert (mirror >= 0).all()
+    n = len(faces) * 3
+    i8 = np.repeat(built.face_parts, 3)
+    uv8 = np.round(built.corner_uv.reshape(n, 2) * 255).astype(np.uint8)
+    j = (mirror[:, None] * 3 + corner).ravel()  # mirror corner of each corner
+    img = np.zeros((1, 2 * n, 3), np.uint8)
+    img[0, :n, 0], img[0, :n, 1:] = i8, uv8
+    img[0, n:][::-1] = np.concatenate([i8[j, None], uv8[j]], axis=1)
+    torso = np.isin(img[..., 0], TORSO_PARTS)
+    diff = np.abs(flip_iuv(img).astype(int) - img.astype(int))
+    assert diff[..., 0].max() == 0 and diff[..., 2].max() == 0
+    # torso U -> 255 - U: rounding of 255 U and 255 (1 - U) may differ by one step at a tie
+    assert diff[..., 1][~torso].max() == 0 and diff[..., 1][torso].max() <= 1
+
+
+def test_template_atlas_png(template, built, tmp_path):
+    cv2 = pytest.importorskip("cv2")
+    from mocagen.body.atlas_show import write_atlas_png
+
+    path = write_atlas_png(template.vertices, template.faces, built.face_parts, built.corner_uv, tmp_path / "a.png")
+    img = cv2.imread(str(path))
+    assert img.shape == (660 + 880, 1320, 3)
+    front = img[:660, :660]
+    colours = {tuple(c) for c in front.reshape(-1, 3)[::7]}
+    assert len(colours) > 24  # shaded part colours, not a blank canvas
