@@ -1,6 +1,8 @@
 """Child process that reads one FBX file with ufbx and writes plain arrays.
 
-Usage: ``python -m mocagen.motion._ufbx_child IN.fbx OUT.npz [ORACLE_FRAMES]``
+Usage: ``python -m mocagen.motion._ufbx_child IN.fbx OUT.npz [ORACLE_FRAMES]``, or run
+as a script (``python .../_ufbx_child.py ...``, what the parent does: it then imports
+only numpy and ufbx, not the mocagen package, ~0.2 s less per file)
 (ORACLE_FRAMES: comma-separated frame indices whose world matrices are also taken
 from ``ufbx.evaluate_scene``, for tests).
 
@@ -26,7 +28,10 @@ import os
 import sys
 from typing import Any
 
-import numpy as np
+if __name__ == "__main__" and sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
+    del sys.path[0]  # run as a script: keep sibling modules (bvh.py, units.py ...) from shadowing others
+
+import numpy as np  # noqa: E402
 
 _KEEP: list[Any] = []  # never freed: see the module docstring
 ERROR_TAG = "MOCAGEN_UFBX_ERROR"
@@ -50,7 +55,8 @@ def _fail(kind: str, message: str, code: int = 3) -> None:
 
 
 def _trs(tr: Any) -> tuple[list[float], list[float], list[float]]:
-    t, q, s = _keep(tr.translation), _keep(tr.rotation), _keep(tr.scale)
+    """ufbx Transform (a NamedTuple of plain values, safe to drop) -> lists."""
+    t, q, s = tr.translation, tr.rotation, tr.scale
     return [t.x, t.y, t.z], [q.x, q.y, q.z, q.w], [s.x, s.y, s.z]
 
 
@@ -85,7 +91,8 @@ def _skeleton(nodes: list[Any]) -> tuple[list[int], list[int], list[int]]:
     joints = max((subtree(r) for r in roots), key=len)
     pos = {node: j for j, node in enumerate(joints)}
     jparents = [pos.get(parent[i], -1) for i in joints]
-    ancestors, a = [], parent[joints[0]]
+    ancestors: list[int] = []
+    a = parent[joints[0]]
     while a >= 0:
         ancestors.insert(0, a)
         a = parent[a]
@@ -112,7 +119,7 @@ def _evaluate(ufbx: Any, anim: Any, nodes: list[Any], times: np.ndarray) -> dict
     s = np.empty((len(times), len(nodes), 3))
     for f, time in enumerate(times):
         for j, node in enumerate(nodes):
-            t[f, j], q[f, j], s[f, j] = _trs(_keep(ufbx.evaluate_transform(anim, node, float(time))))
+            t[f, j], q[f, j], s[f, j] = _trs(ufbx.evaluate_transform(anim, node, float(time)))
     return {"t": t, "q": q, "s": s}
 
 
@@ -209,7 +216,7 @@ def main(argv: list[str]) -> None:
     except Exception as exc:  # ufbx.UfbxError and anything the binding raises
         _fail(type(exc).__name__, str(exc))
     tmp = dst + ".incomplete.npz"
-    np.savez(tmp, **arrays)
+    np.savez(tmp, **arrays)  # type: ignore[arg-type]
     os.replace(tmp, dst)
     sys.stdout.flush()
     sys.stderr.flush()

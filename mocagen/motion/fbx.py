@@ -35,7 +35,7 @@ from mocagen.motion.units import check_unit_scale
 
 log = logging.getLogger(__name__)
 
-CHILD_MODULE = "mocagen.motion._ufbx_child"
+CHILD_SCRIPT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "_ufbx_child.py")
 DEFAULT_TIMEOUT_S = 120.0
 _BINARY_MAGIC = b"Kaydara FBX Binary"
 _KNOWN_MAGIC = {
@@ -72,7 +72,7 @@ def _check_magic(path: str, raw: bytes) -> None:
 
 
 def _run_child(path: str, out: str, timeout_s: float, oracle_frames: list[int] | None) -> None:
-    cmd = [sys.executable, "-m", CHILD_MODULE, os.path.abspath(path), out]
+    cmd = [sys.executable, CHILD_SCRIPT, os.path.abspath(path), out]
     if oracle_frames:
         cmd.append(",".join(str(int(f)) for f in oracle_frames))
     try:
