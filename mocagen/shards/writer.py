@@ -139,6 +139,12 @@ class ShardWriter:
         self._written = 0
         self._clips: dict[str, list[Any]] = {name: [] for name in CLIP_FIELDS}
         self._closed = False
+        self._open_clip: dict[str, Any] | None = None
+
+    def set_attrs(self, **attrs: Any) -> None:
+        """Set file attributes (before close)."""
+        for key, val in attrs.items():
+            self._h5.attrs[key] = val
 
     def _create(self, spec: FieldSpec) -> Any:
         shape = spec.resolved_shape(self.height, self.width)
@@ -161,18 +167,36 @@ class ShardWriter:
     def add_clip(self, frames: dict[str, np.ndarray], sequence_index: int, identity_index: int,
                  sequence_id: str, identity_id: str) -> None:
         """Append one clip: ``frames[name]`` has shape (T, *field shape) for every field."""
-        if self._closed:
-            raise ShardError(f"{self.path}: add_clip after close")
+        self.begin_clip(sequence_index, identity_index, sequence_id, identity_id)
+        self.add_frames(frames)
+        self.end_clip()
+
+    def begin_clip(self, sequence_index: int, identity_index: int, sequence_id: str, identity_id: str) -> None:
+        """Start a clip whose frames follow through ``add_frames`` (streaming, bounded memory)."""
+        if self._closed or self._open_clip is not None:
+            raise ShardError(f"{self.path}: begin_clip while a clip is open or after close")
+        self._open_clip = {"sequence_index": sequence_index, "identity_index": identity_index,
+                           "frame_start": self.num_frames, "sequence_id": sequence_id, "identity_id": identity_id}
+
+    def add_frames(self, frames: dict[str, np.ndarray]) -> None:
+        """Append frames of the open clip: ``frames[name]`` (n, *field shape)."""
+        if self._open_clip is None:
+            raise ShardError(f"{self.path}: add_frames outside begin_clip/end_clip")
         n = self._check_clip(frames)
-        start = self.num_frames
         for spec in self.fields:
             self._pending[spec.name].append(np.ascontiguousarray(frames[spec.name], dtype=spec.dtype))
         self._pending_frames += n
-        for key, val in (("sequence_index", sequence_index), ("identity_index", identity_index),
-                         ("frame_start", start), ("num_frames", n),
-                         ("sequence_id", sequence_id), ("identity_id", identity_id)):
-            self._clips[key].append(val)
         self._flush(final=False)
+
+    def end_clip(self) -> None:
+        """Close the open clip and record it in the clip table."""
+        clip = self._open_clip
+        if clip is None:
+            raise ShardError(f"{self.path}: end_clip without begin_clip")
+        clip["num_frames"] = self.num_frames - clip["frame_start"]
+        for key in CLIP_FIELDS:
+            self._clips[key].append(clip[key])
+        self._open_clip = None
 
     def _check_clip(self, frames: dict[str, np.ndarray]) -> int:
         missing = [f.name for f in self.fields if f.name not in frames]
@@ -206,6 +230,8 @@ class ShardWriter:
 
     def close(self) -> ShardInfo:
         """Finish the file, fsync, hash and rename to the final name."""
+        if self._open_clip is not None:
+            raise ShardError(f"{self.path}: close with a clip still open")
         self._flush(final=True)
         grp = self._h5.create_group("clips", track_order=False)
         for name, spec in CLIP_FIELDS.items():

@@ -1,0 +1,62 @@
+"""``mocagen build RECIPE``: build (or resume) a dataset.
+
+Exit status: 0 everything built; 3 built, but some inputs were skipped (listed in
+manifest.json); 2 bad recipe or input (``--strict``); 1 other errors.
+"""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+EXIT_SKIPPED = 3
+
+
+def _print_plan(summary: dict, out_dir: str) -> None:
+    click.echo(f"plan for {out_dir}  (plan {summary['plan_hash'][:12]}, recipe {summary['recipe_hash'][:12]})")
+    click.echo(f"  identities: {summary['identity_source']}")
+    click.echo(f"  {'split':<6} {'sequences':>9} {'identities':>10} {'clips':>7} {'frames':>10} {'shards':>6}")
+    for split, s in summary["splits"].items():
+        click.echo(f"  {split:<6} {s['sequences']:>9} {s['identities']:>10} {s['clips']:>7} {s['frames']:>10} {s['shards']:>6}")
+    gb = summary["est_bytes"] / 1e9
+    click.echo(f"  frames {summary['frames']}, estimated {summary['est_bytes_per_frame'] / 1e3:.1f} KB a frame, "
+               f"{gb:.3f} GB, ~{summary['est_seconds'] / 60:.1f} min at the planning rate; skipped inputs: {summary['skipped']}")
+
+
+@click.command("build")
+@click.argument("recipe_path", metavar="RECIPE", type=click.Path(dir_okay=False))
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe key (YAML value), repeatable.")
+@click.option("--dry-run", is_flag=True, help="Print the plan (counts, size, time) without rendering.")
+@click.option("--strict", is_flag=True, default=None, help="A bad input aborts the build (default: recorded and skipped).")
+@click.option("--workers", type=int, default=None, help="Worker processes (overrides parallel.workers; 0 = one per CPU).")
+@click.option("--backend", type=click.Choice(["local", "dask", "serial"]), default=None, help="Overrides parallel.backend.")
+@click.option("--scheduler", default=None, metavar="tcp://HOST:PORT", help="Run shard jobs on this dask.distributed scheduler.")
+@click.option("--no-progress", is_flag=True, help="No progress line.")
+@click.option("--json", "as_json", is_flag=True, help="Print the plan summary / manifest totals as JSON.")
+def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: bool | None, workers: int | None,
+          backend: str | None, scheduler: str | None, no_progress: bool, as_json: bool) -> None:
+    """Build the dataset of RECIPE into its output.dir; rerun the same command to resume."""
+    from mocagen.pipeline import build as run_build
+    from mocagen.recipe import load_recipe
+
+    recipe = load_recipe(recipe_path, overrides)
+    res = run_build(recipe, dry_run=dry_run, scheduler=scheduler, workers=workers, backend=backend,
+                    strict=strict, progress=not no_progress)
+    if dry_run:
+        click.echo(json.dumps(res.summary, indent=1)) if as_json else _print_plan(res.summary, str(res.out_dir))
+        return
+    m = res.manifest or {}
+    if as_json:
+        click.echo(json.dumps({"out_dir": str(res.out_dir), "frames": m.get("frames"), "bytes": m.get("bytes"),
+                               "skipped": len(res.skipped), "seconds": round(res.seconds, 2),
+                               "frames_rendered": res.frames_rendered}, indent=1))
+    else:
+        fps = res.frames_rendered / max(res.seconds, 1e-9)
+        click.echo(f"built {res.out_dir}: {m.get('frames')} frames in {len(m.get('shards', []))} shards, "
+                   f"{m.get('bytes', 0) / 1e6:.1f} MB; rendered {res.frames_rendered} frames in {res.seconds:.1f} s "
+                   f"({fps:.0f} frames/s)")
+        for s in res.skipped:
+            click.echo(f"skipped: {s.get('input')}: {s.get('reason')}", err=True)
+    if res.skipped:
+        raise click.exceptions.Exit(EXIT_SKIPPED)

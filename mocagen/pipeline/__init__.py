@@ -1,0 +1,186 @@
+"""The build pipeline: recipe -> inputs -> plan -> shard jobs -> workers -> manifest.
+
+Only this package knows the stage order. ``build(recipe)`` is what
+``mocagen build RECIPE`` runs:
+
+1. inputs: motion files (globs / manifest / built-in clips), identity bank, template;
+2. probe every motion (sha256, retarget once into ``OUT/inputs/clips``; bad ones skipped);
+3. plan: split by sequence and identity, (sequence, identity) clips, shard jobs;
+   written to ``OUT/plan/`` (refused if the directory holds a different plan);
+4. run the shard jobs (serial, joblib processes or Dask), reusing published shards;
+5. ``manifest.json`` (deterministic) and ``build_log.json`` (timings, memory).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import socket
+import threading
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from mocagen.errors import InputFileError, ShardError
+from mocagen.pipeline.executors import Progress, effective_workers, run_local, run_serial, run_tasks
+from mocagen.pipeline.frames import ClipInput
+from mocagen.pipeline.inputs import resolve_identities, resolve_motions
+from mocagen.pipeline.jobs import ProbeTask, ShardTask, probe_motion
+from mocagen.pipeline.manifest import manifest_doc, write_manifest
+from mocagen.pipeline.plan import Plan, make_plan, plan_summary, write_plan
+from mocagen.recipe.schema import Recipe
+from mocagen.shards.schema import INCOMPLETE_SUFFIX, PLAN_DIR, SHARD_DIR
+
+log = logging.getLogger(__name__)
+
+__all__ = ["BuildResult", "build", "prepare_plan", "shard_tasks"]
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    """out_dir, the plan, the manifest dict (None for a dry run), skipped inputs, timings."""
+
+    out_dir: Path
+    plan: Plan
+    manifest: dict[str, Any] | None
+    skipped: list[dict[str, Any]]
+    seconds: float
+    frames_rendered: int
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return plan_summary(self.plan)
+
+
+def _template_path(recipe: Recipe) -> str:
+    from mocagen.body.template import default_template_path
+
+    return str(Path(recipe.sources.template).resolve()) if recipe.sources.template else str(default_template_path())
+
+
+def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:
+    """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan."""
+    from mocagen.pipeline.jobs import worker_template
+
+    out = Path(recipe.output.dir).resolve()
+    tpath = _template_path(recipe)
+    from mocagen.body.template import load_template
+
+    template = load_template(tpath)
+    worker_template(tpath, template.content_hash)
+    motions = resolve_motions(recipe, out)
+    identities = resolve_identities(recipe)
+    tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map)
+             for m in motions]
+    t0 = time.monotonic()
+    workers = effective_workers(recipe.parallel.workers)
+    runner = run_local(probe_motion, tasks, workers) if len(tasks) > 8 and workers > 1 else run_serial(probe_motion, tasks)
+    probes = list(runner)  # joblib "generator_unordered" is not used here: order matters
+    log.debug("probed %d motions in %.1f s", len(tasks), time.monotonic() - t0)
+    if recipe.strict:
+        bad = [p for p in probes if not p["ok"]]
+        if bad:
+            raise InputFileError(bad[0]["reason"], None, None, "bad input (strict build)")
+    return make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
+
+
+def shard_tasks(plan: Plan) -> list[ShardTask]:
+    """One ShardTask per planned shard."""
+    out = str(Path(plan.recipe.output.dir).resolve())
+    seqs = plan.sequences
+    tasks = []
+    for job in plan.shards:
+        clips = tuple(
+            ClipInput(c.sequence_index, c.identity_index, seqs[c.sequence_index].id, plan.identity_ids[c.identity_index],
+                      seqs[c.sequence_index].cache, plan.betas[c.identity_index], seqs[c.sequence_index].source_fps)
+            for c in job.clips
+        )
+        tasks.append(ShardTask(out, job.name, job.split, job.index, clips, plan.recipe, plan.recipe_hash,
+                               plan.template_path, plan.template_hash))
+    return tasks
+
+
+def _check_existing(out: Path, plan: Plan) -> None:
+    existing = out / PLAN_DIR / "plan.json"
+    if not existing.is_file():
+        return
+    try:
+        old = json.loads(existing.read_text()).get("plan_hash")
+    except (OSError, json.JSONDecodeError):
+        return
+    if old != plan.plan_hash:
+        raise ShardError(
+            f"{out}: holds the build of another plan ({str(old)[:12]} != {plan.plan_hash[:12]}: recipe, inputs or "
+            "template changed); build into a new output.dir or delete this one"
+        )
+
+
+def _clean_partials(out: Path) -> None:
+    shard_dir = out / SHARD_DIR
+    if shard_dir.is_dir():
+        for p in shard_dir.glob("*" + INCOMPLETE_SUFFIX):
+            p.unlink(missing_ok=True)
+        prog = shard_dir / ".progress"
+        if prog.is_dir():
+            for p in prog.iterdir():
+                p.unlink(missing_ok=True)
+
+
+def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None, workers: int | None = None,
+          backend: str | None = None, strict: bool | None = None, progress: bool = True) -> BuildResult:
+    """Build (or resume) the dataset of ``recipe``; see the module docstring."""
+    par = replace(recipe.parallel, workers=recipe.parallel.workers if workers is None else workers,
+                  backend=backend or ("dask" if scheduler else recipe.parallel.backend),
+                  scheduler=scheduler or recipe.parallel.scheduler)
+    recipe = replace(recipe, parallel=par, strict=recipe.strict if strict is None else strict)
+    t0 = time.monotonic()
+    plan = prepare_plan(recipe)
+    out = Path(recipe.output.dir).resolve()
+    if dry_run:
+        return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0)
+    _check_existing(out, plan)
+    write_plan(plan, out)
+    _clean_partials(out)
+    tasks = shard_tasks(plan)
+    planned = {j.name: j.num_frames for j in plan.shards}
+    bar = Progress(plan.frames(), len(tasks), out, enabled=progress)
+    stop = threading.Event()
+    ticker = threading.Thread(target=_tick, args=(bar, stop), daemon=True)
+    ticker.start()
+    results: dict[str, dict[str, Any]] = {}
+    t_render = time.monotonic()
+    try:
+        for rec in run_tasks(tasks, par.backend, par.workers, par.scheduler):
+            results[rec["name"]] = rec
+            bar.shard_done(rec, planned[rec["name"]])
+    finally:
+        stop.set()
+        ticker.join(timeout=2)
+        bar.finish()
+    doc = manifest_doc(plan, results)
+    write_manifest(out, doc)
+    rendered = sum(r["num_frames"] for r in results.values() if r["status"] == "written")
+    _write_build_log(out, recipe, results, time.monotonic() - t0, time.monotonic() - t_render, rendered)
+    return BuildResult(out, plan, doc, doc["skipped"], time.monotonic() - t0, rendered)
+
+
+def _tick(bar: Progress, stop: threading.Event) -> None:
+    while not stop.wait(1.0):
+        bar.show()
+
+
+def _write_build_log(out: Path, recipe: Recipe, results: dict[str, dict[str, Any]], seconds: float,
+                     render_seconds: float, rendered: int) -> None:
+    per_pid: dict[str, float] = {}
+    for r in results.values():
+        per_pid[str(r.get("pid"))] = max(per_pid.get(str(r.get("pid")), 0.0), float(r.get("max_rss_mb", 0.0)))
+    doc = {
+        "host": socket.gethostname(), "backend": recipe.parallel.backend, "workers": recipe.parallel.workers,
+        "scheduler": recipe.parallel.scheduler, "seconds": round(seconds, 2), "render_seconds": round(render_seconds, 2),
+        "frames_rendered": rendered, "frames_per_s": round(rendered / max(render_seconds, 1e-9), 1),
+        "shards_written": sum(1 for r in results.values() if r["status"] == "written"),
+        "shards_reused": sum(1 for r in results.values() if r["status"] == "reused"),
+        "max_rss_mb_per_worker": per_pid,
+    }
+    (out / "build_log.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")

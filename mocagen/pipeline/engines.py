@@ -1,0 +1,91 @@
+"""Frame renderers behind one interface (``frames.FrameRenderer``), one per worker process.
+
+* ``gl``: the off-screen IUV rasterizer of ``mocagen.render`` (EGL or OSMesa), one GL
+  context per process, created on first use and reused for every later job.
+* ``stub``: no GL; draws each joint as a disc with a made-up part label. Only for
+  testing the pipeline (plans, shards, resume, parallel and Dask runs) where GL is
+  unavailable; its images are not IUV renderings.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mocagen.errors import RecipeError
+
+_RENDERERS: dict[tuple[Any, ...], Any] = {}
+
+
+class StubRenderer:
+    """Discs at the projected joints of a ``template``-shaped body (no GL)."""
+
+    def __init__(self, template: Any, width: int, height: int) -> None:
+        self.template = template
+        self.width, self.height = width, height
+        self.groups = np.asarray(template.skin_indices[:, 0], np.int64)
+        self.joint_index = np.arange(58)
+
+    def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
+        import cv2
+
+        cam = np.asarray(vertices, np.float64) @ R.T + t
+        uv = cam[:, :2] / np.maximum(cam[:, 2:3], 1e-6) @ K[:2, :2].T + K[:2, 2]
+        iuv = np.zeros((self.height, self.width, 3), np.uint8)
+        depth = np.zeros((self.height, self.width), np.float32)
+        face = np.full((self.height, self.width), -1, np.int32)
+        order = np.argsort(-cam[:, 2])  # far to near: nearer discs overwrite
+        for v in order[:: max(1, len(order) // 400)]:
+            x, y = int(round(uv[v, 0])), int(round(uv[v, 1]))
+            if not (0 <= x < self.width and 0 <= y < self.height):
+                continue
+            part = 1 + int(self.groups[v]) % 24
+            color = (part, (x * 255) // max(1, self.width - 1), (y * 255) // max(1, self.height - 1))
+            cv2.circle(iuv, (x, y), 3, color, -1)
+            cv2.circle(depth, (x, y), 3, float(cam[v, 2]), -1)
+            cv2.circle(face, (x, y), 3, int(v % max(1, len(self.template.faces))), -1)
+        bary = np.zeros((self.height, self.width, 3), np.float32)
+        bary[face >= 0] = 1.0 / 3.0
+        return {"iuv": iuv, "depth": depth, "face_id": face, "barycentric": bary}
+
+
+class GLRenderer:
+    """Adapter over mocagen.render's IUV renderer."""
+
+    def __init__(self, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> None:
+        from mocagen.errors import require
+
+        render = require("mocagen.render", "dev", "IUV rendering")
+        cls = getattr(render, "IUVRenderer", None)
+        if cls is None:
+            raise RecipeError("render.engine: 'gl' needs mocagen.render.IUVRenderer, which this build lacks")
+        self.channels = channels
+        self.impl = _make_gl(cls, template, width, height, channels, platform)
+
+    def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
+        out = self.impl.render(vertices, K, R, t)
+        return out if isinstance(out, dict) else {"iuv": out}
+
+
+def _make_gl(cls: Any, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> Any:
+    kwargs: dict[str, Any] = {"width": width, "height": height}
+    if platform != "auto":
+        kwargs["platform"] = platform
+    extra = [c for c in channels if c != "iuv"]
+    if extra:
+        kwargs["channels"] = tuple(extra)
+    return cls(template, **kwargs)
+
+
+def get_renderer(engine: str, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> Any:
+    """The process's renderer for these settings (created once, then reused)."""
+    key = (engine, template.content_hash, width, height, channels, platform)
+    if key not in _RENDERERS:
+        if engine == "stub":
+            _RENDERERS[key] = StubRenderer(template, width, height)
+        elif engine == "gl":
+            _RENDERERS[key] = GLRenderer(template, width, height, channels, platform)
+        else:
+            raise RecipeError(f"render.engine: expected 'gl' or 'stub', found {engine!r}")
+    return _RENDERERS[key]

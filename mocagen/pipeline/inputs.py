@@ -1,0 +1,166 @@
+"""Resolve a recipe's inputs: motion files (globs, a manifest, built-in synthesized
+clips) with their sha256 and sequence ids, and the identity bank (ids + betas).
+
+Motion manifest (``manifests/*.json``)::
+
+    {"format": "mocagen-motion-manifest", "version": 1,
+     "root": "builtin:synth" | "DIR (relative to the manifest's folder or absolute)",
+     "files": [{"path": "walk_00.bvh", "sha256": "...", "licence": "CC0"}, ...]}
+"""
+
+from __future__ import annotations
+
+import glob
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mocagen.errors import InputFileError, RecipeError
+from mocagen.recipe.schema import Recipe
+from mocagen.sampling.split import derive_rng
+
+BUILTIN_SYNTH = "builtin:synth"
+MANIFEST_FORMAT = "mocagen-motion-manifest"
+MOTION_SUFFIXES = (".bvh", ".fbx", ".npz")
+NUM_BETAS = 50
+_MAX_MANIFEST_BYTES = 64 << 20
+
+
+@dataclass(frozen=True)
+class MotionInput:
+    """One motion file: ``id`` (path relative to the motion root, posix), ``path``
+    (absolute), ``expected_sha256`` (from a manifest, or None)."""
+
+    id: str
+    path: str
+    expected_sha256: str | None = None
+
+
+@dataclass(frozen=True)
+class IdentityInput:
+    """ids: N identity ids; betas: (N, 50) float32; meta: per-identity arrays / info."""
+
+    ids: list[str]
+    betas: np.ndarray
+    source: str
+    meta: dict[str, Any]
+
+
+def sha256_path(path: str | os.PathLike[str]) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(1 << 20):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def synth_motions(out_dir: Path) -> Path:
+    """Write the built-in procedural clips (``mocagen motions synth``) into ``out_dir``."""
+    from mocagen.errors import require
+
+    synth = require("mocagen.motion.synth", "dev", "built-in synthesized motions")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if not any(out_dir.glob("*.bvh")):
+        synth.write_synth_clips(out_dir)
+    return out_dir
+
+
+def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
+    """All motion inputs of a recipe, sorted by id. Raises RecipeError when nothing matches."""
+    src = recipe.sources
+    origin = recipe.source_path
+    if src.motion_manifest:
+        return _read_motion_manifest(Path(src.motion_manifest), out_dir, origin)
+    files: list[Path] = []
+    for pattern in src.motions:
+        if pattern == BUILTIN_SYNTH:
+            files += sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))
+            continue
+        matched = [Path(p) for p in glob.glob(os.path.expanduser(pattern), recursive=True)]
+        matched = [p for p in matched if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES]
+        if not matched:
+            raise RecipeError(f"{origin}: sources.motions: expected files matching {pattern!r} "
+                              f"(suffix {', '.join(MOTION_SUFFIXES)}), found none")
+        files += matched
+    files = sorted({p.resolve() for p in files})
+    root = Path(src.motion_root).resolve() if src.motion_root else _common_root(files)
+    out = []
+    for p in files:
+        try:
+            rel = p.relative_to(root).as_posix()
+        except ValueError:
+            rel = p.as_posix().lstrip("/")
+        out.append(MotionInput(id=rel, path=str(p)))
+    return sorted(out, key=lambda m: m.id)
+
+
+def _common_root(files: list[Path]) -> Path:
+    if not files:
+        return Path.cwd()
+    return Path(os.path.commonpath([str(p.parent) for p in files]))
+
+
+def _read_motion_manifest(path: Path, out_dir: Path, origin: str) -> list[MotionInput]:
+    if not path.is_file():
+        raise RecipeError(f"{origin}: sources.motion_manifest: expected an existing file, found {str(path)!r}")
+    if path.stat().st_size > _MAX_MANIFEST_BYTES:
+        raise InputFileError(path, None, "a manifest under 64 MiB", f"{path.stat().st_size} bytes")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputFileError(path, None, "JSON", f"invalid JSON ({exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
+        raise InputFileError(path, "format", repr(MANIFEST_FORMAT), repr(data.get("format") if isinstance(data, dict) else data))
+    root_text = str(data.get("root", "."))
+    root = synth_motions(out_dir / "inputs" / "motions") if root_text == BUILTIN_SYNTH else (path.parent / root_text)
+    entries = data.get("files")
+    if not isinstance(entries, list):
+        raise InputFileError(path, "files", "a list of {path, sha256}", type(entries).__name__)
+    out = []
+    for i, e in enumerate(entries):
+        if not isinstance(e, dict) or not isinstance(e.get("path"), str):
+            raise InputFileError(path, f"files[{i}]", "{path: str, sha256: str}", e)
+        out.append(MotionInput(id=e["path"], path=str((root / e["path"]).resolve()), expected_sha256=e.get("sha256")))
+    return sorted(out, key=lambda m: m.id)
+
+
+def write_motion_manifest(path: Path, motions: list[MotionInput], root: str, licence: str = "") -> None:
+    """Write a motion manifest listing ``motions`` with their current sha256."""
+    files = [{"path": m.id, "sha256": sha256_path(m.path), **({"licence": licence} if licence else {})} for m in motions]
+    doc = {"format": MANIFEST_FORMAT, "version": 1, "root": root, "files": files}
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+def resolve_identities(recipe: Recipe) -> IdentityInput:
+    """The identity bank of a recipe: a bank file, sampled with anny, or N(0, 1) betas."""
+    ident = recipe.sources.identities
+    if ident.random is not None:
+        if ident.random < 1:
+            raise RecipeError(f"{recipe.source_path}: sources.identities.random: expected an int >= 1, found {ident.random}")
+        betas = derive_rng(ident.seed, "identities-random").standard_normal((ident.random, NUM_BETAS)).astype(np.float32)
+        ids = [f"random{ident.seed}-{i:05d}" for i in range(ident.random)]
+        return IdentityInput(ids, betas, f"random:{ident.random}:{ident.seed}", {})
+    from mocagen.errors import require
+
+    bank_mod = require("mocagen.sampling.identities", "template", "identity banks")
+    if ident.sample is not None:
+        bank = bank_mod.sample_identity_bank(ident.sample, seed=ident.seed)
+        source = f"sample:{ident.sample}:{ident.seed}"
+    else:
+        assert ident.path is not None  # guaranteed by recipe validation
+        if not Path(ident.path).is_file():
+            raise RecipeError(f"{recipe.source_path}: sources.identities: expected an identity bank file, found no file {ident.path!r}")
+        bank = bank_mod.load_identity_bank(ident.path)
+        source = f"file:{ident.path}"
+    betas = np.asarray(bank.betas, np.float32)
+    if betas.ndim != 2 or betas.shape[1] > NUM_BETAS:
+        raise InputFileError(ident.path or source, "betas", f"(N, <= {NUM_BETAS})", betas.shape)
+    if betas.shape[1] < NUM_BETAS:
+        betas = np.pad(betas, ((0, 0), (0, NUM_BETAS - betas.shape[1])))
+    meta = dict(getattr(bank, "meta", {}) or {})
+    return IdentityInput([str(i) for i in bank.ids], betas, source, meta)

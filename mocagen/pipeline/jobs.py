@@ -1,0 +1,249 @@
+"""Shard jobs: what a worker (joblib process or Dask worker) runs.
+
+``run_shard_task(task)`` renders the clips of one planned shard into
+``shards/NAME.incomplete`` and publishes it as ``shards/NAME`` with a sidecar
+``shards/NAME.json`` (sha256, counts, skipped clips). A shard already published is
+reused as is, which is how a resumed build skips finished work. Progress (frames
+done) is written to ``shards/.progress/NAME`` so the driver can show frames/s on any
+backend sharing the output directory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
+from mocagen.pipeline.clips import read_clip_npz
+from mocagen.pipeline.frames import (
+    ClipInput,
+    camera_spec,
+    clip_ground_truth,
+    frame_indices,
+    render_batches,
+)
+from mocagen.recipe.schema import Recipe
+from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
+from mocagen.shards.writer import ShardWriter, sha256_file
+
+PROGRESS_DIR = ".progress"
+_TEMPLATES: dict[str, Any] = {}
+
+
+@dataclass(frozen=True)
+class ShardTask:
+    """Everything one shard job needs; plain picklable data (sent to Dask workers)."""
+
+    out_dir: str
+    name: str
+    split: str
+    index: int
+    clips: tuple[ClipInput, ...]
+    recipe: Recipe
+    recipe_hash: str
+    template_path: str
+    template_hash: str
+
+
+def worker_template(path: str, expected_hash: str) -> Any:
+    """The process's template (loaded once); TemplateError if it is not the planned one."""
+    if path not in _TEMPLATES:
+        from mocagen.body.template import load_template
+
+        _TEMPLATES[path] = load_template(path)
+    t = _TEMPLATES[path]
+    if t.content_hash != expected_hash:
+        raise TemplateError(f"{path}: template hash {t.content_hash[:12]} differs from the plan's {expected_hash[:12]}; "
+                            "every worker must see the same template file")
+    return t
+
+
+def _tune_malloc() -> None:
+    """Keep glibc from trimming the heap after each frame (slows llvmpipe ~38%)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-1, 256 << 20)  # M_TRIM_THRESHOLD
+        libc.mallopt(-4, 32 << 20)  # M_MMAP_THRESHOLD
+    except (OSError, AttributeError):
+        pass
+
+
+def read_sidecar(path: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(path.name + INCOMPLETE_SUFFIX)
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=1, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _reuse(final: Path, sidecar: Path) -> dict[str, Any]:
+    info = read_sidecar(sidecar)
+    digest = sha256_file(final)
+    if info is None or info.get("sha256") != digest:
+        # Published shard but no (or a stale) sidecar: rebuild the sidecar from the file.
+        import h5py
+
+        with h5py.File(final, "r", locking=False) as f:
+            seq = f["clips/sequence_index"][:]
+            ident = f["clips/identity_index"][:]
+            info = {"name": final.name, "sha256": digest, "bytes": final.stat().st_size,
+                    "num_frames": int(f.attrs["num_frames"]), "num_clips": int(f.attrs["num_clips"]),
+                    "sequences": sorted({int(s) for s in seq}), "identities": sorted({int(i) for i in ident}),
+                    "skipped": json.loads(f.attrs.get("skipped", "[]"))}
+        _write_json(sidecar, info)
+    return info
+
+
+class _Progress:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.frames = 0
+        self.last = 0.0
+        path.parent.mkdir(parents=True, exist_ok=True)
+
+    def add(self, n: int) -> None:
+        self.frames += n
+        now = time.monotonic()
+        if now - self.last > 0.5:
+            self.last = now
+            try:
+                self.path.write_text(str(self.frames))
+            except OSError:
+                pass
+
+    def done(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def run_shard_task(task: ShardTask) -> dict[str, Any]:
+    """Render and publish one shard (or reuse it). Returns its sidecar record plus
+    ``status`` ("written" / "reused"), ``seconds``, ``max_rss_mb``, ``pid``."""
+    t0 = time.monotonic()
+    shard_dir = Path(task.out_dir) / SHARD_DIR
+    final = shard_dir / task.name
+    sidecar = shard_dir / (task.name + ".json")
+    if final.is_file():
+        info = _reuse(final, sidecar)
+        return {**info, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
+    _tune_malloc()
+    info = _write_shard(task, final)
+    _write_json(sidecar, info)
+    return {**info, "status": "written", "seconds": time.monotonic() - t0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
+
+
+def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
+    from mocagen.pipeline.engines import get_renderer
+
+    r = task.recipe
+    template = worker_template(task.template_path, task.template_hash)
+    w, h = r.render.resolution
+    renderer = get_renderer(r.render.engine, template, w, h, tuple(r.render.channels), r.render.platform)
+    spec = camera_spec(r)
+    attrs = {"template_hash": task.template_hash, "recipe_hash": task.recipe_hash, "split": task.split,
+             "shard_index": task.index}
+    writer = ShardWriter(final, h, w, r.render.channels, Compression(**asdict(r.output.compression)), attrs)
+    progress = _Progress(final.parent / PROGRESS_DIR / task.name)
+    skipped: list[dict[str, str]] = []
+    try:
+        for clip in task.clips:
+            reason = _write_clip(writer, template, renderer, r, spec, clip, progress)
+            if reason:
+                skipped.append({"input": clip.sequence_id, "identity": clip.identity_id, "stage": "render", "reason": reason})
+        writer.set_attrs(skipped=json.dumps(skipped, sort_keys=True))
+        info = writer.close()
+    except BaseException:
+        writer.abort()
+        progress.done()
+        raise
+    progress.done()
+    return {**asdict(info), "skipped": skipped}
+
+
+def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, spec: Any,
+                clip: ClipInput, progress: _Progress) -> str | None:
+    """Write one clip; returns None, or the reason it was skipped (non-strict builds)."""
+    try:
+        motion = read_clip_npz(clip.cache)
+        frames = frame_indices(motion.num_frames, r)
+        gt = clip_ground_truth(template, r, spec, clip, motion.theta, motion.root_translation, frames)
+    except (InputFileError, RenderError) as exc:
+        if r.strict:
+            raise
+        return str(exc)
+    writer.begin_clip(clip.sequence_index, clip.identity_index, clip.sequence_id, clip.identity_id)
+    for batch in render_batches(template, renderer, r, clip, motion.theta, motion.root_translation, frames, gt):
+        writer.add_frames(batch)
+        progress.add(len(batch["iuv"]))
+    writer.end_clip()
+    return None
+
+
+def _rss_mb() -> float:
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return round(kb / 1024.0, 1)
+
+
+def check_task_error(exc: BaseException, task: ShardTask) -> MocagenError:
+    """Wrap an unexpected worker exception into a ShardError naming the shard."""
+    if isinstance(exc, MocagenError):
+        return exc
+    return ShardError(f"{task.out_dir}/{SHARD_DIR}/{task.name}: shard job failed: {type(exc).__name__}: {exc}")
+
+
+__all__ = ["ShardTask", "run_shard_task"]
+
+
+@dataclass(frozen=True)
+class ProbeTask:
+    """One motion input to probe: path, expected sha256 (manifest) and the cache settings."""
+
+    path: str
+    expected_sha256: str | None
+    out_dir: str
+    template_path: str
+    template_hash: str
+    joint_map: str
+
+
+def probe_motion(task: ProbeTask) -> dict[str, Any]:
+    """sha256 and frame count of a motion, retargeted once into the output's clip cache.
+
+    Returns ``{"ok": True, "sha256", "clip_frames", "source_fps", "cache"}`` or
+    ``{"ok": False, "reason"}`` for a bad input (never raises for one).
+    """
+    from mocagen.pipeline.clips import load_or_retarget
+    from mocagen.pipeline.inputs import sha256_path
+
+    try:
+        if not os.path.isfile(task.path):
+            raise InputFileError(task.path, None, "an existing motion file", "no such file")
+        digest = sha256_path(task.path)
+        if task.expected_sha256 and digest != task.expected_sha256:
+            raise InputFileError(task.path, "sha256", f"{task.expected_sha256[:16]}... (manifest)", f"{digest[:16]}...")
+        template = worker_template(task.template_path, task.template_hash)
+        clip, cached = load_or_retarget(task.path, digest, Path(task.out_dir), template, task.template_hash, task.joint_map)
+    except MocagenError as exc:
+        return {"ok": False, "reason": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - a reader bug on one bad file must not stop the build
+        return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
+    return {"ok": True, "sha256": digest, "clip_frames": clip.num_frames, "source_fps": clip.source_fps,
+            "cache": str(cached)}

@@ -1,0 +1,218 @@
+"""The build plan: which sequences and identities, split of each, clips, shards.
+
+``make_plan(recipe, out_dir, probe)`` resolves the inputs, probes every motion
+(sha256, frame count; bad files are recorded as skipped), splits by sequence and
+identity and groups the (sequence, identity) clips into shard jobs. Everything is
+decided here, before any rendering, from the inputs' content alone, so every
+worker count and order renders the same shards.
+
+Plan files written into ``OUT/plan/`` (README, "Plan files"): ``recipe.json``,
+``sequences.csv``, ``identities.csv``, ``identities.npz``, ``shards.json``,
+``skipped.json``, ``plan.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mocagen.recipe.load import recipe_hash, recipe_to_dict
+from mocagen.recipe.schema import Recipe
+from mocagen.sampling.split import make_split
+from mocagen.shards.schema import PLAN_DIR, SPLITS, shard_name
+
+# Planning estimate of compressed bytes a frame (decides shard rollover, so it is a
+# constant, never measured at run time): per pixel for images, flat for ground truth.
+EST_BYTES_PER_PIXEL = {"iuv": 0.26, "depth": 0.35, "face_id": 0.9}
+EST_GT_BYTES = 2500
+EST_FPS_PER_WORKER = 220.0
+
+
+@dataclass(frozen=True)
+class SequenceEntry:
+    index: int
+    id: str
+    path: str
+    sha256: str
+    clip_frames: int
+    num_frames: int
+    source_fps: float
+    split: str
+    cache: str
+
+
+@dataclass(frozen=True)
+class ClipJob:
+    sequence_index: int
+    identity_index: int
+    num_frames: int
+
+
+@dataclass(frozen=True)
+class ShardJob:
+    split: str
+    index: int
+    name: str
+    clips: tuple[ClipJob, ...]
+
+    @property
+    def num_frames(self) -> int:
+        return sum(c.num_frames for c in self.clips)
+
+
+@dataclass
+class Plan:
+    recipe: Recipe
+    recipe_hash: str
+    template_path: str
+    template_hash: str
+    sequences: list[SequenceEntry]
+    identity_ids: list[str]
+    identity_split: list[str]
+    betas: np.ndarray
+    identity_source: str
+    shards: list[ShardJob]
+    skipped: list[dict[str, str]] = field(default_factory=list)
+
+    def frames(self, split: str | None = None) -> int:
+        return sum(s.num_frames for s in self.shards if split is None or s.split == split)
+
+    def est_bytes_per_frame(self) -> float:
+        return estimate_bytes_per_frame(self.recipe)
+
+    @property
+    def plan_hash(self) -> str:
+        """sha256 of everything that decides the shards' content."""
+        doc = {"recipe": self.recipe_hash, "template": self.template_hash,
+               "sequences": [asdict(s) | {"path": "", "cache": ""} for s in self.sequences],
+               "identities": self.identity_ids, "split": self.identity_split,
+               "betas": hashlib.sha256(np.ascontiguousarray(self.betas).tobytes()).hexdigest(),
+               "shards": [asdict(s) for s in self.shards]}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+
+def estimate_bytes_per_frame(recipe: Recipe) -> float:
+    w, h = recipe.render.resolution
+    return EST_GT_BYTES + sum(EST_BYTES_PER_PIXEL[c] * w * h for c in recipe.render.channels)
+
+
+def frames_kept(clip_frames: int, stride: int, max_frames: int | None) -> int:
+    n = len(range(0, clip_frames, stride))
+    return n if max_frames is None else min(n, max_frames)
+
+
+def group_shards(clips_by_split: dict[str, list[ClipJob]], frames_per_shard: int) -> list[ShardJob]:
+    """Whole clips in plan order, a new shard when the next clip would pass the target."""
+    shards: list[ShardJob] = []
+    for split in SPLITS:
+        current: list[ClipJob] = []
+        frames = 0
+        for clip in clips_by_split.get(split, []):
+            if current and frames + clip.num_frames > frames_per_shard:
+                idx = sum(1 for s in shards if s.split == split)
+                shards.append(ShardJob(split, idx, shard_name(split, idx), tuple(current)))
+                current, frames = [], 0
+            current.append(clip)
+            frames += clip.num_frames
+        if current:
+            idx = sum(1 for s in shards if s.split == split)
+            shards.append(ShardJob(split, idx, shard_name(split, idx), tuple(current)))
+    return shards
+
+
+ProbeFn = Callable[[list[Any]], list[dict[str, Any]]]
+
+
+def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: str,
+              motions: list[Any], identities: Any, probes: list[dict[str, Any]]) -> Plan:
+    """Assemble the plan from resolved inputs and their probe results (one per motion:
+    ``{"ok": True, "sha256", "clip_frames", "source_fps", "cache"}`` or ``{"ok": False, "reason"}``)."""
+    good, skipped = [], []
+    for m, p in zip(motions, probes, strict=True):
+        if p["ok"]:
+            good.append((m, p))
+        else:
+            skipped.append({"input": m.path, "id": m.id, "stage": "motion", "reason": p["reason"]})
+    seq_ids = [m.id for m, _ in good]
+    split = make_split(seq_ids, identities.ids, recipe.split.train_fraction, recipe.sampling.shapes_per_sequence,
+                       recipe.seed, recipe.split.train_sequences, recipe.split.train_identities, recipe.split.order)
+    sequences = [
+        SequenceEntry(i, m.id, m.path, p["sha256"], int(p["clip_frames"]),
+                      frames_kept(int(p["clip_frames"]), recipe.sampling.frame_stride, recipe.sampling.max_frames),
+                      float(p["source_fps"]), split.sequence_split[i], p["cache"])
+        for i, (m, p) in enumerate(good)
+    ]
+    clips: dict[str, list[ClipJob]] = {s: [] for s in SPLITS}
+    for seq in sequences:
+        for ident in split.assignments[seq.index]:
+            clips[seq.split].append(ClipJob(seq.index, int(ident), seq.num_frames))
+    per_shard = max(1, int(recipe.output.shard_size_mb * 1e6 // estimate_bytes_per_frame(recipe)))
+    return Plan(
+        recipe=recipe, recipe_hash=recipe_hash(recipe), template_path=str(template_path),
+        template_hash=template_hash, sequences=sequences, identity_ids=list(identities.ids),
+        identity_split=list(split.identity_split), betas=np.asarray(identities.betas, np.float32),
+        identity_source=identities.source, shards=group_shards(clips, per_shard), skipped=skipped,
+    )
+
+
+def write_plan(plan: Plan, out_dir: Path) -> None:
+    """Write the plan files into ``out_dir/plan`` (atomically each)."""
+    d = out_dir / PLAN_DIR
+    d.mkdir(parents=True, exist_ok=True)
+    _atomic_text(d / "recipe.json", json.dumps({"recipe_hash": plan.recipe_hash, "recipe": recipe_to_dict(plan.recipe)}, indent=1, sort_keys=True))
+    rows = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path"]]
+    rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path] for s in plan.sequences]
+    _atomic_csv(d / "sequences.csv", rows)
+    _atomic_csv(d / "identities.csv", [["index", "id", "split"]] + [[i, n, s] for i, (n, s) in enumerate(zip(plan.identity_ids, plan.identity_split, strict=True))])
+    tmp = d / "identities.npz.incomplete"
+    with open(tmp, "wb") as fh:
+        np.savez(fh, ids=np.array(plan.identity_ids), betas=plan.betas, split=np.array(plan.identity_split))
+    tmp.replace(d / "identities.npz")
+    shards = [{"name": s.name, "split": s.split, "index": s.index, "num_frames": s.num_frames,
+               "clips": [[c.sequence_index, c.identity_index, c.num_frames] for c in s.clips]} for s in plan.shards]
+    _atomic_text(d / "shards.json", json.dumps(shards, indent=0))
+    _atomic_text(d / "skipped.json", json.dumps(plan.skipped, indent=1))
+    _atomic_text(d / "plan.json", json.dumps(plan_summary(plan), indent=1, sort_keys=True))
+
+
+def plan_summary(plan: Plan) -> dict[str, Any]:
+    """Counts per split, estimated size and time (what ``--dry-run`` prints)."""
+    per = {}
+    for split in SPLITS:
+        seqs = [s for s in plan.sequences if s.split == split]
+        per[split] = {
+            "sequences": len(seqs),
+            "identities": sum(1 for s in plan.identity_split if s == split),
+            "clips": sum(len(s.clips) for s in plan.shards if s.split == split),
+            "frames": plan.frames(split),
+            "shards": sum(1 for s in plan.shards if s.split == split),
+        }
+    frames = plan.frames()
+    workers = max(1, plan.recipe.parallel.workers)
+    return {
+        "plan_hash": plan.plan_hash, "recipe_hash": plan.recipe_hash, "template_hash": plan.template_hash,
+        "identity_source": plan.identity_source, "splits": per, "frames": frames, "skipped": len(plan.skipped),
+        "est_bytes_per_frame": round(plan.est_bytes_per_frame()),
+        "est_bytes": int(frames * plan.est_bytes_per_frame()),
+        "est_seconds": round(frames / (EST_FPS_PER_WORKER * workers), 1),
+    }
+
+
+def _atomic_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".incomplete")
+    tmp.write_text(text + "\n", encoding="utf-8")
+    tmp.replace(path)
+
+
+def _atomic_csv(path: Path, rows: list[list[Any]]) -> None:
+    tmp = path.with_name(path.name + ".incomplete")
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        csv.writer(fh).writerows(rows)
+    tmp.replace(path)

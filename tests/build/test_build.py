@@ -1,0 +1,106 @@
+"""End-to-end builds with the stand-in template and the stub renderer: counts, split
+disjointness, manifest hashes, ground-truth consistency, determinism across worker
+counts, bad inputs, plan mismatch, dry run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import hdf5plugin  # noqa: F401
+import numpy as np
+import pytest
+from stand_ins import smoke_recipe
+
+from mocagen.errors import InputFileError, ShardError
+from mocagen.pipeline import build
+from mocagen.recipe import load_recipe
+from mocagen.shards.writer import sha256_file
+
+MOCAGEN = str(Path(sys.executable).with_name("mocagen"))
+
+
+def _hashes(out: Path) -> dict[str, str]:
+    return {p.name: sha256_file(p) for p in sorted((out / "shards").glob("*.h5"))}
+
+
+def test_build_counts_manifest_and_gt(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    recipe = load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path))
+    res = build(recipe, progress=False)
+    m = res.manifest
+    assert m is not None and not res.skipped
+    # 5 motions of 12, 20, 9, 15, 7 frames, stride 2 -> 6, 10, 5, 8, 4 frames; 2 identities each
+    # train_fraction 0.6 -> 3 train sequences (ids sorted: clip_00..02), 2 test; 6 identities -> 3 / 3
+    assert m["splits"]["train"]["frames"] == 2 * (6 + 10 + 5)
+    assert m["splits"]["test"]["frames"] == 2 * (8 + 4)
+    assert m["splits"]["train"]["sequences"] == [0, 1, 2] and m["splits"]["test"]["sequences"] == [3, 4]
+    assert not set(m["splits"]["train"]["identities"]) & set(m["splits"]["test"]["identities"])
+    assert m["splits"]["train"]["clips"] == 6 and m["splits"]["test"]["clips"] == 4
+    for s in m["shards"]:
+        assert sha256_file(res.out_dir / "shards" / s["name"]) == s["sha256"]
+    for name in ("recipe.json", "sequences.csv", "identities.csv", "identities.npz", "shards.json", "plan.json"):
+        assert (res.out_dir / "plan" / name).is_file()
+    assert not list((res.out_dir / "shards").glob("*.incomplete"))
+    with h5py.File(res.out_dir / "shards" / "train-00000.h5", "r") as f:
+        assert f.attrs["split"] == "train" and f.attrs["template_hash"] == m["template_hash"]
+        n = int(f["clips/num_frames"][0])
+        np.testing.assert_array_equal(f["frame_index"][:n], np.arange(0, 2 * n, 2))
+        jw, jc, R, t = f["joints3d_world"][:], f["joints3d_cam"][:], f["R"][:], f["t"][:]
+        np.testing.assert_allclose(np.einsum("nab,njb->nja", R, jw) + t[:, None], jc, atol=1e-5)
+        K, j2 = f["K"][:], f["joints2d"][:]
+        proj = np.einsum("nab,njb->nja", K, jc)
+        np.testing.assert_allclose(proj[..., :2] / proj[..., 2:], j2, atol=1e-3)
+        assert f["weak_persp_residual"][:].max() < 3.0  # px: the body is far, weak perspective fits
+        assert 0 < f["joints_vis"][:].mean() <= 1
+        # the person fills about person_px (150..180 of 224 -> 32..39 of 48 px) of the frame
+        fg = (f["iuv"][:, :, :, 0] > 0).any(axis=2).sum(axis=1)
+        assert (fg > 15).all() and (fg < 48).all()
+
+
+def test_same_shards_whatever_the_workers(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    a = tmp_path / "a"
+    b = tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    ra = load_recipe(smoke_recipe(a, motion_dir, tiny_template_path))
+    rb = load_recipe(smoke_recipe(b, motion_dir, tiny_template_path, **{"parallel.workers": 2, "parallel.backend": "local"}))
+    build(ra, progress=False)
+    build(rb, progress=False)
+    assert _hashes(a / "out") == _hashes(b / "out") and len(_hashes(a / "out")) >= 4
+    assert (a / "out" / "manifest.json").read_bytes() == (b / "out" / "manifest.json").read_bytes()
+
+
+def test_bad_inputs_skipped_or_fatal(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    (motion_dir / "broken.npz").write_bytes(b"not a zip file")
+    np.savez(motion_dir / "wrong.npz", theta=np.zeros((5, 57, 3)), root_translation=np.zeros((5, 3)), fps=30.0)
+    path = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    proc = subprocess.run([MOCAGEN, "build", str(path), "--no-progress"], capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stderr
+    m = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    reasons = {Path(s["input"]).name: s["reason"] for s in m["skipped"]}
+    assert set(reasons) == {"broken.npz", "wrong.npz"}
+    assert "theta: expected shape (T, 58, 3)" in reasons["wrong.npz"] and "(5, 57, 3)" in reasons["wrong.npz"]
+    assert m["splits"]["train"]["sequences"] == [0, 1, 2]  # the 5 good clips are still planned
+    strict_out = tmp_path / "strict"
+    proc = subprocess.run([MOCAGEN, "build", str(path), "--strict", "--no-progress", "--set", f"output.dir={strict_out}"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "broken.npz" in proc.stderr
+    assert not (strict_out / "shards").exists() and not (strict_out / "manifest.json").exists()
+
+
+def test_other_plan_is_refused_and_dry_run_writes_nothing(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    path = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    dry = build(load_recipe(path), dry_run=True, progress=False)
+    assert dry.manifest is None and dry.plan.frames() == 2 * (6 + 10 + 5 + 8 + 4)
+    assert not (tmp_path / "out" / "plan").exists() and not (tmp_path / "out" / "shards").exists()
+    build(load_recipe(path), progress=False)
+    with pytest.raises(ShardError, match="holds the build of another plan"):
+        build(load_recipe(path, ["seed=8"]), progress=False)
+
+
+def test_strict_build_raises_input_error(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    (motion_dir / "broken.npz").write_bytes(b"\x00" * 10)
+    with pytest.raises(InputFileError, match="broken.npz"):
+        build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path), ["strict=true"]), progress=False)
