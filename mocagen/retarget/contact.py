@@ -83,7 +83,7 @@ def plant_feet(G: np.ndarray, trans: np.ndarray, rest: np.ndarray, src_heights: 
     trans = trans.copy()
     trans[:, 1] -= drop
     pos = pos - drop[:, None, None] * np.array([0.0, 1.0, 0.0])
-    for (side, (err, weight)), h_src in zip(errors.items(), heights):
+    for (side, (err, weight)), h_src in zip(errors.items(), heights, strict=True):
         err = err - drop
         delta = np.sign(err) * np.maximum(np.abs(err) - TOLERANCE_M, 0.0) * weight
         # a foot the drop pushed through the floor is bent back up to it

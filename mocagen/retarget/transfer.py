@@ -25,7 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mocagen.body.rotations import matrix_to_axis_angle, matrix_to_quaternion, quaternion_to_matrix, slerp
+from mocagen.body.rotations import (
+    matrix_to_axis_angle,
+    matrix_to_quaternion,
+    quaternion_to_matrix,
+    slerp,
+)
 from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
 from mocagen.errors import InputFileError
 from mocagen.motion.clip import RetargetedClip, SourceClip
