@@ -293,8 +293,10 @@ class IUVRenderer:
             if "face_id" in self.channels:
                 out.face_id = face
             if "barycentric" in self.channels:
-                bary = read_attachment(3, "rgba32f", np.empty((H, W, 4), np.float32))
-                out.barycentric = np.ascontiguousarray(bary[..., :3])
+                bary = read_attachment(3, "rgba32f", np.empty((H, W, 4), np.float32))[..., :3]
+                # llvmpipe's interpolants sum to 1 only within ~1e-3: renormalise.
+                total = bary.sum(axis=-1, keepdims=True)
+                out.barycentric = np.divide(bary, total, out=np.zeros_like(bary), where=total > 0)
         return out
 
     def close(self) -> None:

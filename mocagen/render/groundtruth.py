@@ -1,0 +1,189 @@
+"""Ground truth derived from, and checked against, the rendered pixels.
+
+Every stored field is checked against the pixels it describes (SURREAL shipped
+vertically flipped 2D joints and mirrored videos that nobody checked):
+
+* ``joint_visibility``: a joint is visible when it projects inside the image onto the
+  body and the first surface at its pixel is at most its depth tolerance in front of it.
+* ``check_joints_on_parts``: visible joints land inside the silhouette on a part the
+  joint belongs to (``joint_part_sets``).
+* ``check_surface_reprojection``: the surface point given by face_id + barycentrics
+  projects back to its own pixel centre (<= 0.5 px) at the stored depth.
+* ``check_visibility``: stored visibility flags equal those recomputed from depth.
+
+Checks return a CheckResult (never raise); the dataset validator decides what fails.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from mocagen.sampling.camera import project
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """Outcome of one consistency check on one frame.
+
+    Attributes:
+        name: check name.
+        passed: whether it met its threshold.
+        checked: number of items (joints, pixels) checked.
+        failed: number of items that failed.
+        worst: the largest error seen (px, m, or a fraction, see message).
+        message: one line for a report.
+    """
+
+    name: str
+    passed: bool
+    checked: int
+    failed: int
+    worst: float
+    message: str
+
+
+def _pixel_index(joints2d: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nearest pixel (row, col) of each (J, 2) point and whether it is inside the image."""
+    col = np.rint(np.asarray(joints2d, np.float64)[:, 0])
+    row = np.rint(np.asarray(joints2d, np.float64)[:, 1])
+    inside = np.isfinite(col) & np.isfinite(row) & (col >= 0) & (col < width) & (row >= 0) & (row < height)
+    return np.where(inside, row, 0).astype(np.int64), np.where(inside, col, 0).astype(np.int64), inside
+
+
+def joint_depth_tolerance(rest_vertices: np.ndarray, rest_joints: np.ndarray, k: int = 64) -> np.ndarray:
+    """(J,) float64 metres: how far in front of a joint its own surface may lie.
+
+    Heuristic: 1.5 x the 90th percentile distance from the joint to its ``k`` nearest rest
+    vertices (about the local body radius) + 1 cm, clipped to [3 cm, 25 cm].
+    """
+    tree = cKDTree(np.asarray(rest_vertices, np.float64))
+    k = min(k, len(rest_vertices))
+    d, _ = tree.query(np.asarray(rest_joints, np.float64), k=k)
+    d = np.asarray(d).reshape(len(rest_joints), -1)
+    return np.clip(1.5 * np.percentile(d, 90, axis=1) + 0.01, 0.03, 0.25)
+
+
+def joint_visibility(
+    joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.ndarray, tolerance_m: float | np.ndarray = 0.1
+) -> np.ndarray:
+    """Visibility of each joint from the rendered depth.
+
+    Args:
+        joints2d: (J, 2) crop pixel coordinates; joints_depth (J,) camera z in metres.
+        depth: (H, W) float32 camera z of the rendered frame (0 = background).
+        tolerance_m: scalar or (J,) (see joint_depth_tolerance).
+    Returns:
+        (J,) bool.
+    """
+    H, W = depth.shape
+    row, col, inside = _pixel_index(joints2d, W, H)
+    surface = depth[row, col]
+    gap = np.asarray(joints_depth, np.float64) - surface
+    return inside & (surface > 0) & (gap <= np.broadcast_to(tolerance_m, gap.shape))
+
+
+def joint_part_sets(skin_indices: np.ndarray, skin_weights: np.ndarray, faces: np.ndarray,
+                    face_parts: np.ndarray, parents: np.ndarray) -> list[frozenset[int]]:  # fmt: skip
+    """Parts each joint may land on: parts of faces with a vertex dominantly skinned to
+    the joint or to its parent (a joint sits where its parent's segment meets its own).
+
+    Args:
+        skin_indices, skin_weights: (V, K) top-K skinning (Template fields).
+        faces: (F, 3); face_parts: (F,) 1..24; parents: (J,) int, -1 for the root.
+    Returns:
+        J frozensets of part indices (empty for a joint that owns no vertex on either side).
+    """
+    J = len(parents)
+    dominant = np.asarray(skin_indices)[np.arange(len(skin_indices)), np.argmax(skin_weights, axis=1)]
+    owners = dominant[np.asarray(faces)]  # (F, 3)
+    own: list[set[int]] = [set() for _ in range(J)]
+    for c in range(3):
+        for j, p in set(zip(owners[:, c].tolist(), np.asarray(face_parts).tolist(), strict=True)):
+            own[j].add(int(p))
+    out = []
+    for j in range(J):
+        s = set(own[j])
+        if parents[j] >= 0:
+            s |= own[int(parents[j])]
+        out.append(frozenset(s))
+    return out
+
+
+def check_joints_on_parts(
+    index: np.ndarray, joints2d: np.ndarray, visible: np.ndarray, part_sets: list[frozenset[int]],
+    radius_px: int = 1, min_fraction: float = 0.95, skip: tuple[int, ...] = (0,),
+) -> CheckResult:  # fmt: skip
+    """Visible joints land on the silhouette, on one of their parts, within ``radius_px``.
+
+    Args:
+        I: (H, W) part index (or (H, W, 3) IUV); joints2d (J, 2) crop pixels; visible (J,) bool.
+        part_sets: per joint allowed parts (joint_part_sets); empty sets are not checked.
+        skip: joints never checked (0 = root, on the ground under the pelvis).
+    """
+    index = np.asarray(index)
+    index = index[..., 0] if index.ndim == 3 else index
+    H, W = index.shape
+    row, col, inside = _pixel_index(joints2d, W, H)
+    todo = [j for j in np.flatnonzero(np.asarray(visible, bool)) if j not in skip and part_sets[j]]
+    bad = []
+    for j in todo:
+        r0, c0 = row[j], col[j]
+        win = index[max(r0 - radius_px, 0) : r0 + radius_px + 1, max(c0 - radius_px, 0) : c0 + radius_px + 1]
+        if not inside[j] or not set(np.unique(win).tolist()) & part_sets[j]:
+            bad.append(int(j))
+    n = len(todo)
+    frac = 1.0 - len(bad) / n if n else 1.0
+    return CheckResult(
+        "joints_on_parts", frac >= min_fraction, n, len(bad), 1.0 - frac,
+        f"{n - len(bad)}/{n} visible joints on an expected part (need {min_fraction:.0%}); off: {bad[:8]}",
+    )  # fmt: skip
+
+
+def check_surface_reprojection(
+    face_id: np.ndarray, barycentric: np.ndarray, vertices: np.ndarray, faces: np.ndarray,
+    K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective",
+    depth: np.ndarray | None = None, max_px: float = 0.5, max_depth_m: float = 1e-3,
+) -> CheckResult:  # fmt: skip
+    """Each foreground pixel's surface point projects back onto the pixel's centre.
+
+    Args:
+        face_id: (H, W) int32 (-1 background); barycentric: (H, W, 3) float.
+        vertices: (V, 3) world vertices of the frame; faces (F, 3).
+        K, R, t, projection: the stored camera of the frame.
+        depth: optional (H, W) rendered camera z, compared with the point's z.
+    """
+    rows, cols = np.nonzero(face_id >= 0)
+    if rows.size == 0:
+        return CheckResult("surface_reprojection", False, 0, 0, float("inf"), "no foreground pixel")
+    fid = face_id[rows, cols]
+    if fid.max() >= len(faces):
+        return CheckResult("surface_reprojection", False, rows.size, rows.size, float("inf"), f"face_id {fid.max()} >= {len(faces)} faces")
+    b = barycentric[rows, cols].astype(np.float64)
+    tri = np.asarray(vertices, np.float64)[np.asarray(faces)[fid]]  # (N, 3, 3)
+    point = np.einsum("nk,nkc->nc", b, tri)
+    uv, z = project(point, K, R, t, projection)
+    err = np.hypot(uv[:, 0] - cols, uv[:, 1] - rows)
+    bad = err > max_px
+    msg = f"max reprojection {err.max():.3f} px over {rows.size} px (limit {max_px})"
+    if depth is not None:
+        dz = np.abs(depth[rows, cols] - z)
+        bad |= dz > max_depth_m
+        msg += f", max depth error {dz.max() * 1000:.3f} mm"
+    return CheckResult("surface_reprojection", not bad.any(), rows.size, int(bad.sum()), float(err.max()), msg)
+
+
+def check_visibility(
+    visible: np.ndarray, joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.ndarray,
+    tolerance_m: float | np.ndarray = 0.1,
+) -> CheckResult:  # fmt: skip
+    """Stored visibility flags equal the ones recomputed from the rendered depth."""
+    want = joint_visibility(joints2d, joints_depth, depth, tolerance_m)
+    got = np.asarray(visible, bool)
+    diff = np.flatnonzero(want != got)
+    return CheckResult(
+        "visibility", diff.size == 0, got.size, int(diff.size), float(diff.size),
+        f"{diff.size} of {got.size} visibility flags disagree with the depth buffer: {diff[:8].tolist()}",
+    )  # fmt: skip

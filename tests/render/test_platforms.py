@@ -1,0 +1,89 @@
+"""Platform selection: EGL and OSMesa each (in a fresh process, since PyOpenGL binds its
+platform at first import), MOCAGEN_GL validation, and the all-failed error."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from mocagen.errors import RenderError
+from mocagen.render import platforms
+from mocagen.render.platforms.base import Platform, PlatformError
+
+_PROBE = """
+import json, numpy as np
+from mocagen.render.platforms import get_context
+from mocagen.render.iuv import IUVRenderer
+ctx = get_context()
+tri = dict(faces=np.array([[0, 2, 1]]), face_parts=np.array([7]), corner_uv=np.full((1, 3, 2), 0.5, np.float32))
+V = np.array([[-1.0, -1, 2], [1, -1, 2], [0, 1, 2]])
+K = np.array([[16.0, 0, 15.5], [0, 16, 15.5], [0, 0, 1]])
+f = IUVRenderer(tri, 32, 32, cull=False).render(V, K, np.eye(3), np.zeros(3))
+print(json.dumps({**ctx.info(), "count": int((f.iuv[..., 0] == 7).sum()), "u": int(f.iuv[16, 16, 1])}))
+"""
+
+
+def _probe(name: str) -> dict:
+    env = {**os.environ, "MOCAGEN_GL": name}
+    env.pop("PYOPENGL_PLATFORM", None)
+    proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        if "no off-screen OpenGL" in last:
+            pytest.skip(f"{name} unavailable here: {last}")
+        raise AssertionError(proc.stderr)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("name", ["egl", "osmesa"])
+def test_platform_renders(name: str) -> None:
+    info = _probe(name)
+    assert info["platform"] == name
+    assert info["version"].split()[0] >= "3.3"
+    # the triangle spans 16 x 16 px around the centre: 128 px of area
+    assert 120 <= info["count"] <= 136
+    assert info["u"] in (127, 128)
+
+
+def test_mocagen_gl_validation(monkeypatch) -> None:
+    monkeypatch.setenv("MOCAGEN_GL", "vulkan")
+    with pytest.raises(RenderError, match="MOCAGEN_GL='vulkan'"):
+        platforms.platform_names()
+    monkeypatch.setenv("MOCAGEN_GL", "OSMesa")
+    assert platforms.platform_names() == ["osmesa"]
+    monkeypatch.setenv("MOCAGEN_GL", "auto")
+    assert platforms.platform_names() == ["egl", "osmesa"]
+
+
+class _Broken(Platform):
+    pyopengl_platform = "broken"
+
+    def create(self) -> None:  # skip the PyOpenGL binding check of the real create()
+        self._create()
+
+    def _create(self) -> None:
+        raise PlatformError(f"cannot load lib{self.name}")
+
+    def make_current(self) -> None: ...
+
+    def _destroy(self) -> None: ...
+
+
+def test_error_lists_every_platform(monkeypatch) -> None:
+    import types
+
+    mod = types.ModuleType("fake_platforms")
+    for n in ("egl", "osmesa"):
+        setattr(mod, n, type(n, (_Broken,), {"name": n, "packages": f"pkg-{n}"}))
+    monkeypatch.setitem(sys.modules, "fake_platforms", mod)
+    monkeypatch.setattr(platforms, "PLATFORMS", {"egl": ("fake_platforms", "egl"), "osmesa": ("fake_platforms", "osmesa")})
+    with pytest.raises(RenderError) as err:
+        platforms.create_platform(["egl", "osmesa"])
+    msg = str(err.value)
+    assert "egl: cannot load libegl [install: pkg-egl]" in msg
+    assert "osmesa: cannot load libosmesa [install: pkg-osmesa]" in msg
