@@ -14,9 +14,11 @@ Policies (README, "Motion clips"):
 
 from __future__ import annotations
 
+import io
 import logging
 import os
 import re
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -58,7 +60,7 @@ class _Tokens:
 
     def __init__(self, path: str, text: str) -> None:
         self.path = path
-        self.items = [(tok, n) for n, line in enumerate(text.splitlines(), 1) for tok in line.split()]
+        self.items = [(tok, n) for n, line in enumerate(text.split("\n"), 1) for tok in line.split()]
         self.pos = 0
         self.last_line = max(1, text.count("\n") + 1)
 
@@ -148,6 +150,9 @@ def _open_joint(tokens: _Tokens, joints: list[_Joint], stack: list[int], parent:
     name, line = tokens.next("a joint name")
     if name == "{":
         raise InputFileError(tokens.path, line, "a joint name", "'{'")
+    while tokens.pos < len(tokens.items) and tokens.items[tokens.pos][1] == line and tokens.items[tokens.pos][0] != "{":
+        name += " " + tokens.items[tokens.pos][0]  # a name with spaces: the rest of the line
+        tokens.pos += 1
     tokens.expect("{")
     joints.append(_Joint(name=name, parent=parent, line=line))
     stack.append(len(joints) - 1)
@@ -170,7 +175,7 @@ def _parse_motion(path: str, text: str, line0: int, num_channels: int) -> tuple[
 
     Returns (data (T, C) float64, frame_time, declared frame count, line of 'Frames:').
     """
-    lines = text.splitlines()
+    lines = text.split("\n")
     frames_tok, idx = _header_value(path, lines, 0, line0, _FRAMES_RE, "Frames:")
     frames_line = line0 + idx - 1
     if not frames_tok.isdigit():
@@ -182,7 +187,24 @@ def _parse_motion(path: str, text: str, line0: int, num_channels: int) -> tuple[
         frame_time = float("nan")
     if not (np.isfinite(frame_time) and frame_time > 0):
         raise InputFileError(path, line0 + idx - 1, "'Frame Time: SECONDS' > 0", _show(time_tok))
-    rows = [(line0 + idx + k, ln.split()) for k, ln in enumerate(lines[idx:])]
+    data = _parse_rows(path, lines[idx:], line0 + idx, num_channels)
+    return data, frame_time, int(frames_tok), frames_line
+
+
+def _parse_rows(path: str, lines: list[str], first_line: int, num_channels: int) -> np.ndarray:
+    """Data rows -> (T, C) float64. Fast path: numpy's C ``loadtxt``; on any problem
+    the slow path below finds the first bad line and raises."""
+    block = "\n".join(lines)
+    if block.strip():
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                data = np.loadtxt(io.StringIO(block), dtype=np.float64, ndmin=2, comments=None)
+            if data.shape[1] == num_channels and np.isfinite(data).all():
+                return data
+        except ValueError:
+            pass
+    rows = [(first_line + k, ln.split()) for k, ln in enumerate(lines)]
     rows = [(n, toks) for n, toks in rows if toks]
     for n, toks in rows:
         if len(toks) != num_channels:
@@ -197,7 +219,7 @@ def _parse_motion(path: str, text: str, line0: int, num_channels: int) -> tuple[
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise InputFileError(path, rows[r][0], f"finite numbers (value {c + 1})", _show(rows[r][1][c]))
-    return data, frame_time, int(frames_tok), frames_line
+    return data
 
 
 def _raise_bad_value(path: str, rows: list[tuple[int, list[str]]]) -> None:
@@ -296,7 +318,7 @@ def parse_bvh(path: str | os.PathLike[str], raw: bytes, unit_scale: float | None
     rest = text[match.end():]
     rest = rest[1:] if rest.startswith("\n") else rest
     data, frame_time, declared, frames_line = _parse_motion(path, rest, line0, num_channels)
-    warnings = _check_frame_count(path, frames_line, declared, data.shape[0])
+    notes = _check_frame_count(path, frames_line, declared, data.shape[0])
     rotations, translations, moving_child = _channel_arrays(joints, data)
     clip = SourceClip(
         path=path,
@@ -322,7 +344,7 @@ def parse_bvh(path: str | os.PathLike[str], raw: bytes, unit_scale: float | None
         "end_site_parents": np.array(hierarchy.site_parents, dtype=np.int64),
         "end_site_offsets": np.array(hierarchy.site_offsets).reshape(-1, 3) * scale,
         "units": units_source,
-        "warnings": warnings,
+        "warnings": notes,
     }
     return clip
 

@@ -148,3 +148,9 @@ def test_fewer_rows_than_declared_is_an_error(small_bvh):
         parse_bvh("short.bvh", small_bvh.replace("Frames: 3", "Frames: 5").encode())
     msg = str(info.value)
     assert msg.startswith("short.bvh:31: expected 5 frame rows") and "found 3 complete rows" in msg
+
+
+def test_joint_name_with_spaces_and_brace_on_same_line(small_bvh):
+    text = small_bvh.replace("JOINT Leg\n\t{", "JOINT Left Leg {")
+    clip = parse_bvh("a.bvh", text.encode(), unit_scale=1.0)
+    assert clip.joint_names == ["Hips", "Spine", "Head", "Left Leg"]
