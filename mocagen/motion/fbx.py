@@ -144,6 +144,12 @@ def _clip_from_arrays(path: str, raw: bytes, d: Any, unit_scale: float | None) -
     """Build the SourceClip from the child's arrays ``d`` (file units, xyzw quats)."""
     info = json.loads(str(d["info"]))
     warnings: list[str] = []
+    for key in ("rest_t", "rest_q", "anim_t", "anim_q", "anc_rest_t", "anc_rest_q"):
+        bad = np.argwhere(~np.isfinite(d[key]).all(axis=-1))
+        if len(bad):
+            where = f"frame {bad[0][0]}, " if d[key].ndim == 3 else ""
+            joint = d["names"][bad[0][-1]] if not key.startswith("anc") else "a skeleton parent"
+            raise InputFileError(path, f"{where}{joint}", "finite bone transforms", f"NaN or infinity in {key}")
     if unit_scale is None:
         unit_scale = float(info["unit_meters"])
         if not (np.isfinite(unit_scale) and unit_scale > 0):

@@ -81,3 +81,38 @@ def test_corrupt_samba_names_file_and_damage(shared_motion):
         load_motion(path)
     msg = str(info.value)
     assert msg.startswith(str(path)) and "Bad DEFLATE data" in msg and "damaged" in msg
+
+
+def _fake_child(tmp_path, body: str) -> str:
+    script = tmp_path / "child.py"
+    script.write_text(body)
+    return str(script)
+
+
+@pytest.mark.parametrize(
+    ("body", "expected"),
+    [
+        ("import os, signal\nos.kill(os.getpid(), signal.SIGSEGV)\n", "the ufbx reader crashed (signal 11)"),
+        ("import sys\nsys.exit(7)\n", "the ufbx reader exited with status 7 and no result"),
+        ("import time\ntime.sleep(30)\n", "expected ufbx to read the file within 0.5 s, found no result (timed out)"),
+    ],
+)
+def test_child_crash_and_timeout_become_input_errors(shared_motion, tmp_path, monkeypatch, body, expected):
+    import mocagen.motion.fbx as fbx
+
+    monkeypatch.setattr(fbx, "CHILD_SCRIPT", _fake_child(tmp_path, body))
+    path = shared_motion / "fbx/mixamo_noskin/Running.fbx"
+    with pytest.raises(InputFileError) as info:
+        fbx.load_fbx(path, timeout_s=0.5 if "sleep" in body else 30)
+    assert str(info.value).startswith(str(path)) and expected in str(info.value)
+
+
+def test_strip_prefix():
+    from mocagen.motion import strip_prefix
+
+    assert strip_prefix("mixamorig:Hips") == "Hips"
+    assert strip_prefix("mixamorig5:LeftArm") == "LeftArm"
+    assert strip_prefix("mixamorig_Spine1") == "Spine1"
+    assert strip_prefix("mixamorig1_Head") == "Head"
+    assert strip_prefix("Character1:mixamorig:Neck") == "Neck"
+    assert strip_prefix("LeftUpLeg") == "LeftUpLeg"
