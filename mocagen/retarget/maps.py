@@ -168,18 +168,19 @@ for _m in BUILTIN_MAPS.values():  # import-time invariant: every key is a templa
     assert all(k in JOINT_INDEX for k in _m.joints), _m.name
 
 
-def _score(jmap: JointMap, source_names: list[str]) -> tuple[int, float]:
+def _score(jmap: JointMap, source_names: list[str]) -> tuple[int, int, float]:
     hit = jmap.resolve(source_names)
     core = sum(JOINT_INDEX[n] in hit for n in CORE_JOINTS)
-    return core, len(hit) / max(1, len(jmap.joints))
+    return core, len(hit), len(hit) / max(1, len(jmap.joints))
 
 
 def detect_map(source_names: list[str], path: str | os.PathLike[str] = "<clip>") -> JointMap:
-    """The built-in map that covers every core joint and the largest share of its table.
+    """The built-in map that covers every core joint and the most joints (then the largest
+    share of its own table).
 
     Raises InputFileError naming the file, the joint names found and how to give a map.
     """
-    best: tuple[tuple[int, float], JointMap] | None = None
+    best: tuple[tuple[int, int, float], JointMap] | None = None
     for jmap in BUILTIN_MAPS.values():
         score = _score(jmap, source_names)
         if score[0] == len(CORE_JOINTS) and (best is None or score > best[0]):
