@@ -116,3 +116,32 @@ def test_strip_prefix():
     assert strip_prefix("mixamorig1_Head") == "Head"
     assert strip_prefix("Character1:mixamorig:Neck") == "Neck"
     assert strip_prefix("LeftUpLeg") == "LeftUpLeg"
+
+
+# MANIFEST.md notes, metres: (rest hips y, rest height, min hips y, max hips y, ground travel)
+MANIFEST_FBX_NOTES = {
+    "fbx/mixamo_noskin/Jump.fbx": (None, None, None, 1.73, None),
+    "fbx/mixamo_noskin/Sit_To_Stand.fbx": (None, None, 0.50, 0.90, None),
+    "fbx/mixamo_noskin/Thriller_Idle.fbx": (1.03, 1.84, None, None, None),
+    "fbx/mixamo_skin/Standard_Walk.fbx": (0.963, None, None, None, None),
+    "fbx/threejs/mixamo.fbx": (None, None, 0.77, None, None),
+    "fbx/mixamo_skin/Start_Walking.fbx": (None, None, None, None, 1.78),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MANIFEST_FBX_NOTES))
+def test_fbx_numbers_from_manifest_notes(shared_motion, name):
+    rest_hips, rest_height, hips_min, hips_max, travel = MANIFEST_FBX_NOTES[name]
+    clip = load_motion(shared_motion / name)
+    _, rest = forward_kinematics(clip.parents, clip.rest_rotations[None], clip.offsets[:1], clip.offsets)
+    hips_y = clip.root_translation[:, 1]
+    checks = [
+        (rest_hips, clip.offsets[0, 1]),
+        (rest_height, np.ptp(rest[0, :, 1])),
+        (hips_min, hips_y.min()),
+        (hips_max, hips_y.max()),
+        (travel, np.linalg.norm(clip.root_translation[-1, [0, 2]] - clip.root_translation[0, [0, 2]])),
+    ]
+    for expected, found in checks:
+        if expected is not None:
+            assert found == pytest.approx(expected, abs=0.006)
