@@ -51,31 +51,21 @@ class StubRenderer:
 
 
 class GLRenderer:
-    """Adapter over mocagen.render's IUV renderer."""
+    """Adapter over mocagen.render.iuv.IUVRenderer (depth is always read: visibility)."""
 
     def __init__(self, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> None:
-        from mocagen.errors import require
+        import os
 
-        render = require("mocagen.render", "dev", "IUV rendering")
-        cls = getattr(render, "IUVRenderer", None)
-        if cls is None:
-            raise RecipeError("render.engine: 'gl' needs mocagen.render.IUVRenderer, which this build lacks")
-        self.channels = channels
-        self.impl = _make_gl(cls, template, width, height, channels, platform)
+        from mocagen.render.iuv import IUVRenderer
+
+        if platform != "auto":
+            os.environ["MOCAGEN_GL"] = platform
+        gl_channels = ["iuv", "depth"] + (["face_id", "barycentric"] if "face_id" in channels else [])
+        self.impl = IUVRenderer(template, width, height, channels=tuple(gl_channels))
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
-        out = self.impl.render(vertices, K, R, t)
-        return out if isinstance(out, dict) else {"iuv": out}
-
-
-def _make_gl(cls: Any, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> Any:
-    kwargs: dict[str, Any] = {"width": width, "height": height}
-    if platform != "auto":
-        kwargs["platform"] = platform
-    extra = [c for c in channels if c != "iuv"]
-    if extra:
-        kwargs["channels"] = tuple(extra)
-    return cls(template, **kwargs)
+        f = self.impl.render(vertices, K, R, t)
+        return {k: v for k in ("iuv", "depth", "face_id", "barycentric") if (v := getattr(f, k)) is not None}
 
 
 def get_renderer(engine: str, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> Any:

@@ -119,10 +119,7 @@ def clip_ground_truth(template: Any, recipe: Recipe, spec: Any, clip: ClipInput,
             gt["K"][i], gt["R"][i], gt["t"][i] = fc.K, fc.R, fc.t
             gt["weak_persp"][i], gt["weak_persp_residual"][i] = fc.weak_perspective, fc.wp_residual_px
             gt["crop_box"][i] = fc.box
-    w, h = recipe.render.resolution
-    j2 = gt["joints2d"]
-    inside = (j2[..., 0] >= -0.5) & (j2[..., 0] <= w - 0.5) & (j2[..., 1] >= -0.5) & (j2[..., 1] <= h - 0.5)
-    gt["joints_vis"] = (inside & (gt["joints3d_cam"][..., 2] > 0)).astype(np.uint8)
+    gt["joints_vis"] = np.zeros((T, 58), np.uint8)  # from the rendered depth, in render_batches
     gt["shape"] = np.broadcast_to(np.asarray(clip.beta, np.float32), (T, 50)).copy()
     gt["sequence_index"] = np.full(T, clip.sequence_index, np.int32)
     gt["identity_index"] = np.full(T, clip.identity_index, np.int32)
@@ -136,15 +133,17 @@ def render_batches(template: Any, renderer: FrameRenderer, recipe: Recipe, clip:
                    gt: dict[str, np.ndarray]) -> Iterator[dict[str, np.ndarray]]:
     """Rasterize the clip's frames; yields dicts of complete frames (<= BATCH each)."""
     from mocagen.body.lbs import pose_body
+    from mocagen.render.groundtruth import joint_depth_tolerance, joint_visibility
 
     w, h = recipe.render.resolution
     channels = recipe.render.channels
     T = len(frames)
+    tolerance = joint_depth_tolerance(template.shaped_vertices(clip.beta), template.rest_joints(clip.beta))
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)
         body = pose_body(template, theta[frames[lo:hi]], clip.beta, trans[frames[lo:hi]])
         n = hi - lo
-        batch: dict[str, np.ndarray] = {k: v[lo:hi] for k, v in gt.items()}
+        batch: dict[str, np.ndarray] = {k: v[lo:hi].copy() if k == "joints_vis" else v[lo:hi] for k, v in gt.items()}
         batch["iuv"] = np.zeros((n, h, w, 3), np.uint8)
         if "depth" in channels:
             batch["depth"] = np.zeros((n, h, w), np.uint16)
@@ -156,6 +155,8 @@ def render_batches(template: Any, renderer: FrameRenderer, recipe: Recipe, clip:
             img = renderer.render(body.vertices[j], gt["K"][i].astype(np.float64), gt["R"][i].astype(np.float64),
                                   gt["t"][i].astype(np.float64))
             batch["iuv"][j] = img["iuv"]
+            vis = joint_visibility(gt["joints2d"][i], gt["joints3d_cam"][i, :, 2], img["depth"], tolerance)
+            batch["joints_vis"][j] = vis.astype(np.uint8)
             if "depth" in channels:
                 batch["depth"][j] = np.clip(np.rint(img["depth"] * 1000.0), 0, 65535).astype(np.uint16)
             if "face_id" in channels:
