@@ -3,7 +3,8 @@
 Usage: ``python -m mocagen.motion._ufbx_child IN.fbx OUT.npz [ORACLE_FRAMES]``, or run
 as a script (``python .../_ufbx_child.py ...``, what the parent does: it then imports
 only numpy and ufbx, not the mocagen package, ~0.2 s less per file)
-(ORACLE_FRAMES: comma-separated frame indices whose world matrices are also taken
+(ORACLE_FRAMES: comma-separated frame indices or slices, e.g. ``0::4,-1``; negative
+counts from the end, out of range is ignored; frames whose world matrices are also taken
 from ``ufbx.evaluate_scene``, for tests).
 
 Why a child process: the ufbx 0.0.5 Python binding parses and evaluates every
@@ -137,7 +138,19 @@ def _oracle(ufbx: Any, scene: Any, anim: Any, idx: list[int], times: np.ndarray,
     return out
 
 
-def extract(ufbx: Any, scene: Any, oracle_frames: list[int]) -> dict[str, np.ndarray]:
+def _frame_list(spec: str, num_frames: int) -> list[int]:
+    """'0,5,-1' or slices '0::4,-1' (Python slice syntax over range(num_frames))."""
+    frames: set[int] = set()
+    for item in filter(None, spec.split(",")):
+        if ":" in item:
+            parts = [int(p) if p else None for p in item.split(":")]
+            frames.update(range(num_frames)[slice(*parts)])
+        elif -num_frames <= int(item) < num_frames:
+            frames.add(int(item) % num_frames)
+    return sorted(frames)
+
+
+def extract(ufbx: Any, scene: Any, oracle_frames: str) -> dict[str, np.ndarray]:
     """All arrays the parent needs; quaternions are (x, y, z, w), lengths file units."""
     nodes = _keep(list(scene.nodes))
     joints, jparents, ancestors = _skeleton(nodes)
@@ -189,7 +202,7 @@ def extract(ufbx: Any, scene: Any, oracle_frames: list[int]) -> dict[str, np.nda
     }
     if anim_a is not None:
         out.update({"anc_t": anim_a["t"], "anc_q": anim_a["q"], "anc_s": anim_a["s"]})
-    frames = [f for f in oracle_frames if 0 <= f < num_frames]
+    frames = _frame_list(oracle_frames, num_frames)
     if frames:
         out["oracle_frames"] = np.array(frames, dtype=np.int64)
         out["oracle_world"] = _oracle(ufbx, scene, anim, joints, times, frames)
@@ -200,10 +213,11 @@ def main(argv: list[str]) -> None:
     if len(argv) not in (2, 3):
         _fail("usage", "usage: python -m mocagen.motion._ufbx_child IN.fbx OUT.npz [FRAMES]", 2)
     src, dst = argv[0], argv[1]
+    oracle_frames = argv[2] if len(argv) == 3 else ""
     try:
-        oracle_frames = [int(f) for f in argv[2].split(",") if f] if len(argv) == 3 else []
-    except ValueError:
-        _fail("usage", f"bad oracle frame list {argv[2]!r}", 2)
+        _frame_list(oracle_frames, 10)
+    except (ValueError, TypeError):
+        _fail("usage", f"bad oracle frame list {oracle_frames!r}", 2)
     try:
         import ufbx
     except ImportError as exc:

@@ -71,10 +71,10 @@ def _check_magic(path: str, raw: bytes) -> None:
     raise InputFileError(path, "byte 0", "an FBX file ('Kaydara FBX Binary' header or ASCII FBX)", found)
 
 
-def _run_child(path: str, out: str, timeout_s: float, oracle_frames: list[int] | None) -> None:
+def _run_child(path: str, out: str, timeout_s: float, oracle_frames: list[int] | str | None) -> None:
     cmd = [sys.executable, CHILD_SCRIPT, os.path.abspath(path), out]
     if oracle_frames:
-        cmd.append(",".join(str(int(f)) for f in oracle_frames))
+        cmd.append(oracle_frames if isinstance(oracle_frames, str) else ",".join(str(int(f)) for f in oracle_frames))
     try:
         proc = subprocess.run(cmd, capture_output=True, timeout=timeout_s, check=False)
     except subprocess.TimeoutExpired:
@@ -209,13 +209,16 @@ def load_fbx(
     path: str | os.PathLike[str],
     unit_scale: float | None = None,
     timeout_s: float = DEFAULT_TIMEOUT_S,
-    oracle_frames: list[int] | None = None,
+    oracle_frames: list[int] | str | None = None,
 ) -> SourceClip:
     """Read an FBX skeleton animation into a SourceClip (lengths in metres).
 
     ``unit_scale`` (metres per file unit) overrides the file's unit setting.
-    ``oracle_frames`` also stores ufbx's own world matrices of those frames in
-    ``meta["ufbx_world"]`` (for tests). Raises InputFileError for any bad file.
+    ``oracle_frames`` (indices, negative from the end, out of range skipped; or a
+    spec string of indices and slices such as ``"0::4,-1"``) also stores
+    ufbx's own ``evaluate_scene`` world matrices of those frames in
+    ``meta["ufbx_world"]`` (F, J, 4, 4), file units, frames in
+    ``meta["ufbx_world_frames"]`` (for tests). Raises InputFileError for any bad file.
     """
     path = os.fspath(path)
     unit_scale = check_unit_scale(unit_scale)

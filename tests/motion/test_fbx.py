@@ -8,7 +8,6 @@ import pytest
 
 from mocagen.errors import InputFileError
 from mocagen.motion import load_motion
-from mocagen.motion.fbx import load_fbx
 from mocagen.motion.kinematics import forward_kinematics
 
 # file -> (frames, fps, metres per file unit), from ../shared/data/motion/MANIFEST.md
@@ -29,10 +28,10 @@ MANIFEST_FBX = {
 
 
 @pytest.mark.parametrize("name", sorted(MANIFEST_FBX))
-def test_shared_fbx_matches_manifest_and_ufbx(shared_motion, name):
+def test_shared_fbx_matches_manifest_and_ufbx(fbx_clip, name):
     frames, fps, unit = MANIFEST_FBX[name]
-    last = frames - 1
-    clip = load_fbx(shared_motion / name, oracle_frames=[0, last // 2, last])
+    clip = fbx_clip(name)
+    assert clip.meta["ufbx_world_frames"].tolist() == sorted({*range(0, frames, 4), frames - 1})
     assert clip.num_joints == 65 and clip.num_frames == frames and clip.fps == fps
     assert clip.unit_scale == unit and clip.up_axis == "y"
     assert clip.joint_names[0].endswith(":Hips") and clip.joint_names[0].startswith("mixamorig")
@@ -51,8 +50,8 @@ def test_shared_fbx_matches_manifest_and_ufbx(shared_motion, name):
     assert 0.8 <= rest[0, 0, 1] - rest[0, :, 1].min() <= 1.1
 
 
-def test_threejs_picks_stack_with_curves(shared_motion):
-    clip = load_motion(shared_motion / "fbx/threejs/mixamo.fbx")
+def test_threejs_picks_stack_with_curves(fbx_clip):
+    clip = fbx_clip("fbx/threejs/mixamo.fbx")
     assert clip.meta["stack"] == "mixamo.com"
     names = [s["name"] for s in clip.meta["stacks"]]
     assert names == ["Take 001", "mixamo.com"]
@@ -60,17 +59,17 @@ def test_threejs_picks_stack_with_curves(shared_motion):
     assert clip.meta["skinned"] is True
 
 
-def test_prefixed_bones_kept(shared_motion):
-    clip = load_motion(shared_motion / "fbx/mixamo_noskin_prefixed/jog_forward.fbx")
+def test_prefixed_bones_kept(fbx_clip):
+    clip = fbx_clip("fbx/mixamo_noskin_prefixed/jog_forward.fbx")
     assert all(n.startswith("mixamorig5:") for n in clip.joint_names)
     # root motion about 1.93 m (MANIFEST)
     travel = np.linalg.norm(clip.root_translation[-1, [0, 2]] - clip.root_translation[0, [0, 2]])
     assert travel == pytest.approx(1.93, abs=0.1)
 
 
-def test_unit_scale_override_fbx(shared_motion):
+def test_unit_scale_override_fbx(shared_motion, fbx_clip):
     clip = load_motion(shared_motion / "fbx/mixamo_noskin/Running.fbx", unit_scale=0.02)
-    ref = load_motion(shared_motion / "fbx/mixamo_noskin/Running.fbx")
+    ref = fbx_clip("fbx/mixamo_noskin/Running.fbx")
     np.testing.assert_allclose(clip.offsets, ref.offsets * 2)
     assert clip.meta["units"] == "given" and ref.meta["units"] == "file: unit_meters 0.01"
 
@@ -130,9 +129,9 @@ MANIFEST_FBX_NOTES = {
 
 
 @pytest.mark.parametrize("name", sorted(MANIFEST_FBX_NOTES))
-def test_fbx_numbers_from_manifest_notes(shared_motion, name):
+def test_fbx_numbers_from_manifest_notes(fbx_clip, name):
     rest_hips, rest_height, hips_min, hips_max, travel = MANIFEST_FBX_NOTES[name]
-    clip = load_motion(shared_motion / name)
+    clip = fbx_clip(name)
     _, rest = forward_kinematics(clip.parents, clip.rest_rotations[None], clip.offsets[:1], clip.offsets)
     hips_y = clip.root_translation[:, 1]
     checks = [
