@@ -1,0 +1,62 @@
+"""``mocagen inspect OUT``: frames, sequences, identities per split, bytes a frame, schema."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+
+
+def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
+    """Counts per split from the manifest, stored bytes a frame per field from the shards."""
+    import h5py
+    import hdf5plugin  # noqa: F401 - Zstd shards
+
+    from mocagen.pipeline.manifest import read_manifest
+    from mocagen.shards.schema import SHARD_DIR
+
+    out = Path(out_dir)
+    m = read_manifest(out)
+    per_field: dict[str, int] = {}
+    for s in m["shards"]:
+        with h5py.File(out / SHARD_DIR / s["name"], "r", locking=False) as f:
+            for name, ds in f.items():
+                if hasattr(ds, "id") and not isinstance(ds, h5py.Group):
+                    per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
+    frames = max(int(m["frames"]), 1)
+    return {
+        "dir": str(out), "schema_version": m["schema_version"], "mocagen_version": m["mocagen_version"],
+        "recipe_hash": m["recipe_hash"], "template_hash": m["template_hash"], "resolution": m["resolution"],
+        "channels": m["channels"], "compression": m["compression"], "frames": m["frames"], "bytes": m["bytes"],
+        "bytes_per_frame": m["bytes"] / frames,
+        "bytes_per_frame_by_field": {k: v / frames for k, v in sorted(per_field.items(), key=lambda kv: -kv[1])},
+        "splits": {k: {**v, "sequences": len(v["sequences"]), "identities": len(v["identities"])} for k, v in m["splits"].items()},
+        "skipped": len(m["skipped"]),
+    }
+
+
+@click.command("inspect")
+@click.argument("out_dir", metavar="OUT", type=click.Path(file_okay=False, exists=True))
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def inspect_cmd(out_dir: str, as_json: bool) -> None:
+    """Summarize a built dataset."""
+    s = dataset_summary(out_dir)
+    if as_json:
+        click.echo(json.dumps(s, indent=1))
+        return
+    c = s["compression"]
+    click.echo(f"dataset {s['dir']}: schema v{s['schema_version']}, mocagen {s['mocagen_version']}, "
+               f"recipe {s['recipe_hash'][:12]}, template {s['template_hash'][:12]}")
+    click.echo(f"  {s['resolution'][0]}x{s['resolution'][1]} px, channels {', '.join(s['channels'])}, "
+               f"{c['codec']} level {c['level']}, {c['chunk_frames']}-frame chunks")
+    click.echo(f"  {'split':<6} {'frames':>9} {'clips':>7} {'sequences':>9} {'identities':>10} {'shards':>6} {'MB':>9} {'KB/frame':>8}")
+    for name, v in s["splits"].items():
+        kb = v["bytes"] / max(v["frames"], 1) / 1e3
+        click.echo(f"  {name:<6} {v['frames']:>9} {v['clips']:>7} {v['sequences']:>9} {v['identities']:>10} "
+                   f"{v['shards']:>6} {v['bytes'] / 1e6:>9.1f} {kb:>8.2f}")
+    gt = sum(b for k, b in s["bytes_per_frame_by_field"].items() if k not in ("iuv", "depth", "face_id", "barycentric"))
+    parts = ", ".join(f"{k} {b / 1e3:.2f}" for k, b in s["bytes_per_frame_by_field"].items() if k in ("iuv", "depth", "face_id", "barycentric"))
+    click.echo(f"  KB a frame: {s['bytes_per_frame'] / 1e3:.2f} in all; {parts}; ground truth {gt / 1e3:.2f}")
+    click.echo(f"  skipped inputs: {s['skipped']}")

@@ -1,0 +1,28 @@
+"""``mocagen validate OUT``: hashes, schema, split disjointness, ground-truth checks."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+
+@click.command("validate")
+@click.argument("out_dir", metavar="OUT", type=click.Path(file_okay=False, exists=True))
+@click.option("--sample", default=24, show_default=True, help="Frames checked against their pixels.")
+@click.option("--template", "template_path", default=None, help="Template file (default: the recipe's or the cached one).")
+@click.option("--json", "as_json", is_flag=True, help="Print the findings as JSON.")
+def validate(out_dir: str, sample: int, template_path: str | None, as_json: bool) -> None:
+    """Check a built dataset; exits 1 when any check fails."""
+    from mocagen.pipeline.checks import validate_dataset
+
+    findings = validate_dataset(out_dir, sample=sample, template_path=template_path)
+    failed = [f for f in findings if not f.ok]
+    if as_json:
+        click.echo(json.dumps([f.__dict__ for f in findings], indent=1))
+    else:
+        for f in findings:
+            click.echo(f.line())
+        click.echo(f"{len(findings) - len(failed)}/{len(findings)} checks passed" + (f", {len(failed)} FAILED" if failed else ""))
+    if failed:
+        raise click.exceptions.Exit(1)

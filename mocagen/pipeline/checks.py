@@ -1,0 +1,190 @@
+"""``mocagen validate OUT``: a built dataset against its manifest, its schema, its split
+and, on a sample of frames, its own pixels.
+
+Checks (each yields Findings; any failed one makes validate exit non-zero):
+
+1. files: every shard the manifest lists exists with its sha256 and size; no
+   ``*.incomplete`` left; no unlisted shard.
+2. schema: shard attributes (schema version, template / recipe hash = manifest's, split),
+   every dataset of the schema with its dtype and shape, frame counts, clip table
+   contiguous and agreeing with the per-frame ids.
+3. split: sequences and identities of train and test are disjoint (from the frames).
+4. ground truth, on ``sample`` frames: camera algebra (R orthonormal, joints3d_cam = R
+   joints3d_world + t, joints2d = K projection, weak-perspective residual), FK (the
+   template posed with pose/shape/root_translation gives joints3d_world), IUV value
+   ranges, and the render checks of ``mocagen.render.groundtruth`` (joints on their
+   parts; face_id + barycentrics reproject to their pixel; visibility vs depth).
+   Pixel checks are skipped for ``render.engine: stub`` builds (not IUV renderings).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mocagen.errors import MocagenError
+from mocagen.pipeline.manifest import read_manifest
+from mocagen.shards.schema import (
+    CLIP_FIELDS,
+    FRAME_FIELDS,
+    INCOMPLETE_SUFFIX,
+    PLAN_DIR,
+    SCHEMA_VERSION,
+    SHARD_DIR,
+    SHARD_SUFFIX,
+    fields_for_channels,
+)
+from mocagen.shards.writer import sha256_file
+
+
+@dataclass(frozen=True)
+class Finding:
+    check: str
+    ok: bool
+    detail: str
+    skipped: bool = False
+
+    def line(self) -> str:
+        tag = "skip" if self.skipped else ("ok  " if self.ok else "FAIL")
+        return f"{tag} {self.check}: {self.detail}"
+
+
+def check_files(out: Path, manifest: dict[str, Any]) -> list[Finding]:
+    found: list[Finding] = []
+    shard_dir = out / SHARD_DIR
+    bad = []
+    for s in manifest["shards"]:
+        p = shard_dir / s["name"]
+        if not p.is_file():
+            bad.append(f"{s['name']} missing")
+        elif p.stat().st_size != s["bytes"] or sha256_file(p) != s["sha256"]:
+            bad.append(f"{s['name']} sha256/size differs from the manifest")
+    found.append(Finding("hashes", not bad, "; ".join(bad[:5]) or f"{len(manifest['shards'])} shards match manifest sha256"))
+    listed = {s["name"] for s in manifest["shards"]}
+    extra = sorted(p.name for p in shard_dir.glob("*" + SHARD_SUFFIX) if p.name not in listed)
+    partial = sorted(p.name for p in shard_dir.glob("*" + INCOMPLETE_SUFFIX))
+    found.append(Finding("leftovers", not extra and not partial,
+                         f"unlisted {extra[:5]}, partial {partial[:5]}" if extra or partial else "no unlisted or partial shard files"))
+    return found
+
+
+def _shard_schema(path: Path, entry: dict[str, Any], manifest: dict[str, Any]) -> list[str]:
+    import h5py
+    import hdf5plugin  # noqa: F401 - Zstd shards
+
+    errs: list[str] = []
+    with h5py.File(path, "r", locking=False) as f:
+        a = f.attrs
+        if int(a.get("schema_version", -1)) != SCHEMA_VERSION:
+            errs.append(f"schema_version {a.get('schema_version')} != {SCHEMA_VERSION}")
+        for key in ("template_hash", "recipe_hash"):
+            if str(a.get(key)) != manifest[key]:
+                errs.append(f"{key} differs from the manifest")
+        if str(a.get("split")) != entry["split"]:
+            errs.append(f"split attribute {a.get('split')!r} != manifest {entry['split']!r}")
+        H, W = int(a["height"]), int(a["width"])
+        n = int(a["num_frames"])
+        for spec in fields_for_channels(json.loads(a["channels"])):
+            if spec.name not in f:
+                errs.append(f"{spec.name} missing")
+                continue
+            ds = f[spec.name]
+            want = (n, *spec.resolved_shape(H, W))
+            if ds.shape != want or ds.dtype != np.dtype(spec.dtype):
+                errs.append(f"{spec.name}: expected {want} {spec.dtype}, found {ds.shape} {ds.dtype}")
+        clips = {k: f[f"clips/{k}"][:] for k in CLIP_FIELDS if f"clips/{k}" in f}
+        if len(clips) != len(CLIP_FIELDS):
+            errs.append("clip table incomplete")
+            return errs
+        starts, counts = clips["frame_start"], clips["num_frames"]
+        if n != entry["num_frames"] or counts.sum() != n or (len(starts) and (starts[0] != 0 or
+                                                                              np.any(starts[1:] != np.cumsum(counts)[:-1]))):
+            errs.append("clip table not contiguous or frame count differs from the manifest")
+        seq = np.repeat(clips["sequence_index"], counts)
+        ids = np.repeat(clips["identity_index"], counts)
+        if not (np.array_equal(seq, f["sequence_index"][:]) and np.array_equal(ids, f["identity_index"][:])):
+            errs.append("per-frame sequence/identity ids disagree with the clip table")
+    return errs
+
+
+def check_schema(out: Path, manifest: dict[str, Any]) -> list[Finding]:
+    bad = []
+    for s in manifest["shards"]:
+        p = out / SHARD_DIR / s["name"]
+        if not p.is_file():
+            continue
+        try:
+            errs = _shard_schema(p, s, manifest)
+        except (OSError, KeyError, ValueError) as exc:
+            errs = [f"unreadable ({exc})"]
+        bad += [f"{s['name']}: {e}" for e in errs]
+    return [Finding("schema", not bad, "; ".join(bad[:5]) or f"{len(manifest['shards'])} shards follow schema v{SCHEMA_VERSION}")]
+
+
+def check_split(dataset: Any) -> list[Finding]:
+    seen: dict[str, tuple[set[int], set[int]]] = {}
+    for split in dataset.splits:
+        clips = dataset[split].clips()
+        seen[split] = ({c.sequence_index for c in clips}, {c.identity_index for c in clips})
+    names = sorted(seen)
+    bad = []
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            shared_seq = seen[a][0] & seen[b][0]
+            shared_id = seen[a][1] & seen[b][1]
+            if shared_seq or shared_id:
+                bad.append(f"{a}/{b} share {len(shared_seq)} sequences, {len(shared_id)} identities")
+    counts = ", ".join(f"{s}: {len(seen[s][0])} sequences, {len(seen[s][1])} identities" for s in names)
+    return [Finding("split", not bad, "; ".join(bad) or f"disjoint by sequence and identity ({counts})")]
+
+
+def load_recipe_of(out: Path) -> dict[str, Any]:
+    try:
+        return dict(json.loads((out / PLAN_DIR / "recipe.json").read_text())["recipe"])
+    except (OSError, KeyError, json.JSONDecodeError):
+        return {}
+
+
+def find_template(out: Path, manifest: dict[str, Any], path: str | None = None) -> Any:
+    """The dataset's template (by hash), from ``path``, the recipe's, or the cached one; None if absent."""
+    from mocagen.body.template import default_template_path, load_template
+
+    recipe = load_recipe_of(out)
+    candidates = [path, (recipe.get("sources") or {}).get("template"), str(default_template_path())]
+    for c in candidates:
+        if c and Path(c).is_file():
+            try:
+                t = load_template(c)
+            except MocagenError:
+                continue
+            if t.content_hash == manifest["template_hash"]:
+                return t
+    return None
+
+
+def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str | None = None) -> list[Finding]:
+    """Run every check; see the module docstring."""
+    from mocagen.pipeline.gtchecks import check_ground_truth
+    from mocagen.shards.reader import open_dataset
+
+    out = Path(out_dir)
+    manifest = read_manifest(out)
+    findings = check_files(out, manifest) + check_schema(out, manifest)
+    if not all(f.ok for f in findings):
+        return findings
+    ds = open_dataset(out)
+    try:
+        findings += check_split(ds)
+        template = find_template(out, manifest, template_path)
+        engine = (load_recipe_of(out).get("render") or {}).get("engine", "gl")
+        findings += check_ground_truth(ds, template, sample, pixels=engine != "stub")
+    finally:
+        ds.close()
+    return findings
+
+
+__all__ = ["FRAME_FIELDS", "Finding", "validate_dataset"]

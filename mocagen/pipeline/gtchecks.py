@@ -1,0 +1,121 @@
+"""Ground-truth consistency checks on sampled frames of a dataset (used by validate).
+
+Tolerances: camera algebra 1e-4 m and 0.01 px (float32 storage); FK 1 mm;
+weak-perspective residual re-derived within 0.05 px; the render checks use the
+thresholds of ``mocagen.render.groundtruth``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+from mocagen.pipeline.checks import Finding
+
+PELVIS = 1
+
+
+class _Tally:
+    def __init__(self) -> None:
+        self.frames: dict[str, int] = defaultdict(int)
+        self.failed: dict[str, list[str]] = defaultdict(list)
+        self.worst: dict[str, float] = defaultdict(float)
+        self.units: dict[str, str] = {}
+
+    def add(self, name: str, ok: bool, value: float, unit: str, where: str) -> None:
+        self.frames[name] += 1
+        self.units[name] = unit
+        self.worst[name] = max(self.worst[name], float(value))
+        if not ok:
+            self.failed[name].append(where)
+
+    def findings(self) -> list[Finding]:
+        out = []
+        for name in self.frames:
+            bad = self.failed[name]
+            detail = f"{self.frames[name] - len(bad)}/{self.frames[name]} frames pass, worst {self.worst[name]:.4g} {self.units[name]}"
+            if bad:
+                detail += f"; failing: {', '.join(bad[:4])}"
+            out.append(Finding(f"gt.{name}", not bad, detail))
+        return out
+
+
+def _camera_checks(fr: dict[str, np.ndarray], tally: _Tally, where: str) -> None:
+    R, t, K = fr["R"].astype(np.float64), fr["t"].astype(np.float64), fr["K"].astype(np.float64)
+    ortho = float(np.abs(R @ R.T - np.eye(3)).max())
+    tally.add("rotation_orthonormal", ortho < 1e-5 and np.linalg.det(R) > 0, ortho, "", where)
+    jw, jc = fr["joints3d_world"].astype(np.float64), fr["joints3d_cam"].astype(np.float64)
+    err = float(np.abs(jw @ R.T + t - jc).max())
+    tally.add("joints3d_cam", err < 1e-4, err, "m", where)
+    proj = jc @ K.T
+    px = float(np.abs(proj[:, :2] / proj[:, 2:] - fr["joints2d"]).max())
+    tally.add("joints2d_projection", px < 0.01, px, "px", where)
+    size = fr["iuv"].shape[1]
+    X = (jw - jw[PELVIS]) @ R.T
+    s, tx, ty = fr["weak_persp"].astype(np.float64)
+    wp = (s * X[:, :2] + [tx, ty] + 1.0) * size / 2.0
+    rms = float(np.sqrt(np.mean(np.sum((wp - fr["joints2d"]) ** 2, axis=1))))
+    tally.add("weak_perspective", abs(rms - float(fr["weak_persp_residual"])) < 0.05, rms, "px rms", where)
+
+
+def _iuv_checks(fr: dict[str, np.ndarray], tally: _Tally, where: str) -> None:
+    iuv = fr["iuv"]
+    bg = iuv[..., 0] == 0
+    ok = int(iuv[..., 0].max()) <= 24 and not iuv[bg][:, 1:].any() and (~bg).any()
+    tally.add("iuv_values", ok, float((~bg).mean()), "foreground fraction", where)
+
+
+def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray, part_sets: Any,
+                  tally: _Tally, where: str) -> None:
+    from mocagen.render import groundtruth as g
+
+    vis = fr["joints_vis"].astype(bool)
+    r = g.check_joints_on_parts(fr["iuv"], fr["joints2d"], vis, part_sets)
+    tally.add("joints_on_parts", r.passed, r.worst, "fraction off", where)
+    if "face_id" in fr:
+        r = g.check_surface_reprojection(fr["face_id"], fr["barycentric"].astype(np.float32), vertices, template.faces,
+                                         fr["K"], fr["R"], fr["t"], max_px=0.6)
+        tally.add("surface_reprojection", r.passed, r.worst, "px", where)
+    if "depth" in fr:
+        depth = fr["depth"].astype(np.float32) / 1000.0
+        tol = g.joint_depth_tolerance(template.shaped_vertices(fr["shape"]), template.rest_joints(fr["shape"]))
+        want = g.joint_visibility(fr["joints2d"], fr["joints3d_cam"][:, 2], depth, tol)
+        # stored flags came from float depth; mm rounding may flip a joint right at the tolerance
+        diff = int((want != vis).sum())
+        tally.add("visibility", diff <= 1, diff, "joints differ", where)
+
+
+def check_ground_truth(dataset: Any, template: Any, sample: int, pixels: bool = True) -> list[Finding]:
+    """Checks on ``sample`` frames spread evenly over the splits."""
+    from mocagen.body.lbs import pose_body
+
+    tally = _Tally()
+    part_sets = None
+    notes: list[Finding] = []
+    if template is None:
+        notes.append(Finding("gt.template", True, "template with the dataset's hash not found: FK and pixel checks skipped", skipped=True))
+    elif pixels:
+        from mocagen.render.groundtruth import joint_part_sets
+
+        part_sets = joint_part_sets(template.skin_indices, template.skin_weights, template.faces, template.face_parts, template.parents)
+    if not pixels:
+        notes.append(Finding("gt.pixels", True, "stub-engine build: pixel checks skipped", skipped=True))
+    per_split = max(1, sample // max(1, len(dataset.splits)))
+    for split in dataset.splits:
+        sp = dataset[split]
+        for idx in np.unique(np.linspace(0, len(sp) - 1, min(per_split, len(sp))).round().astype(int)):
+            fr = sp.read(int(idx))
+            where = f"{split}[{idx}]"
+            _camera_checks(fr, tally, where)
+            if pixels:
+                _iuv_checks(fr, tally, where)
+            if template is None:
+                continue
+            body = pose_body(template, fr["pose"][None], fr["shape"], fr["root_translation"][None])
+            err = float(np.abs(body.joints[0] - fr["joints3d_world"]).max())
+            tally.add("forward_kinematics", err < 1e-3, err * 1000, "mm", where)
+            if part_sets is not None:
+                _pixel_checks(fr, template, body.vertices[0], part_sets, tally, where)
+    return notes + tally.findings()
