@@ -49,6 +49,7 @@ _KNOWN_MAGIC = {
 _HINTS = {
     "Bad DEFLATE data": "a zlib-compressed array inside the file is damaged (corrupt or truncated copy); re-export or re-download it",
     "Truncated file": "the file ends early (incomplete download or copy)",
+    "Failed to load": "ufbx could not parse the file's structure: it is damaged or not an FBX file",
 }
 _UP_AXES = {0: "x", 2: "y", 4: "z"}  # ufbx CoordinateAxis POSITIVE_X/Y/Z
 
