@@ -27,7 +27,7 @@ from mocagen.body.rotations import euler_to_matrix
 from mocagen.errors import InputFileError
 from mocagen.motion.clip import SourceClip
 from mocagen.motion.kinematics import end_site_positions, forward_kinematics
-from mocagen.motion.units import check_unit_scale, infer_unit_scale, vertical_extent
+from mocagen.motion.units import check_unit_scale, infer_unit_scale, plausible_height, vertical_extent
 
 log = logging.getLogger(__name__)
 
@@ -292,7 +292,10 @@ def _choose_scale(path: str, clip: SourceClip, hierarchy: _Hierarchy, unit_scale
                                np.array(hierarchy.site_offsets).reshape(-1, 3))  # fmt: skip
     height = vertical_extent(np.concatenate([world_p, sites], axis=1))
     scale, name = infer_unit_scale(height)
-    return scale, f"inferred: {name} (body height {height:.4g} file units)"
+    source = f"inferred: {name} (body height {height:.4g} file units)"
+    if not plausible_height(height * scale):
+        log.warning("%s: %s gives a body height of %.3g m; pass unit_scale if that is wrong", path, source, height * scale)
+    return scale, source
 
 
 def parse_bvh(path: str | os.PathLike[str], raw: bytes, unit_scale: float | None = None) -> SourceClip:

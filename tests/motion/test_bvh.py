@@ -154,3 +154,10 @@ def test_joint_name_with_spaces_and_brace_on_same_line(small_bvh):
     text = small_bvh.replace("JOINT Leg\n\t{", "JOINT Left Leg {")
     clip = parse_bvh("a.bvh", text.encode(), unit_scale=1.0)
     assert clip.joint_names == ["Hips", "Spine", "Head", "Left Leg"]
+
+
+def test_implausible_inferred_height_warns(shared_motion, caplog):
+    with caplog.at_level(logging.WARNING, logger="mocagen.motion.bvh"):
+        clip = load_motion(shared_motion / "bvh/edge/sinusoidal.bvh")
+    assert clip.unit_scale == 1.0
+    assert "sinusoidal.bvh: inferred: m (body height 6.026 file units) gives a body height of 6.03 m" in caplog.text
