@@ -56,8 +56,11 @@ def _poses(vertices: np.ndarray, n: int = 16) -> list[np.ndarray]:
     return out
 
 
-def _worker(source: str, size: int, frames: int, split: bool, barrier: Any = None) -> dict[str, Any]:
+def _worker(source: str, size: int, frames: int, split: bool, barrier: Any = None, procs: int = 1) -> dict[str, Any]:
     from mocagen.render.iuv import IUVRenderer
+    from mocagen.render.platforms import prepare_worker
+
+    prepare_worker(procs)
 
     mesh = _mesh(source)
     poses = _poses(mesh["vertices"])
@@ -75,6 +78,7 @@ def _worker(source: str, size: int, frames: int, split: bool, barrier: Any = Non
     out: dict[str, Any] = {"wall_s": wall, "frames": frames}
     out.update({f"{k}_ms": 1000 * v / frames for k, v in (timings or {}).items()})
     out["platform"] = r.context.name
+    out["LP_NUM_THREADS"] = os.environ.get("LP_NUM_THREADS")
     return out
 
 
@@ -136,11 +140,12 @@ def _parallel(source: str, size: int, frames: int, procs: int) -> dict[str, floa
         barrier = manager.Barrier(procs)
         with ctx.Pool(procs) as pool:
             t0 = time.perf_counter()
-            res = pool.starmap(_worker, [(source, size, frames, False, barrier)] * procs)
+            res = pool.starmap(_worker, [(source, size, frames, False, barrier, procs)] * procs)
             total_wall = time.perf_counter() - t0
     slowest = max(r["wall_s"] for r in res)
     return {"procs": procs, "fps": procs * frames / slowest, "fps_per_proc": frames / slowest,
-            "ms_per_frame": 1000 * slowest / frames, "pool_wall_s": total_wall, "platform": res[0]["platform"]}  # fmt: skip
+            "ms_per_frame": 1000 * slowest / frames, "pool_wall_s": total_wall, "platform": res[0]["platform"],
+            "LP_NUM_THREADS": res[0]["LP_NUM_THREADS"]}  # fmt: skip
 
 
 def run_bench(sizes: tuple[int, ...], frames: int, source: str, pyrender_frames: int) -> dict[str, Any]:

@@ -26,6 +26,8 @@ from mocagen.errors import RenderError
 from mocagen.render.mesh import RenderMesh, as_render_mesh
 
 CHANNELS = ("iuv", "depth", "depth_mm", "face_id", "barycentric")
+# The renderer whose GL state is bound in this process (anything else that draws resets it).
+_BOUND: list[object | None] = [None]
 DEFAULT_NEAR_M, DEFAULT_FAR_M = 0.05, 1000.0
 
 _VERTEX = """#version 330 core
@@ -193,6 +195,9 @@ class IUVRenderer:
     def _bind_state(self) -> None:
         from OpenGL import GL
 
+        if _BOUND[0] is self:
+            return
+        _BOUND[0] = self
         self.context.make_current()
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
         GL.glDrawBuffers(len(self._draw_buffers), self._draw_buffers)
@@ -234,8 +239,7 @@ class IUVRenderer:
         t0 = time.perf_counter()
         # Expanding for the upload shares nothing with GL state: safe before binding.
         self.mesh.expand(vertices, out=self._positions)
-        # Re-bind every frame: cheap, and another renderer may share the context.
-        self._bind_state()
+        self._bind_state()  # no-op unless another renderer drew since our last frame
         GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self._positions.nbytes, ctypes.c_void_p(self._positions.ctypes.data))
         P = projection_matrix(np.asarray(K, np.float64), self.width, self.height, self.near, self.far, projection)
         GL.glUniformMatrix3fv(self._uniforms["R"], 1, GL.GL_TRUE, np.asarray(R, np.float32))
@@ -304,6 +308,7 @@ class IUVRenderer:
         from OpenGL import GL
 
         if getattr(self, "fbo", None):
+            _BOUND[0] = None
             self.context.make_current()
             GL.glDeleteFramebuffers(1, [self.fbo])
             GL.glDeleteRenderbuffers(len(self._renderbuffers), self._renderbuffers)

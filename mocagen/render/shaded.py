@@ -77,8 +77,10 @@ class _Shader:
              projection: str, albedo: tuple[float, float, float], background: tuple[int, int, int]) -> np.ndarray:  # fmt: skip
         from OpenGL import GL
 
+        from mocagen.render import iuv
         from mocagen.render.gl import projection_matrix, read_attachment
 
+        iuv._BOUND[0] = None  # the IUV renderers must re-bind their state after this
         self.context.make_current()
         data = np.ascontiguousarray(np.concatenate([vertices, vertex_normals(vertices, faces)], axis=1), np.float32)
         idx = np.ascontiguousarray(faces, np.uint32)

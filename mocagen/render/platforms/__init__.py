@@ -49,6 +49,19 @@ def create_platform(names: list[str] | None = None) -> Platform:
     raise RenderError("no off-screen OpenGL 3.3 context could be created; tried " + " | ".join(failures))
 
 
+def prepare_worker(workers_per_machine: int) -> None:
+    """Call at the start of a render worker process, before its first frame.
+
+    Tunes malloc (see base.tune_malloc) and, when the workers fill the machine's cores
+    and ``LP_NUM_THREADS`` is unset, sets it to 0 so llvmpipe rasterizes in the calling
+    thread (its helper threads only compete with the other workers then). No effect on a
+    context that already exists.
+    """
+    tune_malloc()
+    if workers_per_machine >= (os.cpu_count() or 1):
+        os.environ.setdefault("LP_NUM_THREADS", "0")
+
+
 def get_context() -> Platform:
     """The process's GL context (created once per process; a forked child makes its own)."""
     global _CONTEXT
@@ -61,4 +74,4 @@ def get_context() -> Platform:
     return _CONTEXT[1]
 
 
-__all__ = ["PLATFORMS", "Platform", "PlatformError", "create_platform", "get_context", "platform_names"]
+__all__ = ["PLATFORMS", "Platform", "PlatformError", "create_platform", "get_context", "platform_names", "prepare_worker"]
