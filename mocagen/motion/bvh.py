@@ -27,7 +27,12 @@ from mocagen.body.rotations import euler_to_matrix
 from mocagen.errors import InputFileError
 from mocagen.motion.clip import SourceClip
 from mocagen.motion.kinematics import end_site_positions, forward_kinematics
-from mocagen.motion.units import check_unit_scale, infer_unit_scale, plausible_height, vertical_extent
+from mocagen.motion.units import (
+    check_unit_scale,
+    infer_unit_scale,
+    plausible_height,
+    vertical_extent,
+)
 
 log = logging.getLogger(__name__)
 
