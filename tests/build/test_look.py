@@ -1,0 +1,78 @@
+"""inspect, validate and preview on a stub-engine build; validate catches damage."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import h5py
+import pytest
+from stand_ins import smoke_recipe
+
+from mocagen.pipeline import build
+from mocagen.recipe import load_recipe
+
+MOCAGEN = str(Path(sys.executable).with_name("mocagen"))
+
+
+@pytest.fixture()
+def built(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> Path:
+    build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), progress=False)
+    return tmp_path / "out"
+
+
+def _run(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([MOCAGEN, *args], capture_output=True, text=True)
+
+
+def test_inspect_counts(built: Path) -> None:
+    proc = _run("inspect", str(built), "--json")
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    assert s["splits"]["train"]["frames"] == 42 and s["splits"]["test"]["frames"] == 24
+    assert s["splits"]["train"]["sequences"] == 3 and s["splits"]["test"]["identities"] == 3
+    assert s["bytes_per_frame_by_field"]["iuv"] > 0 and "pose" in s["bytes_per_frame_by_field"]
+    stored = sum(s["bytes_per_frame_by_field"].values())
+    assert stored < s["bytes_per_frame"]  # the rest is HDF5 metadata
+
+
+def test_validate_passes_then_catches_damage(built: Path) -> None:
+    proc = _run("validate", str(built))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "ok   split: disjoint" in proc.stdout and "ok   gt.forward_kinematics" in proc.stdout
+    # a shard whose ground truth is altered (manifest hash no longer matches) must fail
+    victim = built / "shards" / "train-00001.h5"
+    with h5py.File(victim, "r+") as f:
+        f["joints2d"][0] = f["joints2d"][0] + 5.0
+    proc = _run("validate", str(built))
+    assert proc.returncode == 1
+    assert "FAIL hashes: train-00001.h5 sha256/size differs" in proc.stdout
+
+
+def test_validate_detects_inconsistent_gt(built: Path) -> None:
+    # rewrite the manifest hash so only the ground-truth check can catch the edit
+    victim = built / "shards" / "test-00000.h5"
+    with h5py.File(victim, "r+") as f:
+        f["joints2d"][:] = f["joints2d"][:] + 2.0
+    from mocagen.shards.writer import sha256_file
+
+    m = json.loads((built / "manifest.json").read_text())
+    for s in m["shards"]:
+        if s["name"] == victim.name:
+            s["sha256"], s["bytes"] = sha256_file(victim), victim.stat().st_size
+    (built / "manifest.json").write_text(json.dumps(m))
+    proc = _run("validate", str(built), "--sample", "200")
+    assert proc.returncode == 1
+    assert "FAIL gt.joints2d_projection" in proc.stdout
+
+
+def test_preview_sheet_and_gif(built: Path) -> None:
+    proc = _run("preview", str(built), "--n", "6", "--gif", "--cols", "3")
+    assert proc.returncode == 0, proc.stderr
+    img = cv2.imread(str(built / "preview.png"))
+    assert img is not None and img.shape[0] == 2 * (48 + 30 + 2)  # 2 rows of IUV + caption
+    assert img.shape[1] == 3 * (2 * 48 + 2)  # IUV + shaded view per tile
+    assert (built / "preview.gif").stat().st_size > 100
