@@ -28,13 +28,15 @@ Front/back is the side of the limb's coronal plane (the plane through the segmen
 centroid containing the bone and the direction orthogonal to both the bone and +Z) in
 the rest pose; the torso's front/back cut follows the torso's mid-depth per height.
 
-Charts: (U, V) in [0, 1] per part from a least-squares conformal map. V runs along the
-body (up for torso and head, towards the distal end for limbs, hands and feet). Right
+Charts: (U, V) in [0, 1] per part from a least-squares conformal map (``uv.lscm``), hands
+and feet first cut open towards each finger and toe tip. V runs along the body (up for
+torso and head, towards the distal end for limbs, hands and feet). Right
 charts are exact copies of the left ones through ``vertex_flip``, so mirroring an IUV
 image needs only the label permutation; torso charts are symmetric about U = 0.5 and a
 mirror maps U -> 1 - U there (``flip_iuv``). Closed extra shells (eyeballs, teeth) get the
 part and the (U, V) of the nearest skin vertex; they are not charts of their own.
 """
+
 
 from __future__ import annotations
 
@@ -42,269 +44,27 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 from mocagen.body import uv as uvlib
-from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES
-
-NUM_PARTS = 24
-# DensePose POINT_LABEL_SYMMETRIES: part i of a mirrored image is part PART_FLIP[i].
-PART_FLIP = np.array(
-    [0, 1, 2, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15, 18, 17, 20, 19, 22, 21, 24, 23],
-    dtype=np.int64,
-)
-TORSO_PARTS = (1, 2)  # self-symmetric: a mirror maps U -> 1 - U
-PART_NAMES = (
-    "background", "torso back", "torso front", "right hand", "left hand", "left foot", "right foot",
-    "upper leg right back", "upper leg left back", "upper leg right front", "upper leg left front",
-    "lower leg right back", "lower leg left back", "lower leg right front", "lower leg left front",
-    "upper arm left front", "upper arm right front", "upper arm left back", "upper arm right back",
-    "lower arm left back", "lower arm right back", "lower arm left front", "lower arm right front",
-    "head right", "head left",
+from mocagen.body.atlas_parts import (
+    JOINT_INDEX,
+    NUM_PARTS,
+    PART_FLIP,
+    PART_NAMES,
+    SEGMENTS,
+    TORSO_PARTS,
+    assign_parts,
+    mirror_corners,
+    part_axis,
+    skin_faces,
+    vertex_mirror,
 )  # fmt: skip
-_FINGERS = ("thumb1", "thumb2", "thumb3", "index1", "index2", "index3", "middle2", "middle3",
-            "ring1", "ring2", "ring3", "pinky1", "pinky2", "pinky3")  # fmt: skip
+from mocagen.body.atlas_report import atlas_report
+from mocagen.errors import TemplateError
 
-
-@dataclass(frozen=True)
-class Segment:
-    """A body segment: its joints' skin, its DensePose parts and how it is split.
-
-    parts: (back, front) for split="front_back", (right, left) for "left_right",
-    (part,) for None. axis: (proximal, distal) joint names; V runs along it.
-    """
-
-    name: str
-    joints: tuple[str, ...]
-    parts: tuple[int, ...]
-    axis: tuple[str, str]
-    split: str | None
-
-
-def _segments() -> tuple[Segment, ...]:
-    segs = [
-        Segment("torso", ("root", "pelvis", "spine1", "spine2", "spine3", "spine4", "spine5",
-                          "left_collar", "right_collar"), (1, 2), ("pelvis", "spine5"), "front_back"),
-        Segment("head", ("neck", "neck2", "neck3", "head", "head_top"), (23, 24), ("neck", "head_top"), "left_right"),
-    ]  # fmt: skip
-    side_parts = {  # segment -> (right parts, left parts)
-        "hand": ((3,), (4,)), "foot": ((6,), (5,)),
-        "upper_leg": ((7, 9), (8, 10)), "lower_leg": ((11, 13), (12, 14)),
-        "upper_arm": ((18, 16), (17, 15)), "lower_arm": ((20, 22), (19, 21)),
-    }  # fmt: skip
-    joints = {"hand": ("wrist", "hand") + _FINGERS, "foot": ("ankle", "foot"), "upper_leg": ("hip",),
-              "lower_leg": ("knee",), "upper_arm": ("shoulder",), "lower_arm": ("elbow",)}  # fmt: skip
-    axes = {"hand": ("wrist", "hand"), "foot": ("ankle", "foot"), "upper_leg": ("hip", "knee"),
-            "lower_leg": ("knee", "ankle"), "upper_arm": ("shoulder", "elbow"), "lower_arm": ("elbow", "wrist")}  # fmt: skip
-    for side, k in (("left", 1), ("right", 0)):
-        for seg, parts in side_parts.items():
-            p = parts[k]
-            segs.append(Segment(
-                f"{side}_{seg}", tuple(f"{side}_{j}" for j in joints[seg]), p,
-                (f"{side}_{axes[seg][0]}", f"{side}_{axes[seg][1]}"), "front_back" if len(p) == 2 else None,
-            ))  # fmt: skip
-    return tuple(segs)
-
-
-SEGMENTS = _segments()
-
-
-def _vertex_adjacency(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """(V, V) row-normalized vertex adjacency (uniform Laplacian smoothing operator)."""
-    i = faces[:, [0, 1, 2, 1, 2, 0]].ravel()
-    j = faces[:, [1, 2, 0, 0, 1, 2]].ravel()
-    a = sp.coo_matrix((np.ones(len(i)), (i, j)), shape=(n_vertices, n_vertices)).tocsr()
-    a.data[:] = 1.0
-    deg = np.asarray(a.sum(1)).ravel()
-    return sp.diags(1.0 / np.maximum(deg, 1.0)) @ a
-
-
-def _segment_scores(skin_weights: np.ndarray, faces: np.ndarray, smooth_iters: int) -> np.ndarray:
-    """(V, 58) skin weights -> (F, S) per-face segment score, smoothed over the surface."""
-    g = np.zeros((len(JOINT_NAMES), len(SEGMENTS)))
-    for s, seg in enumerate(SEGMENTS):
-        g[[JOINT_INDEX[j] for j in seg.joints], s] = 1.0
-    scores = np.asarray(skin_weights, np.float64) @ g
-    walk = _vertex_adjacency(faces, len(scores))
-    for _ in range(smooth_iters):
-        scores = 0.5 * (scores + walk @ scores)
-    return scores[faces].mean(1)
-
-
-def _majority_filter(labels: np.ndarray, neighbours: np.ndarray, active: np.ndarray, iters: int) -> np.ndarray:
-    """Relabel a face whose edge neighbours (F, 3) agree 2 or 3 to 1 on another label."""
-    labels = labels.copy()
-    for _ in range(iters):
-        nb = labels[neighbours]
-        two = np.where(nb[:, 0] == nb[:, 1], nb[:, 0], np.where(nb[:, 2] == nb[:, 1], nb[:, 1],
-                                                                 np.where(nb[:, 0] == nb[:, 2], nb[:, 0], -1)))  # fmt: skip
-        change = active & (two >= 0) & (two != labels)
-        if not change.any():
-            break
-        labels[change] = two[change]
-    return labels
-
-
-def _merge_islands(labels: np.ndarray, adjacency: sp.csr_matrix, active: np.ndarray) -> np.ndarray:
-    """Keep the largest edge-connected component of each label among ``active`` faces; give
-    every smaller island the label it shares most edges with. Repeats until stable."""
-    labels = labels.copy()
-    coo = sp.triu(adjacency).tocoo()
-    for _ in range(20):
-        changed = False
-        for lab in np.unique(labels[active]):
-            n, comp = uvlib.face_components(adjacency, active & (labels == lab))
-            if n <= 1:
-                continue
-            keep = np.argmax(np.bincount(comp[comp >= 0]))
-            for c in range(n):
-                if c == keep:
-                    continue
-                isl = comp == c
-                across = np.concatenate([labels[coo.col[isl[coo.row] & ~isl[coo.col] & active[coo.col]]],
-                                         labels[coo.row[isl[coo.col] & ~isl[coo.row] & active[coo.row]]]])  # fmt: skip
-                if len(across):
-                    labels[isl] = np.bincount(across).argmax()
-                    changed = True
-        if not changed:
-            break
-    return labels
-
-
-def _split_segment(seg: Segment, centroids: np.ndarray, in_seg: np.ndarray, joints: np.ndarray) -> np.ndarray:
-    """DensePose part of each face of segment ``seg`` (centroids (F, 3), in_seg (F,) bool)."""
-    c = centroids[in_seg]
-    if seg.split is None:
-        return np.full(len(c), seg.parts[0], dtype=np.int64)
-    if seg.split == "left_right":
-        return np.where(c[:, 0] > 0, seg.parts[1], seg.parts[0])
-    if seg.name == "torso":
-        # Mid-depth of the torso per height (2 cm bins): a cut along the flanks and over the shoulders.
-        edges = np.arange(c[:, 1].min(), c[:, 1].max() + 0.02, 0.02)
-        bins = np.clip(np.digitize(c[:, 1], edges) - 1, 0, len(edges) - 1)
-        mid = np.array([0.5 * (c[bins == b, 2].min() + c[bins == b, 2].max()) if (bins == b).any() else np.nan
-                        for b in range(len(edges))])  # fmt: skip
-        ok = ~np.isnan(mid)
-        mid = np.interp(np.arange(len(edges)), np.flatnonzero(ok), mid[ok])
-        mid = np.convolve(np.pad(mid, 2, mode="edge"), np.ones(5) / 5, mode="valid")
-        front = c[:, 2] > np.interp(c[:, 1], edges + 0.01, mid)
-    else:
-        a, b = joints[JOINT_INDEX[seg.axis[0]]], joints[JOINT_INDEX[seg.axis[1]]]
-        d = (b - a) / np.linalg.norm(b - a)
-        n = np.array([0.0, 0.0, 1.0]) - d[2] * d
-        n /= np.linalg.norm(n)
-        front = (c - c.mean(0)) @ n > 0
-    return np.where(front, seg.parts[1], seg.parts[0])
-
-
-def face_mirror(faces: np.ndarray, vertex_flip: np.ndarray) -> np.ndarray:
-    """(F,) index of the mirror image of each face (-1 where the mirror is not a face)."""
-    n = int(faces.max()) + 1
-
-    def key(f: np.ndarray) -> np.ndarray:
-        s = np.sort(f.astype(np.int64), axis=1)
-        return (s[:, 0] * n + s[:, 1]) * n + s[:, 2]
-
-    k = key(faces)
-    order = np.argsort(k)
-    km = key(vertex_flip[faces])
-    pos = np.clip(np.searchsorted(k[order], km), 0, len(k) - 1)
-    return np.where(k[order][pos] == km, order[pos], -1)
-
-
-def vertex_mirror(vertices: np.ndarray) -> np.ndarray:
-    """(V,) int64: nearest vertex of the x-mirrored mesh."""
-    return cKDTree(vertices).query(vertices * np.array([-1.0, 1.0, 1.0]))[1].astype(np.int64)
-
-
-def skin_faces(faces: np.ndarray, adjacency: sp.csr_matrix | None = None) -> np.ndarray:
-    """(F,) bool: faces of the largest edge-connected shell (the skin); the rest are
-    closed extra shells such as eyeballs and teeth."""
-    adjacency = uvlib.face_adjacency(faces) if adjacency is None else adjacency
-    _, comp = uvlib.face_components(adjacency, np.ones(len(faces), bool))
-    return comp == np.bincount(comp).argmax()
-
-
-def _symmetrize(parts: np.ndarray, centroids: np.ndarray, mirror: np.ndarray) -> np.ndarray:
-    """Copy the labels of the x > 0 half onto the x < 0 half through the face mirror."""
-    parts = parts.copy()
-    right = (centroids[:, 0] < 0) & (mirror >= 0)
-    parts[right] = PART_FLIP[parts[mirror[right]]]
-    return parts
-
-
-def assign_parts(
-    vertices: np.ndarray, faces: np.ndarray, skin_weights: np.ndarray, joints: np.ndarray, vertex_flip: np.ndarray
-) -> np.ndarray:
-    """DensePose part (F,) int64 in 1..24 of every face.
-
-    Args: vertices (V, 3), faces (F, 3), skin_weights (V, 58), joints (58, 3) rest joints,
-    vertex_flip (V,) mirror vertex of each vertex.
-    """
-    adjacency = uvlib.face_adjacency(faces)
-    neighbours = uvlib.face_neighbours(faces)
-    neighbours = np.where(neighbours >= 0, neighbours, np.arange(len(faces))[:, None])
-    skin = skin_faces(faces, adjacency)
-    centroids = vertices[faces].astype(np.float64).mean(1)
-    mirror = face_mirror(faces, vertex_flip)
-    # 1. Segments: argmax of the smoothed summed skin weights, one island each, spikes removed.
-    seg = _segment_scores(skin_weights, faces, smooth_iters=8).argmax(1)
-    seg = _merge_islands(_majority_filter(_merge_islands(seg, adjacency, skin), neighbours, skin, 20),
-                         adjacency, skin)  # fmt: skip
-    # 2. Split each segment into its DensePose parts.
-    parts = np.zeros(len(faces), dtype=np.int64)
-    for s, segment in enumerate(SEGMENTS):
-        parts[seg == s] = _split_segment(segment, centroids, seg == s, joints)
-    parts = _symmetrize(parts, centroids, mirror)
-    parts = _merge_islands(_majority_filter(parts, neighbours, skin, 20), adjacency, skin)
-    parts = _symmetrize(parts, centroids, mirror)
-    # 3. Extra shells take the part of the nearest skin face.
-    if (~skin).any():
-        near = cKDTree(centroids[skin]).query(centroids[~skin])[1]
-        parts[~skin] = parts[skin][near]
-        parts = _symmetrize(parts, centroids, mirror)
-    return parts
-
-
-def _part_axis(part: int) -> tuple[str, str]:
-    for seg in SEGMENTS:
-        if part in seg.parts:
-            return seg.axis
-    raise ValueError(part)
-
-
-def _chart(vertices: np.ndarray, faces: np.ndarray, part: int, joints: np.ndarray, vertex_flip: np.ndarray) -> np.ndarray:
-    """Conformal chart of one left-side or torso part -> (V, 2) uv (0 off the part), in [0, 1]."""
-    used = np.unique(faces)
-    a, b = (joints[JOINT_INDEX[j]] for j in _part_axis(part))
-    d = (b - a) / np.linalg.norm(b - a)
-    candidates = used
-    if part in TORSO_PARTS:  # pin two midline vertices so that U = 0 is the mirror line
-        candidates = used[vertex_flip[used] == used]
-    s = vertices[candidates].astype(np.float64) @ d
-    pins = candidates[[s.argmin(), s.argmax()]]
-    pin_uv = np.array([[0.0, 0.0], [0.0, float(np.linalg.norm(vertices[pins[1]] - vertices[pins[0]]))]])
-    uv = uvlib.lscm(vertices, faces, pins, pin_uv)
-    if np.median(uvlib.signed_uv_area(uv[faces])) < 0:  # keep charts as seen from outside
-        uv[:, 0] *= -1
-    if part in TORSO_PARTS:  # exact symmetry about U = 0
-        uv[used] = 0.5 * (uv[used] + uv[vertex_flip[used]] * np.array([-1.0, 1.0]))
-    return _normalize(uv, used, centre_u=0.0 if part in TORSO_PARTS else None)
-
-
-def _normalize(uv: np.ndarray, used: np.ndarray, centre_u: float | None, margin: float = 0.02) -> np.ndarray:
-    """Scale uv[used] uniformly into [margin, 1 - margin]^2, centred (U centre fixed if given)."""
-    lo, hi = uv[used].min(0), uv[used].max(0)
-    centre = 0.5 * (lo + hi)
-    if centre_u is not None:
-        centre[0] = centre_u
-        half_u = np.abs(uv[used, 0] - centre_u).max()
-        lo[0], hi[0] = centre_u - half_u, centre_u + half_u
-    scale = (1.0 - 2.0 * margin) / max(float((hi - lo).max()), 1e-12)
-    out = np.zeros_like(uv)
-    out[used] = 0.5 + (uv[used] - centre) * scale
-    return out
+__all__ = ["Atlas", "PART_FLIP", "PART_NAMES", "TORSO_PARTS", "NUM_PARTS", "SEGMENTS", "atlas_report",
+           "build_atlas", "build_corner_uv", "flip_iuv"]  # fmt: skip
 
 
 @dataclass
@@ -323,36 +83,94 @@ class Atlas:
     report: dict[str, Any] = field(default_factory=dict)
 
 
+CUT_PARTS = (3, 4, 5, 6)  # hands and feet: cut open towards finger and toe tips
+
+
 def _primary_parts() -> list[int]:
     """Parts whose chart is computed (torso and left side); the others are mirror copies."""
     return [p for p in range(1, NUM_PARTS + 1) if PART_FLIP[p] == p or "left" in PART_NAMES[p]]
 
 
+def _align_with_axis(uv: np.ndarray, along: np.ndarray) -> np.ndarray:
+    """Rotate uv (N, 2) so that V grows with ``along`` (N,), the 3D position along the axis."""
+    s = along - along.mean()
+    g = (s[:, None] * (uv - uv.mean(0))).sum(0)
+    r = np.pi / 2 - np.arctan2(g[1], g[0])
+    rot = np.array([[np.cos(r), -np.sin(r)], [np.sin(r), np.cos(r)]])
+    return uv @ rot.T
+
+
+def _chart(vertices: np.ndarray, faces: np.ndarray, part: int, joints: np.ndarray, vertex_flip: np.ndarray) -> np.ndarray:
+    """Conformal chart of one torso or left-side part: faces (Fp, 3) -> (Fp, 3, 2) corner uv in [0, 1]."""
+    # 1. Hands and feet are cut open towards their tips; other parts flatten as they are.
+    if part in CUT_PARTS:
+        cfaces, to_old = uvlib.split_corners(faces, uvlib.extremity_cut(vertices, faces))
+    else:
+        to_old, inverse = np.unique(faces, return_inverse=True)
+        cfaces = inverse.reshape(-1, 3)
+    cverts = vertices[to_old]
+    # 2. LSCM pinned at the two ends of the axis (on the mirror line for the torso).
+    a, b = (joints[JOINT_INDEX[j]] for j in part_axis(part))
+    along = cverts @ ((b - a) / np.linalg.norm(b - a))
+    candidates = np.flatnonzero(vertex_flip[to_old] == to_old) if part in TORSO_PARTS else np.arange(len(to_old))
+    pins = candidates[[along[candidates].argmin(), along[candidates].argmax()]]
+    pin_uv = np.array([[0.0, 0.0], [0.0, float(np.linalg.norm(cverts[pins[1]] - cverts[pins[0]]))]])
+    uv = uvlib.lscm(cverts, cfaces, pins, pin_uv)
+    if np.median(uvlib.signed_uv_area(uv[cfaces])) < 0:  # charts as seen from outside
+        uv[:, 0] *= -1
+    fixed = np.zeros(len(uv), bool)
+    fixed[pins] = True
+    uv = uvlib.untangle(uv, cfaces, fixed)
+    if part in TORSO_PARTS:  # exactly symmetric about U = 0: average with the mirror image
+        local = np.full(len(vertices), -1, dtype=np.int64)
+        local[to_old] = np.arange(len(to_old))
+        uv = 0.5 * (uv + uv[local[vertex_flip[to_old]]] * np.array([-1.0, 1.0]))
+    else:
+        uv = _align_with_axis(uv, along)
+    return _normalize(uv[cfaces], centre_u=0.0 if part in TORSO_PARTS else None)
+
+
+def _normalize(corner_uv: np.ndarray, centre_u: float | None, margin: float = 0.02) -> np.ndarray:
+    """Scale (Fp, 3, 2) uv uniformly into [margin, 1 - margin]^2, centred; a given U centre
+    (the torso's mirror line) lands on U = 0.5 exactly."""
+    flat = corner_uv.reshape(-1, 2)
+    lo, hi = flat.min(0), flat.max(0)
+    centre = 0.5 * (lo + hi)
+    if centre_u is not None:
+        half_u = np.abs(flat[:, 0] - centre_u).max()
+        centre[0], lo[0], hi[0] = centre_u, centre_u - half_u, centre_u + half_u
+    scale = (1.0 - 2.0 * margin) / max(float((hi - lo).max()), 1e-12)
+    return 0.5 + (corner_uv - centre) * scale
+
+
 def build_corner_uv(
     vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, joints: np.ndarray, vertex_flip: np.ndarray
 ) -> np.ndarray:
-    """(F, 3, 2) float32 corner uv: a conformal chart per torso/left part, mirrored to the right."""
+    """(F, 3, 2) float32 corner uv: a conformal chart per torso/left part, copied to the right
+    parts through the mirror faces. Faces of closed extra shells (eyeballs, teeth) take the
+    uv of the nearest skin vertex of their part."""
     skin = skin_faces(faces)
-    corner_uv = np.zeros((len(faces), 3, 2), dtype=np.float64)
-    for part in _primary_parts():
-        for p, flip in ((part, False), (int(PART_FLIP[part]), True)):
-            if flip and p == part:
-                continue
-            mask = face_parts == p
-            chart_faces = faces[mask & skin]
-            if not flip:
-                chart = _chart(vertices, chart_faces, part, joints, vertex_flip)
-            # the mirror part reads the primary chart at the mirror vertex
-            lookup = vertex_flip if flip else np.arange(len(vertices))
-            corner_uv[mask & skin] = chart[lookup[chart_faces]]
-            if not flip:
-                own = np.unique(chart_faces)
-                tree = cKDTree(vertices[own])
-            extra = mask & ~skin
-            if extra.any():  # closed extra shells: uv of the nearest skin vertex of the primary part
-                near = own[tree.query(vertices[lookup[faces[extra]]].reshape(-1, 3))[1]]
-                corner_uv[extra] = chart[near].reshape(-1, 3, 2)
-    return np.clip(corner_uv, 0.0, 1.0).astype(np.float32)
+    mirror, corner = mirror_corners(faces, vertex_flip)
+    out = np.zeros((len(faces), 3, 2), dtype=np.float64)
+    primary = _primary_parts()
+    for part in primary:
+        mask = (face_parts == part) & skin
+        out[mask] = _chart(vertices, faces[mask], part, joints, vertex_flip)
+        extra = (face_parts == part) & ~skin
+        if extra.any():
+            vertex_uv = np.zeros((len(vertices), 2))
+            vertex_uv[faces[mask].ravel()] = out[mask].reshape(-1, 2)
+            own = np.unique(faces[mask])
+            near = own[cKDTree(vertices[own]).query(vertices[faces[extra]].reshape(-1, 3))[1]]
+            out[extra] = vertex_uv[near].reshape(-1, 3, 2)
+    rest = ~np.isin(face_parts, primary)
+    if (mirror[rest] < 0).any():
+        raise TemplateError(
+            f"template mesh: {int((mirror[rest] < 0).sum())} right-side faces have no mirror face; "
+            "the atlas needs a left/right symmetric mesh"
+        )
+    out[rest] = out[mirror[rest][:, None], corner[rest]]
+    return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
 def build_atlas(vertices: np.ndarray, faces: np.ndarray, skin_weights: np.ndarray, joints: np.ndarray) -> Atlas:
@@ -360,10 +178,10 @@ def build_atlas(vertices: np.ndarray, faces: np.ndarray, skin_weights: np.ndarra
 
     Args:
         vertices: (V, 3) rest vertices (metres, Y up, facing +Z, left = +X).
-        faces: (F, 3) int triangles; skin_weights: (V, 58) dense rows summing to 1 in
-        skeleton.JOINT_NAMES order; joints: (58, 3) rest joints.
+        faces: (F, 3) int triangles, counter-clockwise from outside; skin_weights: (V, 58)
+        dense, rows summing to 1, skeleton.JOINT_NAMES order; joints: (58, 3) rest joints.
     Returns:
-        Atlas (deterministic: no randomness).
+        Atlas; deterministic (no randomness).
     """
     vertices = np.asarray(vertices, np.float64)
     faces = np.asarray(faces, np.int64)
@@ -374,83 +192,6 @@ def build_atlas(vertices: np.ndarray, faces: np.ndarray, skin_weights: np.ndarra
     face_parts = parts.astype(np.uint8)
     report = atlas_report(vertices, faces, face_parts, corner_uv, vertex_flip)
     return Atlas(face_parts, corner_uv, vertex_flip, PART_FLIP.copy(), report)
-
-
-def mirror_corners(faces: np.ndarray, vertex_flip: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mirror face (F,) (-1 if none) and, per corner (F, 3), the mirror face's corner
-    holding the mirror vertex."""
-    mirror = face_mirror(faces, vertex_flip)
-    target = vertex_flip[faces]  # (F, 3)
-    other = faces[np.maximum(mirror, 0)]  # (F, 3)
-    corner = np.argmax(other[:, None, :] == target[:, :, None], axis=2)
-    return mirror, corner
-
-
-def mirrored_uv(corner_uv: np.ndarray, face_parts: np.ndarray) -> np.ndarray:
-    """The uv a mirror image must show: U -> 1 - U on the torso, unchanged elsewhere."""
-    out = corner_uv.astype(np.float64).copy()
-    torso = np.isin(face_parts, TORSO_PARTS)
-    out[torso, :, 0] = 1.0 - out[torso, :, 0]
-    return out
-
-
-def _chart_orientation(faces_uv: np.ndarray) -> tuple[int, int]:
-    """(flipped, degenerate) triangles of one chart: sign against the chart's majority."""
-    area = uvlib.signed_uv_area(faces_uv)
-    sign = 1.0 if (area > 0).sum() >= (area < 0).sum() else -1.0
-    return int((area * sign < 0).sum()), int((area == 0).sum())
-
-
-def atlas_report(
-    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, vertex_flip: np.ndarray
-) -> dict[str, Any]:
-    """Figures of an atlas, JSON-able. Topology, orientation and distortion are measured
-    on the skin (largest shell); ``extra_shell_faces`` counts the faces left out.
-
-    Keys: parts {I: {name, faces, components, euler, boundary_loops, pinches, disc,
-    flipped, degenerate, distortion_mean_deg, distortion_p95_deg}}, empty_parts,
-    disconnected_parts, non_disc_parts, uv_min, uv_max, flipped_triangles,
-    degenerate_triangles, mirror_error, mirror_label_mismatches, faces_without_mirror,
-    distortion_mean_deg, distortion_p95_deg, extra_shell_faces.
-    """
-    vertices = np.asarray(vertices, np.float64)
-    faces = np.asarray(faces, np.int64)
-    face_parts = np.asarray(face_parts).astype(np.int64)
-    corner_uv = np.asarray(corner_uv, np.float64)
-    skin = skin_faces(faces)
-    distortion = uvlib.angle_distortion_deg(vertices, faces, corner_uv)
-    parts: dict[int, dict[str, Any]] = {}
-    for p in range(1, NUM_PARTS + 1):
-        m = (face_parts == p) & skin
-        disc = uvlib.disc_check(faces[m])
-        flipped, degenerate = _chart_orientation(corner_uv[m]) if m.any() else (0, 0)
-        dist = distortion[m]
-        parts[p] = {
-            "name": PART_NAMES[p], "faces": int(m.sum()), "components": disc.components, "euler": disc.euler,
-            "boundary_loops": disc.boundary_loops, "pinches": disc.pinches, "disc": disc.is_disc,
-            "flipped": flipped, "degenerate": degenerate,
-            "distortion_mean_deg": float(dist.mean()) if m.any() else 0.0,
-            "distortion_p95_deg": float(np.percentile(dist, 95)) if m.any() else 0.0,
-        }  # fmt: skip
-    mirror, corner = mirror_corners(faces, vertex_flip)
-    has = mirror >= 0
-    want = mirrored_uv(corner_uv, face_parts)[has]
-    got = corner_uv[mirror[has][:, None], corner[has]]
-    return {
-        "parts": parts,
-        "empty_parts": [p for p, r in parts.items() if r["faces"] == 0],
-        "disconnected_parts": [p for p, r in parts.items() if r["components"] > 1],
-        "non_disc_parts": [p for p, r in parts.items() if not r["disc"]],
-        "uv_min": float(corner_uv.min()), "uv_max": float(corner_uv.max()),
-        "flipped_triangles": sum(r["flipped"] for r in parts.values()),
-        "degenerate_triangles": sum(r["degenerate"] for r in parts.values()),
-        "mirror_error": float(np.abs(got - want).max()) if has.any() else 0.0,
-        "mirror_label_mismatches": int((face_parts[mirror[has]] != PART_FLIP[face_parts[has]]).sum()),
-        "faces_without_mirror": int((~has).sum()),
-        "distortion_mean_deg": float(distortion[skin].mean()),
-        "distortion_p95_deg": float(np.percentile(distortion[skin], 95)),
-        "extra_shell_faces": int((~skin).sum()),
-    }  # fmt: skip
 
 
 def flip_iuv(iuv: np.ndarray) -> np.ndarray:

@@ -188,3 +188,138 @@ def face_neighbours(faces: np.ndarray) -> np.ndarray:
     a, b = order[:-1][same], order[1:][same]
     out[a], out[b] = owner[b], owner[a]
     return out.reshape(-1, 3)
+
+
+def _edge_graph(vertices: np.ndarray, edges: np.ndarray, n: int) -> sp.csr_matrix:
+    length = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+    g = sp.coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(n, n))
+    return (g + g.T).tocsr()
+
+
+def _extremities(graph: sp.csr_matrix, depth: np.ndarray, used: np.ndarray, edges: np.ndarray, radius: float) -> np.ndarray:
+    """Vertices deeper than every vertex within ``radius`` along the surface, deepest first."""
+    from scipy.sparse.csgraph import dijkstra
+
+    nb_max = np.full(len(depth), -np.inf)
+    np.maximum.at(nb_max, edges[:, 0], depth[edges[:, 1]])
+    np.maximum.at(nb_max, edges[:, 1], depth[edges[:, 0]])
+    tips = []
+    for c in np.flatnonzero(used & (depth > 0) & (depth >= nb_max)):
+        near = np.isfinite(dijkstra(graph, indices=int(c), limit=radius))
+        if not (depth[near] > depth[c]).any():
+            tips.append(int(c))
+    return np.array(sorted(tips, key=lambda t: (-depth[t], t)), dtype=np.int64)
+
+
+def extremity_cut(vertices: np.ndarray, faces: np.ndarray, radius: float = 0.02) -> np.ndarray:
+    """Cut a disc open towards its extremities (fingertips, toes) so that it flattens.
+
+    Extremities are the vertices farthest (along edges) from the boundary within ``radius``
+    metres around them; deepest first, each is joined by the shortest edge path to the
+    boundary or to an earlier cut. The cuts form a forest rooted on the boundary, so the
+    cut surface is still a disc. Returns (E,) bool over ``edge_topology(faces).edges``.
+    """
+    from scipy.sparse.csgraph import dijkstra
+
+    topo = edge_topology(faces)
+    n = int(faces.max()) + 1
+    graph = _edge_graph(vertices.astype(np.float64), topo.edges, n)
+    used = np.zeros(n, bool)
+    used[faces.ravel()] = True
+    sources = np.zeros(n, bool)
+    sources[topo.edges[topo.edge_faces == 1].ravel()] = True
+    depth = np.where(used, dijkstra(graph, indices=np.flatnonzero(sources), min_only=True), -1.0)
+    cut = np.zeros(len(topo.edges), bool)
+    index = {(int(a), int(b)): i for i, (a, b) in enumerate(topo.edges)}
+    for tip in _extremities(graph, depth, used, topo.edges, radius):
+        _, pred, _ = dijkstra(graph, indices=np.flatnonzero(sources), min_only=True, return_predecessors=True)
+        node = int(tip)
+        while not sources[node]:
+            prev = int(pred[node])
+            cut[index[(min(node, prev), max(node, prev))]] = True
+            sources[node] = True
+            node = prev
+    return cut
+
+
+def split_corners(faces: np.ndarray, cut: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Duplicate vertices along cut edges.
+
+    Args: faces (F, 3); cut (E,) bool over edge_topology(faces).edges.
+    Returns: new_faces (F, 3) over new vertex ids, new_to_old (N,) original vertex of each.
+    Corners of one vertex stay one vertex when their faces are linked, around the vertex,
+    by edges that are not cut.
+    """
+    topo = edge_topology(faces)
+    F = len(faces)
+    fe = topo.face_edges.ravel()
+    order = np.argsort(fe, kind="stable")
+    same = fe[order][1:] == fe[order][:-1]
+    a, b = order[:-1][same], order[1:][same]  # half-edges (face*3 + k) sharing an edge
+    keep = ~cut[fe[a]]
+    a, b = a[keep], b[keep]
+    # half-edge k of a face runs corner k -> corner k+1; its twin runs the other way
+    fa, ka, fb, kb = a // 3, a % 3, b // 3, b % 3
+    links = [(fa * 3 + ka, fb * 3 + (kb + 1) % 3), (fa * 3 + (ka + 1) % 3, fb * 3 + kb)]
+    rows = np.concatenate([x for x, _ in links])
+    cols = np.concatenate([y for _, y in links])
+    g = sp.coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(3 * F, 3 * F))
+    _, comp = connected_components(g, directed=False)
+    new_faces = comp.reshape(F, 3)
+    new_to_old = np.zeros(comp.max() + 1, dtype=np.int64)
+    new_to_old[comp] = faces.ravel()
+    return new_faces.astype(np.int64), new_to_old
+
+
+def _best_position(uv: np.ndarray, ring: np.ndarray, sign: float, cap: float) -> np.ndarray | None:
+    """Position of a vertex maximizing the smallest signed area of its triangles (x, a, b),
+    ring (K, 2) vertex pairs; an LP in (x, y, t) solved in ring-normalized coordinates.
+    None when no position makes them all positive."""
+    from scipy.optimize import linprog
+
+    pts = np.vstack([uv[ring[:, 0]], uv[ring[:, 1]]])
+    lo, hi = pts.min(0), pts.max(0)
+    centre, size = 0.5 * (lo + hi), max(float((hi - lo).max()), 1e-300)
+    a, b = (uv[ring[:, 0]] - centre) / size, (uv[ring[:, 1]] - centre) / size
+    c0 = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    gx, gy = a[:, 1] - b[:, 1], b[:, 0] - a[:, 0]
+    # sign * (c0 + gx x + gy y) >= t   <=>   -sign gx x - sign gy y + t <= sign c0
+    a_ub = np.column_stack([-sign * gx, -sign * gy, np.ones(len(ring))])
+    box = ((hi - lo) / size) / 2
+    res = linprog(np.array([0.0, 0.0, -1.0]), A_ub=a_ub, b_ub=sign * c0,
+                  bounds=[(-box[0], box[0]), (-box[1], box[1]), (None, cap / size**2)], method="highs")  # fmt: skip
+    if res.status != 0:
+        return None
+    x = centre + res.x[:2] * size
+    area = (uv[ring[:, 0]] - x)[:, 0] * (uv[ring[:, 1]] - x)[:, 1] - (uv[ring[:, 0]] - x)[:, 1] * (uv[ring[:, 1]] - x)[:, 0]
+    return x if (sign * area > 0).all() else None
+
+
+def untangle(uv: np.ndarray, faces: np.ndarray, fixed: np.ndarray, max_sweeps: int = 10) -> np.ndarray:
+    """Remove folded (or collapsed) triangles of a chart by moving their vertices, one at a
+    time, to where their smallest triangle is largest (a linear programme per vertex).
+
+    LSCM folds only a handful of triangles in tight concave creases (finger and toe webs,
+    the corners of the lips, next to a cut); everything else is left untouched.
+    Args: uv (N, 2); faces (F, 3) over it; fixed (N,) bool vertices never moved (pins).
+    Returns a new (N, 2) array.
+    """
+    uv = uv.copy()
+    area = signed_uv_area(uv[faces])
+    sign = 1.0 if (area > 0).sum() >= (area < 0).sum() else -1.0
+    cap = float(np.median(np.abs(area)))
+    incident: dict[int, list[tuple[int, int]]] = {}
+    for a, b, c in faces:
+        for x, y, z in ((a, b, c), (b, c, a), (c, a, b)):
+            incident.setdefault(int(x), []).append((int(y), int(z)))
+    for _ in range(max_sweeps):
+        bad = signed_uv_area(uv[faces]) * sign <= 0
+        if not bad.any():
+            break
+        for vtx in np.unique(faces[bad]):
+            if fixed[vtx]:
+                continue
+            pos = _best_position(uv, np.array(incident[int(vtx)]), sign, cap)
+            if pos is not None:
+                uv[vtx] = pos
+    return uv

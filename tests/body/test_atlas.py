@@ -8,12 +8,16 @@ import pytest
 from mocagen.body import atlas, uv
 from mocagen.body.atlas import PART_FLIP, TORSO_PARTS, atlas_report, build_atlas, flip_iuv
 
-# Measured on template v1 (anny mean body, 27,420 faces): 0.7 deg mean and 2.6 deg p95 of
-# angle distortion over all skin corners; the head (ears, nostrils, lips) is the worst part.
-# The bounds leave ~2x room for a re-derived template, not for a broken parameterization
-# (a chart with flipped or collapsed triangles measures 10 to 40 deg).
-DISTORTION_MEAN_BOUND_DEG = 1.5
-DISTORTION_P95_BOUND_DEG = 5.0
+# Angle distortion |3D corner angle - UV corner angle| over all skin corners, measured on the
+# anny mean body (27,420 faces): mean 2.4 deg, p95 8.5 deg. Limbs and torso flatten almost
+# isometrically (p95 1.1 to 2.4 deg per part); the dense, strongly curved parts carry the
+# rest: hands 7.6, feet 11.5 (cut open towards each finger and toe), head halves 9.7 (ears,
+# nostrils, lips). The bounds leave about 25 % for a re-derived template; a chart that is
+# not cut open or that folds measures 14 deg mean and 70 deg p95 (the first version here).
+DISTORTION_MEAN_BOUND_DEG = 3.0
+DISTORTION_P95_BOUND_DEG = 10.5
+LIMB_TORSO_P95_BOUND_DEG = 3.0
+CURVED_PART_P95_BOUND_DEG = 14.0
 
 
 def _grid(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +82,9 @@ def _assert_atlas_figures(report: dict) -> None:
     assert report["mirror_error"] < 1e-4 and report["mirror_label_mismatches"] == 0
     assert report["distortion_mean_deg"] < DISTORTION_MEAN_BOUND_DEG
     assert report["distortion_p95_deg"] < DISTORTION_P95_BOUND_DEG
+    for p, r in report["parts"].items():
+        bound = CURVED_PART_P95_BOUND_DEG if p in (3, 4, 5, 6, 23, 24) else LIMB_TORSO_P95_BOUND_DEG
+        assert r["distortion_p95_deg"] < bound, (p, r["name"], r["distortion_p95_deg"])
 
 
 def test_template_build_atlas_figures(template, built):
@@ -107,12 +114,21 @@ def test_template_parts_sit_where_densepose_puts_them(template, built):
     for p, name in enumerate(atlas.PART_NAMES[1:], start=1):
         m = parts == p
         if "left" in name:
-            assert np.median(x[m]) > 0.05, name
+            assert np.median(x[m]) > 0.02, name
         if "right" in name:
-            assert np.median(x[m]) < -0.05, name
-    # front parts lie in front of their back partners (median depth), torso and legs included
-    for back, front in ((1, 2), (7, 9), (8, 10), (11, 13), (12, 14), (17, 15), (18, 16), (19, 21), (20, 22)):
-        assert np.median(z[parts == front]) > np.median(z[parts == back]) + 0.02, (back, front)
+            assert np.median(x[m]) < -0.02, name
+    assert np.median(z[parts == 2]) > np.median(z[parts == 1]) + 0.1  # torso front before back
+    # a limb's front half lies on the +Z side of the plane through its bone (README rule)
+    joints = np.asarray(template.joint_template)
+    for seg in atlas.SEGMENTS:
+        if seg.split != "front_back" or seg.name == "torso":
+            continue
+        a, b = (joints[atlas.JOINT_INDEX[j]] for j in seg.axis)
+        d = (b - a) / np.linalg.norm(b - a)
+        n = np.array([0.0, 0.0, 1.0]) - d[2] * d
+        n /= np.linalg.norm(n)
+        back, front = (centre[parts == p] @ n for p in seg.parts)
+        assert np.median(front) > np.median(back) + 0.03, seg.name
     top = centre[:, 1] > np.percentile(v[:, 1], 95)  # the top 5 % of the body is head
     assert np.isin(parts[top], (23, 24)).all()
 

@@ -1,0 +1,78 @@
+"""Figures of an IUV atlas: part topology, UV range and orientation, mirror agreement,
+angle distortion. ``mocagen template check`` prints them and fails on the bounds below.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from mocagen.body import uv as uvlib
+from mocagen.body.atlas_parts import (
+    NUM_PARTS,
+    PART_FLIP,
+    PART_NAMES,
+    mirror_corners,
+    mirrored_uv,
+    skin_faces,
+)
+
+
+def _chart_orientation(faces_uv: np.ndarray) -> tuple[int, int]:
+    """(flipped, degenerate) triangles of one chart: sign against the chart's majority."""
+    area = uvlib.signed_uv_area(faces_uv)
+    sign = 1.0 if (area > 0).sum() >= (area < 0).sum() else -1.0
+    return int((area * sign < 0).sum()), int((area == 0).sum())
+
+
+def atlas_report(
+    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, vertex_flip: np.ndarray
+) -> dict[str, Any]:
+    """Figures of an atlas, JSON-able. Topology, orientation and distortion are measured
+    on the skin (largest shell); ``extra_shell_faces`` counts the faces left out.
+
+    Keys: parts {I: {name, faces, components, euler, boundary_loops, pinches, disc,
+    flipped, degenerate, distortion_mean_deg, distortion_p95_deg}}, empty_parts,
+    disconnected_parts, non_disc_parts, uv_min, uv_max, flipped_triangles,
+    degenerate_triangles, mirror_error, mirror_label_mismatches, faces_without_mirror,
+    distortion_mean_deg, distortion_p95_deg, extra_shell_faces.
+    """
+    vertices = np.asarray(vertices, np.float64)
+    faces = np.asarray(faces, np.int64)
+    face_parts = np.asarray(face_parts).astype(np.int64)
+    corner_uv = np.asarray(corner_uv, np.float64)
+    skin = skin_faces(faces)
+    distortion = uvlib.angle_distortion_deg(vertices, faces, corner_uv)
+    parts: dict[int, dict[str, Any]] = {}
+    for p in range(1, NUM_PARTS + 1):
+        m = (face_parts == p) & skin
+        disc = uvlib.disc_check(faces[m])
+        flipped, degenerate = _chart_orientation(corner_uv[m]) if m.any() else (0, 0)
+        dist = distortion[m]
+        parts[p] = {
+            "name": PART_NAMES[p], "faces": int(m.sum()), "components": disc.components, "euler": disc.euler,
+            "boundary_loops": disc.boundary_loops, "pinches": disc.pinches, "disc": disc.is_disc,
+            "flipped": flipped, "degenerate": degenerate,
+            "distortion_mean_deg": float(dist.mean()) if m.any() else 0.0,
+            "distortion_p95_deg": float(np.percentile(dist, 95)) if m.any() else 0.0,
+        }  # fmt: skip
+    mirror, corner = mirror_corners(faces, vertex_flip)
+    has = mirror >= 0
+    want = mirrored_uv(corner_uv, face_parts)[has]
+    got = corner_uv[mirror[has][:, None], corner[has]]
+    return {
+        "parts": parts,
+        "empty_parts": [p for p, r in parts.items() if r["faces"] == 0],
+        "disconnected_parts": [p for p, r in parts.items() if r["components"] > 1],
+        "non_disc_parts": [p for p, r in parts.items() if not r["disc"]],
+        "uv_min": float(corner_uv.min()), "uv_max": float(corner_uv.max()),
+        "flipped_triangles": sum(r["flipped"] for r in parts.values()),
+        "degenerate_triangles": sum(r["degenerate"] for r in parts.values()),
+        "mirror_error": float(np.abs(got - want).max()) if has.any() else 0.0,
+        "mirror_label_mismatches": int((face_parts[mirror[has]] != PART_FLIP[face_parts[has]]).sum()),
+        "faces_without_mirror": int((~has).sum()),
+        "distortion_mean_deg": float(distortion[skin].mean()),
+        "distortion_p95_deg": float(np.percentile(distortion[skin], 95)),
+        "extra_shell_faces": int((~skin).sum()),
+    }  # fmt: skip
