@@ -315,6 +315,27 @@ def person_box(uv: np.ndarray, person_px: float, out_size: int) -> np.ndarray:
     return np.array([c[0] - side / 2, c[1] - side / 2, c[0] + side / 2, c[1] + side / 2])
 
 
+def _projected_bounds(vertices: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, float]:
+    """(2,) min and max full-frame pixel coordinates of (V, 3) vertices, and their min z.
+
+    float32 and per-axis reductions: ~10x faster than project() on 14k vertices, and the
+    box only needs the extremes (u is monotonic in x / z when K has no skew).
+    """
+    cam = np.asarray(vertices, np.float32) @ camera.R.T.astype(np.float32)
+    cam += camera.t.astype(np.float32)
+    z = np.ascontiguousarray(cam[:, 2])
+    zmin = float(z.min())
+    K = camera.K
+    if camera.projection == "orthographic" or K[0, 1] != 0 or zmin <= 0:
+        uv, _ = project(vertices, K, camera.R, camera.t, camera.projection)
+        return uv.min(axis=0), uv.max(axis=0), zmin
+    inv = np.float32(1.0) / z
+    x, y = cam[:, 0] * inv, cam[:, 1] * inv
+    lo = np.array([x.min(), y.min()], np.float64) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    hi = np.array([x.max(), y.max()], np.float64) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    return lo, hi, zmin
+
+
 def frame_camera(
     camera: Camera,
     joints3d: np.ndarray,
@@ -337,11 +358,10 @@ def frame_camera(
     out = int(out_size or camera.out_size)
     px = float(person_px or camera.person_px)
     # 1. Person box in the full frame from the projected vertices.
-    uv_full, z = project(vertices, camera.K, camera.R, camera.t, camera.projection)
-    zmin = float(z.min())
+    lo, hi, zmin = _projected_bounds(vertices, camera)
     if camera.projection == "perspective" and not zmin > MIN_DEPTH_M:
         raise RenderError(f"frame_camera: body reaches {zmin:.3f} m from the camera; expected > {MIN_DEPTH_M} m")
-    box = person_box(uv_full, px, out)
+    box = person_box(np.stack([lo, hi]), px, out)
     K = crop_intrinsics(camera.K, box, out)
     # 2. Joints in the crop, and the weak-perspective camera fitted to them.
     j2d, jz = project(joints3d, K, camera.R, camera.t, camera.projection)

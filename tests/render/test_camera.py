@@ -64,9 +64,9 @@ def test_frame_camera_person_height_and_crop_mapping() -> None:
         fc = frame_camera(cam, V[:20], V)
         uv, _ = project(V, fc.K, fc.R, fc.t)
         extent = (uv.max(0) - uv.min(0)).max()
-        assert extent == pytest.approx(cam.person_px, abs=1e-6)
+        assert extent == pytest.approx(cam.person_px, abs=1e-4)  # box from float32 projections
         centre = (uv.max(0) + uv.min(0)) / 2
-        np.testing.assert_allclose(centre, [111.5, 111.5], atol=1e-6)
+        np.testing.assert_allclose(centre, [111.5, 111.5], atol=1e-4)
         # crop K relates to the full-frame K through the box
         full, _ = project(V[:5], cam.K, cam.R, cam.t)
         s = 224 / (fc.box[2] - fc.box[0])
