@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import trimesh
 
@@ -149,3 +150,9 @@ def rasterize_reference(
     shape = (height, width)
     return {"I": out_I.reshape(shape), "U": out_U.reshape(shape), "V": out_V.reshape(shape),
             "z": out_z.reshape(shape), "face": out_f.reshape(shape)}  # fmt: skip
+
+
+def boundary_band(parts: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels within 1 px of a change of the part index (silhouette or part boundary)."""
+    k = np.ones((3, 3), np.uint8)
+    return cv2.dilate(parts, k) != cv2.erode(parts, k)

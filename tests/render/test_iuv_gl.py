@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 import pytest
-from render_fakes import rasterize_reference
+from render_fakes import boundary_band, rasterize_reference
 
 from mocagen.errors import RenderError
 from mocagen.render.groundtruth import check_surface_reprojection
@@ -25,12 +24,6 @@ def renderer(gl_context, fake_body):
         yield r
 
 
-def _boundary_band(parts: np.ndarray) -> np.ndarray:
-    """Pixels within 1 px of a change of I (silhouette or part boundary)."""
-    k = np.ones((3, 3), np.uint8)
-    return cv2.dilate(parts, k) != cv2.erode(parts, k)
-
-
 @pytest.mark.parametrize("az,el,projection", VIEWS)
 def test_gl_matches_reference(renderer, fake_body, az, el, projection) -> None:
     b = fake_body
@@ -40,7 +33,7 @@ def test_gl_matches_reference(renderer, fake_body, az, el, projection) -> None:
     parts, Ir = f.iuv[..., 0], ref["I"]
     assert f.iuv.shape == (224, 224, 3) and f.iuv.dtype == np.uint8
     assert (Ir > 0).sum() > 2500  # the body is really there
-    core = ~_boundary_band(Ir)
+    core = ~boundary_band(Ir)
     assert (parts == Ir)[core].mean() >= 0.995
     assert (parts != Ir).sum() <= 0.002 * (Ir > 0).sum() + 3  # even counting the band
     same = (parts == Ir) & (Ir > 0)
