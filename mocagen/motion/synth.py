@@ -1,7 +1,7 @@
 """Built-in procedural motions for the demo (``mocagen motions synth``).
 
 Eight clips (walk, run, jump, wave, squat, turn, kick, sit_to_stand; 2-5 s at 30 fps)
-on a 24-joint skeleton with Mixamo joint names (detected as the ``mixamo`` map),
+on a 25-joint skeleton with Mixamo joint names (detected as the ``mixamo`` map),
 written as BVH so the demo goes through the same reader and retargeter as user files.
 Joint angles are smooth periodic or eased curves within human ranges; the root path
 comes from the stance foot (no foot skating) and the body is put on the ground
@@ -201,7 +201,7 @@ def _place(rot: np.ndarray, progress: bool, air: np.ndarray | None) -> np.ndarra
 
 
 def synth_clip(name: str) -> tuple[np.ndarray, np.ndarray]:
-    """Local rotations (T, 24, 3, 3) and root translation (T, 3) metres of clip ``name``."""
+    """Local rotations (T, 25, 3, 3) and root translation (T, 3) metres of clip ``name``."""
     duration, fn, progress, yaw, air = CLIPS[name]
     t = np.arange(int(round(duration * FPS)) + 1) / FPS
     rot = np.broadcast_to(np.eye(3), (len(t), len(NAMES), 3, 3)).copy()

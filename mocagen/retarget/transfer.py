@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mocagen.body.rotations import (
+    axis_angle_to_matrix,
     matrix_to_axis_angle,
     matrix_to_quaternion,
     quaternion_to_matrix,
@@ -101,16 +102,24 @@ def _vectors(P: np.ndarray, spec: tuple, t2s: dict[int, int]) -> np.ndarray:  # 
     return P[:, t2s[spec[2]]] - P[:, t2s[spec[1]]]
 
 
-def _template_vector(rest: np.ndarray, spec: tuple) -> np.ndarray:  # type: ignore[type-arg]
+def _template_vector(rest: np.ndarray, spec: tuple, joint: int) -> np.ndarray:  # type: ignore[type-arg]
+    """Template-side twist reference of a plan spec in ``joint``'s rest frame (unit (3,)).
+
+    Hinges: the normal (b - a) x (c - b) the limb shows when bent, i.e. knees bent 60 deg
+    about +X (they flex backward; seen from the shin's frame the thigh turns instead) and
+    elbows in their rest bend plane (anny's rest arm is bent ~47 deg; a straight arm flexes
+    the forearm forward, +Z)."""
     if spec[0] != "hinge":
         return unit(rest[spec[2]] - rest[spec[1]])
     a, b, c = (rest[i] for i in spec[1:])
-    n = np.cross(unit(b - a), unit(c - b))
-    if spec[1] in (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"]) or np.linalg.norm(n) < 0.2:
-        # knees bend backward: normal +X; a straight rest arm: the forearm flexes forward (+Z)
-        return np.array([1.0, 0, 0]) if spec[1] in (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"]) \
-            else unit(np.cross(unit(b - a), np.array([0.0, 0, 1])))  # fmt: skip
-    return unit(n)
+    upper, lower = unit(b - a), unit(c - b)
+    if spec[1] in (JOINT_INDEX["left_hip"], JOINT_INDEX["right_hip"]):
+        bend = axis_angle_to_matrix(np.array([np.pi / 3, 0, 0]))
+        if joint == spec[1]:
+            return unit(np.cross(upper, bend @ lower))
+        return unit(np.cross(bend.T @ upper, lower))
+    n = np.cross(upper, lower)
+    return unit(n) if np.linalg.norm(n) > 0.2 else unit(np.cross(upper, np.array([0.0, 0, 1])))
 
 
 def _local_mean(W: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, float]:
@@ -180,7 +189,7 @@ def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tupl
         if spec is None:
             M[j] = swing(M0 @ u_t, u_s) @ M0
             continue
-        v_t = _template_vector(rest, spec)
+        v_t = _template_vector(rest, spec, j)
         v_s, strength = _local_mean(Wj, _vectors(P, spec, plan.t2s))
         if spec[0] == "hinge" and strength < _WEAK_HINGE:
             v_t, (v_s, _) = np.array([0.0, 0, 1]), _local_mean(Wj, forward)

@@ -1,0 +1,158 @@
+"""``mocagen motions``: inspect, convert, check and synthesize motion clips."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from mocagen.errors import MocagenError
+
+_map_option = click.option("--map", "joint_map", default=None, metavar="NAME|FILE.yaml",
+                           help="Joint map: a built-in name or a YAML file (default: detect).")  # fmt: skip
+_unit_option = click.option("--unit-scale", type=float, default=None, metavar="M",
+                            help="Metres per file unit (default: inferred).")  # fmt: skip
+_template_option = click.option("--template", "template_path", type=click.Path(dir_okay=False), default=None,
+                                help="Body template .npz (default: the cached one).")  # fmt: skip
+
+
+def _template(path: str | None) -> Any:
+    from mocagen.body.template import load_template
+
+    return load_template(path)
+
+
+@click.group("motions")
+def motions() -> None:
+    """Inspect, convert, check and synthesize motion clips."""
+
+
+def _inspect_one(path: str, joint_map: str | None, unit_scale: float | None) -> dict[str, Any]:
+    from mocagen.body.skeleton import JOINT_NAMES
+    from mocagen.motion import load_motion
+    from mocagen.retarget.maps import get_map
+
+    clip = load_motion(path, unit_scale=unit_scale)
+    info: dict[str, Any] = {
+        "file": path, "joints": clip.num_joints, "joint_names": list(clip.joint_names), "fps": clip.fps,
+        "frames": clip.num_frames, "duration_s": (clip.num_frames - 1) / clip.fps if clip.fps else 0.0,
+        "unit_scale_m": clip.unit_scale, "units": str(clip.meta.get("units", "")), "up_axis": clip.up_axis,
+    }  # fmt: skip
+    try:
+        jmap = get_map(joint_map, clip.joint_names, path)
+        covered = jmap.resolve(clip.joint_names)
+        info.update(joint_map=jmap.name, coverage=len(covered) + 1,
+                    covered=["root"] + [JOINT_NAMES[j] for j in sorted(covered)])  # fmt: skip
+    except MocagenError as exc:
+        info.update(joint_map=None, coverage=0, error=str(exc))
+    return info
+
+
+@motions.command("inspect")
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@_map_option
+@_unit_option
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per file.")
+def inspect_cmd(files: tuple[str, ...], joint_map: str | None, unit_scale: float | None, as_json: bool) -> None:
+    """Joints, fps, frames, duration, units, detected map and coverage of FILES."""
+    failed = 0
+    for path in files:
+        try:
+            info = _inspect_one(path, joint_map, unit_scale)
+        except MocagenError as exc:
+            click.echo(f"error: {exc}", err=True)
+            failed += 1
+            continue
+        if as_json:
+            click.echo(json.dumps(info))
+            continue
+        click.echo(f"{path}\n  joints {info['joints']}, {info['frames']} frames at {info['fps']:.4g} fps "
+                   f"({info['duration_s']:.2f} s), {info['unit_scale_m']:.6g} m/unit ({info['units']}), "
+                   f"{info['up_axis'].upper()} up")  # fmt: skip
+        if info["joint_map"]:
+            click.echo(f"  map {info['joint_map']}: {info['coverage']}/58 template joints: {', '.join(info['covered'])}")
+        else:
+            click.echo(f"  no joint map: {info.get('error')}")
+    if failed:
+        sys.exit(2)
+
+
+@motions.command("convert")
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output directory.")
+@_map_option
+@_unit_option
+@_template_option
+def convert(files: tuple[str, ...], out_dir: str, joint_map: str | None, unit_scale: float | None,
+            template_path: str | None) -> None:  # fmt: skip
+    """Retarget FILES onto the template and write OUT/<name>.npz (README 'Retargeted clip')."""
+    from mocagen.retarget.cache import retarget_file, save_clip
+
+    template = _template(template_path)
+    failures: list[tuple[str, str]] = []
+    for path in files:
+        try:
+            clip = retarget_file(path, template, joint_map, unit_scale)
+            dest = save_clip(clip, Path(out_dir) / (Path(path).stem + ".npz"))
+            click.echo(f"{path} -> {dest} ({clip.num_frames} frames, map {clip.joint_map}, "
+                       f"{int(clip.coverage.sum())}/58 joints)")  # fmt: skip
+        except MocagenError as exc:
+            failures.append((path, str(exc)))
+    if failures:
+        click.echo(f"{len(failures)} of {len(files)} files failed:", err=True)
+        for path, reason in failures:
+            click.echo(f"  {path}: {reason}", err=True)
+        sys.exit(2)
+
+
+@motions.command("check")
+@click.argument("files", nargs=-1, required=True, type=click.Path())
+@_map_option
+@_unit_option
+@_template_option
+@click.option("--json", "as_json", is_flag=True, help="One JSON object per file.")
+def check(files: tuple[str, ...], joint_map: str | None, unit_scale: float | None, template_path: str | None,
+          as_json: bool) -> None:  # fmt: skip
+    """Retarget error table of FILES; exits 1 when a bound is missed (README 'Check table')."""
+    from mocagen.motion import load_motion
+    from mocagen.retarget.check import BOUNDS, check_transfer
+    from mocagen.retarget.transfer import transfer
+
+    template = _template(template_path)
+    bad = 0
+    if not as_json:
+        click.echo(f"{'file':40s} {'map':13s} {'frames':>6s} {'bones':>5s} {'med°':>6s} {'p95°':>6s} {'max°':>6s} "
+                   f"{'contacts':>8s} {'foot cm':>7s} {'ground cm':>9s} {'NaN':>4s}  ok")  # fmt: skip
+    for path in files:
+        try:
+            row = check_transfer(transfer(load_motion(path, unit_scale=unit_scale), template, joint_map))
+        except MocagenError as exc:
+            bad += 1
+            click.echo(json.dumps({"file": path, "error": str(exc), "ok": False}) if as_json else f"{path}: error: {exc}")
+            continue
+        bad += not row.ok
+        if as_json:
+            click.echo(json.dumps(row.as_dict()))
+        else:
+            click.echo(f"{Path(path).name[:40]:40s} {row.joint_map[:13]:13s} {row.frames:6d} {row.bones:5d} "
+                       f"{row.angle_median_deg:6.3f} {row.angle_p95_deg:6.3f} {row.angle_max_deg:6.2f} "
+                       f"{row.contact_frames:8d} {row.contact_height_max_cm:7.2f} {row.ground_min_cm:9.2f} "
+                       f"{row.nan_count:4d}  {'yes' if row.ok else 'NO'}")  # fmt: skip
+    if not as_json:
+        click.echo(f"bounds: median < {BOUNDS['angle_median_deg']} deg, p95 < {BOUNDS['angle_p95_deg']} deg, "
+                   f"foot at contacts <= {BOUNDS['contact_height_max_cm']} cm, no NaN")  # fmt: skip
+    if bad:
+        sys.exit(1)
+
+
+@motions.command("synth")
+@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output directory.")
+def synth(out_dir: str) -> None:
+    """Write the built-in procedural clips (walk, run, jump, ...) as BVH into OUT."""
+    from mocagen.motion.synth import write_synth_clips
+
+    for path in write_synth_clips(out_dir):
+        click.echo(str(path))
