@@ -55,8 +55,11 @@ class BuildResult:
 
 def _template_path(recipe: Recipe) -> str:
     from mocagen.body.template import default_template_path
+    from mocagen.pipeline.inputs import resolve_input_path
 
-    return str(Path(recipe.sources.template).resolve()) if recipe.sources.template else str(default_template_path())
+    if not recipe.sources.template:
+        return str(default_template_path())
+    return str(resolve_input_path(recipe, recipe.sources.template).resolve())
 
 
 def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:
@@ -70,7 +73,7 @@ def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:
     template = load_template(tpath)
     worker_template(tpath, template.content_hash)
     motions = resolve_motions(recipe, out)
-    identities = resolve_identities(recipe)
+    identities = resolve_identities(recipe, template, out)
     tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map)
              for m in motions]
     t0 = time.monotonic()

@@ -9,6 +9,7 @@ optional ``source_fps``.
 
 from __future__ import annotations
 
+import importlib
 import os
 import zipfile
 from dataclasses import dataclass
@@ -84,8 +85,15 @@ def retarget_motion(path: str, template: Any, joint_map: str = "auto") -> Loaded
     """BVH / FBX -> the template's 58 joints at 30 fps, through ``mocagen.retarget``."""
     from mocagen.errors import require
 
-    retarget = require("mocagen.retarget", "dev", "retargeting motion files")
-    fn = getattr(retarget, "retarget_file", None)
+    require("mocagen.retarget", "dev", "retargeting motion files")
+    fn = None
+    for module in ("mocagen.retarget", "mocagen.retarget.cache"):
+        try:
+            fn = getattr(importlib.import_module(module), "retarget_file", None)
+        except ImportError:
+            continue
+        if fn is not None:
+            break
     if fn is None:
         raise MocagenError("mocagen.retarget provides no retarget_file(); this build cannot read BVH/FBX motions")
     kwargs: dict[str, Any] = {} if joint_map == "auto" else {"joint_map": joint_map}

@@ -70,12 +70,25 @@ def synth_motions(out_dir: Path) -> Path:
     return out_dir
 
 
+def resolve_input_path(recipe: Recipe, path: str) -> Path:
+    """A recipe's input path: as given (absolute, ~, or relative to the working directory),
+    else relative to the recipe's folder, else to its parent (a repository's recipes/)."""
+    p = Path(os.path.expanduser(path))
+    if p.is_absolute() or p.exists() or recipe.source_path.startswith("<"):
+        return p
+    here = Path(recipe.source_path).resolve().parent
+    for base in (here, here.parent):
+        if (base / p).exists():
+            return base / p
+    return p
+
+
 def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
     """All motion inputs of a recipe, sorted by id. Raises RecipeError when nothing matches."""
     src = recipe.sources
     origin = recipe.source_path
     if src.motion_manifest:
-        return _read_motion_manifest(Path(src.motion_manifest), out_dir, origin)
+        return _read_motion_manifest(resolve_input_path(recipe, src.motion_manifest), out_dir, origin)
     files: list[Path] = []
     for pattern in src.motions:
         if pattern == BUILTIN_SYNTH:
@@ -88,7 +101,7 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
                               f"(suffix {', '.join(MOTION_SUFFIXES)}), found none")
         files += matched
     files = sorted({p.resolve() for p in files})
-    root = Path(src.motion_root).resolve() if src.motion_root else _common_root(files)
+    root = Path(os.path.expanduser(src.motion_root)).resolve() if src.motion_root else _common_root(files)
     out = []
     for p in files:
         try:
@@ -136,8 +149,9 @@ def write_motion_manifest(path: Path, motions: list[MotionInput], root: str, lic
     path.write_text(json.dumps(doc, indent=1) + "\n")
 
 
-def resolve_identities(recipe: Recipe) -> IdentityInput:
-    """The identity bank of a recipe: a bank file, sampled with anny, or N(0, 1) betas."""
+def resolve_identities(recipe: Recipe, template: Any = None, out_dir: Path | None = None) -> IdentityInput:
+    """The identity bank of a recipe: a bank file, sampled with anny (cached in
+    ``OUT/inputs/``), or N(0, 1) betas."""
     ident = recipe.sources.identities
     if ident.random is not None:
         if ident.random < 1:
@@ -149,13 +163,16 @@ def resolve_identities(recipe: Recipe) -> IdentityInput:
 
     bank_mod = require("mocagen.sampling.identities", "template", "identity banks")
     if ident.sample is not None:
-        bank = bank_mod.sample_identity_bank(ident.sample, seed=ident.seed)
+        if ident.sample < 1:
+            raise RecipeError(f"{recipe.source_path}: sources.identities.sample: expected an int >= 1, found {ident.sample}")
+        bank = _sampled_bank(bank_mod, ident.sample, ident.seed, template, out_dir)
         source = f"sample:{ident.sample}:{ident.seed}"
     else:
         assert ident.path is not None  # guaranteed by recipe validation
-        if not Path(ident.path).is_file():
+        bank_path = resolve_input_path(recipe, ident.path)
+        if not bank_path.is_file():
             raise RecipeError(f"{recipe.source_path}: sources.identities: expected an identity bank file, found no file {ident.path!r}")
-        bank = bank_mod.load_identity_bank(ident.path)
+        bank = bank_mod.load_identity_bank(bank_path)
         source = f"file:{ident.path}"
     betas = np.asarray(bank.betas, np.float32)
     if betas.ndim != 2 or betas.shape[1] > NUM_BETAS:
@@ -164,3 +181,17 @@ def resolve_identities(recipe: Recipe) -> IdentityInput:
         betas = np.pad(betas, ((0, 0), (0, NUM_BETAS - betas.shape[1])))
     meta = dict(getattr(bank, "meta", {}) or {})
     return IdentityInput([str(i) for i in bank.ids], betas, source, meta)
+
+
+def _sampled_bank(bank_mod: Any, n: int, seed: int, template: Any, out_dir: Path | None) -> Any:
+    """sample_identity_bank through a cache file in OUT/inputs (sampling needs anny + torch)."""
+    cached = None
+    if out_dir is not None and template is not None:
+        cached = out_dir / "inputs" / f"identities-n{n}-seed{seed}-{template.content_hash[:12]}.npz"
+        if cached.is_file():
+            return bank_mod.load_identity_bank(cached)
+    bank = bank_mod.sample_identity_bank(n, seed=seed, template=template)
+    if cached is not None:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        bank_mod.save_identity_bank(bank, cached)
+    return bank

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from mocagen.errors import InputFileError
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import make_split
@@ -140,6 +141,10 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
             good.append((m, p))
         else:
             skipped.append({"input": m.path, "id": m.id, "stage": "motion", "reason": p["reason"]})
+    if not good:
+        first = skipped[0]["reason"] if skipped else "no motion inputs"
+        raise InputFileError(recipe.source_path, "sources", "at least one usable motion",
+                             f"none of {len(motions)} ({first})")
     seq_ids = [m.id for m, _ in good]
     split = make_split(seq_ids, identities.ids, recipe.split.train_fraction, recipe.sampling.shapes_per_sequence,
                        recipe.seed, recipe.split.train_sequences, recipe.split.train_identities, recipe.split.order)

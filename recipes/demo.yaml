@@ -1,0 +1,22 @@
+# The README's main command: `mocagen build recipes/demo.yaml` (about a minute on 2 cores).
+# 8 built-in synthesized motions (mocagen motions synth) x 4 sampled bodies each,
+# 224x224 IUV with full ground truth, split by sequence and identity.
+name: demo
+seed: 2019
+sources:
+  motion_manifest: manifests/demo_motions.json   # the 8 built-in clips, each with its sha256
+  identities: {sample: 16, seed: 1}             # 16 anny bodies projected on the template (cached in out/demo/inputs)
+sampling:
+  shapes_per_sequence: 4
+  frame_stride: 1
+split:
+  train_fraction: 0.9         # 8 sequences -> 7 train, 1 test
+  train_identities: 12        # 16 bodies -> 12 train, 4 test
+render:
+  resolution: [224, 224]
+  channels: [iuv]
+output:
+  dir: out/demo
+  shard_size_mb: 8
+parallel:
+  workers: 2
