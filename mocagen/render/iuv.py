@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import ctypes
 import time
+from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -165,7 +167,9 @@ class IUVRenderer:
         self.program = compile_program(_sources(self.exact))
         self._uniforms = {n: GL.glGetUniformLocation(self.program, n) for n in ("R", "t", "P")}
         colors = ["rgba8", "r32f"] + (["r32i", "rgba32f"] if self.exact else [])
+        self._colors = colors
         self.fbo, self._renderbuffers = create_framebuffer(self.width, self.height, colors)
+        self._fbos = [self.fbo]
         self._draw_buffers = [GL.GL_COLOR_ATTACHMENT0 + i for i in range(len(colors))]
         if not self.want_depth and not self.exact:
             self._draw_buffers[1] = GL.GL_NONE
@@ -234,24 +238,15 @@ class IUVRenderer:
         """
         from OpenGL import GL
 
-        from mocagen.render.gl import projection_matrix
-
         t0 = time.perf_counter()
-        # Expanding for the upload shares nothing with GL state: safe before binding.
-        self.mesh.expand(vertices, out=self._positions)
         self._bind_state()  # no-op unless another renderer drew since our last frame
-        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self._positions.nbytes, ctypes.c_void_p(self._positions.ctypes.data))
-        P = projection_matrix(np.asarray(K, np.float64), self.width, self.height, self.near, self.far, projection)
-        GL.glUniformMatrix3fv(self._uniforms["R"], 1, GL.GL_TRUE, np.asarray(R, np.float32))
-        GL.glUniform3fv(self._uniforms["t"], 1, np.asarray(t, np.float32).reshape(3))
-        GL.glUniformMatrix4fv(self._uniforms["P"], 1, GL.GL_TRUE, P)
+        self._upload(vertices, K, R, t, projection)
         if timings is not None:
             GL.glFinish()
             t1 = time.perf_counter()
             timings["upload"] = timings.get("upload", 0.0) + t1 - t0
             t0 = t1
-        self._clear()
-        GL.glDrawElements(GL.GL_TRIANGLES, self.mesh.faces.size, GL.GL_UNSIGNED_INT, None)
+        self._draw()
         if timings is not None:
             GL.glFinish()
             t1 = time.perf_counter()
@@ -261,6 +256,69 @@ class IUVRenderer:
         if timings is not None:
             timings["readback"] = timings.get("readback", 0.0) + time.perf_counter() - t0
         return frame
+
+    def render_batch(self, vertices: np.ndarray, cameras: Sequence[Any], in_flight: int = 8) -> list[RenderedFrame]:
+        """Render T frames, up to ``in_flight`` of them in flight at once.
+
+        Same pixels as T calls of render_frame; each frame goes to its own framebuffer and
+        is flushed, so llvmpipe rasterizes frame k in its threads while this thread bins
+        frame k + 1; frames are read back in order.
+
+        Args:
+            vertices: (T, V, 3) world positions; cameras: T FrameCamera-like (K, R, t, projection).
+        """
+        from OpenGL import GL
+
+        if len(vertices) != len(cameras):
+            raise RenderError(f"render_batch: {len(vertices)} vertex frames but {len(cameras)} cameras")
+        self._bind_state()
+        slots = self._slots(max(1, int(in_flight)))
+        frames: list[RenderedFrame] = []
+        queue: deque[int] = deque()
+        for k, cam in enumerate(cameras):
+            if len(queue) == len(slots):
+                frames.append(self._read(queue.popleft()))
+            fbo = slots[k % len(slots)]
+            GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
+            self._upload(vertices[k], cam.K, cam.R, cam.t, getattr(cam, "projection", "perspective"))
+            self._draw()
+            GL.glFlush()
+            queue.append(fbo)
+        while queue:
+            frames.append(self._read(queue.popleft()))
+        GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
+        return frames
+
+    def _slots(self, n: int) -> list[int]:
+        """n framebuffers of this renderer's layout (the first is self.fbo)."""
+        from OpenGL import GL
+
+        from mocagen.render.gl import create_framebuffer
+
+        while len(self._fbos) < n:
+            fbo, rbs = create_framebuffer(self.width, self.height, self._colors)
+            GL.glDrawBuffers(len(self._draw_buffers), self._draw_buffers)
+            self._fbos.append(fbo)
+            self._renderbuffers += rbs
+        return self._fbos[:n]
+
+    def _upload(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str) -> None:
+        from OpenGL import GL
+
+        from mocagen.render.gl import projection_matrix
+
+        self.mesh.expand(vertices, out=self._positions)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self._positions.nbytes, ctypes.c_void_p(self._positions.ctypes.data))
+        P = projection_matrix(np.asarray(K, np.float64), self.width, self.height, self.near, self.far, projection)
+        GL.glUniformMatrix3fv(self._uniforms["R"], 1, GL.GL_TRUE, np.asarray(R, np.float32))
+        GL.glUniform3fv(self._uniforms["t"], 1, np.asarray(t, np.float32).reshape(3))
+        GL.glUniformMatrix4fv(self._uniforms["P"], 1, GL.GL_TRUE, P)
+
+    def _draw(self) -> None:
+        from OpenGL import GL
+
+        self._clear()
+        GL.glDrawElements(GL.GL_TRIANGLES, self.mesh.faces.size, GL.GL_UNSIGNED_INT, None)
 
     def render_frame(self, vertices: np.ndarray, camera: Any, timings: dict[str, float] | None = None) -> RenderedFrame:
         """Render with a mocagen.sampling.camera.FrameCamera (its K, R, t, projection)."""
@@ -278,9 +336,13 @@ class IUVRenderer:
             GL.glClearBufferfv(GL.GL_COLOR, 3, zero)
         GL.glClearBufferfv(GL.GL_DEPTH, 0, np.ones(1, np.float32))
 
-    def _read(self) -> RenderedFrame:
+    def _read(self, fbo: int | None = None) -> RenderedFrame:
+        from OpenGL import GL
+
         from mocagen.render.gl import read_attachment
 
+        if fbo is not None:
+            GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, fbo)
         H, W = self.height, self.width
         out = RenderedFrame()
         if "iuv" in self.channels:
@@ -310,7 +372,7 @@ class IUVRenderer:
         if getattr(self, "fbo", None):
             _BOUND[0] = None
             self.context.make_current()
-            GL.glDeleteFramebuffers(1, [self.fbo])
+            GL.glDeleteFramebuffers(len(self._fbos), self._fbos)
             GL.glDeleteRenderbuffers(len(self._renderbuffers), self._renderbuffers)
             GL.glDeleteBuffers(len(self._buffers), self._buffers)
             GL.glDeleteVertexArrays(1, [self.vao])

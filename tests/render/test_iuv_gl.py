@@ -108,3 +108,24 @@ def test_renderer_input_errors(gl_context, fake_body) -> None:
         IUVRenderer(fake_body, 64, 64, channels=("rgb",))
     with IUVRenderer(fake_body, 32, 32) as r, pytest.raises(RenderError, match="expected shape"):
         r.render(fake_body.vertices[:10], np.eye(3), np.eye(3), np.zeros(3))
+
+
+def test_render_batch_equals_single_frames(renderer, fake_body) -> None:
+    b = fake_body
+    rng = np.random.default_rng(5)
+    verts, cams = [], []
+    for k in range(11):  # more frames than slots in flight
+        a = rng.uniform(0, 2 * np.pi)
+        Ry = np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]])
+        v = (b.vertices @ Ry.T).astype(np.float32)
+        verts.append(v)
+        cams.append(frame_camera(make_camera(20 * k, 10, 3.0, 50), b.joints @ Ry.T, v))
+    batch = renderer.render_batch(np.stack(verts), cams, in_flight=4)
+    assert len(batch) == 11
+    for v, fc, got in zip(verts, cams, batch, strict=True):
+        want = renderer.render_frame(v, fc)
+        np.testing.assert_array_equal(got.iuv, want.iuv)
+        np.testing.assert_array_equal(got.depth, want.depth)
+        np.testing.assert_array_equal(got.face_id, want.face_id)
+    with pytest.raises(RenderError, match="cameras"):
+        renderer.render_batch(np.stack(verts[:2]), cams[:1])
