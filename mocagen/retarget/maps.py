@@ -191,7 +191,7 @@ def detect_map(source_names: list[str], path: str | os.PathLike[str] = "<clip>")
             path, "skeleton", f"joint names of a known skeleton ({', '.join(BUILTIN_MAPS)})",
             f"{len(source_names)} joints: {shown}",
             "write a YAML joint map ('joints: {pelvis: Hips, left_hip: ..., ...}', see README 'Joint maps') "
-            "and pass it with --map FILE (CLI) or motion.joint_map (recipe)",
+            "and pass it with --map FILE (CLI) or sources.joint_map (recipe)",
         )  # fmt: skip
     return best[1]
 
