@@ -135,7 +135,7 @@ CHANNELS: tuple[str, ...] = ("iuv", "depth", "face_id")
 SHARD_ATTRS: dict[str, tuple[str, str]] = {
     "schema_version": ("int", "SCHEMA_VERSION of this file"),
     "template_hash": ("str", "Template.content_hash of the body template used"),
-    "recipe_hash": ("str", "sha256 of the resolved recipe (plan/recipe.json)"),
+    "recipe_hash": ("str", "sha256 of the content keys of the resolved recipe (plan/recipe.json)"),
     "mocagen_version": ("str", "mocagen.__version__ that wrote it"),
     "split": ("str", "'train' or 'test'"),
     "shard_index": ("int", "index within the split"),
@@ -145,6 +145,7 @@ SHARD_ATTRS: dict[str, tuple[str, str]] = {
     "width": ("int", "image width W, pixels"),
     "channels": ("str", "JSON list of the image channels present"),
     "compression": ("str", "JSON of the compression settings used"),
+    "skipped": ("str", "JSON list of the clips planned here but skipped, with reasons"),
 }
 
 SPLITS: tuple[str, ...] = ("train", "test")
