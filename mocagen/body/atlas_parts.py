@@ -99,18 +99,68 @@ def _segment_scores(skin_weights: np.ndarray, faces: np.ndarray, smooth_iters: i
     return scores[faces].mean(1)
 
 
-def _majority_filter(labels: np.ndarray, neighbours: np.ndarray, active: np.ndarray, iters: int) -> np.ndarray:
-    """Relabel a face whose edge neighbours (F, 3) agree 2 or 3 to 1 on another label."""
+def _majority_filter(labels: np.ndarray, weights: sp.csr_matrix, active: np.ndarray, iters: int) -> np.ndarray:
+    """Relabel a cell when more than half of its boundary (``weights`` (C, C): shared edges)
+    borders one other label: removes spikes and single-cell notches."""
     labels = labels.copy()
+    n_labels = int(labels.max()) + 1
     for _ in range(iters):
-        nb = labels[neighbours]
-        two = np.where(nb[:, 0] == nb[:, 1], nb[:, 0], np.where(nb[:, 2] == nb[:, 1], nb[:, 1],
-                                                                 np.where(nb[:, 0] == nb[:, 2], nb[:, 0], -1)))  # fmt: skip
-        change = active & (two >= 0) & (two != labels)
+        onehot = sp.csr_matrix((np.ones(len(labels)), (np.arange(len(labels)), labels)), shape=(len(labels), n_labels))
+        votes = (weights @ onehot).toarray()
+        top = votes.argmax(1)
+        change = active & (top != labels) & (votes[np.arange(len(labels)), top] > 0.5 * votes.sum(1))
         if not change.any():
             break
-        labels[change] = two[change]
+        labels[change] = top[change]
     return labels
+
+
+KAPPA = 0.2  # area cost of relabelling a face, see _smooth_boundaries
+
+
+def _smooth_boundaries(
+    labels: np.ndarray, vertices: np.ndarray, faces: np.ndarray, active: np.ndarray, iters: int = 30
+) -> np.ndarray:
+    """Shorten part boundaries by relabelling single faces (iterated conditional modes).
+
+    Energy: boundary length plus, per face moved away from its input label, ``KAPPA`` times
+    its area over the median edge length. A staircase step across a quad becomes the quad's
+    diagonal; a boundary never migrates because moving it costs area and gains no length.
+    Conflicts are avoided by moving only faces whose gain beats all their neighbours'.
+    """
+    nb = uvlib.face_neighbours(faces)
+    p = vertices[faces].astype(np.float64)
+    edge_len = np.stack([np.linalg.norm(p[:, (k + 1) % 3] - p[:, k], axis=1) for k in range(3)], 1)
+    edge_len = np.where(nb >= 0, edge_len, 0.0)
+    nb = np.where(nb >= 0, nb, np.arange(len(faces))[:, None])
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    cost = KAPPA * area / np.median(edge_len[edge_len > 0])
+    init, labels = labels, labels.copy()
+    for _ in range(iters):
+        nbl = labels[nb]
+        cand = np.concatenate([labels[:, None], nbl], axis=1)  # (F, 4)
+        energy = (edge_len[:, None, :] * (cand[:, :, None] != nbl[:, None, :])).sum(2)
+        energy += cost[:, None] * (cand != init[:, None])
+        best = energy.argmin(1)
+        gain = np.where(active, energy[:, 0] - energy[np.arange(len(faces)), best], 0.0)
+        gain[~(gain > 1e-12)] = 0.0
+        move = (gain > 0) & (gain[:, None] >= np.where(nb != np.arange(len(faces))[:, None], gain[nb], -1.0)).all(1)
+        if not move.any():
+            break
+        labels[move] = cand[np.arange(len(faces)), best][move]
+    return labels
+
+
+def face_cells(faces: np.ndarray) -> np.ndarray:
+    """(F,) cell of each face: faces 2i and 2i+1 form one quad cell when every such pair
+    shares an edge (a triangulated quad mesh, as anny's), else every face is its own cell.
+    Labelling quads keeps part boundaries on the quad grid's edge loops."""
+    F = len(faces)
+    if F and F % 2 == 0:
+        a, b = faces[0::2], faces[1::2]
+        if ((a[:, :, None] == b[:, None, :]).any(2).sum(1) == 2).all():
+            return np.arange(F) // 2
+    return np.arange(F)
 
 
 def _merge_islands(labels: np.ndarray, adjacency: sp.csr_matrix, active: np.ndarray) -> np.ndarray:
@@ -201,6 +251,10 @@ def _symmetrize(parts: np.ndarray, centroids: np.ndarray, mirror: np.ndarray) ->
     return parts
 
 
+def _all_discs(parts: np.ndarray, faces: np.ndarray, skin: np.ndarray) -> bool:
+    return all(uvlib.disc_check(faces[skin & (parts == p)]).is_disc for p in np.unique(parts[skin]))
+
+
 def assign_parts(
     vertices: np.ndarray, faces: np.ndarray, skin_weights: np.ndarray, joints: np.ndarray, vertex_flip: np.ndarray
 ) -> np.ndarray:
@@ -210,22 +264,32 @@ def assign_parts(
     vertex_flip (V,) mirror vertex of each vertex.
     """
     adjacency = uvlib.face_adjacency(faces)
-    neighbours = uvlib.face_neighbours(faces)
-    neighbours = np.where(neighbours >= 0, neighbours, np.arange(len(faces))[:, None])
     skin = skin_faces(faces, adjacency)
     centroids = vertices[faces].astype(np.float64).mean(1)
     mirror = face_mirror(faces, vertex_flip)
+    # 0. Work on cells (quads where the mesh has them): (C, C) shared-edge weights, cell means.
+    cell = face_cells(faces)
+    n_cells = int(cell.max()) + 1
+    member = sp.csr_matrix((np.ones(len(faces)), (np.arange(len(faces)), cell)), shape=(len(faces), n_cells))
+    weights = (member.T @ adjacency.astype(np.float64) @ member).tolil()
+    weights.setdiag(0)
+    weights = weights.tocsr()
+    cell_adj = (weights > 0).astype(np.int8).tocsr()
+    size = np.asarray(member.sum(0)).ravel()
+    cell_mean = sp.diags(1.0 / size) @ member.T
+    cell_skin = np.asarray(cell_mean @ skin.astype(np.float64)).ravel() > 0.5
+    cell_centre = np.asarray(cell_mean @ centroids)
     # 1. Segments: argmax of the smoothed summed skin weights, one island each, spikes removed.
-    seg = _segment_scores(skin_weights, faces, smooth_iters=8).argmax(1)
-    seg = _merge_islands(_majority_filter(_merge_islands(seg, adjacency, skin), neighbours, skin, 20),
-                         adjacency, skin)  # fmt: skip
-    # 2. Split each segment into its DensePose parts.
-    parts = np.zeros(len(faces), dtype=np.int64)
+    seg = np.asarray(cell_mean @ _segment_scores(skin_weights, faces, smooth_iters=8)).argmax(1)
+    seg = _merge_islands(seg, cell_adj, cell_skin)
+    seg = _merge_islands(_majority_filter(seg, weights, cell_skin, 20), cell_adj, cell_skin)
+    # 2. Split each segment into its DensePose parts; clean up; left half copied to the right.
+    parts = np.zeros(n_cells, dtype=np.int64)
     for s, segment in enumerate(SEGMENTS):
-        parts[seg == s] = _split_segment(segment, centroids, seg == s, joints)
-    parts = _symmetrize(parts, centroids, mirror)
-    parts = _merge_islands(_majority_filter(parts, neighbours, skin, 20), adjacency, skin)
-    parts = _symmetrize(parts, centroids, mirror)
+        parts[seg == s] = _split_segment(segment, cell_centre, seg == s, joints)
+    parts = _merge_islands(_majority_filter(parts, weights, cell_skin, 20), cell_adj, cell_skin)[cell]
+    smooth = _merge_islands(_smooth_boundaries(parts, vertices, faces, skin), adjacency, skin)
+    parts = _symmetrize(smooth if _all_discs(smooth, faces, skin) else parts, centroids, mirror)
     # 3. Extra shells take the part of the nearest skin face.
     if (~skin).any():
         near = cKDTree(centroids[skin]).query(centroids[~skin])[1]

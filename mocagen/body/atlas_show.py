@@ -13,14 +13,27 @@ import numpy as np
 
 from mocagen.body.atlas import NUM_PARTS, PART_NAMES
 
+# Base RGB per body segment; a pair's front (or left head half) is lighter, its back darker.
+_SEGMENT_RGB = {
+    (1, 2): (200, 60, 60), (3,): (150, 80, 200), (4,): (90, 60, 160), (5,): (140, 90, 40),
+    (6,): (200, 140, 80), (7, 9): (230, 120, 30), (8, 10): (240, 90, 150), (11, 13): (30, 160, 160),
+    (12, 14): (170, 50, 170), (17, 15): (40, 90, 220), (18, 16): (40, 190, 230),
+    (19, 21): (50, 170, 60), (20, 22): (150, 170, 30), (23, 24): (230, 200, 40),
+}  # fmt: skip
+
 
 def part_colours() -> np.ndarray:
-    """(25, 3) uint8 BGR colour of each part (0 = background, white)."""
-    import cv2
-    hues = (np.arange(NUM_PARTS) * 0.381966 * 180) % 180
-    hsv = np.stack([hues, np.full(NUM_PARTS, 170), np.where(np.arange(NUM_PARTS) % 2, 235, 175)], 1)
-    bgr = cv2.cvtColor(hsv.astype(np.uint8)[None], cv2.COLOR_HSV2BGR)[0]
-    return np.vstack([[255, 255, 255], bgr]).astype(np.uint8)
+    """(25, 3) uint8 BGR colour of each part (0 = background, white): one hue per segment,
+    front halves light, back halves dark."""
+    rgb = np.full((NUM_PARTS + 1, 3), 255.0)
+    for parts, base in _SEGMENT_RGB.items():
+        c = np.array(base, dtype=np.float64)
+        if len(parts) == 1:
+            rgb[parts[0]] = c
+        else:
+            rgb[parts[0]] = 0.7 * c
+            rgb[parts[1]] = 0.6 * c + 0.4 * 255
+    return np.round(rgb[:, ::-1]).astype(np.uint8)
 
 
 def _draw_view(vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, size: int, back: bool) -> np.ndarray:
