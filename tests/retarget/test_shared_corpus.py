@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocagen.errors import InputFileError
+from mocagen.errors import DependencyError, InputFileError
 from mocagen.motion import load_motion
 from mocagen.retarget.check import check_transfer
 from mocagen.retarget.transfer import transfer
@@ -23,6 +23,8 @@ EXPECTED_MAP = {"cmu_mb/01_01.bvh": "cmu_mb", "edge/pfnn_hierarchy.bvh": "cmu_mb
 def _load(path: Path):  # type: ignore[no-untyped-def]
     try:
         return load_motion(path)
+    except DependencyError as exc:
+        pytest.skip(f"FBX reader dependency missing: {exc}")
     except InputFileError as exc:
         if path.suffix.lower() == ".fbx" and "not implemented" in str(exc):
             pytest.skip("FBX reader not available yet")
