@@ -179,6 +179,15 @@ class FrameCamera:
     joints_depth: np.ndarray
     min_depth_m: float
 
+    def to_record(self) -> dict[str, np.ndarray]:
+        """The per-frame camera fields as float32 arrays for a shard: K (3, 3), R (3, 3),
+        t (3,), box (4,), weak_perspective (3,), wp_residual_px ()."""
+        return {
+            "K": self.K.astype(np.float32), "R": self.R.astype(np.float32), "t": self.t.astype(np.float32),
+            "box": self.box.astype(np.float32), "weak_perspective": self.weak_perspective.astype(np.float32),
+            "wp_residual_px": np.float32(self.wp_residual_px),
+        }  # fmt: skip
+
 
 def look_at_rotation(eye: np.ndarray, target: np.ndarray, roll_deg: float = 0.0) -> np.ndarray:
     """(3, 3) world-to-camera rotation of an OpenCV camera at ``eye`` looking at ``target``,

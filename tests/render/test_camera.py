@@ -111,3 +111,12 @@ def test_errors() -> None:
     V = _body(np.random.default_rng(2))
     with pytest.raises(RenderError, match="from the camera"):
         frame_camera(make_camera(0, 0, 0.3, 45), V[:5], V)
+
+
+def test_frame_record() -> None:
+    V = _body(np.random.default_rng(4))
+    rec = frame_camera(make_camera(10, 5, 4, 45), V[:5], V).to_record()
+    assert {k: v.shape for k, v in rec.items()} == {
+        "K": (3, 3), "R": (3, 3), "t": (3,), "box": (4,), "weak_perspective": (3,), "wp_residual_px": (),
+    }  # fmt: skip
+    assert all(v.dtype == np.float32 for v in rec.values())

@@ -27,10 +27,16 @@ print(json.dumps({**ctx.info(), "count": int((f.iuv[..., 0] == 7).sum()), "u": i
 """
 
 
-def _probe(name: str) -> dict:
-    env = {**os.environ, "MOCAGEN_GL": name}
+def _run(name: str, **env_extra: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MOCAGEN_GL": name, **env_extra}
     env.pop("PYOPENGL_PLATFORM", None)
-    proc = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
+    if "MOCAGEN_EGL_DEVICE" not in env_extra:
+        env.pop("MOCAGEN_EGL_DEVICE", None)
+    return subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
+
+
+def _probe(name: str, **env_extra: str) -> dict:
+    proc = _run(name, **env_extra)
     if proc.returncode != 0:
         last = (proc.stderr.strip().splitlines() or ["?"])[-1]
         if "no off-screen OpenGL" in last:
@@ -48,6 +54,29 @@ def test_platform_renders(name: str) -> None:
     # the triangle spans 16 x 16 px around the centre: 128 px of area
     assert 120 <= info["count"] <= 136
     assert info["u"] in (127, 128)
+
+
+@pytest.mark.gl
+def test_egl_device_choice() -> None:
+    info = _probe("egl", MOCAGEN_EGL_DEVICE="0")
+    if not info["detail"].startswith("device 0"):
+        pytest.skip(f"EGL works here without device enumeration: {info['detail']}")
+    proc = _run("egl", MOCAGEN_EGL_DEVICE="99")
+    assert proc.returncode != 0
+    assert "MOCAGEN_EGL_DEVICE='99': expected an index in 0.." in proc.stderr
+    assert "install:" in proc.stderr
+
+
+def test_prepare_worker_sets_llvmpipe_threads(monkeypatch) -> None:
+    monkeypatch.setenv("LP_NUM_THREADS", "1")  # records the original, restored afterwards
+    monkeypatch.delenv("LP_NUM_THREADS")
+    platforms.prepare_worker(1)
+    assert os.environ.get("LP_NUM_THREADS") is None or (os.cpu_count() or 1) <= 1
+    platforms.prepare_worker(os.cpu_count() or 1)
+    assert os.environ["LP_NUM_THREADS"] == "0"
+    monkeypatch.setenv("LP_NUM_THREADS", "3")
+    platforms.prepare_worker(64)
+    assert os.environ["LP_NUM_THREADS"] == "3"  # an explicit setting wins
 
 
 def test_mocagen_gl_validation(monkeypatch) -> None:
