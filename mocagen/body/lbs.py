@@ -8,6 +8,7 @@ beta (B,) shape coefficients, root_translation (T, 3) metres.
 from __future__ import annotations
 
 from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 

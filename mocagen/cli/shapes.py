@@ -1,0 +1,57 @@
+"""``mocagen shapes sample | show``: identity banks."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+
+@click.group()
+def shapes() -> None:
+    """Identity banks: 50 shape coefficients per body identity."""
+
+
+@shapes.command("sample")
+@click.option("--n", "n", type=click.IntRange(1, 1_000_000), default=2781, show_default=True, help="Identities.")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--ages", type=click.Choice(["adult", "child", "elder"]), default="adult", show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Bank file (.npz or .csv).")
+@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None)
+def sample_cmd(n: int, seed: int, ages: str, out: Path, template_path: Path | None) -> None:
+    """Sample identities from anny and project them onto the template (needs the 'template' extra)."""
+    from mocagen.body.template import load_template
+    from mocagen.sampling.identities import sample_identity_bank, save_identity_bank
+
+    t = load_template(template_path)
+    bank = sample_identity_bank(n, seed, t, ages=ages)
+    save_identity_bank(bank, out)
+    click.echo(f"wrote {out}: {len(bank)} identities")
+    click.echo(_summary(bank))
+
+
+@shapes.command("show")
+@click.argument("bank_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+def show_cmd(bank_path: Path) -> None:
+    """Summarize a bank: count, sexes, stature and BMI ranges."""
+    from mocagen.sampling.identities import load_identity_bank
+
+    bank = load_identity_bank(bank_path)
+    click.echo(f"{bank_path}: {len(bank)} identities, betas {bank.betas.shape}")
+    click.echo(_summary(bank))
+
+
+def _summary(bank) -> str:
+    lines = []
+    meta = bank.meta
+    if "sex" in meta and "stature_m" in meta:
+        for sex in ("male", "female"):
+            m = meta["sex"] == sex
+            if m.any():
+                s = meta["stature_m"][m]
+                lines.append(f"  {sex}: {int(m.sum())}, stature {s.mean():.3f} m (SD {s.std():.3f})")
+    if "bmi" in meta:
+        b = meta["bmi"]
+        lines.append(f"  BMI {b.min():.1f} .. {b.max():.1f} (median {np.median(b):.1f})")
+    return "\n".join(lines) if lines else "  (no metadata)"

@@ -1,0 +1,77 @@
+"""``mocagen template build | check | show``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+@click.group()
+def template() -> None:
+    """Build, check and show the body template (58 joints, 50 betas, IUV atlas)."""
+
+
+@template.command("build")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Output .npz (default: the cache).")
+@click.option("--seed", type=int, default=None, help="Population seed (default: the fixed built-in one).")
+@click.option("--n-fit", type=int, default=None, help="Bodies the PCA is fitted on (default 1500).")
+@click.option("--force", is_flag=True, help="Rebuild even if the file exists.")
+def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool) -> None:
+    """Derive the template from anny (needs the 'template' extra; a few minutes)."""
+    from mocagen.body.derive import build_template
+    from mocagen.body.template import default_template_path, load_template
+
+    path = out or default_template_path()
+    if path.exists() and not force:
+        t = load_template(path)
+        click.echo(f"{path}: template exists ({t.content_hash[:12]}); use --force to rebuild")
+        return
+    opts = {k: v for k, v in (("seed", seed), ("n_fit", n_fit)) if v is not None}
+    t = build_template(path, **opts)
+    figs = t.meta
+    click.echo(f"{path}: {t.num_vertices} vertices, {len(t.faces)} faces, 58 joints, {t.num_betas} betas, "
+               f"hash {t.content_hash[:12]}, {figs['build_seconds']} s")  # fmt: skip
+    rm = figs["pca_heldout_rmse_mm"]
+    click.echo(f"held-out PCA RMSE: {rm['10']:.2f} mm @10, {rm['50']:.2f} mm @50")
+
+
+@template.command("check")
+@click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--n-heldout", type=int, default=200, show_default=True, help="New bodies to measure (0: use the build record).")
+def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
+    """Recompute the template's figures; exit 1 when one misses its bound."""
+    from mocagen.body.check import check_template
+    from mocagen.body.template import load_template
+
+    t = load_template(file, verify=True)
+    report = check_template(t, n_heldout=n_heldout)
+    if as_json:
+        click.echo(json.dumps(report.as_dict(), indent=1, default=float))
+    else:
+        click.echo(f"template {t.content_hash[:12]} ({report.figures['heldout_source']})")
+        for c in report.checks:
+            value = c.value if not isinstance(c.value, float) else f"{c.value:.4g}"
+            click.echo(f"  {'ok ' if c.ok else 'BAD'} {c.name}: {value}  [{c.bound}]")
+        d = report.figures["distortion_deg"]
+        click.echo(f"  --- UV angle distortion: mean {d['mean']:.2f} deg, p95 {d['p95']:.2f} deg")
+        jr = report.figures.get("joint_regressor_heldout_error_mm") or {}
+        if jr:
+            click.echo(f"  --- joint regressor vs anny joints: mean {jr['mean']:.1f} mm, max {jr['max']:.1f} mm")
+    if not report.ok:
+        raise SystemExit(1)
+
+
+@template.command("show")
+@click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("template.png"), show_default=True)
+def show_cmd(file: Path | None, out: Path) -> None:
+    """Write a PNG: the template coloured by part (front, back) and the 24 UV charts."""
+    from mocagen.body.atlas_show import write_atlas_png
+    from mocagen.body.template import load_template
+
+    t = load_template(file)
+    write_atlas_png(t.vertices, t.faces, t.face_parts, t.corner_uv, out)
+    click.echo(f"wrote {out}")
