@@ -60,10 +60,10 @@ from mocagen.body.atlas_parts import (
     skin_faces,
     vertex_mirror,
 )  # fmt: skip
-from mocagen.body.atlas_report import atlas_report
+from mocagen.body.atlas_report import atlas_failures, atlas_report
 from mocagen.errors import TemplateError
 
-__all__ = ["Atlas", "PART_FLIP", "PART_NAMES", "TORSO_PARTS", "NUM_PARTS", "SEGMENTS", "atlas_report",
+__all__ = ["Atlas", "PART_FLIP", "PART_NAMES", "TORSO_PARTS", "NUM_PARTS", "SEGMENTS", "atlas_failures", "atlas_report",
            "build_atlas", "build_corner_uv", "flip_iuv"]  # fmt: skip
 
 

@@ -76,3 +76,24 @@ def atlas_report(
         "distortion_p95_deg": float(np.percentile(distortion[skin], 95)),
         "extra_shell_faces": int((~skin).sum()),
     }  # fmt: skip
+
+
+MIRROR_ERROR_BOUND = 1e-4
+
+
+def atlas_failures(report: dict[str, Any]) -> list[str]:
+    """The bounds ``mocagen template check`` enforces, as one line per failure (empty = pass):
+    every part non-empty, connected and a disc; UV in [0, 1]; no flipped or collapsed UV
+    triangle; mirror error at most MIRROR_ERROR_BOUND and mirror labels consistent."""
+    out = []
+    for key, what in (("empty_parts", "empty"), ("disconnected_parts", "disconnected"), ("non_disc_parts", "not a disc")):
+        if report[key]:
+            out.append(f"atlas: parts {report[key]} {what}")
+    if report["uv_min"] < 0.0 or report["uv_max"] > 1.0:
+        out.append(f"atlas: UV range [{report['uv_min']:.4f}, {report['uv_max']:.4f}] leaves [0, 1]")
+    if report["flipped_triangles"] or report["degenerate_triangles"]:
+        out.append(f"atlas: {report['flipped_triangles']} flipped and {report['degenerate_triangles']} collapsed UV triangles, expected 0")
+    if report["mirror_error"] > MIRROR_ERROR_BOUND or report["mirror_label_mismatches"]:
+        out.append(f"atlas: mirror error {report['mirror_error']:.2e} (bound {MIRROR_ERROR_BOUND:.0e}), "
+                   f"{report['mirror_label_mismatches']} mirror faces with the wrong part")  # fmt: skip
+    return out

@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 
 from mocagen.body import atlas, uv
-from mocagen.body.atlas import PART_FLIP, TORSO_PARTS, atlas_report, build_atlas, flip_iuv
+from mocagen.body.atlas import (
+    PART_FLIP,
+    TORSO_PARTS,
+    atlas_failures,
+    atlas_report,
+    build_atlas,
+    flip_iuv,
+)
 
 # Angle distortion |3D corner angle - UV corner angle| over all skin corners, measured on the
 # anny mean body (27,420 faces): mean 2.4 deg, p95 8.5 deg. Limbs and torso flatten almost
@@ -56,6 +63,33 @@ def test_lscm_of_a_flat_square_is_a_similarity():
     assert uv.angle_distortion_deg(verts, faces, out[faces]).max() < 1e-6
 
 
+def test_cut_opens_a_grid_along_a_path_and_keeps_a_disc():
+    verts, faces = _grid(7)  # 7 x 7 vertices; vertex (row r, col c) = 7 r + c
+    topo = uv.edge_topology(faces)
+    path = [(7 * r + 3, 7 * (r + 1) + 3) for r in range(3)]  # from the bottom edge to the centre
+    cut = np.array([tuple(e) in path for e in topo.edges.tolist()])
+    new_faces, new_to_old = uv.split_corners(faces, cut)
+    assert len(new_to_old) == 49 + 3  # the 3 path vertices short of the tip are doubled
+    assert uv.disc_check(new_faces).is_disc
+    assert (new_to_old[new_faces] == faces).all()
+    # extremity_cut on a flat square: the centre is the only extremity, cut straight to an edge
+    auto = uv.extremity_cut(verts, faces, radius=0.2)
+    assert 3 <= auto.sum() <= 4 and uv.disc_check(uv.split_corners(faces, auto)[0]).is_disc
+
+
+def test_untangle_unfolds_a_pushed_vertex():
+    verts, faces = _grid(5)
+    flat = verts[:, :2].copy()
+    flat[12] = [0.9, 0.9]  # the centre vertex dragged over its neighbours: several folds
+    area = uv.signed_uv_area(flat[faces])
+    assert (area < 0).sum() >= 2
+    fixed = np.zeros(25, bool)
+    fixed[[0, 24]] = True
+    out = uv.untangle(flat, faces, fixed)
+    assert (uv.signed_uv_area(out[faces]) > 0).all()
+    assert np.array_equal(np.delete(out, 12, 0), np.delete(flat, 12, 0))  # only the culprit moved
+
+
 def test_flip_iuv_permutes_labels_and_mirrors_torso_u():
     iuv = np.zeros((2, 3, 3), np.uint8)
     iuv[0, 0] = (4, 10, 20)  # left hand at the left edge
@@ -73,6 +107,7 @@ def built(template):
 
 
 def _assert_atlas_figures(report: dict) -> None:
+    assert atlas_failures(report) == []
     assert report["empty_parts"] == [] and report["disconnected_parts"] == []
     assert report["non_disc_parts"] == []
     assert sorted(report["parts"]) == list(range(1, 25))
@@ -85,6 +120,15 @@ def _assert_atlas_figures(report: dict) -> None:
     for p, r in report["parts"].items():
         bound = CURVED_PART_P95_BOUND_DEG if p in (3, 4, 5, 6, 23, 24) else LIMB_TORSO_P95_BOUND_DEG
         assert r["distortion_p95_deg"] < bound, (p, r["name"], r["distortion_p95_deg"])
+
+
+def test_atlas_failures_names_each_broken_bound():
+    good = {"empty_parts": [], "disconnected_parts": [], "non_disc_parts": [], "uv_min": 0.02, "uv_max": 0.98,
+            "flipped_triangles": 0, "degenerate_triangles": 0, "mirror_error": 3e-8, "mirror_label_mismatches": 0}  # fmt: skip
+    assert atlas_failures(good) == []
+    bad = dict(good, disconnected_parts=[7], uv_max=1.01, flipped_triangles=3, mirror_error=2e-4)
+    lines = atlas_failures(bad)
+    assert len(lines) == 4 and "[7] disconnected" in lines[0] and "3 flipped" in lines[2]
 
 
 def test_template_build_atlas_figures(template, built):
