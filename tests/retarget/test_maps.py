@@ -64,3 +64,10 @@ def test_yaml_map_errors_name_file_and_key(tmp_path: Path, text: str, where: str
     with pytest.raises(InputFileError) as err:
         load_map(path)
     assert str(err.value).startswith(f"{path}:{where}:" if where else f"{path}:")
+
+
+def test_package_exports_the_public_api() -> None:
+    import mocagen.retarget as retarget
+
+    for name in ("retarget_clip", "retarget_file", "transfer", "load_clip", "save_clip", "detect_map", "load_map"):
+        assert callable(getattr(retarget, name))
