@@ -187,3 +187,24 @@ def check_visibility(
         "visibility", diff.size == 0, got.size, int(diff.size), float(diff.size),
         f"{diff.size} of {got.size} visibility flags disagree with the depth buffer: {diff[:8].tolist()}",
     )  # fmt: skip
+
+
+def check_frame(
+    iuv: np.ndarray, depth: np.ndarray, joints2d: np.ndarray, joints_depth: np.ndarray,
+    visible: np.ndarray, part_sets: list[frozenset[int]], tolerance_m: float | np.ndarray,
+    face_id: np.ndarray | None = None, barycentric: np.ndarray | None = None,
+    vertices: np.ndarray | None = None, faces: np.ndarray | None = None,
+    K: np.ndarray | None = None, R: np.ndarray | None = None, t: np.ndarray | None = None,
+    projection: str = "perspective",
+) -> list[CheckResult]:  # fmt: skip
+    """Every check that the given fields allow, for one stored frame.
+
+    The reprojection check runs when face_id, barycentric, vertices, faces, K, R, t are given.
+    """
+    results = [
+        check_joints_on_parts(iuv, joints2d, visible, part_sets),
+        check_visibility(visible, joints2d, joints_depth, depth, tolerance_m),
+    ]
+    if all(x is not None for x in (face_id, barycentric, vertices, faces, K, R, t)):
+        results.append(check_surface_reprojection(face_id, barycentric, vertices, faces, K, R, t, projection, depth))  # type: ignore[arg-type]
+    return results

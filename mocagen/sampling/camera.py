@@ -185,7 +185,7 @@ class FrameCamera:
         return {
             "K": self.K.astype(np.float32), "R": self.R.astype(np.float32), "t": self.t.astype(np.float32),
             "box": self.box.astype(np.float32), "weak_perspective": self.weak_perspective.astype(np.float32),
-            "wp_residual_px": np.float32(self.wp_residual_px),
+            "wp_residual_px": np.array(self.wp_residual_px, np.float32),
         }  # fmt: skip
 
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from mocagen.render.groundtruth import (
+    check_frame,
     check_joints_on_parts,
     check_surface_reprojection,
     check_visibility,
@@ -47,6 +48,10 @@ def test_checks_pass_on_rendered_frames(frames, fake_body) -> None:
         assert rep.passed and rep.worst < 0.05, rep.message
         assert rep.checked == (f.iuv[..., 0] > 0).sum()
         assert check_visibility(vis, fc.joints2d, fc.joints_depth, f.depth, tol).passed
+        every = check_frame(f.iuv, f.depth, fc.joints2d, fc.joints_depth, vis, b.part_sets, tol,
+                            f.face_id, f.barycentric, b.vertices, b.faces, fc.K, fc.R, fc.t)  # fmt: skip
+        assert [r.name for r in every] == ["joints_on_parts", "visibility", "surface_reprojection"]
+        assert all(r.passed for r in every)
 
 
 def test_x_flipped_joints_fail(frames, fake_body) -> None:
