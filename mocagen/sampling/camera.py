@@ -319,6 +319,8 @@ def person_box(uv: np.ndarray, person_px: float, out_size: int) -> np.ndarray:
     whose longer side becomes ``person_px`` of ``out_size`` pixels."""
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     extent = float(np.max(hi - lo))
+    if not extent > 0:
+        raise RenderError(f"person box: expected a body of positive size on screen, found extent {extent} px")
     side = extent * out_size / person_px
     c = (lo + hi) / 2
     return np.array([c[0] - side / 2, c[1] - side / 2, c[0] + side / 2, c[1] + side / 2])
