@@ -55,6 +55,7 @@ from mocagen.body.atlas_parts import (
     SEGMENTS,
     TORSO_PARTS,
     assign_parts,
+    face_mirror,
     mirror_corners,
     part_axis,
     skin_faces,
@@ -173,22 +174,50 @@ def build_corner_uv(
     return np.clip(out, 0.0, 1.0).astype(np.float32)
 
 
-def build_atlas(vertices: np.ndarray, faces: np.ndarray, skin_weights: np.ndarray, joints: np.ndarray) -> Atlas:
+def _checked_flip(vertices: np.ndarray, faces: np.ndarray, vertex_flip: np.ndarray | None) -> np.ndarray:
+    """The mirror vertex map, checked: an involution under which every face has a mirror face."""
+    flip = vertex_mirror(vertices) if vertex_flip is None else np.asarray(vertex_flip, np.int64)
+    if flip.shape != (len(vertices),) or flip.min() < 0 or flip.max() >= len(vertices):
+        raise TemplateError(f"atlas: vertex_flip: expected ({len(vertices)},) indices, found shape {flip.shape}")
+    not_involution = int((flip[flip] != np.arange(len(vertices))).sum())
+    no_mirror = int((face_mirror(faces, flip) < 0).sum())
+    if not_involution or no_mirror:
+        raise TemplateError(
+            f"atlas: the mesh is not left/right symmetric: {not_involution} vertices whose mirror's mirror is "
+            f"another vertex, {no_mirror} faces without a mirror face; pass the template's own vertex_flip"
+        )
+    return flip
+
+
+def build_atlas(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    skin_weights: np.ndarray,
+    joints: np.ndarray,
+    vertex_flip: np.ndarray | None = None,
+) -> Atlas:
     """The DensePose-style atlas of a left/right symmetric template.
 
     Args:
         vertices: (V, 3) rest vertices (metres, Y up, facing +Z, left = +X).
         faces: (F, 3) int triangles, counter-clockwise from outside; skin_weights: (V, 58)
         dense, rows summing to 1, skeleton.JOINT_NAMES order; joints: (58, 3) rest joints.
+        vertex_flip: (V,) mirror vertex of each vertex; default: the nearest vertex of the
+        x-mirrored mesh. The mesh is symmetrized through it first (v + mirror(v[flip])) / 2,
+        so a body that is symmetric only up to a fraction of a millimetre gets exact tables.
     Returns:
         Atlas; deterministic (no randomness).
+    Raises:
+        TemplateError when the mesh has no consistent left/right mirror.
     """
     vertices = np.asarray(vertices, np.float64)
     faces = np.asarray(faces, np.int64)
     joints = np.asarray(joints, np.float64)
-    vertex_flip = vertex_mirror(vertices)
-    parts = assign_parts(vertices, faces, np.asarray(skin_weights), joints, vertex_flip)
-    corner_uv = build_corner_uv(vertices, faces, parts, joints, vertex_flip)
+    vertex_flip = _checked_flip(vertices, faces, vertex_flip)
+    sym = 0.5 * (vertices + vertices[vertex_flip] * np.array([-1.0, 1.0, 1.0]))
+    weights = np.asarray(skin_weights, np.float64)
+    parts = assign_parts(sym, faces, weights, joints, vertex_flip)
+    corner_uv = build_corner_uv(sym, faces, parts, joints, vertex_flip)
     face_parts = parts.astype(np.uint8)
     report = atlas_report(vertices, faces, face_parts, corner_uv, vertex_flip)
     return Atlas(face_parts, corner_uv, vertex_flip, PART_FLIP.copy(), report)

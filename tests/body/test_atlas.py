@@ -207,3 +207,15 @@ def test_template_atlas_png(template, built, tmp_path):
     front = img[:660, :660]
     colours = {tuple(c) for c in front.reshape(-1, 3)[::7]}
     assert len(colours) > 24  # shaded part colours, not a blank canvas
+
+
+def test_template_asymmetric_mesh_is_refused_unless_its_mirror_map_is_given(template, built):
+    from mocagen.errors import TemplateError
+
+    shifted = np.asarray(template.vertices, np.float64) + np.array([0.01, 0.0, 0.0])  # 1 cm off the mirror plane
+    weights = template.skin_matrix.toarray()
+    with pytest.raises(TemplateError, match="not left/right symmetric"):
+        build_atlas(shifted, template.faces, weights, template.joint_template)
+    again = build_atlas(shifted, template.faces, weights, template.joint_template, vertex_flip=built.vertex_flip)
+    assert (again.face_parts == built.face_parts).all()
+    assert np.abs(again.corner_uv - built.corner_uv).max() < 1e-5
