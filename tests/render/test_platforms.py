@@ -3,6 +3,7 @@ platform at first import), MOCAGEN_GL validation, and the all-failed error."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import subprocess
@@ -23,8 +24,16 @@ tri = dict(faces=np.array([[0, 2, 1]]), face_parts=np.array([7]), corner_uv=np.f
 V = np.array([[-1.0, -1, 2], [1, -1, 2], [0, 1, 2]])
 K = np.array([[16.0, 0, 15.5], [0, 16, 15.5], [0, 0, 1]])
 f = IUVRenderer(tri, 32, 32, cull=False).render(V, K, np.eye(3), np.zeros(3))
-print(json.dumps({**ctx.info(), "count": int((f.iuv[..., 0] == 7).sum()), "u": int(f.iuv[16, 16, 1])}))
-"""
+import hashlib, sys
+sys.path.insert(0, {here!r})
+from render_fakes import make_fake_body
+from mocagen.sampling.camera import frame_camera, make_camera
+b = make_fake_body()
+fc = frame_camera(make_camera(30, 15, 3.0, 50), b.joints, b.vertices)
+body = IUVRenderer(b, 128, 128).render_frame(b.vertices, fc)
+digest = hashlib.sha256(body.iuv.tobytes() + body.depth.tobytes()).hexdigest()
+print(json.dumps({**ctx.info(), "count": int((f.iuv[..., 0] == 7).sum()), "u": int(f.iuv[16, 16, 1]), "digest": digest}))
+""".replace("{here!r}", repr(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _run(name: str, **env_extra: str) -> subprocess.CompletedProcess:
@@ -35,8 +44,13 @@ def _run(name: str, **env_extra: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True, text=True, timeout=120)
 
 
-def _probe(name: str, **env_extra: str) -> dict:
-    proc = _run(name, **env_extra)
+@functools.cache
+def _probe_run(name: str, device: str | None = None) -> subprocess.CompletedProcess:
+    return _run(name, **({"MOCAGEN_EGL_DEVICE": device} if device is not None else {}))
+
+
+def _probe(name: str, device: str | None = None) -> dict:
+    proc = _probe_run(name, device)
     if proc.returncode != 0:
         last = (proc.stderr.strip().splitlines() or ["?"])[-1]
         if "no off-screen OpenGL" in last:
@@ -57,8 +71,15 @@ def test_platform_renders(name: str) -> None:
 
 
 @pytest.mark.gl
+@pytest.mark.gl
+def test_platforms_render_identical_pixels() -> None:
+    digests = {name: _probe(name)["digest"] for name in ("egl", "osmesa")}
+    assert digests["egl"] == digests["osmesa"]
+
+
+@pytest.mark.gl
 def test_egl_device_choice() -> None:
-    info = _probe("egl", MOCAGEN_EGL_DEVICE="0")
+    info = _probe("egl", "0")
     if not info["detail"].startswith("device 0"):
         pytest.skip(f"EGL works here without device enumeration: {info['detail']}")
     proc = _run("egl", MOCAGEN_EGL_DEVICE="99")
