@@ -7,6 +7,7 @@ same GL context as the IUV pass, 2x supersampled. Not ground truth.
 from __future__ import annotations
 
 import ctypes
+import os
 from typing import Any
 
 import cv2
@@ -43,7 +44,7 @@ void main() {
 """
 
 SUPERSAMPLE = 2
-_CACHE: dict[tuple[int, int], _Shader] = {}
+_CACHE: dict[tuple[int, int, int], _Shader] = {}  # (pid, width, height): GL objects live in one process
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -135,9 +136,9 @@ def render_shaded(
     if not (0 < width <= 4096 and 0 < height <= 4096):
         raise RenderError(f"render_shaded: expected 1..4096 px per side, found {width}x{height}")
     s = SUPERSAMPLE
-    key = (width * s, height * s)
+    key = (os.getpid(), width * s, height * s)
     if key not in _CACHE:
-        _CACHE[key] = _Shader(*key)
+        _CACHE[key] = _Shader(key[1], key[2])
     # Scale K to the supersampled image: pixel edges stay at edges.
     A = np.array([[s, 0, (s - 1) / 2], [0, s, (s - 1) / 2], [0, 0, 1.0]])
     big = _CACHE[key].draw(np.asarray(vertices, np.float32), np.asarray(faces), A @ np.asarray(K, np.float64),
