@@ -56,7 +56,9 @@ def _poses(vertices: np.ndarray, n: int = 16) -> list[np.ndarray]:
     return out
 
 
-def _worker(source: str, size: int, frames: int, split: bool, barrier: Any = None, procs: int = 1) -> dict[str, Any]:
+def _worker(
+    source: str, size: int, frames: int, split: bool, barrier: Any = None, procs: int = 1, batch: bool = False
+) -> dict[str, Any]:
     from mocagen.render.iuv import IUVRenderer
     from mocagen.render.platforms import prepare_worker
 
@@ -72,8 +74,14 @@ def _worker(source: str, size: int, frames: int, split: bool, barrier: Any = Non
         barrier.wait()
     timings: dict[str, float] | None = {} if split else None
     t0 = time.perf_counter()
-    for k in range(frames):
-        r.render_frame(poses[k % 16], cams[k % 16], timings)
+    if batch:
+        stacked = np.stack(poses)
+        for _ in range(max(1, frames // 16)):
+            r.render_batch(stacked, cams)
+        frames = max(1, frames // 16) * 16
+    else:
+        for k in range(frames):
+            r.render_frame(poses[k % 16], cams[k % 16], timings)
     wall = time.perf_counter() - t0
     out: dict[str, Any] = {"wall_s": wall, "frames": frames}
     out.update({f"{k}_ms": 1000 * v / frames for k, v in (timings or {}).items()})
@@ -160,6 +168,8 @@ def run_bench(sizes: tuple[int, ...], frames: int, source: str, pyrender_frames:
         row["split_ms"] = {k[:-3]: round(v, 3) for k, v in split.items() if k.endswith("_ms")}
         for procs in (1, 2):
             row[f"{procs}proc"] = _parallel(source, size, frames, procs)
+        b = _spawn(_worker, [(source, size, frames, False, None, 1, True)])[0]
+        row["1proc_batch"] = {"fps": b["frames"] / b["wall_s"], "ms_per_frame": 1000 * b["wall_s"] / b["frames"]}
         if pyrender_frames:
             pr = _spawn(_pyrender_worker, [(source, size, pyrender_frames)])[0]
             row["pyrender"] = pr if "error" in pr else {"fps": pr["frames"] / pr["wall_s"], "ms_per_frame": 1000 * pr["wall_s"] / pr["frames"]}
@@ -175,6 +185,7 @@ def _print(res: dict[str, Any]) -> None:
         click.echo(f"{size}x{size}: 1 proc {row['1proc']['fps']:.0f} fps ({row['1proc']['ms_per_frame']:.2f} ms/frame), "
                    f"2 procs {row['2proc']['fps']:.0f} fps ({row['2proc']['fps_per_proc']:.0f}/proc); "
                    f"split upload {s.get('upload', 0):.2f} / draw {s.get('draw', 0):.2f} / readback {s.get('readback', 0):.2f} ms")  # fmt: skip
+        click.echo(f"  render_batch (16 frames, 8 in flight), 1 proc: {row['1proc_batch']['fps']:.0f} fps")
         pr = row.get("pyrender")
         if pr:
             click.echo(f"  pyrender: {pr['fps']:.0f} fps ({pr['ms_per_frame']:.2f} ms/frame)" if "fps" in pr else f"  pyrender: {pr['error']}")
