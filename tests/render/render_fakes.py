@@ -152,7 +152,13 @@ def rasterize_reference(
             "z": out_z.reshape(shape), "face": out_f.reshape(shape)}  # fmt: skip
 
 
-def boundary_band(parts: np.ndarray) -> np.ndarray:
-    """(H, W) bool: pixels within 1 px of a change of the part index (silhouette or part boundary)."""
+def boundary_band(parts: np.ndarray, depth: np.ndarray | None = None, jump_m: float = 0.01) -> np.ndarray:
+    """(H, W) bool: pixels within 1 px of a change of the part index (silhouette or part
+    boundary) or, with ``depth``, of an occluding contour (a depth jump > ``jump_m``)
+    where which surface a pixel centre on the edge belongs to is a tie rule."""
     k = np.ones((3, 3), np.uint8)
-    return cv2.dilate(parts, k) != cv2.erode(parts, k)
+    band = cv2.dilate(parts, k) != cv2.erode(parts, k)
+    if depth is not None:
+        z = depth.astype(np.float32)
+        band |= (cv2.dilate(z, k) - cv2.erode(z, k)) > jump_m
+    return band

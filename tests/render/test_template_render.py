@@ -63,9 +63,14 @@ def test_template_gl_matches_reference(renderer, body, pose, az, el) -> None:
     assert (ref_parts > 0).sum() > 3000
     assert (parts == ref_parts)[~boundary_band(ref_parts)].mean() >= 0.995
     same = (parts == ref_parts) & (ref_parts > 0)
-    assert np.abs(f.iuv[..., 1].astype(int) - np.rint(ref["U"] * 255))[same].max() <= 1
-    assert np.abs(f.iuv[..., 2].astype(int) - np.rint(ref["V"] * 255))[same].max() <= 1
-    assert np.abs(f.depth - ref["z"])[same].max() < 1e-4
+    du = np.abs(f.iuv[..., 1].astype(int) - np.rint(ref["U"] * 255))
+    dv = np.abs(f.iuv[..., 2].astype(int) - np.rint(ref["V"] * 255))
+    # off occluding contours (posed limbs in front of the same part) U, V agree within 1/255
+    inner = same & ~boundary_band(ref_parts, ref["z"])
+    assert du[inner].max() <= 1 and dv[inner].max() <= 1
+    assert np.abs(f.depth - ref["z"])[inner].max() < 1e-4
+    # and on them only a few pixels pick the other surface
+    assert ((du > 1) | (dv > 1))[same].sum() <= max(3, 0.001 * same.sum())
     rep = check_surface_reprojection(f.face_id, f.barycentric, V[pose], t.faces, fc.K, fc.R, fc.t, depth=f.depth)
     assert rep.passed and rep.worst < 0.1, rep.message
 
