@@ -76,3 +76,28 @@ def test_cmu_retarget_is_scaled_and_moves(shared_motion: Path, body) -> None:  #
     path = np.linalg.norm(np.diff(tr.clip.root_translation[:, [0, 2]], axis=0), axis=-1).sum()
     assert 3.0 < path < 30.0
     assert tr.clip.meta["source_frames"] == 2752
+
+
+@pytest.mark.parametrize("rel", ["bvh/cmu_max/131_03.bvh", "bvh/bandai/dataset-1_bow_normal_001.bvh",
+                                 "fbx/mixamo_noskin/Walking.fbx"])  # fmt: skip
+def test_bone_directions_independently(shared_motion: Path, body, rel: str) -> None:  # type: ignore[no-untyped-def]
+    """Re-measure without the transfer's own data: the reader's FK of the 30 fps source
+    against the template posed by mocagen.body.lbs.pose_body from the stored clip."""
+    from mocagen.body.lbs import pose_body
+    from mocagen.body.skeleton import JOINT_NAMES
+    from mocagen.motion.kinematics import forward_kinematics as source_fk
+    from mocagen.retarget.solve import yaw_matrix
+    from mocagen.retarget.transfer import resample_source
+
+    source = _load(shared_motion / rel)
+    tr = transfer(source, body)
+    rot, root, local_t = resample_source(source)
+    _, P = source_fk(source.parents, rot, root, source.offsets, local_t)
+    P = P @ yaw_matrix(np.array(-np.radians(tr.clip.meta["source_heading_deg"]))).T
+    posed = pose_body(body, tr.clip.theta, None, tr.clip.root_translation).joints.astype(np.float64)
+    bones = [(a, b) for a, b in tr.plan.bones if not JOINT_NAMES[a].endswith("_ankle")]
+    d_t = np.stack([posed[:, b] - posed[:, a] for a, b in bones], 1)
+    d_s = np.stack([P[:, tr.plan.t2s[b]] - P[:, tr.plan.t2s[a]] for a, b in bones], 1)
+    cos = np.sum(d_t * d_s, -1) / (np.linalg.norm(d_t, axis=-1) * np.linalg.norm(d_s, axis=-1))
+    ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    assert len(bones) >= 14 and np.median(ang) < 1.0 and np.percentile(ang, 95) < 3.0
