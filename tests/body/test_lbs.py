@@ -38,9 +38,11 @@ def test_root_translation_and_heading(template):
     trans = np.array([[0.5, 0.0, -1.0], [0.0, 0.0, 0.0]])
     posed = pose_body(template, theta, root_translation=trans)
     assert np.abs(posed.vertices[0] - (template.vertices + trans[0])).max() < 1e-5
-    # +Z (facing) turns to +X under a +90 degree yaw
-    nose = posed.vertices[1][np.argmax(template.vertices[:, 2])]
-    assert nose[0] > 0.05 and abs(nose[2]) < 0.05
+    # the face looks along +Z; a +90 degree yaw about +Y turns it to +X
+    nose_rest = np.asarray(template.coco17_regressor @ template.vertices)[0]
+    nose = np.asarray(template.coco17_regressor @ posed.vertices[1])[0]
+    assert nose_rest[2] > 0.1
+    assert abs(nose[0] - nose_rest[2]) < 1e-4 and abs(nose[2] + nose_rest[0]) < 1e-4
 
 
 def test_shape_changes_skeleton_consistently(template):

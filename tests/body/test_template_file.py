@@ -17,7 +17,8 @@ def test_fields_shapes_and_invariants(template):
     assert set(np.unique(t.face_parts)) == set(range(1, 25))
     assert t.corner_uv.min() >= 0 and t.corner_uv.max() <= 1
     assert np.allclose(t.joint_template[0], 0.0, atol=1e-9)  # root on the ground under the pelvis
-    assert abs(t.vertices[:, 1].min()) < 1e-4  # feet on y = 0
+    # every fitted body has its soles on y = 0; their mean lies within a few mm of it
+    assert 0.0 <= t.vertices[:, 1].min() < 0.005
     assert t.lsp14_regressor.shape == (14, V) and t.coco17_regressor.shape == (17, V)
     assert np.allclose(np.asarray(t.lsp14_regressor.sum(1)).ravel(), 1, atol=1e-5)
     assert np.allclose(np.asarray(t.coco17_regressor.sum(1)).ravel(), 1, atol=1e-5)
