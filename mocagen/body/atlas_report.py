@@ -33,10 +33,12 @@ def atlas_report(
     on the skin (largest shell); ``extra_shell_faces`` counts the faces left out.
 
     Keys: parts {I: {name, faces, components, euler, boundary_loops, pinches, disc,
-    flipped, degenerate, distortion_mean_deg, distortion_p95_deg}}, empty_parts,
+    flipped, degenerate, distortion_mean_deg, distortion_p95_deg, overlap}}, empty_parts,
     disconnected_parts, non_disc_parts, uv_min, uv_max, flipped_triangles,
     degenerate_triangles, mirror_error, mirror_label_mismatches, faces_without_mirror,
-    distortion_mean_deg, distortion_p95_deg, extra_shell_faces.
+    distortion_mean_deg, distortion_p95_deg, max_overlap, extra_shell_faces. ``overlap`` is the
+    share of a chart's area covered twice (uv.uv_overlap_fraction, 512^2 samples): a chart
+    can be free of flipped triangles and still wrap over itself (finger strips of a hand).
     """
     vertices = np.asarray(vertices, np.float64)
     faces = np.asarray(faces, np.int64)
@@ -56,6 +58,7 @@ def atlas_report(
             "flipped": flipped, "degenerate": degenerate,
             "distortion_mean_deg": float(dist.mean()) if m.any() else 0.0,
             "distortion_p95_deg": float(np.percentile(dist, 95)) if m.any() else 0.0,
+            "overlap": uvlib.uv_overlap_fraction(corner_uv[m]),
         }  # fmt: skip
     mirror, corner = mirror_corners(faces, vertex_flip)
     has = mirror >= 0
@@ -74,6 +77,7 @@ def atlas_report(
         "faces_without_mirror": int((~has).sum()),
         "distortion_mean_deg": float(distortion[skin].mean()),
         "distortion_p95_deg": float(np.percentile(distortion[skin], 95)),
+        "max_overlap": max(r["overlap"] for r in parts.values()),
         "extra_shell_faces": int((~skin).sum()),
     }  # fmt: skip
 

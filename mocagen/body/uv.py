@@ -323,3 +323,39 @@ def untangle(uv: np.ndarray, faces: np.ndarray, fixed: np.ndarray, max_sweeps: i
             if pos is not None:
                 uv[vtx] = pos
     return uv
+
+
+def _coverage(tri: np.ndarray, resolution: int) -> np.ndarray:
+    """(R*R,) int32: how many triangles (T, 3, 2) in pixel units cover each pixel centre.
+    Triangles are binned by bounding-box size and tested against a tile of pixels at once."""
+    count = np.zeros(resolution * resolution, dtype=np.int32)
+    lo = np.floor(tri.min(1)).astype(np.int64)
+    size = (np.ceil(tri.max(1)).astype(np.int64) - lo).max(1)
+    prev = -1
+    for tile in (2, 4, 8, 16, 32, 64, 128, 256, resolution + 1):
+        idx = np.flatnonzero((size > prev) & (size <= tile))
+        prev = tile
+        for chunk in np.array_split(idx, max(1, len(idx) * tile * tile // 2_000_000 + 1)):
+            if len(chunk) == 0:
+                continue
+            oy, ox = (g.ravel() for g in np.mgrid[0:tile, 0:tile])
+            px, py = lo[chunk, 0, None] + ox[None], lo[chunk, 1, None] + oy[None]
+            a, b, c = (tri[chunk, k][:, :, None] for k in range(3))
+            den = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
+            den = np.where(den == 0, np.inf, den)
+            x, y = px + 0.5 - c[:, 0], py + 0.5 - c[:, 1]
+            l1 = ((b[:, 1] - c[:, 1]) * x + (c[:, 0] - b[:, 0]) * y) / den
+            l2 = ((c[:, 1] - a[:, 1]) * x + (a[:, 0] - c[:, 0]) * y) / den
+            inside = (l1 > 0) & (l2 > 0) & (l1 + l2 < 1) & (px >= 0) & (py >= 0) & (px < resolution) & (py < resolution)
+            np.add.at(count, (py * resolution + px)[inside], 1)
+    return count
+
+
+def uv_overlap_fraction(corner_uv: np.ndarray, resolution: int = 512) -> float:
+    """Share of a chart's area covered twice or more: (F, 3, 2) uv in [0, 1] rasterized at
+    ``resolution``^2 pixel centres (0 for a one-to-one chart, up to pixel sampling)."""
+    if len(corner_uv) == 0:
+        return 0.0
+    count = _coverage(np.asarray(corner_uv, np.float64) * resolution, resolution)
+    covered = int((count > 0).sum())
+    return float((count > 1).sum() / covered) if covered else 0.0

@@ -25,6 +25,11 @@ DISTORTION_MEAN_BOUND_DEG = 3.0
 DISTORTION_P95_BOUND_DEG = 10.5
 LIMB_TORSO_P95_BOUND_DEG = 3.0
 CURVED_PART_P95_BOUND_DEG = 14.0
+# Share of a chart's area covered twice. Limbs and torso: none. Measured: hands 2.9 % (the
+# unrolled finger strips touch their neighbours), head halves 0.31 % (eyelid and lip
+# corners), feet 0.03 % (toe webs).
+HAND_OVERLAP_BOUND = 0.04
+CURVED_OVERLAP_BOUND = 0.006
 
 
 def _grid(n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -54,6 +59,15 @@ def test_disc_check_tells_disc_annulus_and_sphere_apart():
     assert (chk.components, chk.euler, chk.boundary_loops) == (1, 0, 2)
     tetra = np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])
     assert (uv.disc_check(tetra).euler, uv.disc_check(tetra).boundary_loops) == (2, 0)
+
+
+def test_overlap_fraction_sees_a_folded_chart():
+    verts, faces = _grid(5)
+    flat = verts[:, :2] * 0.9 + 0.05
+    assert uv.uv_overlap_fraction(flat[faces]) == 0.0
+    folded = flat.copy()
+    folded[:, 0] = np.where(folded[:, 0] > 0.5, 1.0 - folded[:, 0], folded[:, 0])  # right half folded onto the left
+    assert 0.9 < uv.uv_overlap_fraction(folded[faces]) <= 1.0
 
 
 def test_lscm_of_a_flat_square_is_a_similarity():
@@ -120,6 +134,8 @@ def _assert_atlas_figures(report: dict) -> None:
     for p, r in report["parts"].items():
         bound = CURVED_PART_P95_BOUND_DEG if p in (3, 4, 5, 6, 23, 24) else LIMB_TORSO_P95_BOUND_DEG
         assert r["distortion_p95_deg"] < bound, (p, r["name"], r["distortion_p95_deg"])
+        overlap_bound = HAND_OVERLAP_BOUND if p in (3, 4) else CURVED_OVERLAP_BOUND if p in (5, 6, 23, 24) else 0.0
+        assert r["overlap"] <= overlap_bound, (p, r["name"], r["overlap"])
 
 
 def test_atlas_failures_names_each_broken_bound():
