@@ -1,9 +1,10 @@
 """One (sequence, identity) clip -> per-frame images and ground truth.
 
-Two passes, both posing the body in batches (memory bounded by ``BATCH`` frames):
-1. ground truth and framing of every frame (cheap: FK, skinning, projections); a clip
-   whose camera cannot frame some frame is rejected before anything is written;
-2. rasterize each frame and yield batches of complete frames for the shard writer.
+``prepare_clip`` loads the clip, samples its camera and checks, from the joints of
+every frame (FK only, cheap), that the camera can frame the whole clip; a clip it
+rejects raises before anything is written. ``render_clip`` then poses, frames,
+rasterizes and annotates the frames in batches of ``BATCH`` (memory bounded) and
+yields complete frames for the shard writer.
 """
 
 from __future__ import annotations
@@ -13,19 +14,22 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+import scipy.sparse as sp
 
-from mocagen.errors import RecipeError
+from mocagen.errors import RecipeError, RenderError
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import derive_rng
 
 BATCH = 64
 PELVIS = 1
 LOOK_AT_HEIGHT_M = 0.9  # look-at point above the mean root position (roughly the pelvis)
+# Joints-only framing check: no surface point lies further than this from the nearest joint.
+BODY_RADIUS_M = 0.35
 
 
 class FrameRenderer(Protocol):
-    """Rasterizes one posed body: returns ``iuv`` (H, W, 3) uint8 and, when asked,
-    ``depth`` (H, W) float32 metres (0 = background), ``face_id`` (H, W) int32 (-1 =
+    """Rasterizes one posed body: returns ``iuv`` (H, W, 3) uint8, ``depth`` (H, W)
+    float32 metres (0 = background) and, when asked, ``face_id`` (H, W) int32 (-1 =
     background), ``barycentric`` (H, W, 3) float32."""
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]: ...
@@ -42,6 +46,47 @@ class ClipInput:
     cache: str
     beta: np.ndarray
     source_fps: float
+
+
+class ClipSkinner:
+    """Linear blend skinning of one body shape, fused into one sparse product.
+
+    ``M`` (V, 4J) float32 holds ``w[v, j] * [rest_v, 1][c]`` at column ``4 j + c``, so the
+    posed vertices of T frames are ``M @ G`` with G (4J, 3T) the stacked skinning
+    transforms: one float32 sparse product, ~8x faster than a (V, J) blend followed by
+    a per-vertex transform, equal to ``mocagen.body.lbs.pose_body`` within 1e-5 m.
+    """
+
+    def __init__(self, template: Any, beta: np.ndarray) -> None:
+        self.template = template
+        self.rest_v = np.asarray(template.shaped_vertices(beta), np.float64)
+        self.rest_j = template.rest_joints(beta)
+        W = template.skin_matrix.tocoo()
+        J = len(template.parents)
+        resth = np.concatenate([self.rest_v, np.ones((len(self.rest_v), 1))], axis=1)
+        vals = (W.data[:, None] * resth[W.row]).ravel().astype(np.float32)
+        rows = np.repeat(W.row, 4)
+        cols = (4 * W.col[:, None] + np.arange(4)).ravel()
+        self.M = sp.csr_matrix((vals, (rows, cols)), shape=(len(self.rest_v), 4 * J))
+
+    def world(self, theta: np.ndarray, trans: np.ndarray) -> np.ndarray:
+        """(T, 58, 4, 4) float64 joint world transforms."""
+        from mocagen.body.lbs import forward_kinematics
+        from mocagen.body.rotations import axis_angle_to_matrix
+
+        rot = axis_angle_to_matrix(np.asarray(theta, np.float64))
+        return forward_kinematics(rot, self.rest_j, self.template.parents, np.asarray(trans, np.float64))
+
+    def pose(self, theta: np.ndarray, trans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T, 58, 3) axis-angle, (T, 3) -> vertices (T, V, 3) float32, joints (T, 58, 3) float64."""
+        world = self.world(theta, trans)
+        T, J = world.shape[:2]
+        R = world[..., :3, :3]
+        t = world[..., :3, 3] - np.einsum("tjab,jb->tja", R, self.rest_j)
+        A = np.concatenate([R, t[..., None]], axis=-1)  # (T, J, 3, 4)
+        G = np.ascontiguousarray(A.transpose(1, 3, 0, 2).reshape(4 * J, 3 * T), dtype=np.float32)
+        verts = np.asarray(self.M @ G).reshape(-1, T, 3).transpose(1, 0, 2)
+        return np.ascontiguousarray(verts), world[..., :3, 3]
 
 
 def camera_spec(recipe: Recipe) -> Any:
@@ -74,92 +119,112 @@ def frame_indices(num_frames: int, recipe: Recipe) -> np.ndarray:
     return idx if recipe.sampling.max_frames is None else idx[: recipe.sampling.max_frames]
 
 
-def _regress(reg: Any, vertices: np.ndarray) -> np.ndarray:
-    """(K, V) sparse regressor, (T, V, 3) vertices -> (T, K, 3) float64."""
-    T, V, _ = vertices.shape
-    flat = np.asarray(vertices, np.float64).transpose(1, 0, 2).reshape(V, T * 3)
-    return np.asarray(reg @ flat).reshape(-1, T, 3).transpose(1, 0, 2)
+@dataclass
+class ClipState:
+    clip: ClipInput
+    theta: np.ndarray  # (T, 58, 3) of the kept frames
+    trans: np.ndarray  # (T, 3)
+    frames: np.ndarray  # (T,) frame indices in the 30 fps clip
+    camera: Any
+    skinner: ClipSkinner
+
+
+def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> ClipState:
+    """Load, sample the camera, check framing. Raises InputFileError / RenderError for a
+    clip to skip."""
+    from mocagen.pipeline.clips import read_clip_npz
+    from mocagen.sampling.camera import MIN_DEPTH_M
+
+    motion = read_clip_npz(clip.cache)
+    frames = frame_indices(motion.num_frames, recipe)
+    theta, trans = motion.theta[frames], motion.root_translation[frames]
+    camera = sample_clip_camera(recipe, spec, clip, trans)
+    skinner = ClipSkinner(template, clip.beta)
+    if camera.projection == "perspective":
+        joints = skinner.world(theta, trans)[..., :3, 3]
+        z = (joints @ camera.R.T + camera.t)[..., 2]
+        if z.min() <= MIN_DEPTH_M + BODY_RADIUS_M:
+            f = int(frames[int(np.argmin(z.min(axis=1)))])
+            raise RenderError(f"{clip.sequence_id}: frame {f}: a joint comes {z.min():.2f} m from the camera "
+                              f"(needs > {MIN_DEPTH_M + BODY_RADIUS_M:.2f} m); the camera cannot frame this clip")
+    return ClipState(clip, theta, trans, frames, camera, skinner)
+
+
+_KEYPOINT_REGRESSORS: dict[int, sp.csr_matrix] = {}
+
+
+def _keypoints(template: Any, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """LSP-14 and COCO-17 keypoints of (T, V, 3) vertices -> (T, 14, 3), (T, 17, 3) float64
+    (one stacked (31, V) sparse regressor, applied frame by frame: fastest measured)."""
+    key = id(template)
+    if key not in _KEYPOINT_REGRESSORS:
+        _KEYPOINT_REGRESSORS.clear()
+        _KEYPOINT_REGRESSORS[key] = sp.vstack([template.lsp14_regressor, template.coco17_regressor]).tocsr()
+    reg = _KEYPOINT_REGRESSORS[key]
+    kp = np.stack([np.asarray(reg @ v, np.float64) for v in vertices])
+    return kp[:, :14], kp[:, 14:]
 
 
 def _project(points: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str) -> tuple[np.ndarray, np.ndarray]:
     """(N, 3) world -> (N, 2) pixels, (N, 3) camera coordinates."""
     cam = points @ R.T + t
     xy = cam[:, :2] if projection == "orthographic" else cam[:, :2] / cam[:, 2:3]
-    uv = xy @ K[:2, :2].T + K[:2, 2]
-    return uv, cam
+    return xy @ K[:2, :2].T + K[:2, 2], cam
 
 
-def clip_ground_truth(template: Any, recipe: Recipe, spec: Any, clip: ClipInput,
-                      theta: np.ndarray, trans: np.ndarray, frames: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-frame ground truth of the frames ``frames`` of a clip (arrays with leading T)."""
-    from mocagen.body.lbs import pose_body
+_GT_SHAPES = {
+    "pose": (58, 3), "shape": (50,), "root_translation": (3,), "joints3d_world": (58, 3), "joints3d_cam": (58, 3),
+    "joints2d": (58, 2), "lsp14_2d": (14, 2), "lsp14_3d": (14, 3), "coco17_2d": (17, 2), "coco17_3d": (17, 3),
+    "K": (3, 3), "R": (3, 3), "t": (3,), "weak_persp": (3,), "weak_persp_residual": (), "crop_box": (4,),
+}  # fmt: skip
+
+
+def _empty_batch(n: int, w: int, h: int, channels: tuple[str, ...]) -> dict[str, np.ndarray]:
+    b = {k: np.zeros((n, *s), np.float32) for k, s in _GT_SHAPES.items()}
+    b["joints_vis"] = np.zeros((n, 58), np.uint8)
+    b["iuv"] = np.zeros((n, h, w, 3), np.uint8)
+    if "depth" in channels:
+        b["depth"] = np.zeros((n, h, w), np.uint16)
+    if "face_id" in channels:
+        b["face_id"] = np.full((n, h, w), -1, np.int32)
+        b["barycentric"] = np.zeros((n, h, w, 3), np.float16)
+    return b
+
+
+def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> Iterator[dict[str, np.ndarray]]:
+    """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
+    from mocagen.render.groundtruth import joint_depth_tolerance, joint_visibility
     from mocagen.sampling.camera import frame_camera
 
-    camera = sample_clip_camera(recipe, spec, clip, trans[frames])
-    out_size = spec.out_size
-    T = len(frames)
-    gt: dict[str, np.ndarray] = {k: np.zeros((T, *s), np.float32) for k, s in (
-        ("pose", (58, 3)), ("root_translation", (3,)), ("joints3d_world", (58, 3)), ("joints3d_cam", (58, 3)),
-        ("joints2d", (58, 2)), ("lsp14_2d", (14, 2)), ("lsp14_3d", (14, 3)), ("coco17_2d", (17, 2)),
-        ("coco17_3d", (17, 3)), ("K", (3, 3)), ("R", (3, 3)), ("t", (3,)), ("weak_persp", (3,)),
-        ("weak_persp_residual", ()), ("crop_box", (4,)))}  # fmt: skip
-    gt["pose"][:] = theta[frames]
-    gt["root_translation"][:] = trans[frames]
-    for lo in range(0, T, BATCH):
-        sl = slice(lo, min(lo + BATCH, T))
-        body = pose_body(template, theta[frames[sl]], clip.beta, trans[frames[sl]])
-        lsp = _regress(template.lsp14_regressor, body.vertices)
-        coco = _regress(template.coco17_regressor, body.vertices)
-        for j, i in enumerate(range(sl.start, sl.stop)):
-            fc = frame_camera(camera, body.joints[j], body.vertices[j], out_size=out_size, root_index=PELVIS)
-            gt["joints3d_world"][i] = body.joints[j]
-            gt["joints2d"][i], gt["joints3d_cam"][i] = _project(body.joints[j].astype(np.float64), fc.K, fc.R, fc.t, fc.projection)
-            gt["lsp14_2d"][i], gt["lsp14_3d"][i] = _project(lsp[j], fc.K, fc.R, fc.t, fc.projection)
-            gt["coco17_2d"][i], gt["coco17_3d"][i] = _project(coco[j], fc.K, fc.R, fc.t, fc.projection)
-            gt["K"][i], gt["R"][i], gt["t"][i] = fc.K, fc.R, fc.t
-            gt["weak_persp"][i], gt["weak_persp_residual"][i] = fc.weak_perspective, fc.wp_residual_px
-            gt["crop_box"][i] = fc.box
-    gt["joints_vis"] = np.zeros((T, 58), np.uint8)  # from the rendered depth, in render_batches
-    gt["shape"] = np.broadcast_to(np.asarray(clip.beta, np.float32), (T, 50)).copy()
-    gt["sequence_index"] = np.full(T, clip.sequence_index, np.int32)
-    gt["identity_index"] = np.full(T, clip.identity_index, np.int32)
-    gt["frame_index"] = frames.astype(np.int32)
-    gt["source_fps"] = np.full(T, clip.source_fps, np.float32)
-    return gt
-
-
-def render_batches(template: Any, renderer: FrameRenderer, recipe: Recipe, clip: ClipInput,
-                   theta: np.ndarray, trans: np.ndarray, frames: np.ndarray,
-                   gt: dict[str, np.ndarray]) -> Iterator[dict[str, np.ndarray]]:
-    """Rasterize the clip's frames; yields dicts of complete frames (<= BATCH each)."""
-    from mocagen.body.lbs import pose_body
-    from mocagen.render.groundtruth import joint_depth_tolerance, joint_visibility
-
+    template, clip = state.skinner.template, state.clip
     w, h = recipe.render.resolution
-    channels = recipe.render.channels
-    T = len(frames)
-    tolerance = joint_depth_tolerance(template.shaped_vertices(clip.beta), template.rest_joints(clip.beta))
+    channels = tuple(recipe.render.channels)
+    tolerance = joint_depth_tolerance(state.skinner.rest_v, state.skinner.rest_j)
+    T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)
-        body = pose_body(template, theta[frames[lo:hi]], clip.beta, trans[frames[lo:hi]])
-        n = hi - lo
-        batch: dict[str, np.ndarray] = {k: v[lo:hi].copy() if k == "joints_vis" else v[lo:hi] for k, v in gt.items()}
-        batch["iuv"] = np.zeros((n, h, w, 3), np.uint8)
-        if "depth" in channels:
-            batch["depth"] = np.zeros((n, h, w), np.uint16)
-        if "face_id" in channels:
-            batch["face_id"] = np.full((n, h, w), -1, np.int32)
-            batch["barycentric"] = np.zeros((n, h, w, 3), np.float16)
-        for j in range(n):
-            i = lo + j
-            img = renderer.render(body.vertices[j], gt["K"][i].astype(np.float64), gt["R"][i].astype(np.float64),
-                                  gt["t"][i].astype(np.float64))
-            batch["iuv"][j] = img["iuv"]
-            vis = joint_visibility(gt["joints2d"][i], gt["joints3d_cam"][i, :, 2], img["depth"], tolerance)
-            batch["joints_vis"][j] = vis.astype(np.uint8)
+        verts, joints = state.skinner.pose(state.theta[lo:hi], state.trans[lo:hi])
+        lsp, coco = _keypoints(template, verts)
+        b = _empty_batch(hi - lo, w, h, channels)
+        b["pose"][:], b["root_translation"][:] = state.theta[lo:hi], state.trans[lo:hi]
+        b["joints3d_world"][:] = joints
+        b["shape"][:] = np.asarray(clip.beta, np.float32)
+        for j in range(hi - lo):
+            fc = frame_camera(state.camera, joints[j], verts[j], out_size=w, root_index=PELVIS)
+            b["joints2d"][j], b["joints3d_cam"][j] = _project(joints[j], fc.K, fc.R, fc.t, fc.projection)
+            b["lsp14_2d"][j], b["lsp14_3d"][j] = _project(lsp[j], fc.K, fc.R, fc.t, fc.projection)
+            b["coco17_2d"][j], b["coco17_3d"][j] = _project(coco[j], fc.K, fc.R, fc.t, fc.projection)
+            b["K"][j], b["R"][j], b["t"][j], b["crop_box"][j] = fc.K, fc.R, fc.t, fc.box
+            b["weak_persp"][j], b["weak_persp_residual"][j] = fc.weak_perspective, fc.wp_residual_px
+            img = renderer.render(verts[j], fc.K, fc.R, fc.t)
+            b["iuv"][j] = img["iuv"]
+            b["joints_vis"][j] = joint_visibility(b["joints2d"][j], b["joints3d_cam"][j, :, 2], img["depth"], tolerance)
             if "depth" in channels:
-                batch["depth"][j] = np.clip(np.rint(img["depth"] * 1000.0), 0, 65535).astype(np.uint16)
+                b["depth"][j] = np.clip(np.rint(img["depth"] * 1000.0), 0, 65535).astype(np.uint16)
             if "face_id" in channels:
-                batch["face_id"][j] = img["face_id"]
-                batch["barycentric"][j] = img["barycentric"]
-        yield batch
+                b["face_id"][j], b["barycentric"][j] = img["face_id"], img["barycentric"]
+        b["sequence_index"] = np.full(hi - lo, clip.sequence_index, np.int32)
+        b["identity_index"] = np.full(hi - lo, clip.identity_index, np.int32)
+        b["frame_index"] = state.frames[lo:hi].astype(np.int32)
+        b["source_fps"] = np.full(hi - lo, clip.source_fps, np.float32)
+        yield b

@@ -20,14 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
-from mocagen.pipeline.clips import read_clip_npz
-from mocagen.pipeline.frames import (
-    ClipInput,
-    camera_spec,
-    clip_ground_truth,
-    frame_indices,
-    render_batches,
-)
+from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip
 from mocagen.recipe.schema import Recipe
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter, sha256_file
@@ -182,17 +175,19 @@ def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, sp
                 clip: ClipInput, progress: _Progress) -> str | None:
     """Write one clip; returns None, or the reason it was skipped (non-strict builds)."""
     try:
-        motion = read_clip_npz(clip.cache)
-        frames = frame_indices(motion.num_frames, r)
-        gt = clip_ground_truth(template, r, spec, clip, motion.theta, motion.root_translation, frames)
+        state = prepare_clip(template, r, spec, clip)
     except (InputFileError, RenderError) as exc:
         if r.strict:
             raise
         return str(exc)
     writer.begin_clip(clip.sequence_index, clip.identity_index, clip.sequence_id, clip.identity_id)
-    for batch in render_batches(template, renderer, r, clip, motion.theta, motion.root_translation, frames, gt):
-        writer.add_frames(batch)
-        progress.add(len(batch["iuv"]))
+    try:
+        for batch in render_clip(state, renderer, r):
+            writer.add_frames(batch)
+            progress.add(len(batch["iuv"]))
+    except RenderError as exc:
+        # prepare_clip checked the framing; failing now is not a bad input but a fault.
+        raise ShardError(f"{writer.path.name}: {clip.sequence_id} / {clip.identity_id}: {exc}") from exc
     writer.end_clip()
     return None
 

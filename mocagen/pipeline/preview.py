@@ -147,19 +147,12 @@ def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray]
     """Render ``n`` frames of a recipe's plan without building: frames spread over the
     first clips of each split. Returns (frame dict, caption) pairs and the template."""
     from mocagen.pipeline import prepare_plan, shard_tasks
-    from mocagen.pipeline.clips import read_clip_npz
     from mocagen.pipeline.engines import get_renderer
-    from mocagen.pipeline.frames import (
-        camera_spec,
-        clip_ground_truth,
-        frame_indices,
-        render_batches,
-    )
+    from mocagen.pipeline.frames import camera_spec, prepare_clip, render_clip
     from mocagen.pipeline.jobs import worker_template
 
     plan = prepare_plan(recipe)
-    tasks = shard_tasks(plan)
-    clips = [c for task in tasks for c in task.clips]
+    clips = [c for task in shard_tasks(plan) for c in task.clips]
     if not clips:
         raise ValueError("the recipe plans no clips")
     template = worker_template(plan.template_path, plan.template_hash)
@@ -170,11 +163,10 @@ def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray]
     per_clip = max(1, -(-n // len(picked)))
     out: list[tuple[dict[str, np.ndarray], str]] = []
     for clip in picked:
-        motion = read_clip_npz(clip.cache)
-        frames = frame_indices(motion.num_frames, recipe)
-        frames = frames[np.unique(np.linspace(0, len(frames) - 1, min(per_clip, len(frames))).round().astype(int))]
-        gt = clip_ground_truth(template, recipe, spec, clip, motion.theta, motion.root_translation, frames)
-        for batch in render_batches(template, renderer, recipe, clip, motion.theta, motion.root_translation, frames, gt):
+        state = prepare_clip(template, recipe, spec, clip)
+        keep = np.unique(np.linspace(0, len(state.frames) - 1, min(per_clip, len(state.frames))).round().astype(int))
+        state.theta, state.trans, state.frames = state.theta[keep], state.trans[keep], state.frames[keep]
+        for batch in render_clip(state, renderer, recipe):
             for j in range(len(batch["iuv"])):
                 fr = {k: v[j] for k, v in batch.items()}
                 out.append((fr, f"{clip.sequence_id[:22]} {clip.identity_id[:10]} f{int(fr['frame_index'])}"))

@@ -1,0 +1,25 @@
+"""The pipeline's fused skinning equals mocagen.body.lbs.pose_body."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mocagen.body.lbs import pose_body
+from mocagen.body.template import load_template
+from mocagen.pipeline.frames import ClipSkinner, _keypoints
+
+
+def test_fused_skinning_matches_pose_body(tiny_template_path) -> None:
+    t = load_template(tiny_template_path)
+    rng = np.random.default_rng(1)
+    beta = rng.normal(size=50).astype(np.float32)
+    theta = rng.normal(size=(9, 58, 3)) * 0.4
+    trans = rng.normal(size=(9, 3))
+    verts, joints = ClipSkinner(t, beta).pose(theta, trans)
+    ref = pose_body(t, theta, beta, trans)
+    assert verts.shape == ref.vertices.shape and verts.dtype == np.float32
+    assert np.abs(verts - ref.vertices).max() < 1e-5  # metres
+    assert np.abs(joints - ref.joints).max() < 1e-5
+    lsp, coco = _keypoints(t, verts)
+    np.testing.assert_allclose(lsp[3], t.lsp14_regressor @ ref.vertices[3], atol=1e-5)
+    np.testing.assert_allclose(coco[8], t.coco17_regressor @ ref.vertices[8], atol=1e-5)
