@@ -16,8 +16,8 @@ template: setup
 demo: template
 	$(BIN)/mocagen build recipes/demo.yaml
 
-test:
-	bash .ci/run
+test: setup
+	$(BIN)/python -m pytest -q tests
 
 bench: template
 	$(BIN)/mocagen bench
