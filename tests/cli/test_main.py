@@ -1,0 +1,61 @@
+import subprocess
+import sys
+
+import numpy as np
+from click.testing import CliRunner
+
+from mocagen import __version__
+from mocagen.cli import SUBCOMMANDS, cli, main
+
+
+def test_version_and_help_list_every_subcommand():
+    r = CliRunner().invoke(cli, ["--version"])
+    assert r.exit_code == 0 and __version__ in r.output
+    r = CliRunner().invoke(cli, ["--help"])
+    assert r.exit_code == 0
+    for name in SUBCOMMANDS:
+        assert name in r.output
+
+
+def test_import_pulls_in_no_gl_torch_or_ufbx():
+    code = "import sys, mocagen, mocagen.cli; print(sorted(m for m in ('OpenGL', 'torch', 'ufbx', 'anny') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_user_error_is_one_line_and_nonzero(tmp_path, capsys):
+    bad = tmp_path / "bank.csv"
+    bad.write_text("id,beta_0\nx,1\n")
+    try:
+        main(["shapes", "show", str(bad)])
+    except SystemExit as exc:
+        assert exc.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "bank.csv:1: expected 50 beta_k columns, found 1" in err[0]
+
+
+def test_debug_shows_the_traceback(tmp_path):
+    bad = tmp_path / "bank.csv"
+    bad.write_text("id,beta_0\nx,1\n")
+    r = subprocess.run([sys.executable, "-m", "mocagen", "--debug", "shapes", "show", str(bad)], capture_output=True, text=True)
+    assert r.returncode != 0 and "Traceback" in r.stderr and "InputFileError" in r.stderr
+
+
+def test_template_check_and_show(template, tmp_path):
+    from mocagen.body.template import default_template_path
+
+    r = CliRunner().invoke(cli, ["template", "check", str(default_template_path()), "--n-heldout", "0", "--json"])
+    assert r.exit_code == 0, r.output
+    import json
+
+    report = json.loads(r.output)
+    assert report["ok"] and len(report["checks"]) >= 15
+    png = tmp_path / "t.png"
+    r = CliRunner().invoke(cli, ["template", "show", "--out", str(png)])
+    assert r.exit_code == 0, r.output
+    import cv2
+
+    img = cv2.imread(str(png))
+    assert img.shape[0] > 500 and img.shape[1] > 500
+    assert (img < 250).any(axis=2).mean() > 0.2  # a picture, not a blank page
+    assert len(np.unique(img.reshape(-1, 3), axis=0)) > 24  # at least the 24 part colours
