@@ -16,18 +16,20 @@ from mocagen.body.atlas import (
 )
 
 # Angle distortion |3D corner angle - UV corner angle| over all skin corners, measured on the
-# anny mean body (27,420 faces): mean 2.4 deg, p95 8.5 deg. Limbs and torso flatten almost
-# isometrically (p95 1.1 to 2.4 deg per part); the dense, strongly curved parts carry the
-# rest: hands 7.6, feet 11.5 (cut open towards each finger and toe), head halves 9.7 (ears,
-# nostrils, lips). The bounds leave about 25 % for a re-derived template; a chart that is
-# not cut open or that folds measures 14 deg mean and 70 deg p95 (the first version here).
+# shipped template (mean body, 27,420 faces): mean 2.4 deg, p95 8.6 deg; anny's default body
+# gives the same to 0.1 deg. Limbs and torso flatten almost isometrically (p95 1.0 to 2.3
+# deg per part); the dense, strongly curved parts carry the rest: hands 7.9, feet 11.7 (cut
+# open towards each finger and toe), head halves 9.8 (ears, nostrils, lips). The bounds leave
+# about 25 % for a re-derived template; a chart that is not cut open, or that folds,
+# measures 14 deg mean and 70 deg p95 (the first version of this atlas).
 DISTORTION_MEAN_BOUND_DEG = 3.0
 DISTORTION_P95_BOUND_DEG = 10.5
 LIMB_TORSO_P95_BOUND_DEG = 3.0
 CURVED_PART_P95_BOUND_DEG = 14.0
-# Share of a chart's area covered twice. Limbs and torso: none. Measured: hands 2.9 % (the
-# unrolled finger strips touch their neighbours), head halves 0.31 % (eyelid and lip
-# corners), feet 0.03 % (toe webs).
+# Share of a chart's area covered twice. Limbs and torso: none. Measured on the shipped
+# template / on anny's default body: hands 0.06 % / 2.9 % (unrolled finger strips touching
+# their neighbours), head halves 0.14 % / 0.31 % (eyelid and lip corners), feet 0.04 % /
+# 0.03 % (toe webs). The bounds cover both bodies.
 HAND_OVERLAP_BOUND = 0.04
 CURVED_OVERLAP_BOUND = 0.006
 
