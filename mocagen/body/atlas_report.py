@@ -37,7 +37,7 @@ def atlas_report(
     disconnected_parts, non_disc_parts, uv_min, uv_max, flipped_triangles,
     degenerate_triangles, mirror_error, mirror_label_mismatches, faces_without_mirror,
     distortion_mean_deg, distortion_p95_deg, max_overlap, extra_shell_faces. ``overlap`` is the
-    share of a chart's area covered twice (uv.uv_overlap_fraction, 512^2 samples): a chart
+    share of a chart's area covered twice (uv.uv_overlap_fraction, 256^2 samples): a chart
     can be free of flipped triangles and still wrap over itself (finger strips of a hand).
     """
     vertices = np.asarray(vertices, np.float64)

@@ -327,18 +327,17 @@ def untangle(uv: np.ndarray, faces: np.ndarray, fixed: np.ndarray, max_sweeps: i
 
 def _coverage(tri: np.ndarray, resolution: int) -> np.ndarray:
     """(R*R,) int32: how many triangles (T, 3, 2) in pixel units cover each pixel centre.
-    Triangles are binned by bounding-box size and tested against a tile of pixels at once."""
+    Triangles are binned by bounding-box width and height (powers of two) and tested
+    against a tile of that size at once."""
     count = np.zeros(resolution * resolution, dtype=np.int32)
     lo = np.floor(tri.min(1)).astype(np.int64)
-    size = (np.ceil(tri.max(1)).astype(np.int64) - lo).max(1)
-    prev = -1
-    for tile in (2, 4, 8, 16, 32, 64, 128, 256, resolution + 1):
-        idx = np.flatnonzero((size > prev) & (size <= tile))
-        prev = tile
-        for chunk in np.array_split(idx, max(1, len(idx) * tile * tile // 2_000_000 + 1)):
-            if len(chunk) == 0:
-                continue
-            oy, ox = (g.ravel() for g in np.mgrid[0:tile, 0:tile])
+    size = np.maximum(np.ceil(tri.max(1)).astype(np.int64) - lo, 1)
+    bins = np.ceil(np.log2(size)).astype(np.int64)  # (T, 2)
+    for bx, by in np.unique(bins, axis=0):
+        tx, ty = 1 << int(bx), 1 << int(by)
+        idx = np.flatnonzero((bins[:, 0] == bx) & (bins[:, 1] == by))
+        oy, ox = (g.ravel() for g in np.mgrid[0:ty, 0:tx])
+        for chunk in np.array_split(idx, len(idx) * tx * ty // 2_000_000 + 1):
             px, py = lo[chunk, 0, None] + ox[None], lo[chunk, 1, None] + oy[None]
             a, b, c = (tri[chunk, k][:, :, None] for k in range(3))
             den = (b[:, 1] - c[:, 1]) * (a[:, 0] - c[:, 0]) + (c[:, 0] - b[:, 0]) * (a[:, 1] - c[:, 1])
@@ -351,7 +350,7 @@ def _coverage(tri: np.ndarray, resolution: int) -> np.ndarray:
     return count
 
 
-def uv_overlap_fraction(corner_uv: np.ndarray, resolution: int = 512) -> float:
+def uv_overlap_fraction(corner_uv: np.ndarray, resolution: int = 256) -> float:
     """Share of a chart's area covered twice or more: (F, 3, 2) uv in [0, 1] rasterized at
     ``resolution``^2 pixel centres (0 for a one-to-one chart, up to pixel sampling)."""
     if len(corner_uv) == 0:

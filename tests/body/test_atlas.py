@@ -163,10 +163,12 @@ def test_template_stored_atlas_figures(template):
     assert (template.part_flip == PART_FLIP).all()
 
 
-def test_template_build_atlas_is_deterministic(template, built):
-    again = build_atlas(template.vertices, template.faces, template.skin_matrix.toarray(), template.joint_template)
-    assert (again.face_parts == built.face_parts).all()
-    assert np.array_equal(again.corner_uv, built.corner_uv)
+def test_template_stores_what_build_atlas_gives(template, built):
+    """Deterministic: the atlas stored by ``mocagen template build`` (another process, anny's
+    dense weights) is the one build_atlas gives again from the template's own arrays."""
+    assert (template.face_parts == built.face_parts).all()
+    assert np.abs(template.corner_uv - built.corner_uv).max() < 1e-5
+    assert (template.vertex_flip == built.vertex_flip).all()
 
 
 def test_template_parts_sit_where_densepose_puts_them(template, built):
