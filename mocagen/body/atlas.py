@@ -224,14 +224,20 @@ def build_atlas(
 
 
 def flip_iuv(iuv: np.ndarray) -> np.ndarray:
-    """Horizontal mirror of an 8-bit IUV image (H, W, 3) uint8 (channels I, U*255, V*255).
+    """Horizontal mirror of 8-bit IUV images (..., H, W, 3) uint8 (channels I, U*255, V*255),
+    one image or a batch.
 
     x -> W - 1 - x; I -> PART_FLIP[I]; on the torso (I in 1, 2) U -> 255 - U; V unchanged.
     Exact for images whose U, V were rounded (not truncated) to 8 bits.
     """
-    out = np.ascontiguousarray(iuv[:, ::-1]).copy()
+    iuv = np.asarray(iuv)
+    if iuv.ndim < 3 or iuv.shape[-1] != 3 or iuv.dtype != np.uint8:
+        raise ValueError(f"flip_iuv: expected (..., H, W, 3) uint8 IUV, found {iuv.shape} {iuv.dtype}")
+    if iuv[..., 0].max(initial=0) > NUM_PARTS:
+        raise ValueError(f"flip_iuv: part labels above {NUM_PARTS} (found {int(iuv[..., 0].max())})")
+    out = iuv[..., ::-1, :].copy()
     labels = out[..., 0]
     torso = np.isin(labels, TORSO_PARTS)
     out[..., 1][torso] = 255 - out[..., 1][torso]
-    out[..., 0] = PART_FLIP[labels].astype(out.dtype)
+    out[..., 0] = PART_FLIP[labels].astype(np.uint8)
     return out

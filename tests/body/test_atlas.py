@@ -114,6 +114,12 @@ def test_flip_iuv_permutes_labels_and_mirrors_torso_u():
     assert tuple(out[0, 2]) == (3, 10, 20)  # right hand, uv kept
     assert tuple(out[1, 0]) == (2, 55, 30)  # torso: U -> 255 - U
     assert (out[0, 0] == 0).all() and (flip_iuv(out) == iuv).all()
+    batch = np.stack([iuv, out])
+    assert (flip_iuv(batch) == np.stack([out, iuv])).all()
+    with pytest.raises(ValueError, match="uint8"):
+        flip_iuv(iuv.astype(np.float32))
+    with pytest.raises(ValueError, match="labels above 24"):
+        flip_iuv(np.full((1, 1, 3), 25, np.uint8))
 
 
 @pytest.fixture(scope="module")
