@@ -245,3 +245,19 @@ def test_template_asymmetric_mesh_is_refused_unless_its_mirror_map_is_given(temp
     again = build_atlas(shifted, template.faces, weights, template.joint_template, vertex_flip=built.vertex_flip)
     assert (again.face_parts == built.face_parts).all()
     assert np.abs(again.corner_uv - built.corner_uv).max() < 1e-5
+
+
+def test_template_charts_follow_the_documented_orientation(template, built):
+    """V grows along each part's axis (README); torso and left charts are seen from outside
+    (counter-clockwise in UV), right charts are their mirror copies (clockwise)."""
+    faces = np.asarray(template.faces, np.int64)
+    skin = atlas.skin_faces(faces)
+    joints = np.asarray(template.joint_template)
+    for p in range(1, 25):
+        m = (built.face_parts == p) & skin
+        a, b = (joints[atlas.JOINT_INDEX[j]] for j in atlas.part_axis(p))
+        along = (np.asarray(template.vertices)[faces[m]] @ ((b - a) / np.linalg.norm(b - a))).ravel()
+        assert np.corrcoef(along, built.corner_uv[m][..., 1].ravel())[0, 1] > 0.85, atlas.PART_NAMES[p]
+        area = uv.signed_uv_area(built.corner_uv[m].astype(np.float64))
+        want_ccw = PART_FLIP[p] == p or "left" in atlas.PART_NAMES[p]
+        assert ((area > 0) if want_ccw else (area < 0)).all(), atlas.PART_NAMES[p]
