@@ -16,6 +16,7 @@ Checks return a CheckResult (never raise); the dataset validator decides what fa
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,23 +54,64 @@ def _pixel_index(joints2d: np.ndarray, width: int, height: int) -> tuple[np.ndar
     return np.where(inside, row, 0).astype(np.int64), np.where(inside, col, 0).astype(np.int64), inside
 
 
-def joint_depth_tolerance(rest_vertices: np.ndarray, rest_joints: np.ndarray, k: int = 64) -> np.ndarray:
-    """(J,) float64 metres: how far in front of a joint its own surface may lie.
+_TOLERANCE_CACHE: dict[tuple, np.ndarray] = {}
 
-    Heuristic: 1.5 x the 90th percentile distance from the joint to its ``k`` nearest rest
-    vertices (about the local body radius) + 1 cm, clipped to [3 cm, 25 cm].
+
+def _directions(n: int = 96) -> np.ndarray:
+    """(n, 3) float64 unit vectors spread evenly over the sphere (Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + 5**0.5) * k
+    r = np.sqrt(1 - z**2)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def joint_depth_tolerance(
+    rest_vertices: np.ndarray, rest_joints: np.ndarray, percentile: float = 85.0,
+    cone_deg: float = 15.0, reach_m: float = 0.35, stride: int = 2,
+) -> np.ndarray:  # fmt: skip
+    """(J,) float64 metres: how far in front of a joint its own body surface may lie.
+
+    For each of 96 directions the distance from the joint to the nearest rest vertex
+    (every ``stride``-th) within ``cone_deg`` of it (about where a ray from the joint leaves the body; none
+    within ``reach_m``: 0) is measured; the tolerance is their ``percentile`` + 2 cm,
+    clipped to [3 cm, 30 cm]. A joint is then visible (joint_visibility) when the first
+    surface at its pixel is no further in front of it than that: its own flesh, not a
+    limb or another body part passing in front.
     """
-    tree = cKDTree(np.asarray(rest_vertices, np.float64))
-    k = min(k, len(rest_vertices))
-    d, _ = tree.query(np.asarray(rest_joints, np.float64), k=k)
-    d = np.asarray(d).reshape(len(rest_joints), -1)
-    return np.clip(1.5 * np.percentile(d, 90, axis=1) + 0.01, 0.03, 0.25)
+    verts = np.ascontiguousarray(rest_vertices, np.float32)[::stride]
+    joints = np.ascontiguousarray(rest_joints, np.float32)
+    key = (hashlib.sha1(verts.tobytes() + joints.tobytes()).hexdigest(), percentile, cone_deg, reach_m, stride)
+    if key in _TOLERANCE_CACHE:
+        return _TOLERANCE_CACHE[key].copy()
+    tree = cKDTree(verts)
+    dirs = _directions().astype(np.float32)
+    cos_cone = np.cos(np.radians(cone_deg))
+    out = np.empty(len(joints))
+    for j, near in enumerate(tree.query_ball_point(joints, reach_m)):
+        if not near:
+            out[j] = 0.0
+            continue
+        vec = verts[near] - joints[j]
+        dist = np.linalg.norm(vec, axis=1)
+        in_cone = (vec / np.maximum(dist, 1e-9)[:, None]) @ dirs.T >= cos_cone  # (n, 96)
+        exit_m = np.where(in_cone, dist[:, None], np.inf).min(axis=0)
+        out[j] = np.percentile(np.where(np.isfinite(exit_m), exit_m, 0.0), percentile)
+    tol = np.clip(out + 0.02, 0.03, 0.30)
+    if len(_TOLERANCE_CACHE) >= 256:  # identities repeat across clips: keep the recent ones
+        _TOLERANCE_CACHE.pop(next(iter(_TOLERANCE_CACHE)))
+    _TOLERANCE_CACHE[key] = tol
+    return tol.copy()
 
 
 def joint_visibility(
     joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.ndarray, tolerance_m: float | np.ndarray = 0.1
 ) -> np.ndarray:
     """Visibility of each joint from the rendered depth.
+
+    The surface at a joint is the rendered depth at its nearest pixel or, when that pixel
+    is background (a joint on the silhouette, e.g. the top of the head), the nearest
+    foreground depth of its 3 x 3 neighbourhood.
 
     Args:
         joints2d: (J, 2) crop pixel coordinates; joints_depth (J,) camera z in metres.
@@ -80,7 +122,11 @@ def joint_visibility(
     """
     H, W = depth.shape
     row, col, inside = _pixel_index(joints2d, W, H)
-    surface = depth[row, col]
+    surface = depth[row, col].astype(np.float64)
+    for j in np.flatnonzero(inside & (surface <= 0)):
+        win = depth[max(row[j] - 1, 0) : row[j] + 2, max(col[j] - 1, 0) : col[j] + 2]
+        fg = win[win > 0]
+        surface[j] = fg.min() if fg.size else 0.0
     gap = np.asarray(joints_depth, np.float64) - surface
     return inside & (surface > 0) & (gap <= np.broadcast_to(tolerance_m, gap.shape))
 

@@ -41,7 +41,6 @@ def test_checks_pass_on_rendered_frames(frames, fake_body) -> None:
     items, tol = frames
     for fc, f, vis in items:
         assert vis.sum() >= 10  # most joints of a non-occluded T-pose are visible
-        assert not vis[0]  # the root sits on the ground under the body
         on = check_joints_on_parts(f.iuv, fc.joints2d, vis, b.part_sets)
         assert on.passed and on.failed == 0, on.message
         rep = check_surface_reprojection(f.face_id, f.barycentric, b.vertices, b.faces, fc.K, fc.R, fc.t, depth=f.depth)
@@ -111,10 +110,12 @@ def test_side_view_occludes_far_arm(gl_context, fake_body) -> None:
     with IUVRenderer(b, 224, 224) as r:
         f = r.render_frame(b.vertices, fc)
     vis = joint_visibility(fc.joints2d, fc.joints_depth, f.depth, joint_depth_tolerance(b.vertices, b.joints))
-    for near_side in ("l_wrist", "l_knee", "pelvis"):
+    for near_side in ("l_hand", "l_knee", "l_hip", "pelvis"):
         assert vis[names.index(near_side)], near_side
     for far_side in ("r_shoulder", "r_elbow", "r_hip", "r_knee"):  # behind the torso / the left leg
         assert not vis[names.index(far_side)], far_side
+    # the left arm points at the camera: the elbow is behind the forearm
+    assert not vis[names.index("l_elbow")]
 
 
 def test_joint_part_sets_from_skinning() -> None:

@@ -106,3 +106,26 @@ def test_template_culling_is_exact(gl_context, body) -> None:
     with IUVRenderer(t, 224, 224) as a, IUVRenderer(t, 224, 224, cull=False) as b:
         fa, fb = a.render_frame(V[1], fc), b.render_frame(V[1], fc)
     assert (fa.iuv != fb.iuv).any(-1).sum() <= 5
+
+
+def test_template_visibility_front_and_side(renderer, body) -> None:
+    from mocagen.body.skeleton import JOINT_INDEX
+
+    t, V, J = body
+    tol = joint_depth_tolerance(V[0], J[0])  # pose 0 is the shaped body at rest
+    assert tol.min() >= 0.03 and tol.max() <= 0.30
+    body_joints = ["pelvis", "spine1", "spine2", "spine3", "spine4", "left_hip", "right_hip", "left_knee",
+                   "right_knee", "left_ankle", "right_ankle", "left_shoulder", "right_shoulder",
+                   "left_elbow", "right_elbow"]  # fmt: skip
+
+    def visible(az: float) -> dict[str, bool]:
+        fc = frame_camera(make_camera(az, 5, 4.0, 45), J[0], V[0])
+        f = renderer.render_frame(V[0], fc)
+        vis = joint_visibility(fc.joints2d, fc.joints_depth, f.depth, tol)
+        return {n: bool(vis[JOINT_INDEX[n]]) for n in JOINT_INDEX}
+
+    front = visible(0)
+    assert all(front[n] for n in body_joints), [n for n in body_joints if not front[n]]
+    left = visible(90)  # camera on the person's left: the right limbs are behind the body
+    assert left["left_knee"] and left["left_elbow"]
+    assert not left["right_knee"] and not left["right_elbow"] and not left["right_ankle"]
