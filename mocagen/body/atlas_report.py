@@ -26,6 +26,20 @@ def _chart_orientation(faces_uv: np.ndarray) -> tuple[int, int]:
     return int((area * sign < 0).sum()), int((area == 0).sum())
 
 
+def _part_figures(part: int, faces: np.ndarray, corner_uv: np.ndarray, distortion: np.ndarray) -> dict[str, Any]:
+    """Figures of one part's skin faces (Fp, 3), their uv (Fp, 3, 2) and distortion (Fp, 3)."""
+    disc = uvlib.disc_check(faces)
+    flipped, degenerate = _chart_orientation(corner_uv) if len(faces) else (0, 0)
+    return {
+        "name": PART_NAMES[part], "faces": len(faces), "components": disc.components, "euler": disc.euler,
+        "boundary_loops": disc.boundary_loops, "pinches": disc.pinches, "disc": disc.is_disc,
+        "flipped": flipped, "degenerate": degenerate,
+        "distortion_mean_deg": float(distortion.mean()) if len(faces) else 0.0,
+        "distortion_p95_deg": float(np.percentile(distortion, 95)) if len(faces) else 0.0,
+        "overlap": uvlib.uv_overlap_fraction(corner_uv),
+    }  # fmt: skip
+
+
 def atlas_report(
     vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, vertex_flip: np.ndarray
 ) -> dict[str, Any]:
@@ -46,20 +60,11 @@ def atlas_report(
     corner_uv = np.asarray(corner_uv, np.float64)
     skin = skin_faces(faces)
     distortion = uvlib.angle_distortion_deg(vertices, faces, corner_uv)
-    parts: dict[int, dict[str, Any]] = {}
-    for p in range(1, NUM_PARTS + 1):
-        m = (face_parts == p) & skin
-        disc = uvlib.disc_check(faces[m])
-        flipped, degenerate = _chart_orientation(corner_uv[m]) if m.any() else (0, 0)
-        dist = distortion[m]
-        parts[p] = {
-            "name": PART_NAMES[p], "faces": int(m.sum()), "components": disc.components, "euler": disc.euler,
-            "boundary_loops": disc.boundary_loops, "pinches": disc.pinches, "disc": disc.is_disc,
-            "flipped": flipped, "degenerate": degenerate,
-            "distortion_mean_deg": float(dist.mean()) if m.any() else 0.0,
-            "distortion_p95_deg": float(np.percentile(dist, 95)) if m.any() else 0.0,
-            "overlap": uvlib.uv_overlap_fraction(corner_uv[m]),
-        }  # fmt: skip
+    parts = {
+        p: _part_figures(p, faces[m], corner_uv[m], distortion[m])
+        for p in range(1, NUM_PARTS + 1)
+        for m in [(face_parts == p) & skin]
+    }
     mirror, corner = mirror_corners(faces, vertex_flip)
     has = mirror >= 0
     want = mirrored_uv(corner_uv, face_parts)[has]
