@@ -73,6 +73,7 @@ def _worker(
     if barrier is not None:
         barrier.wait()
     timings: dict[str, float] | None = {} if split else None
+    c0 = time.process_time()  # all threads of this process: llvmpipe's too
     t0 = time.perf_counter()
     if batch:
         stacked = np.stack(poses)
@@ -83,7 +84,8 @@ def _worker(
         for k in range(frames):
             r.render_frame(poses[k % 16], cams[k % 16], timings)
     wall = time.perf_counter() - t0
-    out: dict[str, Any] = {"wall_s": wall, "frames": frames}
+    cpu = time.process_time() - c0
+    out: dict[str, Any] = {"wall_s": wall, "frames": frames, "cpu_ms_per_frame": 1000 * cpu / frames}
     out.update({f"{k}_ms": 1000 * v / frames for k, v in (timings or {}).items()})
     out["platform"] = r.context.name
     out["LP_NUM_THREADS"] = os.environ.get("LP_NUM_THREADS")
@@ -153,7 +155,8 @@ def _parallel(source: str, size: int, frames: int, procs: int) -> dict[str, floa
     slowest = max(r["wall_s"] for r in res)
     return {"procs": procs, "fps": procs * frames / slowest, "fps_per_proc": frames / slowest,
             "ms_per_frame": 1000 * slowest / frames, "pool_wall_s": total_wall, "platform": res[0]["platform"],
-            "LP_NUM_THREADS": res[0]["LP_NUM_THREADS"]}  # fmt: skip
+            "LP_NUM_THREADS": res[0]["LP_NUM_THREADS"],
+            "cpu_ms_per_frame": float(np.mean([r["cpu_ms_per_frame"] for r in res]))}  # fmt: skip
 
 
 def run_bench(sizes: tuple[int, ...], frames: int, source: str, pyrender_frames: int) -> dict[str, Any]:
@@ -169,7 +172,8 @@ def run_bench(sizes: tuple[int, ...], frames: int, source: str, pyrender_frames:
         for procs in (1, 2):
             row[f"{procs}proc"] = _parallel(source, size, frames, procs)
         b = _spawn(_worker, [(source, size, frames, False, None, 1, True)])[0]
-        row["1proc_batch"] = {"fps": b["frames"] / b["wall_s"], "ms_per_frame": 1000 * b["wall_s"] / b["frames"]}
+        row["1proc_batch"] = {"fps": b["frames"] / b["wall_s"], "ms_per_frame": 1000 * b["wall_s"] / b["frames"],
+                              "cpu_ms_per_frame": b["cpu_ms_per_frame"]}  # fmt: skip
         if pyrender_frames:
             pr = _spawn(_pyrender_worker, [(source, size, pyrender_frames)])[0]
             row["pyrender"] = pr if "error" in pr else {"fps": pr["frames"] / pr["wall_s"], "ms_per_frame": 1000 * pr["wall_s"] / pr["frames"]}
@@ -180,10 +184,12 @@ def run_bench(sizes: tuple[int, ...], frames: int, source: str, pyrender_frames:
 def _print(res: dict[str, Any]) -> None:
     click.echo(f"mesh {res['mesh']}: {res['vertices']} vertices, {res['triangles']} triangles; "
                f"{res['cpus']} CPUs, LP_NUM_THREADS={res['LP_NUM_THREADS']}")  # fmt: skip
+    click.echo("(cpu = CPU time of the process, all its threads, per frame: what the frame costs on a busy machine)")
     for size, row in res["sizes"].items():
         s = row["split_ms"]
         click.echo(f"{size}x{size}: 1 proc {row['1proc']['fps']:.0f} fps ({row['1proc']['ms_per_frame']:.2f} ms/frame), "
-                   f"2 procs {row['2proc']['fps']:.0f} fps ({row['2proc']['fps_per_proc']:.0f}/proc); "
+                   f"cpu {row['1proc']['cpu_ms_per_frame']:.2f} ms; "
+                   f"2 procs {row['2proc']['fps']:.0f} fps ({row['2proc']['fps_per_proc']:.0f}/proc, cpu {row['2proc']['cpu_ms_per_frame']:.2f} ms); "
                    f"split upload {s.get('upload', 0):.2f} / draw {s.get('draw', 0):.2f} / readback {s.get('readback', 0):.2f} ms")  # fmt: skip
         click.echo(f"  render_batch (16 frames, 8 in flight), 1 proc: {row['1proc_batch']['fps']:.0f} fps")
         pr = row.get("pyrender")
