@@ -1,4 +1,5 @@
-"""``mocagen bench skinning``: FK + LBS cost per frame (one frame, 100-frame batches)."""
+"""``mocagen bench skinning``: FK + LBS cost per frame (one frame, 100-frame batches) of a
+shaped body, and the once-per-identity cost of shaping it."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ import numpy as np
 
 
 def run(repeats: int = 20) -> dict[str, float]:
-    from mocagen.body.lbs import pose_body
+    from mocagen.body.lbs import ShapedBody
     from mocagen.body.template import load_template
 
     t = load_template()
@@ -18,13 +19,18 @@ def run(repeats: int = 20) -> dict[str, float]:
     beta = rng.normal(size=50)
     one = rng.normal(0, 0.3, (1, 58, 3))
     batch = rng.normal(0, 0.3, (100, 58, 3))
-    pose_body(t, one, beta)  # warm caches (skin matrix, joint shape dirs)
-    out: dict[str, float] = {"vertices": float(t.num_vertices)}
+    ShapedBody(t, beta)  # warm the template's cached joint shape directions
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        body = ShapedBody(t, beta)
+        times.append(time.perf_counter() - t0)
+    out: dict[str, float] = {"vertices": float(t.num_vertices), "shape_ms": 1000.0 * float(np.median(times))}
     for name, theta, reps in (("one_frame", one, repeats * 5), ("batch_100", batch, repeats)):
         times = []
         for _ in range(reps):
             t0 = time.perf_counter()
-            pose_body(t, theta, beta)
+            body.pose(theta)
             times.append(time.perf_counter() - t0)
         out[f"{name}_ms_per_frame"] = 1000.0 * float(np.median(times)) / theta.shape[0]
     return out
@@ -41,4 +47,5 @@ def bench(as_json: bool = False, repeats: int = 20) -> None:
     else:
         click.echo(f"skinning {int(res['vertices'])} vertices, 58 joints: "
                    f"{res['one_frame_ms_per_frame']:.3f} ms/frame (1 frame), "
-                   f"{res['batch_100_ms_per_frame']:.3f} ms/frame (batches of 100)")  # fmt: skip
+                   f"{res['batch_100_ms_per_frame']:.3f} ms/frame (batches of 100); "
+                   f"shaping a body (once per identity) {res['shape_ms']:.1f} ms")  # fmt: skip

@@ -90,6 +90,8 @@ def check_template(t: Template, n_heldout: int = 200, seed: int = 7) -> CheckRep
     uv_lo, uv_hi = float(t.corner_uv.min()), float(t.corner_uv.max())
     r.add("UV range", [uv_lo, uv_hi], "within [0, 1]", uv_lo >= 0.0 and uv_hi <= 1.0)
     r.add("flipped UV triangles", at["flipped_triangles"], "== 0", at["flipped_triangles"] == 0)
+    r.add("collapsed UV triangles", at["degenerate_triangles"], "== 0", at["degenerate_triangles"] == 0)
+    r.add("mirror faces with the wrong part", at["mirror_label_mismatches"], "== 0", at["mirror_label_mismatches"] == 0)
     r.add("mirror error", at["mirror_error"], f"<= {MIRROR_MAX}", at["mirror_error"] <= MIRROR_MAX)
     r.figures["distortion_deg"] = {"mean": at["distortion_mean_deg"], "p95": at["distortion_p95_deg"]}
     # 3. Shape space and population (recomputed when anny is installed).

@@ -62,11 +62,31 @@ def forward_kinematics(
     return world
 
 
-def skin_vertices(weights: sp.csr_matrix, rest_vertices: np.ndarray, world: np.ndarray, rest_joints: np.ndarray) -> np.ndarray:
+def skinning_operator(skin_indices: np.ndarray, skin_weights: np.ndarray, rest_vertices: np.ndarray, num_joints: int) -> sp.csr_matrix:
+    """The fused LBS operator of one body: (V, 4J) sparse with row v holding
+    ``w_vj * [x_v, y_v, z_v, 1]`` in columns 4j..4j+3, so that posed vertices are
+    ``S @ stack_j([R_j^T; t_j])`` for skinning transforms A_j = [R_j | t_j]. Built once per
+    body shape (straight into CSR layout, no sort), it makes skinning T frames one sparse
+    product with 3T dense columns.
+
+    skin_indices, skin_weights: (V, K) top-K weights; rest_vertices: (V, 3).
+    """
+    V, K = skin_indices.shape
+    keep = skin_weights > 0  # top-K storage pads with zero weights: drop them (3-4x fewer entries)
+    hom = np.concatenate([rest_vertices.astype(np.float64), np.ones((V, 1))], axis=1)  # (V, 4)
+    rows = np.broadcast_to(np.arange(V)[:, None], (V, K))[keep]  # row-major, so already CSR order
+    cols = (4 * skin_indices.astype(np.int64)[keep][:, None] + np.arange(4)).ravel()
+    # float32 halves the product's cost; positions stay within 1e-6 m of float64.
+    vals = (skin_weights.astype(np.float64)[keep][:, None] * hom[rows]).ravel().astype(np.float32)
+    indptr = np.concatenate([[0], np.cumsum(4 * keep.sum(axis=1))])
+    return sp.csr_matrix((vals, cols, indptr), shape=(V, 4 * num_joints))
+
+
+def skin_vertices(operator: sp.csr_matrix, world: np.ndarray, rest_joints: np.ndarray) -> np.ndarray:
     """Linear blend skinning.
 
     Args:
-        weights: (V, J) sparse; rest_vertices (V, 3); world (T, J, 4, 4) from forward_kinematics;
+        operator: (V, 4J) from skinning_operator; world (T, J, 4, 4) from forward_kinematics;
         rest_joints (J, 3).
     Returns:
         (T, V, 3) float32.
@@ -75,12 +95,34 @@ def skin_vertices(weights: sp.csr_matrix, rest_vertices: np.ndarray, world: np.n
     # 1. Skinning transforms A_j = G_j @ T(-rest_j): rotation R_j, translation t_j - R_j rest_j.
     R = world[..., :3, :3]
     t = world[..., :3, 3] - np.einsum("tjab,jb->tja", R, rest_joints)
-    A = np.concatenate([R, t[..., None]], axis=-1).reshape(T, J, 12)  # (T, J, 12)
-    # 2. Blend per vertex: (V, J) @ (J, T*12) -> (V, T, 3, 4) in one sparse product.
-    blended = (weights @ A.transpose(1, 0, 2).reshape(J, T * 12)).reshape(-1, T, 3, 4)
-    v = rest_vertices.astype(np.float64)
-    out = np.einsum("vtab,vb->tva", blended[..., :3], v) + blended[..., 3].transpose(1, 0, 2)
-    return out.astype(np.float32)
+    # 2. Stack [R_j^T; t_j] as (4J, 3T) and apply the fused operator: one sparse product.
+    A = np.concatenate([np.swapaxes(R, -1, -2), t[:, :, None, :]], axis=2)  # (T, J, 4, 3)
+    A = np.ascontiguousarray(A.transpose(1, 2, 0, 3).reshape(4 * J, 3 * T), dtype=np.float32)
+    out = operator @ A  # (V, 3T)
+    return np.ascontiguousarray(out.reshape(-1, T, 3).transpose(1, 0, 2), dtype=np.float32)
+
+
+class ShapedBody:
+    """One body shape of a template, ready to pose many frames: rest vertices, rest joints
+    and the fused skinning operator are computed once (a few ms), then each ``pose`` call
+    is FK plus one sparse product."""
+
+    def __init__(self, template: Template, beta: np.ndarray | None = None) -> None:
+        self.template = template
+        self.rest_vertices = template.shaped_vertices(beta)
+        self.rest_joints = template.rest_joints(beta)
+        self.operator = skinning_operator(template.skin_indices, template.skin_weights, self.rest_vertices, len(template.parents))
+
+    def pose(self, theta: np.ndarray, root_translation: np.ndarray | None = None) -> PosedBody:
+        """theta (T, 58, 3) or (58, 3); root_translation (T, 3) or None."""
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.ndim == 2:
+            theta = theta[None]
+        T = theta.shape[0]
+        trans = np.zeros((T, 3)) if root_translation is None else np.asarray(root_translation, np.float64).reshape(T, 3)
+        world = forward_kinematics(axis_angle_to_matrix(theta), self.rest_joints, self.template.parents, trans)
+        verts = skin_vertices(self.operator, world, self.rest_joints)
+        return PosedBody(vertices=verts, joints=world[..., :3, 3].astype(np.float32), transforms=world.astype(np.float32))
 
 
 def pose_body(
@@ -89,20 +131,11 @@ def pose_body(
     beta: np.ndarray | None = None,
     root_translation: np.ndarray | None = None,
 ) -> PosedBody:
-    """Pose and skin the template.
+    """Pose and skin the template (for many calls with one shape, use ShapedBody).
 
     Args:
         theta: (T, 58, 3) or (58, 3) axis-angle local rotations.
         beta: (B,) shape coefficients (B <= 50) or None for the mean body.
         root_translation: (T, 3) metres, or None for zeros.
     """
-    theta = np.asarray(theta, dtype=np.float64)
-    if theta.ndim == 2:
-        theta = theta[None]
-    T = theta.shape[0]
-    trans = np.zeros((T, 3)) if root_translation is None else np.asarray(root_translation, np.float64).reshape(T, 3)
-    rest_v = template.shaped_vertices(beta)
-    rest_j = template.rest_joints(beta)
-    world = forward_kinematics(axis_angle_to_matrix(theta), rest_j, template.parents, trans)
-    verts = skin_vertices(template.skin_matrix, rest_v, world, rest_j)
-    return PosedBody(vertices=verts, joints=world[..., :3, 3].astype(np.float32), transforms=world.astype(np.float32))
+    return ShapedBody(template, beta).pose(theta, root_translation)

@@ -20,11 +20,10 @@ def test_skinning_matches_anny_within_1mm():
     """Our FK + merged-weight LBS against anny's own kinematics and skinning of the same
     body in the same pose (anny bones merged into a joint follow it rigidly)."""
     pytest.importorskip("anny")
-    import scipy.sparse as sp
 
     from mocagen.body import anny_source as S
     from mocagen.body.derive import top_k_weights
-    from mocagen.body.lbs import forward_kinematics, skin_vertices
+    from mocagen.body.lbs import forward_kinematics, skin_vertices, skinning_operator
     from mocagen.body.rotations import axis_angle_to_matrix
 
     a = S.load_anny()
@@ -33,14 +32,13 @@ def test_skinning_matches_anny_within_1mm():
     J = S.joint_positions(a, v, h)[0]
     W = S.merged_skin_weights(a)
     idx, w = top_k_weights(W, 8)
-    Wm = sp.csr_matrix((w.ravel(), (np.repeat(np.arange(len(W)), 8), idx.ravel())), shape=W.shape)
     rng = np.random.default_rng(0)
     theta = rng.normal(0.0, 0.4, (6, 58, 3))
     # Our toe-base joint pivots all five toes about their mean base; anny pivots each toe
     # about its own base, so the feet stay at rest in this comparison.
     theta[:, [JOINT_INDEX["left_foot"], JOINT_INDEX["right_foot"]]] = 0.0
     G = forward_kinematics(axis_angle_to_matrix(theta), J, PARENTS, rng.normal(0, 0.3, (6, 3)))
-    ours = skin_vertices(Wm, v[0], G, J)
+    ours = skin_vertices(skinning_operator(idx, w, v[0], 58), G, J)
     theirs = S.anny_posed_vertices(a, c, G[..., :3, :3], G[:, JOINT_INDEX["pelvis"], :3, 3])
     err_mm = np.linalg.norm(ours - theirs, axis=-1) * 1000
     assert err_mm.max() < 1.0, err_mm.max()
