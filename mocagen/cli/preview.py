@@ -41,7 +41,7 @@ def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[
     for split, i in picks[:n]:
         fr = ds[split].read(i)
         c = next(c for s, c in clips if s == split and c.start <= i < c.start + c.num_frames)
-        frames.append((fr, f"{split} {c.sequence_id[:20]} {c.identity_id[:10]} f{int(fr['frame_index'])}"))
+        frames.append((fr, f"{split} {c.sequence_id[:20]} {c.identity_id[:14]} f{int(fr['frame_index'])}"))
     return frames, template, (ds, chosen or (clips[0] if clips else None))
 
 

@@ -62,6 +62,8 @@ class ClipSkinner:
         self.rest_v = np.asarray(template.shaped_vertices(beta), np.float64)
         self.rest_j = template.rest_joints(beta)
         W = template.skin_matrix.tocoo()
+        keep = W.data != 0  # top-K storage pads with zero weights (~75% of entries here)
+        W = sp.coo_matrix((W.data[keep], (W.row[keep], W.col[keep])), shape=W.shape)
         J = len(template.parents)
         resth = np.concatenate([self.rest_v, np.ones((len(self.rest_v), 1))], axis=1)
         vals = (W.data[:, None] * resth[W.row]).ravel().astype(np.float32)
@@ -151,6 +153,8 @@ def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> C
 
 
 _KEYPOINT_REGRESSORS: dict[int, sp.csr_matrix] = {}
+# Per-joint depth tolerance of an identity (a k-d tree query, ~80 ms): reused across its clips.
+_TOLERANCES: dict[tuple[int, int], np.ndarray] = {}
 
 
 def _keypoints(template: Any, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -199,7 +203,12 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     template, clip = state.skinner.template, state.clip
     w, h = recipe.render.resolution
     channels = tuple(recipe.render.channels)
-    tolerance = joint_depth_tolerance(state.skinner.rest_v, state.skinner.rest_j)
+    key = (id(template), clip.identity_index)
+    if key not in _TOLERANCES:
+        if len(_TOLERANCES) > 256:
+            _TOLERANCES.clear()
+        _TOLERANCES[key] = joint_depth_tolerance(state.skinner.rest_v, state.skinner.rest_j)
+    tolerance = _TOLERANCES[key]
     T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)

@@ -169,5 +169,5 @@ def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray]
         for batch in render_clip(state, renderer, recipe):
             for j in range(len(batch["iuv"])):
                 fr = {k: v[j] for k, v in batch.items()}
-                out.append((fr, f"{clip.sequence_id[:22]} {clip.identity_id[:10]} f{int(fr['frame_index'])}"))
+                out.append((fr, f"{clip.sequence_id[:22]} {clip.identity_id[:14]} f{int(fr['frame_index'])}"))
     return out[:n], template
