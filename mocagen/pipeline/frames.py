@@ -154,7 +154,7 @@ def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> C
 
 _KEYPOINT_REGRESSORS: dict[int, sp.csr_matrix] = {}
 # Per-joint depth tolerance of an identity (a k-d tree query, ~80 ms): reused across its clips.
-_TOLERANCES: dict[tuple[int, int], np.ndarray] = {}
+_TOLERANCES: dict[tuple[int, bytes], np.ndarray] = {}
 
 
 def _keypoints(template: Any, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -203,7 +203,7 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     template, clip = state.skinner.template, state.clip
     w, h = recipe.render.resolution
     channels = tuple(recipe.render.channels)
-    key = (id(template), clip.identity_index)
+    key = (id(template), np.asarray(clip.beta, np.float32).tobytes())
     if key not in _TOLERANCES:
         if len(_TOLERANCES) > 256:
             _TOLERANCES.clear()
