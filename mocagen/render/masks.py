@@ -12,13 +12,11 @@ Schemes (label 0 is always background):
   foot), 6 right leg. "Left" is the person's left.
 
 Horizontal flips: ``flip_iuv`` mirrors an IUV image and swaps left/right parts
-(DensePose POINT_LABEL_SYMMETRIES); U, V are kept, which is exact for a template whose
-right-side charts mirror the left-side charts.
+(DensePose POINT_LABEL_SYMMETRIES) with the atlas's U, V rules (mocagen.body.atlas).
 """
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from mocagen.errors import RenderError
@@ -70,8 +68,10 @@ def silhouette(index: np.ndarray) -> np.ndarray:
     return (index[..., 0] if index.ndim == 3 else index) > 0
 
 
-def flip_iuv(iuv: np.ndarray, part_symmetry: np.ndarray = PART_SYMMETRY) -> np.ndarray:
-    """Mirror an (H, W, 3) uint8 IUV image (x -> W - 1 - x) and swap left/right parts."""
-    out = cv2.flip(np.ascontiguousarray(iuv), 1)
-    out[..., 0] = np.asarray(part_symmetry, np.uint8)[out[..., 0]]
-    return out
+def flip_iuv(iuv: np.ndarray) -> np.ndarray:
+    """Mirror (..., H, W, 3) uint8 IUV images (x -> W - 1 - x) with the template atlas's
+    rules: parts swapped (PART_SYMMETRY), U mirrored on the torso charts. Delegates to
+    mocagen.body.atlas.flip_iuv, which owns the atlas layout."""
+    from mocagen.body.atlas import flip_iuv as atlas_flip
+
+    return atlas_flip(iuv)

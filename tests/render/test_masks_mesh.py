@@ -44,8 +44,10 @@ def test_coarse_and_up6_tables() -> None:
 def test_flip_iuv() -> None:
     iuv = np.zeros((4, 6, 3), np.uint8)
     iuv[1, 0] = (3, 10, 20)  # right hand on the left edge
+    iuv[2, 1] = (1, 30, 40)  # torso: its chart is mirrored by the flip
     out = flip_iuv(iuv)
     assert tuple(out[1, 5]) == (4, 10, 20) and out[1, 0, 0] == 0
+    assert tuple(out[2, 4]) == (1, 225, 40)
     np.testing.assert_array_equal(flip_iuv(out), iuv)
     assert (PART_SYMMETRY[PART_SYMMETRY] == np.arange(25)).all()
 
