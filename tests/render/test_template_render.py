@@ -129,3 +129,33 @@ def test_template_visibility_front_and_side(renderer, body) -> None:
     left = visible(90)  # camera on the person's left: the right limbs are behind the body
     assert left["left_knee"] and left["left_elbow"]
     assert not left["right_knee"] and not left["right_elbow"] and not left["right_ankle"]
+
+
+def test_template_checks_on_random_poses_and_cameras(gl_context, body) -> None:
+    from mocagen.body.lbs import pose_body
+    from mocagen.render.iuv import IUVRenderer
+    from mocagen.sampling.camera import CameraSpec, sample_camera
+
+    t = body[0]
+    rng = np.random.default_rng(11)
+    n = 6
+    theta = np.zeros((n, 58, 3))
+    theta[:, 1:] = rng.normal(scale=0.2, size=(n, 57, 3))
+    beta = rng.normal(size=10)
+    posed = pose_body(t, theta, beta, np.zeros((n, 3)))
+    sets = joint_part_sets(t.skin_indices, t.skin_weights, t.faces, t.face_parts, t.parents)
+    tol = joint_depth_tolerance(t.shaped_vertices(beta), t.rest_joints(beta))
+    with IUVRenderer(t, 224, 224, channels=("iuv", "depth", "face_id", "barycentric")) as r:
+        for i in range(n):
+            cam = sample_camera(np.random.default_rng(200 + i), CameraSpec())
+            fc = frame_camera(cam, posed.joints[i], posed.vertices[i])
+            f = r.render_frame(posed.vertices[i], fc)
+            vis = joint_visibility(fc.joints2d, fc.joints_depth, f.depth, tol)
+            assert vis.sum() >= 20
+            on = check_joints_on_parts(f.iuv, fc.joints2d, vis, sets)
+            assert on.passed and on.failed <= 1, on.message
+            rep = check_surface_reprojection(f.face_id, f.barycentric, posed.vertices[i], t.faces, fc.K, fc.R, fc.t, depth=f.depth)
+            assert rep.passed, rep.message
+            flipped = fc.joints2d.copy()
+            flipped[:, 0] = 223 - flipped[:, 0]
+            assert not check_joints_on_parts(f.iuv, flipped, vis, sets).passed
