@@ -108,12 +108,24 @@ def camera_spec(recipe: Recipe) -> Any:
 
 
 def sample_clip_camera(recipe: Recipe, spec: Any, clip: ClipInput, root_translation: np.ndarray) -> Any:
-    """The clip's camera, seeded by (seed, sequence id[, identity id])."""
-    from mocagen.sampling.camera import sample_camera
+    """The clip's camera, seeded by (seed, sequence id[, identity id]).
+
+    It aims at the mean root position (+ 0.9 m); a clip that travels (walk, run) moves the
+    camera back by the largest horizontal distance of the root from that point, so the
+    sampled distance holds from the nearest point of the path and the camera is never
+    inside it. The tracking crop keeps the person's size in the frame either way.
+    """
+    from mocagen.sampling.camera import make_camera, sample_camera
 
     keys = (clip.sequence_id,) if recipe.sampling.camera.per == "sequence" else (clip.sequence_id, clip.identity_id)
-    look_at = np.asarray(root_translation, np.float64).mean(axis=0) + [0.0, LOOK_AT_HEIGHT_M, 0.0]
-    return sample_camera(derive_rng(recipe.seed, "camera", *keys), spec, look_at)
+    root = np.asarray(root_translation, np.float64)
+    look_at = root.mean(axis=0) + [0.0, LOOK_AT_HEIGHT_M, 0.0]
+    cam = sample_camera(derive_rng(recipe.seed, "camera", *keys), spec, look_at)
+    reach = float(np.hypot(*(root[:, [0, 2]] - look_at[[0, 2]]).T).max())
+    if reach < 1e-6:
+        return cam
+    return make_camera(cam.azimuth_deg, cam.elevation_deg, cam.distance_m + reach, cam.fov_deg, look_at,
+                       cam.roll_deg, cam.person_px, cam.image_size, cam.out_size, cam.projection)
 
 
 def frame_indices(num_frames: int, recipe: Recipe) -> np.ndarray:

@@ -111,6 +111,7 @@ class _Progress:
         self.path = path
         self.frames = 0
         self.last = 0.0
+        self.peak_rss_mb = _rss_mb()
         path.parent.mkdir(parents=True, exist_ok=True)
 
     def add(self, n: int) -> None:
@@ -118,6 +119,7 @@ class _Progress:
         now = time.monotonic()
         if now - self.last > 0.5:
             self.last = now
+            self.peak_rss_mb = max(self.peak_rss_mb, _rss_mb())
             try:
                 self.path.write_text(str(self.frames))
             except OSError:
@@ -139,8 +141,9 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
         return {**info, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
     _tune_malloc()
     info = _write_shard(task, final)
+    peak = info.pop("peak_rss_mb")
     _write_json(sidecar, info)
-    return {**info, "status": "written", "seconds": time.monotonic() - t0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
+    return {**info, "status": "written", "seconds": time.monotonic() - t0, "max_rss_mb": peak, "pid": os.getpid()}
 
 
 def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
@@ -168,7 +171,7 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
         progress.done()
         raise
     progress.done()
-    return {**asdict(info), "skipped": skipped}
+    return {**asdict(info), "skipped": skipped, "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
 
 
 def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, spec: Any,
@@ -193,8 +196,16 @@ def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, sp
 
 
 def _rss_mb() -> float:
-    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    return round(kb / 1024.0, 1)
+    """Resident memory of this process now, MB (VmRSS; ru_maxrss would include a forked
+    parent's peak, e.g. a driver that had anny loaded)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return round(int(line.split()[1]) / 1024.0, 1)
+    except OSError:
+        pass
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
 
 
 def check_task_error(exc: BaseException, task: ShardTask) -> MocagenError:
