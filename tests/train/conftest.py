@@ -17,3 +17,12 @@ from train_fakes import synthetic_template  # noqa: E402
 @pytest.fixture(scope="session")
 def synth_template():
     return synthetic_template()
+
+
+@pytest.fixture(scope="session")
+def fake_dataset(tmp_path_factory, synth_template):
+    """64 px dataset: 6 train clips, 2 test clips of 8 frames, with face_id channel."""
+    from train_fakes import write_fake_dataset
+
+    root = tmp_path_factory.mktemp("fake_ds")
+    return write_fake_dataset(root, synth_template, {"train": 6, "test": 2}, frames=8, size=64, clips_per_shard=3)

@@ -5,6 +5,7 @@ agree exactly)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mocagen.body.skeleton import FLIP_PERMUTATION, JOINT_INDEX, JOINT_NAMES, PARENTS, SMPL24_INDEX
-from mocagen.body.template import Template
+from mocagen.body.template import Template, _hash_arrays, _to_arrays
 
 PART_FLIP = np.array([0, 1, 2, 4, 3, 6, 5, 8, 7, 10, 9, 12, 11, 14, 13, 16, 15, 18, 17, 20, 19, 22, 21, 24, 23])
 
@@ -149,14 +150,16 @@ def synthetic_template(nseg: int = 16, nring: int = 8, seed: int = 0) -> Templat
     lsp_r = sp.csr_matrix((np.ones(14), (np.arange(14), jv[[JOINT_INDEX[k] for k in lsp]])), shape=(14, nv))
     coco_r = sp.csr_matrix((np.ones(17), (np.arange(17), jv[[JOINT_INDEX[k] for k in coco]])), shape=(17, nv))
     shape_dirs = _symmetric_shape_dirs(V, vertex_flip, seed)
-    return Template(
+    t = Template(
         vertices=V.astype(np.float32), faces=F, joint_names=JOINT_NAMES, parents=PARENTS.copy(),
         skin_indices=skin_indices, skin_weights=skin_weights, joint_regressor=joint_regressor,
         shape_dirs=shape_dirs, shape_std=np.full(50, 0.01, np.float32), face_parts=face_parts,
         corner_uv=corner_uv, lsp14_regressor=lsp_r, coco17_regressor=coco_r,
         joint_flip=FLIP_PERMUTATION.copy(), part_flip=PART_FLIP.copy(), vertex_flip=vertex_flip,
-        smpl24_index=SMPL24_INDEX.copy(), meta={"synthetic": True}, content_hash=f"synthetic-{nseg}-{nring}-{seed}",
+        smpl24_index=SMPL24_INDEX.copy(), meta={"synthetic": True},
     )  # fmt: skip
+    # the hash save_template would record, so a saved and reloaded copy matches the shards
+    return dataclasses.replace(t, content_hash=_hash_arrays(_to_arrays(t)))
 
 
 def _child_joint(a: str, b: str) -> int:
@@ -258,7 +261,7 @@ def fake_clip(template: Template, rng: np.random.Generator, frames: int, size: i
         iuv, fid, bc, depth = rasterize(template, vc, K, size, *points)
         j2 = jc @ K.T
         j2 = j2[:, :2] / j2[:, 2:]
-        X = jc - jc[:1]
+        X = jc - jc[1:2]  # pelvis-relative (schema v1)
         xn = 2 * j2 / size - 1
         A = np.stack([X[:, :2].ravel(), np.tile([1.0, 0.0], 58), np.tile([0.0, 1.0], 58)], 1)
         sol, *_ = np.linalg.lstsq(A, xn.ravel(), rcond=None)

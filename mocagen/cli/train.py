@@ -1,0 +1,61 @@
+"""``mocagen train CONFIG.yaml``: train the DenseRaC model on shards (extra ``train``)."""
+
+from __future__ import annotations
+
+import click
+import yaml
+
+
+def _overrides(pairs: tuple[str, ...]) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep:
+            raise click.BadParameter(f"expected key=value, found {pair!r}", param_hint="--set")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+@click.command("train")
+@click.argument("config", type=click.Path(exists=True, dir_okay=False))
+@click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a config key, e.g. optim.steps=200.")
+@click.option("--resume", is_flag=True, help="Continue from OUTPUT_DIR/ckpt-last.pt when it exists.")
+@click.option("--ablation", "ablation_dir", type=click.Path(file_okay=False), default=None,
+              help="Train every loss combination (full, then each term dropped) into this directory and compare.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | None, no_progress: bool) -> None:
+    """Train on the shards named in CONFIG (see README, "Reading shards and training")."""
+    from mocagen.train.config import load_config
+
+    cfg = load_config(config, _overrides(sets))
+    if ablation_dir is not None:
+        from mocagen.train.ablation import run_ablation
+
+        _, table = run_ablation(cfg, ablation_dir, progress=lambda n: click.echo(f"== ablation variant {n}", err=True))
+        click.echo(table)
+        return
+    from mocagen.train.trainer import train as run
+
+    if no_progress:
+        ckpt = run(cfg, resume=resume)
+    else:
+        bar_state: dict[str, object] = {}
+        with click.progressbar(length=_total_steps(cfg), label="train", show_eta=True,
+                               item_show_func=lambda _: bar_state.get("text")) as bar:  # type: ignore[arg-type]
+
+            def step(i: int, losses: dict[str, float]) -> None:
+                bar_state["text"] = " ".join(f"{k}={v:.3g}" for k, v in losses.items())
+                bar.update(1)
+
+            ckpt = run(cfg, resume=resume, progress=step)
+    click.echo(f"checkpoint: {ckpt}")
+
+
+def _total_steps(cfg: object) -> int:
+    from mocagen.shards.reader import open_dataset
+
+    c = cfg  # TrainConfig
+    if c.optim.steps is not None:  # type: ignore[attr-defined]
+        return int(c.optim.steps)  # type: ignore[attr-defined]
+    n = len(open_dataset(c.data.dataset)[c.data.split])  # type: ignore[attr-defined]
+    return int(c.optim.epochs * max(n // max(c.data.batch_size, 1), 1))  # type: ignore[attr-defined]

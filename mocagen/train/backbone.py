@@ -1,0 +1,122 @@
+"""Image encoders: ResNet-50 / ResNet-18 (torchvision's when installed, else an equivalent
+with torchvision-compatible parameter names, so its state dicts load) and a tiny CNN for
+tests and CPU runs. Each maps (B, 3, H, W) -> (B, feature_dim)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from mocagen.errors import require
+
+torch: Any = require("torch", "train", "the DenseRaC trainer")
+nn = torch.nn
+
+BACKBONES = ("resnet50", "resnet18", "tiny")
+
+
+class BasicBlock(nn.Module):
+    expansion = 1
+
+    def __init__(self, inplanes: int, planes: int, stride: int = 1, downsample: Any = None) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(inplanes, planes, 3, stride, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(planes)
+        self.relu = nn.ReLU(inplace=True)
+        self.conv2 = nn.Conv2d(planes, planes, 3, 1, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(planes)
+        self.downsample = downsample
+
+    def forward(self, x: Any) -> Any:
+        idt = x if self.downsample is None else self.downsample(x)
+        out = self.relu(self.bn1(self.conv1(x)))
+        return self.relu(self.bn2(self.conv2(out)) + idt)
+
+
+class Bottleneck(nn.Module):
+    expansion = 4
+
+    def __init__(self, inplanes: int, planes: int, stride: int = 1, downsample: Any = None) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(inplanes, planes, 1, bias=False)
+        self.bn1 = nn.BatchNorm2d(planes)
+        self.conv2 = nn.Conv2d(planes, planes, 3, stride, 1, bias=False)
+        self.bn2 = nn.BatchNorm2d(planes)
+        self.conv3 = nn.Conv2d(planes, planes * 4, 1, bias=False)
+        self.bn3 = nn.BatchNorm2d(planes * 4)
+        self.relu = nn.ReLU(inplace=True)
+        self.downsample = downsample
+
+    def forward(self, x: Any) -> Any:
+        idt = x if self.downsample is None else self.downsample(x)
+        out = self.relu(self.bn1(self.conv1(x)))
+        out = self.relu(self.bn2(self.conv2(out)))
+        return self.relu(self.bn3(self.conv3(out)) + idt)
+
+
+class ResNet(nn.Module):
+    """torchvision.models.ResNet without the classifier (``fc`` is Identity)."""
+
+    def __init__(self, block: Any, layers: list[int]) -> None:
+        super().__init__()
+        self.inplanes = 64
+        self.conv1 = nn.Conv2d(3, 64, 7, 2, 3, bias=False)
+        self.bn1 = nn.BatchNorm2d(64)
+        self.relu = nn.ReLU(inplace=True)
+        self.maxpool = nn.MaxPool2d(3, 2, 1)
+        self.layer1 = self._layer(block, 64, layers[0], 1)
+        self.layer2 = self._layer(block, 128, layers[1], 2)
+        self.layer3 = self._layer(block, 256, layers[2], 2)
+        self.layer4 = self._layer(block, 512, layers[3], 2)
+        self.avgpool = nn.AdaptiveAvgPool2d(1)
+        self.fc = nn.Identity()
+        self.feature_dim = 512 * block.expansion
+
+    def _layer(self, block: Any, planes: int, blocks: int, stride: int) -> Any:
+        down = None
+        if stride != 1 or self.inplanes != planes * block.expansion:
+            down = nn.Sequential(nn.Conv2d(self.inplanes, planes * block.expansion, 1, stride, bias=False),
+                                 nn.BatchNorm2d(planes * block.expansion))  # fmt: skip
+        mods = [block(self.inplanes, planes, stride, down)]
+        self.inplanes = planes * block.expansion
+        mods += [block(self.inplanes, planes) for _ in range(1, blocks)]
+        return nn.Sequential(*mods)
+
+    def forward(self, x: Any) -> Any:
+        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
+        x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
+        return torch.flatten(self.avgpool(x), 1)
+
+
+class TinyCNN(nn.Module):
+    """Four stride-2 conv blocks and a global average pool: a 128-D feature, fast on CPU."""
+
+    def __init__(self, width: int = 32) -> None:
+        super().__init__()
+        chans = [3, width, width * 2, width * 4, width * 4]
+        layers: list[Any] = []
+        for a, b in zip(chans[:-1], chans[1:], strict=True):
+            layers += [nn.Conv2d(a, b, 3, 2, 1, bias=False), nn.BatchNorm2d(b), nn.ReLU(inplace=True)]
+        self.features = nn.Sequential(*layers)
+        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.feature_dim = chans[-1]
+
+    def forward(self, x: Any) -> Any:
+        return torch.flatten(self.pool(self.features(x)), 1)
+
+
+def build_backbone(name: str) -> Any:
+    """``resnet50`` | ``resnet18`` | ``tiny`` -> module with ``feature_dim`` (randomly initialised)."""
+    if name not in BACKBONES:
+        raise ValueError(f"backbone: expected one of {BACKBONES}, found {name!r}")
+    if name == "tiny":
+        return TinyCNN()
+    try:
+        import torchvision.models as tvm  # type: ignore[import-not-found]
+
+        net = getattr(tvm, name)(weights=None)
+        dim = net.fc.in_features
+        net.fc = nn.Identity()
+        net.feature_dim = dim
+        return net
+    except ImportError:
+        return ResNet(Bottleneck, [3, 4, 6, 3]) if name == "resnet50" else ResNet(BasicBlock, [2, 2, 2, 2])

@@ -1,0 +1,224 @@
+"""PyTorch Dataset over :mod:`mocagen.shards.reader` with the paper's augmentations.
+
+Targets are expressed in the camera frame: the root rotation becomes ``R @ R_root``
+(so the model regresses the body's orientation relative to the camera), 3-D joints are
+pelvis-relative camera coordinates, and the weak-perspective camera ``(s, tx, ty)``
+maps them to normalised crop coordinates ``x = 2 u / W - 1`` (schema v1).
+
+Augmentations (all applied consistently to the image and every target):
+
+* scale ``a`` and translation ``d`` in normalised coordinates: ``x' = a x + d``
+  (image warped with nearest-neighbour sampling; ``s' = a s``, ``t' = a t + d``);
+* horizontal reflection ``u -> W - 1 - u``: part labels through ``template.part_flip``,
+  U, V unchanged (the template's right charts mirror the left ones), 2-D/3-D joints through
+  ``template.joint_flip`` (3-D x negated), pose permuted with y, z axis-angle components
+  negated, dense correspondences through ``template.vertex_flip``, ``tx' = -tx - 2 / W``;
+  beta is kept (a mirror-symmetric shape space is assumed);
+* a random blacked-out rectangle (occlusion); correspondences under it are dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+from mocagen.body.rotations import axis_angle_to_matrix, matrix_to_axis_angle
+from mocagen.body.template import Template
+from mocagen.errors import require
+from mocagen.shards.reader import Split
+
+torch: Any = require("torch", "train", "the DenseRaC trainer")
+
+PELVIS = 1
+_FIELDS = ("iuv", "pose", "shape", "joints3d_cam", "joints2d", "joints_vis", "R", "weak_persp")
+
+
+@dataclass
+class AugmentConfig:
+    """Augmentation settings (config section ``augment``).
+
+    Attributes:
+        enabled: master switch (off for evaluation).
+        flip_prob: probability of a horizontal reflection.
+        scale: scale factor drawn from [1 - scale, 1 + scale].
+        translate: shift drawn from [-translate, translate] in normalised coordinates (2 = image width).
+        occlusion_prob: probability of a blacked-out rectangle.
+        occlusion_max: its largest side as a fraction of the image side (smallest 0.1).
+    """
+
+    enabled: bool = True
+    flip_prob: float = 0.5
+    scale: float = 0.1
+    translate: float = 0.1
+    occlusion_prob: float = 0.3
+    occlusion_max: float = 0.4
+
+
+def flip_pose(theta: np.ndarray, joint_flip: np.ndarray) -> np.ndarray:
+    """Mirror pose (58, 3): permute left/right, negate the y and z axis-angle components."""
+    return theta[joint_flip] * np.array([1.0, -1.0, -1.0], dtype=theta.dtype)
+
+
+def camera_pose(pose: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Pose (58, 3) with the root rotation expressed in camera axes (R @ R_root)."""
+    out = pose.astype(np.float64).copy()
+    out[0] = matrix_to_axis_angle(R.astype(np.float64) @ axis_angle_to_matrix(out[0]))
+    return out
+
+
+def part_masks(labels: np.ndarray, res: int) -> np.ndarray:
+    """Part labels (H, W) -> (25, res, res) float32 fractions of each block (sum 1 per pixel)."""
+    H, W = labels.shape
+    onehot = (labels[..., None] == np.arange(25)).astype(np.float32)
+    if H % res == 0 and W % res == 0:
+        out = onehot.reshape(res, H // res, res, W // res, 25).mean((1, 3))
+    else:
+        out = cv2.resize(onehot, (res, res), interpolation=cv2.INTER_AREA)
+    return np.ascontiguousarray(out.transpose(2, 0, 1))
+
+
+class ShardDataset:
+    """``torch.utils.data.Dataset`` over one split: item -> dict of tensors (see ``__getitem__``).
+
+    Args:
+        split: a reader Split (``open_dataset(DIR)["train"]``).
+        template: the body template the shards were rendered with (faces and flip tables).
+        input_res: side of the network input (IUV resized with nearest neighbour).
+        render_res: side of the part masks L_msk compares (the soft renderer's grid).
+        num_correspondences: dense (face, barycentric) samples per item (0 when the shard
+            has no face_id channel).
+        augment: augmentation settings; ``seed`` makes the draws reproducible per index.
+    """
+
+    def __init__(self, split: Split, template: Template, input_res: int = 224, render_res: int = 56,
+                 num_correspondences: int = 256, augment: AugmentConfig | None = None, seed: int = 0) -> None:  # fmt: skip
+        self.split = split
+        self.faces = np.asarray(template.faces, dtype=np.int64)
+        self.part_flip = np.asarray(template.part_flip, dtype=np.uint8)
+        self.joint_flip = np.asarray(template.joint_flip, dtype=np.int64)
+        self.vertex_flip = np.asarray(template.vertex_flip, dtype=np.int64)
+        self.input_res, self.render_res = input_res, render_res
+        self.has_dense = "face_id" in split.fields and "barycentric" in split.fields
+        self.num_corr = num_correspondences if self.has_dense else 0
+        self.augment = augment or AugmentConfig(enabled=False)
+        self.seed = seed
+        self.epoch = 0
+
+    def __len__(self) -> int:
+        return len(self.split)
+
+    def _rng(self, index: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, self.epoch, index])
+
+    def raw(self, index: int) -> dict[str, np.ndarray]:
+        """Unaugmented targets in pixels: see :meth:`__getitem__` for the fields."""
+        fields = _FIELDS + (("face_id", "barycentric") if self.has_dense else ())
+        f = self.split.read(index, fields)
+        H, W = f["iuv"].shape[:2]
+        s = {
+            "iuv": f["iuv"], "pose": camera_pose(f["pose"], f["R"]), "beta": f["shape"].astype(np.float64),
+            "joints3d": (f["joints3d_cam"] - f["joints3d_cam"][PELVIS]).astype(np.float64),
+            "joints2d": f["joints2d"].astype(np.float64), "vis": f["joints_vis"].astype(np.float64),
+            "cam": f["weak_persp"].astype(np.float64), "size": np.array([W, H], np.float64),
+        }  # fmt: skip
+        rng = self._rng(index)
+        if self.num_corr:
+            ys, xs = np.nonzero(f["face_id"] >= 0)
+            n = min(self.num_corr, len(ys))
+            pick = rng.choice(len(ys), size=n, replace=False) if n else np.zeros(0, int)
+            tri = np.zeros((self.num_corr, 3), np.int64)
+            bary = np.zeros((self.num_corr, 3))
+            px = np.zeros((self.num_corr, 2))
+            wt = np.zeros(self.num_corr)
+            tri[:n] = self.faces[f["face_id"][ys[pick], xs[pick]]]
+            bary[:n] = f["barycentric"][ys[pick], xs[pick]]
+            px[:n] = np.stack([xs[pick], ys[pick]], 1)
+            wt[:n] = 1.0
+            s.update(corr_tri=tri, corr_bary=bary, corr_px=px, corr_w=wt)
+        return s
+
+    def apply_affine(self, s: dict[str, np.ndarray], a: float, d: np.ndarray) -> None:
+        """x' = a x + d in normalised coordinates, in place."""
+        W, H = s["size"]
+        size = np.array([W, H])
+        b = size / 2.0 * (1.0 - a + d)  # pixel offset: u' = a u + b
+        M = np.array([[a, 0, b[0]], [0, a, b[1]]], np.float64)
+        s["iuv"] = cv2.warpAffine(s["iuv"], M, (int(W), int(H)), flags=cv2.INTER_NEAREST, borderValue=0)
+        s["joints2d"] = a * s["joints2d"] + b
+        if "corr_px" in s:
+            s["corr_px"] = a * s["corr_px"] + b
+        s["cam"] = np.concatenate([[a * s["cam"][0]], a * s["cam"][1:] + d])
+
+    def apply_flip(self, s: dict[str, np.ndarray]) -> None:
+        """Horizontal reflection u -> W - 1 - u of image and targets, in place."""
+        W = s["size"][0]
+        iuv = s["iuv"][:, ::-1].copy()
+        iuv[..., 0] = self.part_flip[iuv[..., 0]]
+        s["iuv"] = iuv
+        jf = self.joint_flip
+        s["pose"] = flip_pose(s["pose"], jf)
+        s["joints3d"] = s["joints3d"][jf] * [-1.0, 1.0, 1.0]
+        s["joints2d"] = s["joints2d"][jf] * [-1.0, 1.0] + [W - 1, 0.0]
+        s["vis"] = s["vis"][jf]
+        s["cam"] = s["cam"] * [1.0, -1.0, 1.0] - [0.0, 2.0 / W, 0.0]
+        if "corr_px" in s:
+            s["corr_px"] = s["corr_px"] * [-1.0, 1.0] + [W - 1, 0.0]
+            s["corr_tri"] = self.vertex_flip[s["corr_tri"]]
+
+    def apply_occlusion(self, s: dict[str, np.ndarray], rng: np.random.Generator) -> None:
+        W, H = (int(v) for v in s["size"])
+        w, h = (int(rng.uniform(0.1, self.augment.occlusion_max) * n) for n in (W, H))
+        x0, y0 = int(rng.integers(0, W - w + 1)), int(rng.integers(0, H - h + 1))
+        s["iuv"] = s["iuv"].copy()
+        s["iuv"][y0 : y0 + h, x0 : x0 + w] = 0
+        if "corr_px" in s:
+            p = s["corr_px"]
+            inside = (p[:, 0] >= x0 - 0.5) & (p[:, 0] < x0 + w - 0.5) & (p[:, 1] >= y0 - 0.5) & (p[:, 1] < y0 + h - 0.5)
+            s["corr_w"] = s["corr_w"] * ~inside
+
+    def augmented(self, index: int, flip: bool | None = None) -> dict[str, np.ndarray]:
+        """Raw targets after the augmentations drawn for ``index`` (``flip`` forces the reflection)."""
+        s = self.raw(index)
+        rng = self._rng(index)
+        rng.random(8)  # decorrelate from the correspondence draw
+        cfg = self.augment
+        if cfg.enabled:
+            a = 1.0 + rng.uniform(-cfg.scale, cfg.scale)
+            d = rng.uniform(-cfg.translate, cfg.translate, size=2)
+            self.apply_affine(s, a, d)
+        do_flip = (cfg.enabled and rng.random() < cfg.flip_prob) if flip is None else flip
+        if do_flip:
+            self.apply_flip(s)
+        if cfg.enabled and rng.random() < cfg.occlusion_prob:
+            self.apply_occlusion(s, rng)
+        return s
+
+    def to_tensors(self, s: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Network input and targets; pixel quantities become normalised coordinates."""
+        W, H = s["size"]
+        size = np.array([W, H])
+        inside = ((s["joints2d"] >= -0.5) & (s["joints2d"] <= size - 0.5)).all(1)
+        img = cv2.resize(s["iuv"], (self.input_res, self.input_res), interpolation=cv2.INTER_NEAREST)
+        image = img.astype(np.float32).transpose(2, 0, 1) * np.array([1 / 24, 1 / 255, 1 / 255], np.float32)[:, None, None]
+        out = {
+            "image": image, "gt_parts": part_masks(s["iuv"][..., 0], self.render_res),
+            "rotmat": axis_angle_to_matrix(s["pose"]), "pose": s["pose"], "beta": s["beta"], "cam": s["cam"],
+            "joints3d": s["joints3d"], "joints2d": 2.0 * s["joints2d"] / size - 1.0, "vis": s["vis"] * inside,
+            "has_smpl": np.ones(()), "has_3d": np.ones(()),
+        }  # fmt: skip
+        if "corr_px" in s:
+            ok = ((s["corr_px"] >= 0) & (s["corr_px"] <= size - 1)).all(1)
+            out.update(corr_tri=s["corr_tri"], corr_bary=s["corr_bary"], corr_xy=2.0 * s["corr_px"] / size - 1.0,
+                       corr_w=s["corr_w"] * ok)  # fmt: skip
+        return {k: torch.as_tensor(v if v.dtype.kind in "iub" and k != "vis" else np.asarray(v, np.float32))
+                for k, v in out.items()}  # fmt: skip
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        """Tensors: image (3, r, r) = (I/24, U, V); gt_parts (25, R, R); rotmat (58, 3, 3); pose (58, 3);
+        beta (50,); cam (3,); joints3d (58, 3) m; joints2d (58, 2) normalised; vis (58,);
+        has_smpl, has_3d (); and with face_id shards corr_tri (N, 3) int64, corr_bary (N, 3),
+        corr_xy (N, 2) normalised, corr_w (N,)."""
+        return self.to_tensors(self.augmented(int(index)))

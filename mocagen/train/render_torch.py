@@ -1,0 +1,186 @@
+"""A differentiable IUV / part-mask renderer in torch: soft splatting of surface samples.
+
+Approximation (what L_msk sees, documented in the README):
+
+* The surface is represented by M fixed samples (face, barycentrics), drawn once by
+  area; each carries its face's exact part label and (U, V) interpolated from the
+  face's corner charts. Posed samples are the barycentric blends of posed vertices.
+* Samples are projected with the weak-perspective camera and splatted with an
+  isotropic Gaussian (``sigma`` render pixels, cut off at ``radius`` pixels) onto a
+  reduced grid of ``res`` x ``res`` pixels (56 for 224 px inputs). No triangles are
+  rasterized: coverage comes from sample density, so the silhouette is blurred by
+  about ``sigma``.
+* Occlusion is a soft z-buffer: a sample's weight at a pixel is
+  ``g * exp(-(z - z_min) / gamma)`` where ``z_min`` is the nearest sample reaching
+  that pixel (the nearest among samples that round to the pixel when there are
+  any, so a limb in front does not bleed into its neighbours; treated as a constant), so surfaces more than a few ``gamma`` behind
+  the front one vanish. Gradients reach 2-D positions through ``g`` and depth
+  through the exponential; no gradient flows through which sample is nearest.
+* Occupancy: with ``S`` the summed Gaussian weight at a pixel and ``L`` the level
+  expected inside the body (two surface layers at the sample density, see
+  ``coverage_level``), ``occ = 1 - exp(-ln2 * (2 S / L)^3)``: 0.5 where ``S = L / 2``
+  (the edge of a blurred step), ~1 inside, 0 away from the body.
+* Part probabilities ``P_p = occ * sum_{k in p} w_k / sum_k w_k``; ``P_0 = 1 - occ``;
+  U, V are the ``w``-weighted means.
+
+Pixel grid: render pixel ``i`` is centred on image pixel ``(i + 0.5) * W / res - 0.5``,
+so a ``W / res`` block average of the input image lines up with it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mocagen.body.template import Template
+from mocagen.errors import require
+
+torch: Any = require("torch", "train", "the DenseRaC trainer")
+nn = torch.nn
+
+NUM_PARTS = 25  # 0 = background, 1..24 DensePose parts
+
+
+def sample_surface(template: Template, count: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Area-weighted surface samples: ``tri`` (M, 3) vertex ids, ``bary`` (M, 3), ``part`` (M,), ``uv`` (M, 2)."""
+    rng = np.random.default_rng(seed)
+    faces = np.asarray(template.faces, dtype=np.int64)
+    v = template.vertices[faces].astype(np.float64)
+    area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
+    face = rng.choice(len(area), size=count, p=area / area.sum())
+    r1, r2 = rng.random(count), rng.random(count)
+    s = np.sqrt(r1)
+    bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
+    uv = np.einsum("mk,mkc->mc", bary, template.corner_uv[face].astype(np.float64))
+    return {"tri": faces[face], "bary": bary.astype(np.float32), "part": template.face_parts[face].astype(np.int64),
+            "uv": uv.astype(np.float32), "face": face}  # fmt: skip
+
+
+def weak_perspective(points: Any, cam: Any) -> Any:
+    """points (B, N, 3) camera axes, cam (B, 3) = (s, tx, ty) -> normalised crop coords (B, N, 2)."""
+    return cam[:, None, :1] * points[..., :2] + cam[:, None, 1:]
+
+
+def norm_to_grid(xy: Any, image_size: int, res: int) -> Any:
+    """Normalised crop coords (x = 2 u / W - 1) -> render-grid pixel coordinates."""
+    u = (xy + 1.0) * (image_size / 2.0)
+    return (u + 0.5) * (res / image_size) - 0.5
+
+
+class SoftRenderer(nn.Module):
+    """Splat surface samples of posed bodies into soft part masks and IUV.
+
+    ``forward(vertices (B, V, 3) camera axes, root-relative; cam (B, 3), with_uv)`` returns a dict:
+    ``parts`` (B, 25, res, res) probabilities (channel 0 background), ``occ`` (B, res, res),
+    and with ``with_uv`` ``uv`` (B, 2, res, res).
+    """
+
+    def __init__(self, template: Template, res: int = 56, image_size: int = 224, samples: int = 8192,
+                 sigma: float = 0.6, radius: int = 2, gamma: float = 0.02, seed: int = 0) -> None:  # fmt: skip
+        super().__init__()
+        self.res, self.image_size, self.sigma, self.radius, self.gamma = res, image_size, sigma, radius, gamma
+        s = sample_surface(template, samples, seed)
+        v = template.vertices[template.faces].astype(np.float64)
+        self.area_m2 = float(0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum())
+        self.num_samples = samples
+        self.level_factor = 1.0
+        self.register_buffer("tri", torch.as_tensor(s["tri"]))
+        self.register_buffer("bary", torch.as_tensor(s["bary"]))
+        self.register_buffer("part", torch.as_tensor(s["part"]))
+        self.register_buffer("uv", torch.as_tensor(s["uv"]))
+        r = torch.arange(-radius, radius + 1)
+        dy, dx = torch.meshgrid(r, r, indexing="ij")
+        self.register_buffer("flat_offsets", (dy * res + dx).reshape(-1))  # (K,) row-major (dy, dx)
+
+    def coverage_level(self, scale: Any) -> Any:
+        """(B,) expected summed Gaussian weight inside a body seen through two surface layers.
+
+        One front-facing layer holds ``M / area`` samples per m^2, i.e. ``M / area / (s R / 2)^2``
+        per render pixel, each of weight ``2 pi sigma^2``; a closed surface shows at least two.
+        """
+        per_px = self.num_samples / self.area_m2 / (scale.clamp_min(1e-3) * self.res / 2.0) ** 2
+        return 2.0 * 2.0 * math.pi * self.sigma**2 * per_px * self.level_factor
+
+    def points(self, vertices: Any) -> Any:
+        """(B, V, 3) -> (B, M, 3) posed surface samples."""
+        return torch.einsum("bmkc,mk->bmc", vertices[:, self.tri], self.bary)
+
+    def _footprint(self, grid: Any) -> tuple[Any, Any, Any]:
+        """Pixels near each sample: flat index (B, M, K), Gaussian weight g (0 off-grid), validity.
+
+        Separable: per-axis weights and validity over the 2 r + 1 offsets, then an outer product.
+        """
+        B, M, _ = grid.shape
+        R, r = self.res, self.radius
+        n = 2 * r + 1
+        centre = torch.round(grid.detach()).long()  # (B, M, 2)
+        off = torch.arange(-r, r + 1, device=grid.device)
+        pix = centre[..., None] + off  # (B, M, 2, n)
+        ok = (pix >= 0) & (pix < R)
+        g1 = torch.exp((pix.to(grid.dtype) - grid[..., None]) ** 2 * (-0.5 / self.sigma**2)) * ok
+        g = (g1[:, :, 1, :, None] * g1[:, :, 0, None, :]).reshape(B, M, n * n)  # (dy, dx) row-major
+        valid = (ok[:, :, 1, :, None] & ok[:, :, 0, None, :]).reshape(B, M, n * n)
+        base = torch.arange(B, device=grid.device)[:, None] * (R * R) + centre[..., 1] * R + centre[..., 0]
+        flat = (base[..., None] + self.flat_offsets).clamp(0, B * R * R - 1)
+        return flat, g, valid
+
+    def forward(self, vertices: Any, cam: Any, with_uv: bool = False) -> dict[str, Any]:
+        B = vertices.shape[0]
+        R = self.res
+        pts = self.points(vertices)
+        grid = norm_to_grid(weak_perspective(pts, cam), self.image_size, R)
+        depth = pts[..., 2]
+        flat, g, valid = self._footprint(grid)
+        K = flat.shape[-1]
+        # 1. Soft z-buffer: nearest depth reaching each pixel (constant for the gradient).
+        # (no boolean-mask indexing: on CPU it costs 20x a full scatter)
+        inf = torch.full((B * R * R,), float("inf"), dtype=depth.dtype, device=depth.device)
+        dz = torch.where(valid, depth.detach()[:, :, None], inf[0])
+        zall = inf.scatter_reduce(0, flat.reshape(-1), dz.reshape(-1), reduce="amin")
+        c = K // 2  # offset (0, 0): the samples that round to this pixel
+        zcore = inf.scatter_reduce(0, flat[:, :, c].reshape(-1), dz[:, :, c].reshape(-1), reduce="amin")
+        zmin = torch.where(torch.isinf(zcore), zall, zcore)
+        rel = (depth[:, :, None] - torch.where(valid, zmin[flat], depth.detach()[:, :, None])).clamp_min(0.0)
+        w = g * torch.exp(rel * (-1.0 / self.gamma))
+        # 2. Accumulate weights per pixel and per (part, pixel).
+        zeros = torch.zeros(B * R * R, dtype=g.dtype, device=g.device)
+        idx = flat.reshape(-1)
+        S = zeros.index_add(0, idx, g.reshape(-1)).reshape(B, R * R)
+        den = zeros.index_add(0, idx, w.reshape(-1)).reshape(B, R, R)
+        shift = (torch.arange(B, device=g.device)[:, None] * (NUM_PARTS - 1) + self.part[None]) * (R * R)
+        pidx = (flat + shift[..., None]).reshape(-1)
+        num = torch.zeros(B * NUM_PARTS * R * R, dtype=g.dtype, device=g.device)
+        num = num.index_add(0, pidx, w.reshape(-1)).reshape(B, NUM_PARTS, R, R)
+        # 3. Occupancy from the summed coverage relative to its interior level.
+        level = self.coverage_level(cam.detach()[:, 0].abs())
+        occ = (1.0 - torch.exp(-math.log(2.0) * (2.0 * S / level[:, None]) ** 3)).reshape(B, R, R)
+        frac = num[:, 1:] / (den[:, None] + 1e-12)
+        out = {"parts": torch.cat([(1.0 - occ)[:, None], occ[:, None] * frac], 1), "occ": occ}
+        if with_uv:
+            uvw = torch.stack([zeros.index_add(0, idx, (w * self.uv[None, :, None, k]).reshape(-1)) for k in range(2)], 1)
+            out["uv"] = uvw.reshape(B, R, R, 2).permute(0, 3, 1, 2) / (den[:, None] + 1e-12)
+        return out
+
+    @torch.no_grad()
+    def hard(self, vertices: Any, cam: Any) -> dict[str, Any]:
+        """Non-differentiable labels: ``I`` (B, res, res) int64 from the nearest sample within half a pixel."""
+        B = vertices.shape[0]
+        R = self.res
+        pts = self.points(vertices)
+        grid = norm_to_grid(weak_perspective(pts, cam), self.image_size, R)
+        M = pts.shape[1]
+        c = torch.round(grid).long()
+        ok = (c >= 0).all(-1) & (c < R).all(-1)
+        flat = (torch.arange(B, device=c.device)[:, None] * R * R + c[..., 1].clamp(0, R - 1) * R + c[..., 0].clamp(0, R - 1))
+        zq = ((pts[..., 2] - pts[..., 2].min()) * 1e5).long()
+        key = zq * M + torch.arange(M, device=c.device)[None]
+        big = torch.iinfo(torch.int64).max
+        best = torch.full((B * R * R,), big, dtype=torch.int64, device=c.device)
+        best = best.scatter_reduce(0, flat.reshape(-1), torch.where(ok, key, big).reshape(-1), reduce="amin")
+        hit = best < big
+        sample = torch.where(hit, best % M, torch.zeros_like(best))
+        labels = torch.where(hit, self.part[sample], torch.zeros_like(sample)).reshape(B, R, R)
+        uv = torch.where(hit[:, None], self.uv[sample], torch.zeros(1, 2, device=c.device)).reshape(B, R, R, 2)
+        return {"I": labels, "uv": uv}

@@ -1,0 +1,111 @@
+"""Training proof on tiny fake shards: a few hundred CPU steps lower the total loss by at
+least 30%, every term stays finite, evaluate runs on the checkpoint, resume continues."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+from click.testing import CliRunner
+
+from mocagen.body.template import save_template
+from mocagen.errors import RecipeError
+from mocagen.train.config import load_config
+
+STEPS = 200
+
+
+def _overrides(ds, tpl, out, steps):
+    return {
+        "data.dataset": str(ds), "data.template": str(tpl), "data.batch_size": 8, "data.input_res": 64,
+        "data.render_res": 32, "data.correspondences": 64, "model.backbone": "tiny", "model.hidden": 256,
+        "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5, "optim.lr_generator": 1e-3, "optim.lr_discriminator": 1e-3,
+        "optim.steps": steps, "output.dir": str(out), "output.log_every": 1, "output.checkpoint_every": 100,
+    }  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def template_file(tmp_path_factory, synth_template):
+    path = tmp_path_factory.mktemp("tpl") / "synthetic.npz"
+    save_template(synth_template, path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def trained(fake_dataset, template_file, tmp_path_factory):
+    from mocagen.train.trainer import train
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one thread: steady on a shared 2-core CI machine
+    out = tmp_path_factory.mktemp("run")
+    cfg = load_config(None, _overrides(fake_dataset, template_file, out, STEPS))
+    try:
+        ckpt = train(cfg)
+    finally:
+        torch.set_num_threads(threads)
+    return ckpt, out
+
+
+def test_total_loss_drops_30_percent_all_terms_finite(trained):
+    _, out = trained
+    rows = list(csv.DictReader(open(out / "losses.csv")))
+    assert len(rows) == STEPS
+    terms = ["rpj", "msk", "adv", "rec", "rgr", "total", "disc"]
+    vals = np.array([[float(r[t]) for t in terms] for r in rows])
+    assert np.isfinite(vals).all()
+    total = vals[:, terms.index("total")]
+    first, last = total[:10].mean(), total[-20:].mean()
+    assert last <= 0.7 * first, (first, last)
+    # the supervised terms learn too
+    for t in ("rpj", "rec", "rgr"):
+        col = vals[:, terms.index(t)]
+        assert col[-20:].mean() < col[:10].mean(), t
+    assert json.loads((out / "config.json").read_text())["model"]["backbone"] == "tiny"
+
+
+def test_evaluate_on_checkpoint(trained, fake_dataset):
+    from mocagen.cli.evaluate import evaluate as cmd
+
+    ckpt, out = trained
+    res = CliRunner().invoke(cmd, [str(ckpt), str(fake_dataset), "--split", "test"])
+    assert res.exit_code == 0, res.output
+    assert "mpjpe_mm" in res.output and "coarse14_f1" in res.output
+    m = json.loads((ckpt.parent / "metrics-test.json").read_text())
+    assert m["frames"] == 16
+    for k in ("mpjpe_mm", "pa_mpjpe_mm", "mpvpe_mm"):
+        assert 1.0 < m[k] < 1000.0, (k, m[k])
+    assert m["pa_mpjpe_mm"] <= m["mpjpe_mm"]
+    assert math.isfinite(m["mse_theta_beta"]) and m["mse_theta_beta"] > 0
+    assert 0.5 < m["fg_acc"] <= 1.0 and 0.0 < m["fg_f1"] <= 1.0
+    assert 0.0 < m["coarse14_f1"] <= 1.0 and 0.0 < m["up6_acc"] <= 1.0
+
+
+def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path):
+    from mocagen.train.trainer import load_checkpoint, train
+
+    o = _overrides(fake_dataset, template_file, tmp_path, 6)
+    o["output.checkpoint_every"] = 3
+    train(load_config(None, o))
+    o["optim.steps"] = 9
+    ckpt = train(load_config(None, o), resume=True)
+    state = load_checkpoint(ckpt)
+    assert state["step"] == 9
+    rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(1, 10))
+
+
+def test_config_errors_name_key_and_near_miss(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("optim:\n  lr_generatr: 0.001\n")
+    with pytest.raises(RecipeError, match=r"c.yaml: unknown key 'optim.lr_generatr'; did you mean 'optim.lr_generator'"):
+        load_config(p)
+    p.write_text("data:\n  batch_size: many\n")
+    with pytest.raises(RecipeError, match=r"data.batch_size: expected int, found 'many'"):
+        load_config(p)
+    p.write_text("loss:\n  msk: 0\n  adv: 1\n")
+    cfg = load_config(p)
+    assert cfg.loss.msk == 0.0 and not cfg.loss.enabled("msk") and cfg.loss.adv == 1.0
