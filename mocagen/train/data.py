@@ -13,7 +13,9 @@ Augmentations (all applied consistently to the image and every target):
   U, V unchanged (the template's right charts mirror the left ones), 2-D/3-D joints through
   ``template.joint_flip`` (3-D x negated), pose permuted with y, z axis-angle components
   negated, dense correspondences through ``template.vertex_flip``, ``tx' = -tx - 2 / W``;
-  beta is kept (a mirror-symmetric shape space is assumed);
+  beta through :func:`shape_flip_signs` (each principal component of a mirror-symmetric
+  shape space is either symmetric, kept, or antisymmetric, negated; the real template has
+  both kinds);
 * a random blacked-out rectangle (occlusion); correspondences under it are dropped.
 """
 
@@ -62,6 +64,18 @@ def flip_pose(theta: np.ndarray, joint_flip: np.ndarray) -> np.ndarray:
     return theta[joint_flip] * np.array([1.0, -1.0, -1.0], dtype=theta.dtype)
 
 
+def shape_flip_signs(template: Template) -> np.ndarray:
+    """(B,) +1 / -1: how each shape component transforms under the mirror x -> -x.
+
+    ``sign_k = <d_k, mirror(d_k)> / <d_k, d_k>`` rounded, with ``mirror(d)[v] = M d[vertex_flip[v]]``,
+    ``M = diag(-1, 1, 1)``; components neither symmetric nor antisymmetric (|sign| < 0.5) keep +1.
+    """
+    d = np.asarray(template.shape_dirs, np.float64)
+    mirror = d[:, np.asarray(template.vertex_flip)] * np.array([-1.0, 1.0, 1.0])
+    c = (d * mirror).sum((1, 2)) / np.maximum((d * d).sum((1, 2)), 1e-30)
+    return np.where(c < -0.5, -1.0, 1.0)
+
+
 def camera_pose(pose: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Pose (58, 3) with the root rotation expressed in camera axes (R @ R_root)."""
     out = pose.astype(np.float64).copy()
@@ -100,6 +114,7 @@ class ShardDataset:
         self.part_flip = np.asarray(template.part_flip, dtype=np.uint8)
         self.joint_flip = np.asarray(template.joint_flip, dtype=np.int64)
         self.vertex_flip = np.asarray(template.vertex_flip, dtype=np.int64)
+        self.beta_flip = shape_flip_signs(template)
         self.input_res, self.render_res = input_res, render_res
         self.has_dense = "face_id" in split.fields and "barycentric" in split.fields
         self.num_corr = num_correspondences if self.has_dense else 0
@@ -160,6 +175,7 @@ class ShardDataset:
         s["iuv"] = iuv
         jf = self.joint_flip
         s["pose"] = flip_pose(s["pose"], jf)
+        s["beta"] = s["beta"] * self.beta_flip[: len(s["beta"])]
         s["joints3d"] = s["joints3d"][jf] * [-1.0, 1.0, 1.0]
         s["joints2d"] = s["joints2d"][jf] * [-1.0, 1.0] + [W - 1, 0.0]
         s["vis"] = s["vis"][jf]

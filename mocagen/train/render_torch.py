@@ -3,7 +3,7 @@
 Approximation (what L_msk sees, documented in the README):
 
 * The surface is represented by M fixed samples (face, barycentrics), drawn once by
-  area; each carries its face's exact part label and (U, V) interpolated from the
+  area, half of them the mirror images of the other half; each carries its face's exact part label and (U, V) interpolated from the
   face's corner charts. Posed samples are the barycentric blends of posed vertices.
 * Samples are projected with the weak-perspective camera and splatted with an
   isotropic Gaussian (``sigma`` render pixels, cut off at ``radius`` pixels) onto a
@@ -43,8 +43,19 @@ nn = torch.nn
 NUM_PARTS = 25  # 0 = background, 1..24 DensePose parts
 
 
-def sample_surface(template: Template, count: int, seed: int = 0) -> dict[str, np.ndarray]:
-    """Area-weighted surface samples: ``tri`` (M, 3) vertex ids, ``bary`` (M, 3), ``part`` (M,), ``uv`` (M, 2)."""
+def sample_surface(template: Template, count: int, seed: int = 0, symmetric: bool = True) -> dict[str, np.ndarray]:
+    """Area-weighted surface samples: ``tri`` (M, 3) vertex ids, ``bary`` (M, 3), ``part`` (M,), ``uv`` (M, 2).
+
+    ``symmetric``: draw half and add their mirror images (vertices through ``vertex_flip``,
+    parts through ``part_flip``, same U, V), so the rendering of a mirrored body is the mirror
+    of the rendering: flip augmentation sees no sampling asymmetry.
+    """
+    if symmetric:
+        half = sample_surface(template, (count + 1) // 2, seed, symmetric=False)
+        vf, pf = np.asarray(template.vertex_flip), np.asarray(template.part_flip)
+        mirror = {"tri": vf[half["tri"]], "bary": half["bary"], "part": pf[half["part"]], "uv": half["uv"],
+                  "face": np.full_like(half["face"], -1)}  # fmt: skip
+        return {k: np.concatenate([half[k], mirror[k]])[:count] for k in half}
     rng = np.random.default_rng(seed)
     faces = np.asarray(template.faces, dtype=np.int64)
     v = template.vertices[faces].astype(np.float64)

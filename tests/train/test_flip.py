@@ -1,0 +1,122 @@
+"""Augmentation consistency: rendering the flipped ground truth reproduces the flipped image,
+and every target moves with the image under reflection, scale and translation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from mocagen.shards.reader import open_dataset
+from mocagen.train.body_torch import BodyModel
+from mocagen.train.data import AugmentConfig, ShardDataset, flip_pose, shape_flip_signs
+from mocagen.train.losses import posed
+from mocagen.train.render_torch import SoftRenderer, weak_perspective
+
+SIZE = 64
+
+
+def _setup(template, root):
+    ds = ShardDataset(open_dataset(root)["train"], template, input_res=SIZE, render_res=SIZE, num_correspondences=200,
+                      augment=AugmentConfig(enabled=False))  # fmt: skip
+    return ds, BodyModel(template), SoftRenderer(template, res=SIZE, image_size=SIZE, samples=60000)
+
+
+def _render(body, rend, s):
+    v, j = posed(body, torch.as_tensor(s["rotmat"])[None].float(), torch.as_tensor(s["beta"])[None].float())
+    out = rend.hard(v, torch.as_tensor(s["cam"])[None].float())
+    return out["I"][0].numpy(), out["uv"][0].numpy(), v[0], j[0]
+
+
+def _agree(a, b):
+    fg = (a > 0) | (b > 0)
+    return float((a == b)[fg].mean())
+
+
+def _flip_checks(template, root, index):
+    ds, body, rend = _setup(template, root)
+    plain, flipped = (ds.to_tensors(ds.augmented(index, flip=f)) for f in (False, True))
+    pf = np.asarray(template.part_flip)
+    I0, uv0, v0, j0 = _render(body, rend, plain)
+    I1, uv1, v1, j1 = _render(body, rend, flipped)
+    # 1. render(flip(gt)) == flip(render(gt)): labels through part_flip, U, V unchanged.
+    I0f, uv0f = pf[I0[:, ::-1]], uv0[:, ::-1]
+    assert _agree(I1, I0f) >= 0.99  # a wrong pose rule gives 0.57-0.71, no part flip 0.2-0.3
+    both = (I1 == I0f) & (I1 > 0)
+    assert np.abs(uv1[both] - uv0f[both]).mean() < 0.02
+    # 2. The flipped stored image matches the render of the flipped ground truth as well as unflipped ones do.
+    img0 = (plain["image"][0].numpy() * 24).round().astype(int)
+    img1 = (flipped["image"][0].numpy() * 24).round().astype(int)
+    np.testing.assert_array_equal(img1, pf[img0[:, ::-1]])
+    a0, a1 = _agree(I0, img0), _agree(I1, img1)
+    assert a0 >= 0.75 and abs(a1 - a0) < 0.03, (a0, a1)
+    # 3. 2-D joints and dense correspondences reproject through the flipped camera (px).
+    for s, v, j in ((plain, v0, j0), (flipped, v1, j1)):
+        cam = s["cam"][None].float()
+        err_j = (weak_perspective(j[None], cam)[0] - s["joints2d"]).norm(dim=-1) * SIZE / 2
+        assert err_j[s["vis"] > 0].max() < 1.5
+        pts = (v[s["corr_tri"]] * s["corr_bary"][..., None]).sum(1)
+        err_c = (weak_perspective(pts[None], cam)[0] - s["corr_xy"]).norm(dim=-1) * SIZE / 2
+        assert err_c[s["corr_w"] > 0].mean() < 1.0 and (s["corr_w"] > 0).sum() >= 100
+
+
+def test_flip_consistency_synthetic(fake_dataset, synth_template):
+    for index in (0, 13, 30):
+        _flip_checks(synth_template, fake_dataset, index)
+
+
+@pytest.fixture(scope="module")
+def real_dataset(template, tmp_path_factory):
+    from train_fakes import write_fake_dataset
+
+    return write_fake_dataset(tmp_path_factory.mktemp("real_ds"), template, {"train": 1}, frames=2, size=SIZE)
+
+
+def test_flip_consistency_real_template(template, real_dataset):
+    signs = shape_flip_signs(template)
+    assert (signs == -1).sum() >= 1 and (signs == 1).sum() >= 25  # antisymmetric components exist
+    _flip_checks(template, real_dataset, 1)
+
+
+def test_flip_twice_is_identity(fake_dataset, synth_template):
+    ds = ShardDataset(open_dataset(fake_dataset)["train"], synth_template, input_res=SIZE, render_res=32)
+    s = ds.raw(5)
+    orig = {k: v.copy() for k, v in s.items()}
+    ds.apply_flip(s)
+    assert np.abs(s["pose"] - orig["pose"]).max() > 0.01
+    ds.apply_flip(s)
+    for k in ("iuv", "pose", "joints3d", "joints2d", "cam", "corr_px", "corr_tri"):
+        np.testing.assert_allclose(s[k], orig[k], atol=1e-9, err_msg=k)
+    assert (shape_flip_signs(synth_template) == 1).all()  # its shape space is symmetrised
+    theta = np.random.default_rng(0).normal(size=(58, 3))
+    np.testing.assert_allclose(flip_pose(flip_pose(theta, synth_template.joint_flip), synth_template.joint_flip), theta)
+
+
+def test_scale_translate_keep_projection(fake_dataset, synth_template):
+    ds, body, _ = _setup(synth_template, fake_dataset)
+    base = ds.to_tensors(ds.raw(7))
+    s = ds.raw(7)
+    ds.apply_affine(s, 1.15, np.array([0.1, -0.08]))
+    aug = ds.to_tensors(s)
+    assert abs(float(aug["cam"][0] / base["cam"][0]) - 1.15) < 1e-5
+    _, j = posed(body, aug["rotmat"][None], aug["beta"][None])
+    err = (weak_perspective(j, aug["cam"][None])[0] - aug["joints2d"]).norm(dim=-1) * SIZE / 2
+    assert err[aug["vis"] > 0].max() < 1.5
+    # the warped image moved with the targets: foreground centroid moved by a*c + d
+    ys, xs = np.nonzero(s["iuv"][..., 0])
+    ys0, xs0 = np.nonzero(ds.raw(7)["iuv"][..., 0])
+    c0 = 2 * np.array([xs0.mean(), ys0.mean()]) / SIZE - 1
+    c1 = 2 * np.array([xs.mean(), ys.mean()]) / SIZE - 1
+    np.testing.assert_allclose(c1, 1.15 * c0 + np.array([0.1, -0.08]), atol=0.05)
+
+
+def test_occlusion_blacks_out_and_drops_correspondences(fake_dataset, synth_template):
+    cfg = AugmentConfig(enabled=True, flip_prob=0.0, scale=0.0, translate=0.0, occlusion_prob=1.0, occlusion_max=0.5)
+    ds = ShardDataset(open_dataset(fake_dataset)["train"], synth_template, input_res=SIZE, render_res=32, augment=cfg)
+    plain = ds.raw(3)
+    s = ds.augmented(3)
+    lost = (plain["iuv"][..., 0] > 0) & (s["iuv"][..., 0] == 0)
+    assert lost.sum() > 0 or (s["corr_w"] == plain["corr_w"]).all()
+    px = np.rint(s["corr_px"]).astype(int)
+    kept = s["corr_w"] > 0
+    assert (s["iuv"][px[kept, 1], px[kept, 0], 0] > 0).all()  # kept correspondences sit on visible pixels
