@@ -5,13 +5,12 @@ name: demo
 seed: 2019
 sources:
   motion_manifest: manifests/demo_motions.json   # the 8 built-in clips, each with its sha256
-  identities: {sample: 16, seed: 1}             # 16 anny bodies projected on the template (cached in out/demo/inputs)
+  identities: manifests/demo_identities.json    # spec: 16 anny bodies, seed 1 (sampled once, cached in out/demo/inputs)
 sampling:
   shapes_per_sequence: 4
   frame_stride: 1
 split:
-  train_fraction: 0.9         # 8 sequences -> 7 train, 1 test
-  train_identities: 12        # 16 bodies -> 12 train, 4 test
+  lists: manifests/demo_split.json   # 7 train / 1 test sequences, 12 train / 4 test bodies (sha256 per sequence)
 render:
   resolution: [224, 224]
   channels: [iuv]

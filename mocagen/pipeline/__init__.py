@@ -22,11 +22,13 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mocagen.errors import InputFileError, ShardError
 from mocagen.pipeline.executors import Progress, effective_workers, run_local, run_serial, run_tasks
 from mocagen.pipeline.frames import ClipInput
 from mocagen.pipeline.inputs import resolve_identities, resolve_motions
-from mocagen.pipeline.jobs import ProbeTask, ShardTask, probe_motion
+from mocagen.pipeline.jobs import ProbeTask, ShardTask, identity_tolerances, probe_motion
 from mocagen.pipeline.manifest import manifest_doc, write_manifest
 from mocagen.pipeline.plan import Plan, make_plan, plan_summary, write_plan
 from mocagen.recipe.schema import Recipe
@@ -78,14 +80,30 @@ def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:
              for m in motions]
     t0 = time.monotonic()
     workers = effective_workers(recipe.parallel.workers)
-    runner = run_local(probe_motion, tasks, workers) if len(tasks) > 8 and workers > 1 else run_serial(probe_motion, tasks)
-    probes = list(runner)  # joblib "generator_unordered" is not used here: order matters
+    runner = run_local(probe_motion, tasks, workers, ordered=True) if len(tasks) > 8 and workers > 1 else run_serial(probe_motion, tasks)
+    probes = list(runner)
     log.debug("probed %d motions in %.1f s", len(tasks), time.monotonic() - t0)
     if recipe.strict:
         bad = [p for p in probes if not p["ok"]]
         if bad:
             raise InputFileError(bad[0]["reason"], None, None, "bad input (strict build)")
-    return make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
+    plan = make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
+    if recipe.strict and plan.skipped:
+        raise InputFileError(plan.skipped[0]["input"], None, None, f"{plan.skipped[0]['reason']} (strict build)")
+    plan.tolerances = _tolerances(plan, workers)
+    return plan
+
+
+def _tolerances(plan: Plan, workers: int) -> np.ndarray:
+    """(N, 58) joint depth tolerances of the identities the plan renders (0 for the others)."""
+    used = sorted({c.identity_index for s in plan.shards for c in s.clips})
+    chunks = [used[i : i + 32] for i in range(0, len(used), 32)]
+    args = [(plan.template_path, plan.template_hash, plan.betas[c]) for c in chunks]
+    runner = run_local(identity_tolerances, args, workers, ordered=True) if len(chunks) > 2 and workers > 1 else run_serial(identity_tolerances, args)
+    out = np.zeros((len(plan.identity_ids), 58))
+    for chunk, tol in zip(chunks, runner, strict=True):
+        out[chunk] = tol
+    return out
 
 
 def shard_tasks(plan: Plan) -> list[ShardTask]:
@@ -96,11 +114,12 @@ def shard_tasks(plan: Plan) -> list[ShardTask]:
     for job in plan.shards:
         clips = tuple(
             ClipInput(c.sequence_index, c.identity_index, seqs[c.sequence_index].id, plan.identity_ids[c.identity_index],
-                      seqs[c.sequence_index].cache, plan.betas[c.identity_index], seqs[c.sequence_index].source_fps)
+                      seqs[c.sequence_index].cache, plan.betas[c.identity_index], seqs[c.sequence_index].source_fps,
+                      None if plan.tolerances is None else plan.tolerances[c.identity_index])
             for c in job.clips
         )
         tasks.append(ShardTask(out, job.name, job.split, job.index, clips, plan.recipe, plan.recipe_hash,
-                               plan.template_path, plan.template_hash))
+                               plan.template_path, plan.template_hash, job.num_frames))
     return tasks
 
 

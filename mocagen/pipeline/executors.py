@@ -28,14 +28,16 @@ def run_serial(fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[Any]:
         yield fn(item)
 
 
-def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int) -> Iterator[Any]:
-    """joblib (loky) processes; a process keeps its GL context between jobs."""
+def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int, ordered: bool = False) -> Iterator[Any]:
+    """joblib (loky) processes; a process keeps its GL context between jobs. Results come
+    as they finish, or in input order with ``ordered``."""
     if workers <= 1 or len(items) <= 1:
         yield from run_serial(fn, items)
         return
     from joblib import Parallel, delayed
 
-    parallel = Parallel(n_jobs=min(workers, len(items)), backend="loky", return_as="generator_unordered")
+    parallel = Parallel(n_jobs=min(workers, len(items)), backend="loky",
+                        return_as="generator" if ordered else "generator_unordered")
     yield from parallel(delayed(fn)(item) for item in items)
 
 
@@ -64,7 +66,7 @@ def run_dask(fn: Callable[[Any], Any], items: list[Any], scheduler: str | None, 
 
 def run_tasks(tasks: list[ShardTask], backend: str, workers: int, scheduler: str | None) -> Iterator[dict[str, Any]]:
     """Run shard jobs, biggest first, yielding their results as they finish."""
-    order = sorted(tasks, key=lambda t: -sum(1 for _ in t.clips))
+    order = sorted(tasks, key=lambda t: -t.planned_frames)
     if backend == "dask" or scheduler:
         yield from run_dask(run_shard_task, order, scheduler, effective_workers(workers))
     elif backend == "serial":

@@ -46,6 +46,14 @@ class ClipInput:
     cache: str
     beta: np.ndarray
     source_fps: float
+    tolerance: np.ndarray | None = None  # (58,) joint depth tolerance, metres (from the plan)
+
+
+def identity_tolerance(template: Any, beta: np.ndarray) -> np.ndarray:
+    """(58,) float64 joint depth tolerance of body ``beta`` (render.groundtruth), metres."""
+    from mocagen.render.groundtruth import joint_depth_tolerance
+
+    return joint_depth_tolerance(template.shaped_vertices(beta), template.rest_joints(beta))
 
 
 class ClipSkinner:
@@ -165,8 +173,6 @@ def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> C
 
 
 _KEYPOINT_REGRESSORS: dict[int, sp.csr_matrix] = {}
-# Per-joint depth tolerance of an identity (a k-d tree query, ~80 ms): reused across its clips.
-_TOLERANCES: dict[tuple[int, bytes], np.ndarray] = {}
 
 
 def _keypoints(template: Any, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -209,18 +215,14 @@ def _empty_batch(n: int, w: int, h: int, channels: tuple[str, ...]) -> dict[str,
 
 def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> Iterator[dict[str, np.ndarray]]:
     """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
-    from mocagen.render.groundtruth import joint_depth_tolerance, joint_visibility
+    from mocagen.render.groundtruth import joint_visibility
     from mocagen.sampling.camera import frame_camera
 
     template, clip = state.skinner.template, state.clip
     w, h = recipe.render.resolution
     channels = tuple(recipe.render.channels)
-    key = (id(template), np.asarray(clip.beta, np.float32).tobytes())
-    if key not in _TOLERANCES:
-        if len(_TOLERANCES) > 256:
-            _TOLERANCES.clear()
-        _TOLERANCES[key] = joint_depth_tolerance(state.skinner.rest_v, state.skinner.rest_j)
-    tolerance = _TOLERANCES[key]
+    # ~100 ms per body: computed once per identity at planning time, not once per clip.
+    tolerance = clip.tolerance if clip.tolerance is not None else identity_tolerance(template, clip.beta)
     T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)

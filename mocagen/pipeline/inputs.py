@@ -167,6 +167,8 @@ def resolve_identities(recipe: Recipe, template: Any = None, out_dir: Path | Non
             raise RecipeError(f"{recipe.source_path}: sources.identities.sample: expected an int >= 1, found {ident.sample}")
         bank = _sampled_bank(bank_mod, ident.sample, ident.seed, template, out_dir)
         source = f"sample:{ident.sample}:{ident.seed}"
+    elif str(ident.path).lower().endswith(".json"):
+        return _identity_spec(recipe, bank_mod, resolve_input_path(recipe, str(ident.path)), template, out_dir)
     else:
         assert ident.path is not None  # guaranteed by recipe validation
         bank_path = resolve_input_path(recipe, ident.path)
@@ -181,6 +183,36 @@ def resolve_identities(recipe: Recipe, template: Any = None, out_dir: Path | Non
         betas = np.pad(betas, ((0, 0), (0, NUM_BETAS - betas.shape[1])))
     meta = dict(getattr(bank, "meta", {}) or {})
     return IdentityInput([str(i) for i in bank.ids], betas, source, meta)
+
+
+IDENTITY_SPEC_FORMAT = "mocagen-identity-spec"
+
+
+def _identity_spec(recipe: Recipe, bank_mod: Any, path: Path, template: Any, out_dir: Path | None) -> IdentityInput:
+    """An identity-bank specification (manifests/*_identities.json): ``{"format":
+    "mocagen-identity-spec", "version": 1, "sample": N, "seed": S, "template_hash": H,
+    "betas_sha256": X}``. Sampled like ``{sample: N, seed: S}``; with template H the betas'
+    sha256 is compared with X and a difference logged (anny or torch versions differ)."""
+    import logging
+
+    if not path.is_file():
+        raise RecipeError(f"{recipe.source_path}: sources.identities: expected an identity spec file, found no file {str(path)!r}")
+    try:
+        spec = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, None, "a JSON identity spec", f"unreadable ({exc})") from exc
+    if not isinstance(spec, dict) or spec.get("format") != IDENTITY_SPEC_FORMAT or not isinstance(spec.get("sample"), int):
+        raise InputFileError(path, "format", f"{IDENTITY_SPEC_FORMAT!r} with an int 'sample'", repr(spec)[:80])
+    bank = _sampled_bank(bank_mod, spec["sample"], int(spec.get("seed", 0)), template, out_dir)
+    betas = np.asarray(bank.betas, np.float32)
+    betas = np.pad(betas, ((0, 0), (0, max(0, NUM_BETAS - betas.shape[1]))))
+    digest = hashlib.sha256(np.ascontiguousarray(betas).tobytes()).hexdigest()
+    source = f"spec:{path.name}:sample:{spec['sample']}:{spec.get('seed', 0)}"
+    if template is not None and spec.get("template_hash") == template.content_hash and spec.get("betas_sha256") not in (None, digest):
+        logging.getLogger(__name__).warning("%s: betas_sha256 %s... differs from the sampled bank's %s...",
+                                            path, str(spec.get("betas_sha256"))[:12], digest[:12])
+        source += ":betas-differ"
+    return IdentityInput([str(i) for i in bank.ids], betas, source, {})
 
 
 def _sampled_bank(bank_mod: Any, n: int, seed: int, template: Any, out_dir: Path | None) -> Any:

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
 from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip
 from mocagen.recipe.schema import Recipe
@@ -42,6 +44,7 @@ class ShardTask:
     recipe_hash: str
     template_path: str
     template_hash: str
+    planned_frames: int = 0
 
 
 def worker_template(path: str, expected_hash: str) -> Any:
@@ -253,3 +256,12 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
         return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
     return {"ok": True, "sha256": digest, "clip_frames": clip.num_frames, "source_fps": clip.source_fps,
             "cache": str(cached)}
+
+
+def identity_tolerances(args: tuple[str, str, np.ndarray]) -> np.ndarray:
+    """(n, 58) joint depth tolerances of (template path, hash, betas (n, 50))."""
+    from mocagen.pipeline.frames import identity_tolerance
+
+    path, digest, betas = args
+    template = worker_template(path, digest)
+    return np.stack([identity_tolerance(template, b) for b in betas]) if len(betas) else np.zeros((0, 58))

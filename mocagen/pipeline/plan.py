@@ -26,7 +26,7 @@ import numpy as np
 from mocagen.errors import InputFileError
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
-from mocagen.sampling.split import make_split
+from mocagen.sampling.split import make_split, read_split_lists, split_from_labels
 from mocagen.shards.schema import PLAN_DIR, SPLITS, shard_name
 
 # Planning estimate of compressed bytes a frame (decides shard rollover, so it is a
@@ -81,6 +81,8 @@ class Plan:
     identity_source: str
     shards: list[ShardJob]
     skipped: list[dict[str, str]] = field(default_factory=list)
+    # (N, 58) joint depth tolerance per identity (render.groundtruth), filled by prepare_plan.
+    tolerances: np.ndarray | None = None
 
     def frames(self, split: str | None = None) -> int:
         return sum(s.num_frames for s in self.shards if split is None or s.split == split)
@@ -145,9 +147,12 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
         first = skipped[0]["reason"] if skipped else "no motion inputs"
         raise InputFileError(recipe.source_path, "sources", "at least one usable motion",
                              f"none of {len(motions)} ({first})")
-    seq_ids = [m.id for m, _ in good]
-    split = make_split(seq_ids, identities.ids, recipe.split.train_fraction, recipe.sampling.shapes_per_sequence,
-                       recipe.seed, recipe.split.train_sequences, recipe.split.train_identities, recipe.split.order)
+    if recipe.split.lists:
+        good, identities, split = _apply_split_lists(recipe, good, identities, skipped)
+    else:
+        split = make_split([m.id for m, _ in good], identities.ids, recipe.split.train_fraction,
+                           recipe.sampling.shapes_per_sequence, recipe.seed, recipe.split.train_sequences,
+                           recipe.split.train_identities, recipe.split.order)
     sequences = [
         SequenceEntry(i, m.id, m.path, p["sha256"], int(p["clip_frames"]),
                       frames_kept(int(p["clip_frames"]), recipe.sampling.frame_stride, recipe.sampling.max_frames),
@@ -167,6 +172,36 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
     )
 
 
+def _apply_split_lists(recipe: Recipe, good: list[Any], identities: Any,
+                       skipped: list[dict[str, str]]) -> tuple[list[Any], Any, Any]:
+    """Keep the sequences and identities a split-list file names, with its splits."""
+    from mocagen.pipeline.inputs import IdentityInput, resolve_input_path
+
+    path = resolve_input_path(recipe, str(recipe.split.lists))
+    lists = read_split_lists(path)
+    kept, labels = [], []
+    for m, p in good:
+        label, want = lists["sequences"].get(m.id), lists["sha256"].get(m.id)
+        if label is None:
+            skipped.append({"input": m.path, "id": m.id, "stage": "split", "reason": f"{m.id}: not in the split list {path}"})
+        elif want and want != p["sha256"]:
+            skipped.append({"input": m.path, "id": m.id, "stage": "split",
+                            "reason": f"{m.path}: sha256 {p['sha256'][:16]}... differs from the split list's {want[:16]}..."})
+        else:
+            kept.append((m, p))
+            labels.append(label)
+    found = {m.id for m, _ in good}
+    skipped += [{"input": i, "id": i, "stage": "split", "reason": f"{i}: listed in {path} but not among the motion inputs"}
+                for i in sorted(set(lists["sequences"]) - found)]
+    keep_ids = [k for k, i in enumerate(identities.ids) if i in lists["identities"]]
+    missing = sorted(set(lists["identities"]) - set(identities.ids))
+    if missing:
+        raise InputFileError(path, "identities", "ids of the identity bank", f"{len(missing)} unknown, e.g. {missing[:3]}")
+    sub = IdentityInput([identities.ids[k] for k in keep_ids], identities.betas[keep_ids], identities.source, {})
+    id_labels = [lists["identities"][i] for i in sub.ids]
+    return kept, sub, split_from_labels(labels, id_labels, recipe.sampling.shapes_per_sequence, recipe.seed)
+
+
 def write_plan(plan: Plan, out_dir: Path) -> None:
     """Write the plan files into ``out_dir/plan`` (atomically each)."""
     d = out_dir / PLAN_DIR
@@ -178,7 +213,8 @@ def write_plan(plan: Plan, out_dir: Path) -> None:
     _atomic_csv(d / "identities.csv", [["index", "id", "split"]] + [[i, n, s] for i, (n, s) in enumerate(zip(plan.identity_ids, plan.identity_split, strict=True))])
     tmp = d / "identities.npz.incomplete"
     with open(tmp, "wb") as fh:
-        np.savez(fh, ids=np.array(plan.identity_ids), betas=plan.betas, split=np.array(plan.identity_split))
+        extra = {} if plan.tolerances is None else {"depth_tolerance": plan.tolerances.astype(np.float32)}
+        np.savez(fh, ids=np.array(plan.identity_ids), betas=plan.betas, split=np.array(plan.identity_split), **extra)
     tmp.replace(d / "identities.npz")
     shards = [{"name": s.name, "split": s.split, "index": s.index, "num_frames": s.num_frames,
                "clips": [[c.sequence_index, c.identity_index, c.num_frames] for c in s.clips]} for s in plan.shards]

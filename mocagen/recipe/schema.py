@@ -94,12 +94,15 @@ class Split:
     train_fraction: fraction of sequences and identities in train (floor), e.g. 0.9.
     train_sequences / train_identities: explicit counts overriding the fraction.
     order: "given" (first ones in id order go to train, as MOCA) or "shuffled" (seeded).
+    lists: a split-list file (manifests/*_split.json) naming the train and test sequence and
+        identity ids explicitly; overrides the fraction and counts.
     """
 
     train_fraction: float = 0.9
     train_sequences: int | None = None
     train_identities: int | None = None
     order: Literal["given", "shuffled"] = "given"
+    lists: str | None = None
 
 
 @dataclass(frozen=True)

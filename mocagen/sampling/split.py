@@ -13,12 +13,15 @@ identity id), never from call order or worker count.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from mocagen.errors import RecipeError
+from mocagen.errors import InputFileError, RecipeError
 
 SPLITS = ("train", "test")
 
@@ -97,6 +100,12 @@ def assign_identities(
     return out
 
 
+def split_from_labels(sequence_split: list[str], identity_split: list[str], shapes_per_sequence: int, seed: int) -> SplitPlan:
+    """A SplitPlan from explicit labels (split lists)."""
+    return SplitPlan(tuple(sequence_split), tuple(identity_split),
+                     assign_identities(sequence_split, identity_split, shapes_per_sequence, seed))
+
+
 def make_split(
     sequence_ids: list[str],
     identity_ids: list[str],
@@ -118,3 +127,52 @@ def make_split(
         )
     assignments = assign_identities(seq_split, id_split, shapes_per_sequence, seed)
     return SplitPlan(tuple(seq_split), tuple(id_split), assignments)
+
+
+SPLIT_LISTS_FORMAT = "mocagen-split-lists"
+
+
+def read_split_lists(path: str | Path) -> dict[str, dict[str, dict[str, str | None]]]:
+    """Read a split-list file::
+
+        {"format": "mocagen-split-lists", "version": 1,
+         "sequences": {"train": ["walk.bvh", {"id": "run.bvh", "sha256": "..."}], "test": [...]},
+         "identities": {"train": ["id0000", ...], "test": [...]}}
+
+    Returns ``{"sequences": {id: split}, "identities": {id: split}}`` plus
+    ``{"sha256": {sequence id: sha256 or None}}``. Raises InputFileError when malformed or
+    when an id is listed in both splits.
+    """
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(path, None, "a JSON split-list file", f"unreadable ({exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != SPLIT_LISTS_FORMAT:
+        raise InputFileError(path, "format", repr(SPLIT_LISTS_FORMAT), repr(data.get("format") if isinstance(data, dict) else data))
+    out: dict[str, dict[str, Any]] = {"sequences": {}, "identities": {}, "sha256": {}}
+    for kind in ("sequences", "identities"):
+        section = data.get(kind)
+        if not isinstance(section, dict):
+            raise InputFileError(path, kind, "{train: [...], test: [...]}", type(section).__name__)
+        for split in SPLITS:
+            for i, entry in enumerate(section.get(split, [])):
+                ident = entry.get("id") if isinstance(entry, dict) else entry
+                if not isinstance(ident, str):
+                    raise InputFileError(path, f"{kind}.{split}[{i}]", "an id string or {id, sha256}", entry)
+                if ident in out[kind]:
+                    raise InputFileError(path, f"{kind}.{split}[{i}]", "each id in one split only", f"{ident!r} twice")
+                out[kind][ident] = split
+                if kind == "sequences":
+                    out["sha256"][ident] = entry.get("sha256") if isinstance(entry, dict) else None
+    return out
+
+
+def write_split_lists(path: str | Path, sequences: list[tuple[str, str, str]], identities: list[tuple[str, str]]) -> None:
+    """Write a split-list file from (id, split, sha256) sequences and (id, split) identities."""
+    doc = {
+        "format": SPLIT_LISTS_FORMAT, "version": 1,
+        "sequences": {s: [{"id": i, "sha256": h} for i, sp, h in sequences if sp == s] for s in SPLITS},
+        "identities": {s: [i for i, sp in identities if sp == s] for s in SPLITS},
+    }  # fmt: skip
+    Path(path).write_text(json.dumps(doc, indent=1) + "\n")

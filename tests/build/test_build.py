@@ -104,3 +104,22 @@ def test_strict_build_raises_input_error(tmp_path: Path, motion_dir: Path, tiny_
     (motion_dir / "broken.npz").write_bytes(b"\x00" * 10)
     with pytest.raises(InputFileError, match="broken.npz"):
         build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path), ["strict=true"]), progress=False)
+
+
+def test_parallel_probe_keeps_input_order(tmp_path: Path, tiny_template_path: Path) -> None:
+    from stand_ins import write_motion
+
+    motions = tmp_path / "many"
+    motions.mkdir()
+    lengths = [5 + 3 * i for i in range(11)]  # > 8 files: probed on 2 processes
+    for i, n in enumerate(lengths):
+        write_motion(motions / f"m{i:02d}.npz", n, seed=40 + i)
+    r = load_recipe(smoke_recipe(tmp_path, motions, tiny_template_path, **{"parallel.workers": 2, "parallel.backend": "local",
+                                                                          "sources.identities": {"random": 8}}))
+    plan = build(r, dry_run=True, progress=False).plan
+    for s in plan.sequences:
+        assert s.sha256 == sha256_file(motions / s.id)
+        assert s.clip_frames == lengths[int(s.id[1:3])]
+    assert plan.tolerances is not None and plan.tolerances.shape == (8, 58)
+    used = {c.identity_index for sh in plan.shards for c in sh.clips}
+    assert (plan.tolerances[sorted(used)] >= 0.03).all()
