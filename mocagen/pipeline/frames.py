@@ -95,8 +95,9 @@ class ClipSkinner:
         t = world[..., :3, 3] - np.einsum("tjab,jb->tja", R, self.rest_j)
         A = np.concatenate([R, t[..., None]], axis=-1)  # (T, J, 3, 4)
         G = np.ascontiguousarray(A.transpose(1, 3, 0, 2).reshape(4 * J, 3 * T), dtype=np.float32)
+        # (V, 3T) -> (T, V, 3) as a strided view: consumers read one frame at a time.
         verts = np.asarray(self.M @ G).reshape(-1, T, 3).transpose(1, 0, 2)
-        return np.ascontiguousarray(verts), world[..., :3, 3]
+        return verts, world[..., :3, 3]
 
 
 def camera_spec(recipe: Recipe) -> Any:

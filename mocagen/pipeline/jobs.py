@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import os
 import resource
-import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -60,18 +59,17 @@ def worker_template(path: str, expected_hash: str) -> Any:
     return t
 
 
-def _tune_malloc() -> None:
-    """Keep glibc from trimming the heap after each frame (slows llvmpipe ~38%)."""
-    if not sys.platform.startswith("linux"):
-        return
+def _prepare_worker(task: ShardTask) -> None:
+    """Render-worker setup of mocagen.render (malloc tuning; LP_NUM_THREADS=0 when the
+    workers fill the machine's cores). Dask workers are assumed to fill their machine."""
     try:
-        import ctypes
-
-        libc = ctypes.CDLL("libc.so.6")
-        libc.mallopt(-1, 256 << 20)  # M_TRIM_THRESHOLD
-        libc.mallopt(-4, 32 << 20)  # M_MMAP_THRESHOLD
-    except (OSError, AttributeError):
-        pass
+        from mocagen.render.platforms import prepare_worker
+    except ImportError:
+        return
+    r = task.recipe.parallel
+    cores = os.cpu_count() or 1
+    busy = cores if (r.backend == "dask" or r.scheduler) else (r.workers or cores)
+    prepare_worker(busy)
 
 
 def read_sidecar(path: Path) -> dict[str, Any] | None:
@@ -142,7 +140,7 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
     if final.is_file():
         info = _reuse(final, sidecar)
         return {**info, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
-    _tune_malloc()
+    _prepare_worker(task)
     info = _write_shard(task, final)
     peak = info.pop("peak_rss_mb")
     _write_json(sidecar, info)
