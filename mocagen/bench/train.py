@@ -1,0 +1,106 @@
+"""``mocagen bench train [--json]``: forward / backward time per batch of the DenseRaC
+trainer and the render-and-compare share of it (paper: 15 ms forward, ~130 ms backward of
+which ~55 ms render-and-compare, batch 128 on a V100).
+
+Inputs are synthetic tensors of the real shapes (IUV images, part masks, dense
+correspondences); the template is the cached one. Times are medians over ``--repeat`` runs
+after one warm-up.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from typing import Any
+
+import click
+
+
+def _batch(torch: Any, template: Any, B: int, res: int, render_res: int, ncorr: int) -> dict[str, Any]:
+    g = torch.Generator().manual_seed(0)
+    F = len(template.faces)
+    faces = torch.as_tensor(template.faces.astype("int64"))
+    gt = torch.softmax(torch.randn(B, 25, render_res, render_res, generator=g) * 3, 1)
+    rot = torch.eye(3).expand(B, 58, 3, 3).clone()
+    bary = torch.rand(B, ncorr, 3, generator=g)
+    return {
+        "image": torch.rand(B, 3, res, res, generator=g), "gt_parts": gt, "rotmat": rot,
+        "beta": torch.zeros(B, 50), "cam": torch.tensor([0.9, 0.0, 0.0]).expand(B, 3).clone(),
+        "joints3d": torch.zeros(B, 58, 3), "joints2d": torch.zeros(B, 58, 2), "vis": torch.ones(B, 58),
+        "has_smpl": torch.ones(B), "has_3d": torch.ones(B),
+        "corr_tri": faces[torch.randint(0, F, (B, ncorr), generator=g)], "corr_bary": bary / bary.sum(-1, keepdim=True),
+        "corr_xy": torch.rand(B, ncorr, 2, generator=g) * 2 - 1, "corr_w": torch.ones(B, ncorr),
+    }  # fmt: skip
+
+
+def _time(fn: Any, repeat: int, sync: Any) -> float:
+    fn()
+    sync()
+    out = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        sync()
+        out.append(time.perf_counter() - t0)
+    return statistics.median(out) * 1000.0
+
+
+def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str) -> dict[str, Any]:
+    from mocagen.body.template import load_template
+    from mocagen.errors import require
+
+    torch = require("torch", "train", "mocagen bench train")
+    from mocagen.train.config import load_config
+    from mocagen.train.losses import generator_losses, mask_loss, posed, reprojection_loss
+    from mocagen.train.trainer import build_parts
+
+    template = load_template()
+    cfg = load_config(None, {"model.backbone": backbone, "data.render_res": render_res, "device": device})
+    p = build_parts(cfg, template, res)
+    b = {k: v.to(p.device) for k, v in _batch(torch, template, batch, res, render_res, 256).items()}
+    sync = torch.cuda.synchronize if p.device.type == "cuda" else (lambda: None)
+
+    def forward() -> Any:
+        with torch.no_grad():
+            return p.model(b["image"])
+
+    def step() -> None:
+        pred = p.model(b["image"])
+        generator_losses(pred, b, p.body, p.renderer, p.disc, cfg.loss)["total"].backward()
+
+    pred0 = {k: v.detach().requires_grad_(True) for k, v in forward().items()}
+
+    def render_and_compare() -> None:
+        v, j = posed(p.body, pred0["rotmat"], pred0["beta"])
+        loss = mask_loss(p.renderer(v, pred0["cam"])["parts"], b["gt_parts"]) + reprojection_loss(v, j, pred0["cam"], b)
+        loss.backward()
+
+    t_fwd = _time(forward, repeat, sync)
+    t_step = _time(step, repeat, sync)
+    t_rac = _time(render_and_compare, repeat, sync)
+    return {
+        "device": str(p.device), "threads": torch.get_num_threads(), "backbone": backbone, "batch": batch,
+        "input_res": res, "render_res": render_res, "render_samples": cfg.render.samples,
+        "forward_ms": round(t_fwd, 1), "forward_backward_ms": round(t_step, 1),
+        "backward_ms_est": round(t_step - t_fwd, 1), "render_and_compare_ms": round(t_rac, 1),
+        "render_and_compare_share": round(t_rac / t_step, 3), "ms_per_frame": round(t_step / batch, 2),
+    }  # fmt: skip
+
+
+@click.command("bench")
+@click.option("--backbone", default="resnet50", show_default=True, type=click.Choice(["resnet50", "resnet18", "tiny"]))
+@click.option("--batch", default=16, show_default=True, help="Batch size (the paper: 128).")
+@click.option("--res", default=224, show_default=True, help="Input side, px.")
+@click.option("--render-res", default=56, show_default=True)
+@click.option("--repeat", default=3, show_default=True)
+@click.option("--device", default="auto", show_default=True)
+@click.option("--json", "as_json", is_flag=True)
+def bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str, as_json: bool) -> None:
+    """Trainer forward/backward per batch and the render-and-compare share."""
+    r = run_bench(backbone, batch, res, render_res, repeat, device)
+    if as_json:
+        click.echo(json.dumps(r))
+        return
+    for k, v in r.items():
+        click.echo(f"  {k:28s} {v}")

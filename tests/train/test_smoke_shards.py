@@ -1,0 +1,94 @@
+"""The trainer on real `recipes/smoke.yaml` shards (real template + GL renderer): the reader
+agrees with the manifest, flipped ground truth renders like the flipped image, dense
+correspondences reproject, a short training run stays finite, export and evaluate run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocagen.errors import RenderError
+from mocagen.shards import open_dataset
+from mocagen.train.body_torch import BodyModel
+from mocagen.train.data import AugmentConfig, ShardDataset
+from mocagen.train.losses import posed
+from mocagen.train.render_torch import SoftRenderer, weak_perspective
+
+pytestmark = pytest.mark.gl
+MOCAGEN = str(Path(sys.executable).with_name("mocagen"))
+SMOKE = Path(__file__).resolve().parents[2] / "recipes" / "smoke.yaml"
+
+
+@pytest.fixture(scope="module")
+def smoke(template, tmp_path_factory) -> Path:
+    from mocagen.render.platforms import get_context
+
+    try:
+        get_context()
+    except RenderError as exc:
+        pytest.skip(f"no off-screen GL: {exc}")
+    out = tmp_path_factory.mktemp("smoke") / "out"
+    args = [MOCAGEN, "build", str(SMOKE), "--no-progress", "--set", f"output.dir={out}", "--set", "sampling.max_frames=4",
+            "--workers", "1", "--backend", "serial"]  # fmt: skip
+    proc = subprocess.run(args, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_reader_matches_manifest(smoke):
+    m = json.loads((smoke / "manifest.json").read_text())
+    ds = open_dataset(smoke)
+    assert ds.splits == ["test", "train"]
+    for split in ds.splits:
+        listed = [s for s in m["shards"] if s["split"] == split]
+        assert len(ds[split]) == sum(s["num_frames"] for s in listed)
+        assert len(ds[split].clips()) == sum(s["num_clips"] for s in listed)
+    assert {"iuv", "face_id", "barycentric", "pose", "joints2d"} <= set(ds["train"].fields)
+
+
+def test_flip_and_reprojection_on_real_shards(smoke, template):
+    split = open_dataset(smoke)["train"]
+    ds = ShardDataset(split, template, 224, 56, 256, AugmentConfig(enabled=False))
+    body, hard = BodyModel(template), SoftRenderer(template, res=224, image_size=224, samples=150_000)
+    pf = np.asarray(template.part_flip)
+    for index in (0, len(ds) // 2, len(ds) - 1):
+        agree, images = [], []
+        for flip in (False, True):
+            s = ds.to_tensors(ds.augmented(index, flip=flip))
+            v, j = posed(body, s["rotmat"][None], s["beta"][None])
+            labels = hard.hard(v, s["cam"][None])["I"][0].numpy()
+            img = (s["image"][0].numpy() * 24).round().astype(int)
+            fg = (labels > 0) | (img > 0)
+            agree.append((labels == img)[fg].mean())
+            pts = (v[0][s["corr_tri"]] * s["corr_bary"][..., None]).sum(1)
+            err = (weak_perspective(pts[None], s["cam"][None])[0] - s["corr_xy"]).norm(dim=-1) * 112
+            assert err[s["corr_w"] > 0].mean() < 3.0  # weak vs full perspective: a few px at 224
+            images.append(img)
+        np.testing.assert_array_equal(images[1], pf[images[0][:, ::-1]])
+        assert agree[0] > 0.7 and abs(agree[1] - agree[0]) < 0.02, agree
+
+
+def test_short_training_export_and_evaluate(smoke, template, tmp_path):
+    from mocagen.shards.export import export_spin
+    from mocagen.train.config import load_config
+    from mocagen.train.evaluate import evaluate
+    from mocagen.train.trainer import train
+
+    cfg = load_config(None, {
+        "data.dataset": str(smoke), "data.batch_size": 4, "data.input_res": 96, "model.backbone": "tiny",
+        "model.hidden": 128, "render.samples": 2048, "optim.steps": 6, "optim.lr_generator": 1e-3,
+        "output.dir": str(tmp_path / "run"), "output.log_every": 1,
+    })  # fmt: skip
+    ckpt = train(cfg)
+    rows = (tmp_path / "run" / "losses.csv").read_text().splitlines()
+    vals = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
+    assert len(vals) == 6 and np.isfinite(vals).all()
+    m = evaluate(ckpt, split="test")
+    assert m["frames"] == 8 and np.isfinite([m["mpjpe_mm"], m["mpvpe_mm"], m["fg_f1"]]).all()
+    npz = np.load(export_spin(smoke, tmp_path / "spin", "test"))
+    assert npz["pose"].shape == (8, 72) and (tmp_path / "spin" / npz["imgname"][0]).is_file()
