@@ -7,7 +7,8 @@ spawn, template load, GL context) is not counted. Configurations:
 
 * ``2w-224``: 2 workers, 224x224, IUV only (target >= 450 frames/s, <= 15 KB a frame);
 * ``1w-224`` and ``1w-512``: one worker at 224 and 512 px;
-* ``channels-224``: IUV + depth + face_id/barycentric, for bytes a frame per channel.
+* ``channels-224``: IUV + depth + face_id/barycentric, for bytes a frame per channel;
+* ``tight-224``: the person's longer side at 187 of 224 px (HMR / SPIN crop, 1.2 x box).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ CONFIGS: dict[str, dict[str, Any]] = {
     "1w-224": {"workers": 1, "size": 224, "channels": ["iuv"], "shapes": 1},
     "1w-512": {"workers": 1, "size": 512, "channels": ["iuv"], "shapes": 1},
     "channels-224": {"workers": 1, "size": 224, "channels": ["iuv", "depth", "face_id"], "shapes": 1, "max_frames": 40},
+    # HMR / SPIN crops: box side = 1.2 x the person's longer side -> 187 of 224 px.
+    "tight-224": {"workers": 2, "size": 224, "channels": ["iuv"], "shapes": 1, "person_px": 187},
 }
 
 
@@ -39,7 +42,8 @@ def _recipe(tmp: Path, name: str, cfg: dict[str, Any], template: str | None, mot
         "name": f"bench-{name}", "seed": 1,
         "sources": {"motions": str(motions / "*.bvh"), "identities": {"random": 2 * cfg["shapes"] + 4, "seed": 1},
                     **({"template": template} if template else {})},
-        "sampling": {"shapes_per_sequence": cfg["shapes"], "max_frames": cfg.get("max_frames")},
+        "sampling": {"shapes_per_sequence": cfg["shapes"], "max_frames": cfg.get("max_frames"),
+                     **({"camera": {"person_px": cfg["person_px"]}} if "person_px" in cfg else {})},
         "split": {"train_fraction": 0.5, "train_identities": cfg["shapes"] + 2},
         "render": {"resolution": [cfg["size"], cfg["size"]], "channels": cfg["channels"]},
         "output": {"dir": str(tmp / name), "shard_size_mb": 4.0},
