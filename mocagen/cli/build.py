@@ -24,6 +24,15 @@ def _print_plan(summary: dict, out_dir: str) -> None:
                f"{gb:.3f} GB, ~{summary['est_seconds'] / 60:.1f} min at the planning rate; skipped inputs: {summary['skipped']}")
 
 
+def _build_log(out_dir: object) -> dict:
+    from pathlib import Path
+
+    try:
+        return dict(json.loads((Path(str(out_dir)) / "build_log.json").read_text()))
+    except (OSError, ValueError):
+        return {}
+
+
 @click.command("build")
 @click.argument("recipe_path", metavar="RECIPE", type=click.Path(dir_okay=False))
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a recipe key (YAML value), repeatable.")
@@ -52,10 +61,11 @@ def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: b
                                "skipped": len(res.skipped), "seconds": round(res.seconds, 2),
                                "frames_rendered": res.frames_rendered}, indent=1))
     else:
-        fps = res.frames_rendered / max(res.seconds, 1e-9)
+        log = _build_log(res.out_dir)
         click.echo(f"built {res.out_dir}: {m.get('frames')} frames in {len(m.get('shards', []))} shards, "
                    f"{m.get('bytes', 0) / 1e6:.1f} MB; rendered {res.frames_rendered} frames in {res.seconds:.1f} s "
-                   f"({fps:.0f} frames/s)")
+                   f"({log.get('frames_per_s', 0):.0f} frames/s while rendering); "
+                   f"worker memory up to {max(log.get('max_rss_mb_per_worker', {}).values(), default=0):.0f} MB")
         for s in res.skipped:
             click.echo(f"skipped: {s.get('input')}: {s.get('reason')}", err=True)
     if res.skipped:

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import InputFileError, ShardError
+from mocagen.errors import InputFileError, RecipeError, ShardError
 from mocagen.pipeline.executors import Progress, effective_workers, run_local, run_serial, run_tasks
 from mocagen.pipeline.frames import ClipInput
 from mocagen.pipeline.inputs import resolve_identities, resolve_motions
@@ -61,7 +61,11 @@ def _template_path(recipe: Recipe) -> str:
 
     if not recipe.sources.template:
         return str(default_template_path())
-    return str(resolve_input_path(recipe, recipe.sources.template).resolve())
+    path = resolve_input_path(recipe, recipe.sources.template)
+    if not path.is_file():
+        raise RecipeError(f"{recipe.source_path}: sources.template: expected an existing template file, "
+                          f"found no file {recipe.sources.template!r}")
+    return str(path.resolve())
 
 
 def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:

@@ -8,7 +8,7 @@ worker count and order renders the same shards.
 
 Plan files written into ``OUT/plan/`` (README, "Plan files"): ``recipe.json``,
 ``sequences.csv``, ``identities.csv``, ``identities.npz``, ``shards.json``,
-``skipped.json``, ``plan.json``.
+``skipped.json``, ``split.json`` (split lists: usable as ``split.lists``), ``plan.json``.
 """
 
 from __future__ import annotations
@@ -26,7 +26,12 @@ import numpy as np
 from mocagen.errors import InputFileError
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
-from mocagen.sampling.split import make_split, read_split_lists, split_from_labels
+from mocagen.sampling.split import (
+    make_split,
+    read_split_lists,
+    split_from_labels,
+    write_split_lists,
+)
 from mocagen.shards.schema import PLAN_DIR, SPLITS, shard_name
 
 # Planning estimate of compressed bytes a frame (decides shard rollover, so it is a
@@ -220,6 +225,8 @@ def write_plan(plan: Plan, out_dir: Path) -> None:
                "clips": [[c.sequence_index, c.identity_index, c.num_frames] for c in s.clips]} for s in plan.shards]
     _atomic_text(d / "shards.json", json.dumps(shards, indent=0))
     _atomic_text(d / "skipped.json", json.dumps(plan.skipped, indent=1))
+    write_split_lists(d / "split.json", [(q.id, q.split, q.sha256) for q in plan.sequences],
+                      list(zip(plan.identity_ids, plan.identity_split, strict=True)))
     _atomic_text(d / "plan.json", json.dumps(plan_summary(plan), indent=1, sort_keys=True))
 
 

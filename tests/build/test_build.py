@@ -123,3 +123,26 @@ def test_parallel_probe_keeps_input_order(tmp_path: Path, tiny_template_path: Pa
     assert plan.tolerances is not None and plan.tolerances.shape == (8, 58)
     used = {c.identity_index for sh in plan.shards for c in sh.clips}
     assert (plan.tolerances[sorted(used)] >= 0.03).all()
+
+
+def test_split_lists(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    ref = build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), dry_run=True, progress=False).plan
+    ids = [f"random3-{i:05d}" for i in range(6)]
+    lists = {
+        "format": "mocagen-split-lists", "version": 1,
+        "sequences": {"train": ["clip_03.npz", {"id": "clip_00.npz", "sha256": "0" * 64}, "clip_01.npz"],
+                      "test": ["clip_04.npz", "gone.bvh"]},
+        "identities": {"train": ids[3:], "test": ids[:2]},
+    }  # fmt: skip
+    (tmp_path / "split.json").write_text(json.dumps(lists))
+    r = load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path, **{"split.lists": str(tmp_path / "split.json")}))
+    plan = build(r, dry_run=True, progress=False).plan
+    assert {s.id: s.split for s in plan.sequences} == {"clip_01.npz": "train", "clip_03.npz": "train", "clip_04.npz": "test"}
+    assert plan.identity_ids == ids[:2] + ids[3:] and plan.identity_split == ["test", "test", "train", "train", "train"]
+    reasons = {s["id"]: s["reason"] for s in plan.skipped}
+    assert "sha256" in reasons["clip_00.npz"] and "not in the split list" in reasons["clip_02.npz"]
+    assert "not among the motion inputs" in reasons["gone.bvh"]
+    for sh in plan.shards:
+        for c in sh.clips:
+            assert plan.identity_split[c.identity_index] == sh.split == plan.sequences[c.sequence_index].split
+    assert ref.plan_hash != plan.plan_hash
