@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import click
 import yaml
 
@@ -39,9 +41,13 @@ def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | 
     if no_progress:
         ckpt = run(cfg, resume=resume)
     else:
-        bar_state: dict[str, object] = {}
-        with click.progressbar(length=_total_steps(cfg), label="train", show_eta=True,
-                               item_show_func=lambda _: bar_state.get("text")) as bar:  # type: ignore[arg-type]
+        bar_state: dict[str, str] = {}
+
+        def show(_: object) -> str | None:
+            return bar_state.get("text")
+
+        bar: Any
+        with click.progressbar(length=_total_steps(cfg), label="train", show_eta=True, item_show_func=show) as bar:
 
             def step(i: int, losses: dict[str, float]) -> None:
                 bar_state["text"] = " ".join(f"{k}={v:.3g}" for k, v in losses.items())

@@ -128,6 +128,6 @@ def _write_npz(path: Path, cols: dict[str, list[Any]], n: int) -> Path:
     arrays["has_smpl"] = np.zeros(n, np.float32)
     arrays["gender"] = np.array(["n"] * n, dtype=str)
     tmp = path.with_name(path.name + ".incomplete.npz")
-    np.savez(tmp, **arrays)
+    np.savez(tmp, **arrays)  # type: ignore[arg-type]
     os.replace(tmp, path)
     return path

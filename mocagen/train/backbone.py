@@ -9,7 +9,7 @@ from typing import Any
 from mocagen.errors import require
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
-nn = torch.nn
+nn: Any = torch.nn
 
 BACKBONES = ("resnet50", "resnet18", "tiny")
 

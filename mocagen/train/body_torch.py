@@ -15,7 +15,7 @@ from mocagen.body.template import Template
 from mocagen.errors import require
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
-nn = torch.nn
+nn: Any = torch.nn
 
 
 def _depth_levels(parents: np.ndarray) -> list[np.ndarray]:

@@ -125,8 +125,9 @@ class ShardDataset:
     def __len__(self) -> int:
         return len(self.split)
 
-    def _rng(self, index: int) -> np.random.Generator:
-        return np.random.default_rng([self.seed, self.epoch, index])
+    def _rng(self, index: int, stream: int) -> np.random.Generator:
+        """Draws of one item: stream 0 picks correspondences, 1 the augmentation."""
+        return np.random.default_rng([self.seed, self.epoch, index, stream])
 
     def raw(self, index: int) -> dict[str, np.ndarray]:
         """Unaugmented targets in pixels: see :meth:`__getitem__` for the fields."""
@@ -139,7 +140,7 @@ class ShardDataset:
             "joints2d": f["joints2d"].astype(np.float64), "vis": f["joints_vis"].astype(np.float64),
             "cam": f["weak_persp"].astype(np.float64), "size": np.array([W, H], np.float64),
         }  # fmt: skip
-        rng = self._rng(index)
+        rng = self._rng(index, 0)
         if self.num_corr:
             ys, xs = np.nonzero(f["face_id"] >= 0)
             n = min(self.num_corr, len(ys))
@@ -198,8 +199,7 @@ class ShardDataset:
     def augmented(self, index: int, flip: bool | None = None) -> dict[str, np.ndarray]:
         """Raw targets after the augmentations drawn for ``index`` (``flip`` forces the reflection)."""
         s = self.raw(index)
-        rng = self._rng(index)
-        rng.random(8)  # decorrelate from the correspondence draw
+        rng = self._rng(index, 1)
         cfg = self.augment
         if cfg.enabled:
             a = 1.0 + rng.uniform(-cfg.scale, cfg.scale)

@@ -17,7 +17,7 @@ from mocagen.train.backbone import build_backbone
 from mocagen.train.rotations_torch import matrix_to_rot6d, rot6d_to_matrix
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
-nn = torch.nn
+nn: Any = torch.nn
 
 NUM_JOINTS = 58
 NUM_BETAS = 50

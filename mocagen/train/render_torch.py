@@ -38,7 +38,7 @@ from mocagen.body.template import Template
 from mocagen.errors import require
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
-nn = torch.nn
+nn: Any = torch.nn
 
 NUM_PARTS = 25  # 0 = background, 1..24 DensePose parts
 

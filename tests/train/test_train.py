@@ -109,3 +109,27 @@ def test_config_errors_name_key_and_near_miss(tmp_path):
     p.write_text("loss:\n  msk: 0\n  adv: 1\n")
     cfg = load_config(p)
     assert cfg.loss.msk == 0.0 and not cfg.loss.enabled("msk") and cfg.loss.adv == 1.0
+
+
+def test_cli_train_progress_and_ablation(fake_dataset, template_file, tmp_path):
+    import yaml
+
+    from mocagen.cli.train import train as cmd
+
+    o = _overrides(fake_dataset, template_file, tmp_path / "run", 3)
+    cfg: dict = {}
+    for k, v in o.items():
+        sec, key = k.split(".")
+        cfg.setdefault(sec, {})[key] = v
+    p = tmp_path / "cfg.yaml"
+    p.write_text(yaml.safe_dump(cfg))
+    res = CliRunner().invoke(cmd, [str(p), "--set", "optim.steps=2"])
+    assert res.exit_code == 0, res.output
+    assert "checkpoint:" in res.output and len((tmp_path / "run" / "losses.csv").read_text().splitlines()) == 3
+    res = CliRunner().invoke(cmd, [str(p), "--set", "optim.steps=2", "--ablation", str(tmp_path / "abl")])
+    assert res.exit_code == 0, res.output
+    header = res.output.strip().splitlines()[-12]
+    assert all(v in header for v in ("full", "-rpj", "-msk", "-adv", "-rec", "-rgr")), res.output
+    results = json.loads((tmp_path / "abl" / "ablation.json").read_text())
+    assert len(results) == 6 and all(r["frames"] == 16 for r in results.values())
+    assert "msk" not in (tmp_path / "abl" / "no_msk" / "losses.csv").read_text().splitlines()[0]
