@@ -56,6 +56,48 @@ def identity_tolerance(template: Any, beta: np.ndarray) -> np.ndarray:
     return joint_depth_tolerance(template.shaped_vertices(beta), template.rest_joints(beta))
 
 
+_PART_TABLES: dict[int, np.ndarray] = {}
+
+
+def part_table(template: Any) -> np.ndarray:
+    """(58, 25) bool: parts each joint may be seen on (render.groundtruth.joint_part_sets);
+    a joint without parts (the root) allows every part."""
+    key = id(template)
+    if key not in _PART_TABLES:
+        from mocagen.render.groundtruth import joint_part_sets
+
+        sets = joint_part_sets(template.skin_indices, template.skin_weights, template.faces,
+                               template.face_parts, template.parents)
+        table = np.zeros((len(sets), 25), bool)
+        for j, parts in enumerate(sets):
+            table[j, sorted(parts) if parts else slice(1, None)] = True
+        _PART_TABLES.clear()
+        _PART_TABLES[key] = table
+    return _PART_TABLES[key]
+
+
+def joints_visible(joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.ndarray, tolerance: np.ndarray,
+                   index: np.ndarray, allowed: np.ndarray, radius_px: int = 1) -> np.ndarray:
+    """(J,) bool: a joint is visible when the rendered depth at its pixel is within its
+    tolerance in front of it (render.groundtruth.joint_visibility) AND a pixel within
+    ``radius_px`` shows one of its own parts, so a joint behind an arm that passes close in
+    front of it (within the tolerance) is hidden.
+
+    Args: joints2d (J, 2) px; joints_depth (J,) m; depth (H, W) m; tolerance (J,) m;
+    index (H, W) part index I; allowed (J, 25) from part_table.
+    """
+    from mocagen.render.groundtruth import joint_visibility
+
+    vis = joint_visibility(joints2d, joints_depth, depth, tolerance)
+    H, W = index.shape
+    d = np.arange(-radius_px, radius_px + 1)
+    rows = np.clip(np.rint(joints2d[:, 1]).astype(np.int64)[:, None, None] + d[None, :, None], 0, H - 1)
+    cols = np.clip(np.rint(joints2d[:, 0]).astype(np.int64)[:, None, None] + d[None, None, :], 0, W - 1)
+    parts = index[rows, cols].reshape(len(joints2d), -1)
+    on_part = np.take_along_axis(allowed, parts.astype(np.int64), axis=1).any(axis=1)
+    return vis & on_part
+
+
 class ClipSkinner:
     """Linear blend skinning of one body shape, fused into one sparse product.
 
@@ -216,7 +258,6 @@ def _empty_batch(n: int, w: int, h: int, channels: tuple[str, ...]) -> dict[str,
 
 def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> Iterator[dict[str, np.ndarray]]:
     """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
-    from mocagen.render.groundtruth import joint_visibility
     from mocagen.sampling.camera import frame_camera
 
     template, clip = state.skinner.template, state.clip
@@ -224,6 +265,7 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     channels = tuple(recipe.render.channels)
     # ~100 ms per body: computed once per identity at planning time, not once per clip.
     tolerance = clip.tolerance if clip.tolerance is not None else identity_tolerance(template, clip.beta)
+    allowed = part_table(template)
     T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)
@@ -242,7 +284,8 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
             b["weak_persp"][j], b["weak_persp_residual"][j] = fc.weak_perspective, fc.wp_residual_px
             img = renderer.render(verts[j], fc.K, fc.R, fc.t)
             b["iuv"][j] = img["iuv"]
-            b["joints_vis"][j] = joint_visibility(b["joints2d"][j], b["joints3d_cam"][j, :, 2], img["depth"], tolerance)
+            b["joints_vis"][j] = joints_visible(b["joints2d"][j], b["joints3d_cam"][j, :, 2], img["depth"], tolerance,
+                                                img["iuv"][..., 0], allowed)
             if "depth" in channels:
                 b["depth"][j] = np.clip(np.rint(img["depth"] * 1000.0), 0, 65535).astype(np.uint16)
             if "face_id" in channels:

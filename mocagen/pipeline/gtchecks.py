@@ -69,6 +69,7 @@ def _iuv_checks(fr: dict[str, np.ndarray], tally: _Tally, where: str) -> None:
 
 def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray, part_sets: Any,
                   tally: _Tally, where: str) -> None:
+    from mocagen.pipeline.frames import joints_visible, part_table
     from mocagen.render import groundtruth as g
 
     vis = fr["joints_vis"].astype(bool)
@@ -81,7 +82,7 @@ def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray
     if "depth" in fr:
         depth = fr["depth"].astype(np.float32) / 1000.0
         tol = g.joint_depth_tolerance(template.shaped_vertices(fr["shape"]), template.rest_joints(fr["shape"]))
-        want = g.joint_visibility(fr["joints2d"], fr["joints3d_cam"][:, 2], depth, tol)
+        want = joints_visible(fr["joints2d"], fr["joints3d_cam"][:, 2], depth, tol, fr["iuv"][..., 0], part_table(template))
         # stored flags came from float depth; mm rounding may flip a joint right at the tolerance
         diff = int((want != vis).sum())
         tally.add("visibility", diff <= 1, diff, "joints differ", where)

@@ -95,7 +95,7 @@ FRAME_FIELDS: dict[str, FieldSpec] = {
         _f("joints3d_world", "float32", (58, 3), None, "metres, world", "posed joint positions"),
         _f("joints3d_cam", "float32", (58, 3), None, "metres, camera", "posed joints in the camera frame"),
         _f("joints2d", "float32", (58, 2), None, "pixels (u, v)", "projection of joints3d_cam through K"),
-        _f("joints_vis", "uint8", (58,), None, "1 = visible", "inside the image and not hidden by the body"),
+        _f("joints_vis", "uint8", (58,), None, "1 = visible", "inside the image, on its own parts, not hidden (depth)"),
         _f("lsp14_2d", "float32", (14, 2), None, "pixels (u, v)", "LSP-14 keypoints (template.lsp14_regressor) projected"),
         _f("lsp14_3d", "float32", (14, 3), None, "metres, camera", "LSP-14 keypoints in the camera frame"),
         _f("coco17_2d", "float32", (17, 2), None, "pixels (u, v)", "COCO-17 keypoints (template.coco17_regressor) projected"),
