@@ -156,8 +156,8 @@ def _clean_partials(out: Path) -> None:
 def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None, workers: int | None = None,
           backend: str | None = None, strict: bool | None = None, progress: bool = True) -> BuildResult:
     """Build (or resume) the dataset of ``recipe``; see the module docstring."""
-    par = replace(recipe.parallel, workers=recipe.parallel.workers if workers is None else workers,
-                  backend=backend or ("dask" if scheduler else recipe.parallel.backend),
+    chosen: Any = backend or ("dask" if scheduler else recipe.parallel.backend)
+    par = replace(recipe.parallel, workers=recipe.parallel.workers if workers is None else workers, backend=chosen,
                   scheduler=scheduler or recipe.parallel.scheduler)
     recipe = replace(recipe, parallel=par, strict=recipe.strict if strict is None else strict)
     t0 = time.monotonic()

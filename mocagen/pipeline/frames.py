@@ -154,7 +154,7 @@ def camera_spec(recipe: Recipe) -> Any:
     return CameraSpec(
         azimuth_deg=Uniform(*c.azimuth_deg), elevation_deg=Uniform(*c.elevation_deg),
         distance_m=Uniform(*c.distance_m), fov_deg=Uniform(*c.fov_deg), roll_deg=Uniform(*c.roll_deg),
-        person_px=Uniform(*px), image_size=tuple(c.image_size), out_size=int(w), projection=c.projection,
+        person_px=Uniform(*px), image_size=(int(c.image_size[0]), int(c.image_size[1])), out_size=int(w), projection=c.projection,
     )  # fmt: skip
 
 

@@ -184,7 +184,8 @@ def _apply_split_lists(recipe: Recipe, good: list[Any], identities: Any,
 
     path = resolve_input_path(recipe, str(recipe.split.lists))
     lists = read_split_lists(path)
-    kept, labels = [], []
+    kept: list[Any] = []
+    labels: list[str] = []
     for m, p in good:
         label, want = lists["sequences"].get(m.id), lists["sha256"].get(m.id)
         if label is None:
@@ -212,14 +213,16 @@ def write_plan(plan: Plan, out_dir: Path) -> None:
     d = out_dir / PLAN_DIR
     d.mkdir(parents=True, exist_ok=True)
     _atomic_text(d / "recipe.json", json.dumps({"recipe_hash": plan.recipe_hash, "recipe": recipe_to_dict(plan.recipe)}, indent=1, sort_keys=True))
-    rows = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path"]]
+    rows: list[list[Any]] = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path"]]
     rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path] for s in plan.sequences]
     _atomic_csv(d / "sequences.csv", rows)
     _atomic_csv(d / "identities.csv", [["index", "id", "split"]] + [[i, n, s] for i, (n, s) in enumerate(zip(plan.identity_ids, plan.identity_split, strict=True))])
     tmp = d / "identities.npz.incomplete"
     with open(tmp, "wb") as fh:
-        extra = {} if plan.tolerances is None else {"depth_tolerance": plan.tolerances.astype(np.float32)}
-        np.savez(fh, ids=np.array(plan.identity_ids), betas=plan.betas, split=np.array(plan.identity_split), **extra)
+        arrays: dict[str, Any] = {"ids": np.array(plan.identity_ids), "betas": plan.betas, "split": np.array(plan.identity_split)}
+        if plan.tolerances is not None:
+            arrays["depth_tolerance"] = plan.tolerances.astype(np.float32)
+        np.savez(fh, **arrays)
     tmp.replace(d / "identities.npz")
     shards = [{"name": s.name, "split": s.split, "index": s.index, "num_frames": s.num_frames,
                "clips": [[c.sequence_index, c.identity_index, c.num_frames] for c in s.clips]} for s in plan.shards]

@@ -132,7 +132,7 @@ def make_split(
 SPLIT_LISTS_FORMAT = "mocagen-split-lists"
 
 
-def read_split_lists(path: str | Path) -> dict[str, dict[str, dict[str, str | None]]]:
+def read_split_lists(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a split-list file::
 
         {"format": "mocagen-split-lists", "version": 1,

@@ -76,3 +76,13 @@ def test_preview_sheet_and_gif(built: Path) -> None:
     assert img is not None and img.shape[0] == 2 * (48 + 30 + 2)  # 2 rows of IUV + caption
     assert img.shape[1] == 3 * (2 * 48 + 2)  # IUV + shaded view per tile
     assert (built / "preview.gif").stat().st_size > 100
+
+
+def test_preview_recipe_renders_without_building(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    recipe = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    png = tmp_path / "sheet.png"
+    proc = _run("preview", str(recipe), "--n", "4", "--cols", "2", "--out", str(png))
+    assert proc.returncode == 0, proc.stderr
+    img = cv2.imread(str(png))
+    assert img.shape == (2 * (48 + 30 + 2), 2 * (2 * 48 + 2), 3)
+    assert not (tmp_path / "out" / "shards").exists() and not (tmp_path / "out" / "manifest.json").exists()

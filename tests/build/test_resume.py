@@ -64,15 +64,21 @@ def test_resume_after_kill_gives_identical_shards(tmp_path: Path, long_motions: 
     assert (run_dir / "out" / "manifest.json").read_bytes() == (ref_dir / "out" / "manifest.json").read_bytes()
 
 
-def test_dask_local_cluster_gives_identical_shards(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
-    pytest.importorskip("distributed")
+def test_dask_scheduler_gives_identical_shards(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    """--scheduler tcp://127.0.0.1:PORT of a LocalCluster on loopback: same manifest and shards."""
+    distributed = pytest.importorskip("distributed")
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir(), b.mkdir()
     build(load_recipe(smoke_recipe(a, motion_dir, tiny_template_path)), progress=False)
-    rb = load_recipe(smoke_recipe(b, motion_dir, tiny_template_path, **{"parallel.backend": "dask", "parallel.workers": 2}))
-    res = build(rb, progress=False)
+    rb = load_recipe(smoke_recipe(b, motion_dir, tiny_template_path))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        res = build(rb, scheduler=address, progress=False)
     assert res.manifest is not None
     log = json.loads((b / "out" / "build_log.json").read_text())
-    assert log["backend"] == "dask" and str(os.getpid()) not in log["max_rss_mb_per_worker"]
+    assert log["backend"] == "dask" and log["scheduler"] == address
+    assert str(os.getpid()) not in log["max_rss_mb_per_worker"]  # shards were written by the cluster's workers
     assert _hashes(a / "out") == _hashes(b / "out")
     assert (a / "out" / "manifest.json").read_bytes() == (b / "out" / "manifest.json").read_bytes()
