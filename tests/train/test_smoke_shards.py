@@ -73,22 +73,43 @@ def test_flip_and_reprojection_on_real_shards(smoke, template):
         assert agree[0] > 0.7 and abs(agree[1] - agree[0]) < 0.02, agree
 
 
-def test_short_training_export_and_evaluate(smoke, template, tmp_path):
+def test_export_spin_of_smoke_test_split(smoke, tmp_path):
     from mocagen.shards.export import export_spin
+
+    npz = np.load(export_spin(smoke, tmp_path / "spin", "test"))
+    assert npz["pose"].shape == (8, 72) and (tmp_path / "spin" / npz["imgname"][0]).is_file()
+    assert (npz["part"][..., 2] > 0).mean() > 0.5 and np.all(npz["scale"] > 0.1)
+
+
+def test_training_proof_on_smoke_shards(smoke, tmp_path):
+    """200 CPU steps, tiny backbone, 56 train frames: total loss down >= 30%, every term finite."""
+    import csv
+
+    import torch
+
     from mocagen.train.config import load_config
     from mocagen.train.evaluate import evaluate
     from mocagen.train.trainer import train
 
     cfg = load_config(None, {
-        "data.dataset": str(smoke), "data.batch_size": 4, "data.input_res": 96, "model.backbone": "tiny",
-        "model.hidden": 128, "render.samples": 2048, "optim.steps": 6, "optim.lr_generator": 1e-3,
-        "output.dir": str(tmp_path / "run"), "output.log_every": 1,
+        "data.dataset": str(smoke), "data.batch_size": 8, "data.input_res": 64, "data.render_res": 56,
+        "data.correspondences": 64, "model.backbone": "tiny", "model.hidden": 256, "render.samples": 2048,
+        "render.radius": 1, "render.sigma": 0.5, "optim.lr_generator": 1e-3, "optim.lr_discriminator": 1e-3,
+        "optim.steps": 200, "augment.enabled": False, "output.dir": str(tmp_path), "output.log_every": 1,
     })  # fmt: skip
-    ckpt = train(cfg)
-    rows = (tmp_path / "run" / "losses.csv").read_text().splitlines()
-    vals = np.array([[float(x) for x in r.split(",")] for r in rows[1:]])
-    assert len(vals) == 6 and np.isfinite(vals).all()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        ckpt = train(cfg)
+    finally:
+        torch.set_num_threads(threads)
+    rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
+    terms = ["rpj", "msk", "adv", "rec", "rgr", "total", "disc"]
+    vals = np.array([[float(r[t]) for t in terms] for r in rows])
+    assert len(vals) == 200 and np.isfinite(vals).all()
+    total = vals[:, 5]
+    assert total[-20:].mean() <= 0.7 * total[:10].mean(), (total[:10].mean(), total[-20:].mean())
+    for k in (0, 1, 3, 4):  # rpj, msk, rec, rgr all learn
+        assert vals[-20:, k].mean() < vals[:10, k].mean(), terms[k]
     m = evaluate(ckpt, split="test")
-    assert m["frames"] == 8 and np.isfinite([m["mpjpe_mm"], m["mpvpe_mm"], m["fg_f1"]]).all()
-    npz = np.load(export_spin(smoke, tmp_path / "spin", "test"))
-    assert npz["pose"].shape == (8, 72) and (tmp_path / "spin" / npz["imgname"][0]).is_file()
+    assert m["frames"] == 8 and 0 < m["mpjpe_mm"] < 1000 and 0 < m["fg_f1"] <= 1
