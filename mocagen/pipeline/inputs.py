@@ -227,3 +227,15 @@ def _sampled_bank(bank_mod: Any, n: int, seed: int, template: Any, out_dir: Path
         cached.parent.mkdir(parents=True, exist_ok=True)
         bank_mod.save_identity_bank(bank, cached)
     return bank
+
+
+def write_builtin_motion_manifest(path: str | os.PathLike[str]) -> Path:
+    """Synthesize the built-in clips into a temporary folder and write their manifest
+    (``root: builtin:synth``), e.g. manifests/demo_motions.json after synth.py changed."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = synth_motions(Path(tmp))
+        motions = [MotionInput(p.name, str(p)) for p in sorted(folder.glob("*.bvh"))]
+        write_motion_manifest(Path(path), motions, BUILTIN_SYNTH, licence="CC0-1.0 (procedural, mocagen.motion.synth)")
+    return Path(path)
