@@ -1,8 +1,9 @@
 """Contact sheets of frames: IUV coloured by part, 2D joints and skeleton, captions,
 and a shaded view of the same posed body beside each IUV tile.
 
-The shaded view is drawn with numpy + OpenCV (painter's algorithm, flat Lambert
-shading through the frame's own K, R, t), so it needs no second GL context.
+The shaded view comes from ``mocagen.render.shaded`` (Lambert shading in the same GL
+context as the IUV pass) through the frame's own K, R, t; without GL a numpy + OpenCV
+painter's-algorithm fallback draws it.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.body.skeleton import JOINT_NAMES, PARENTS
+from mocagen.errors import MocagenError
 
 # Joints drawn in the skeleton overlay (fingers left out: too small at 224 px).
 _DRAWN = [j for j, n in enumerate(JOINT_NAMES) if not any(f in n for f in ("thumb", "index", "middle", "ring", "pinky"))]
@@ -76,6 +78,25 @@ def shaded_view(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, R: np.nd
     return img
 
 
+def shaded_panel(vertices: np.ndarray, faces: np.ndarray, fr: dict[str, np.ndarray], width: int, height: int) -> np.ndarray:
+    """(H, W, 3) BGR shaded view: mocagen.render.shaded (GL, 2x supersampled) when a GL
+    context can be had, else the numpy painter's-algorithm fallback."""
+    global _GL_SHADED
+    if _GL_SHADED:
+        try:
+            from mocagen.render.shaded import render_shaded
+
+            K, R, t = (fr[k].astype(np.float64) for k in ("K", "R", "t"))
+            rgb = render_shaded(vertices, faces, (K, R, t), (width, height), background=(40, 40, 40))
+            return np.ascontiguousarray(rgb[..., ::-1])
+        except (ImportError, MocagenError):
+            _GL_SHADED = False
+    return shaded_view(vertices, faces, fr["K"], fr["R"], fr["t"], width, height)
+
+
+_GL_SHADED = True
+
+
 def camera_caption(fr: dict[str, np.ndarray]) -> str:
     """Azimuth / elevation / distance of the camera around the pelvis, and the focal length."""
     R, t = fr["R"].astype(np.float64), fr["t"].astype(np.float64)
@@ -93,7 +114,7 @@ def frame_tile(fr: dict[str, np.ndarray], caption: str, template: Any = None, ve
     H, W = iuv.shape[:2]
     panels = [iuv]
     if template is not None and vertices is not None:
-        panels.append(shaded_view(vertices, template.faces, fr["K"], fr["R"], fr["t"], W, H))
+        panels.append(shaded_panel(vertices, template.faces, fr, W, H))
     top = np.concatenate(panels, axis=1)
     text = np.zeros((CAPTION_PX, top.shape[1], 3), np.uint8)
     scale = 0.33 if W < 300 else 0.45
