@@ -11,6 +11,7 @@ backend sharing the output directory.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import resource
 import time
@@ -27,6 +28,7 @@ from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter, sha256_file
 
 PROGRESS_DIR = ".progress"
+log = logging.getLogger(__name__)
 _TEMPLATES: dict[str, Any] = {}
 
 
@@ -89,13 +91,25 @@ def _write_json(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-def _reuse(final: Path, sidecar: Path) -> dict[str, Any]:
+def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
+    """The record of a published shard, or None when it must be rendered again.
+
+    No sidecar (a crash between the rename and the sidecar write): rebuilt from the file.
+    A sidecar whose sha256 differs from the file, or an unreadable file: the shard is
+    damaged; it is deleted and rendered again.
+    """
+    import h5py
+    import hdf5plugin  # noqa: F401 - Zstd shards
+
     info = read_sidecar(sidecar)
     digest = sha256_file(final)
-    if info is None or info.get("sha256") != digest:
-        # Published shard but no (or a stale) sidecar: rebuild the sidecar from the file.
-        import h5py
-
+    if info is not None and info.get("sha256") == digest:
+        return info
+    if info is not None:
+        log.warning("%s: sha256 differs from its record; rendering it again", final)
+        final.unlink(missing_ok=True)
+        return None
+    try:
         with h5py.File(final, "r", locking=False) as f:
             seq = f["clips/sequence_index"][:]
             ident = f["clips/identity_index"][:]
@@ -103,7 +117,11 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any]:
                     "num_frames": int(f.attrs["num_frames"]), "num_clips": int(f.attrs["num_clips"]),
                     "sequences": sorted({int(s) for s in seq}), "identities": sorted({int(i) for i in ident}),
                     "skipped": json.loads(f.attrs.get("skipped", "[]"))}
-        _write_json(sidecar, info)
+    except (OSError, KeyError, ValueError) as exc:
+        log.warning("%s: unreadable (%s); rendering it again", final, exc)
+        final.unlink(missing_ok=True)
+        return None
+    _write_json(sidecar, info)
     return info
 
 
@@ -137,9 +155,9 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
     shard_dir = Path(task.out_dir) / SHARD_DIR
     final = shard_dir / task.name
     sidecar = shard_dir / (task.name + ".json")
-    if final.is_file():
-        info = _reuse(final, sidecar)
-        return {**info, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
+    reused = _reuse(final, sidecar) if final.is_file() else None
+    if reused is not None:
+        return {**reused, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
     _prepare_worker(task)
     info = _write_shard(task, final)
     peak = info.pop("peak_rss_mb")

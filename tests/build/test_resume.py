@@ -64,6 +64,22 @@ def test_resume_after_kill_gives_identical_shards(tmp_path: Path, long_motions: 
     assert (run_dir / "out" / "manifest.json").read_bytes() == (ref_dir / "out" / "manifest.json").read_bytes()
 
 
+def test_damaged_shard_is_rendered_again(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    path = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    build(load_recipe(path), progress=False)
+    shards = tmp_path / "out" / "shards"
+    ref = _hashes(tmp_path / "out")
+    damaged, orphan = shards / "train-00000.h5", shards / "test-00000.h5"
+    damaged.write_bytes(damaged.read_bytes()[:-100] + b"x" * 100)  # bit rot under the final name
+    (shards / "test-00000.h5.json").unlink()  # crash between the rename and the sidecar write
+    res = build(load_recipe(path), progress=False)
+    assert res.manifest is not None
+    only = next(s for s in res.manifest["shards"] if s["name"] == damaged.name)
+    assert res.frames_rendered == only["num_frames"]  # just the damaged shard was rendered again
+    assert _hashes(tmp_path / "out") == ref
+    assert (shards / "test-00000.h5.json").is_file() and orphan.is_file()
+
+
 def test_dask_scheduler_gives_identical_shards(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
     """--scheduler tcp://127.0.0.1:PORT of a LocalCluster on loopback: same manifest and shards."""
     distributed = pytest.importorskip("distributed")
