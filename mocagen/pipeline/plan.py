@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import json
+import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -246,7 +247,7 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
             "shards": sum(1 for s in plan.shards if s.split == split),
         }
     frames = plan.frames()
-    workers = max(1, plan.recipe.parallel.workers)
+    workers = plan.recipe.parallel.workers or (os.cpu_count() or 1)
     return {
         "plan_hash": plan.plan_hash, "recipe_hash": plan.recipe_hash, "template_hash": plan.template_hash,
         "identity_source": plan.identity_source, "splits": per, "frames": frames, "skipped": len(plan.skipped),
