@@ -98,7 +98,8 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
         matched = [p for p in matched if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES]
         if not matched:
             raise RecipeError(f"{origin}: sources.motions: expected files matching {pattern!r} "
-                              f"(suffix {', '.join(MOTION_SUFFIXES)}), found none")
+                              f"(suffix {', '.join(MOTION_SUFFIXES)}), found none; point it at your files with "
+                              "--set sources.motions='/data/mixamo/**/*.fbx'")
         files += matched
     files = sorted({p.resolve() for p in files})
     root = Path(os.path.expanduser(src.motion_root)).resolve() if src.motion_root else _common_root(files)
