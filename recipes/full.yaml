@@ -9,8 +9,7 @@ name: moca
 seed: 2019
 strict: false
 sources:
-  motions: ["~/mixamo/**/*.fbx"]
-  motion_root: ~/mixamo
+  motions: ["~/mixamo/**/*.fbx"]    # sequence ids: paths relative to the files' common parent
   identities: {sample: 2781, seed: 2019}
   joint_map: auto
 sampling:

@@ -103,13 +103,10 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
         files += matched
     files = sorted({p.resolve() for p in files})
     root = Path(os.path.expanduser(src.motion_root)).resolve() if src.motion_root else _common_root(files)
-    out = []
-    for p in files:
-        try:
-            rel = p.relative_to(root).as_posix()
-        except ValueError:
-            rel = p.as_posix().lstrip("/")
-        out.append(MotionInput(id=rel, path=str(p)))
+    if not all(p.is_relative_to(root) for p in files):
+        raise RecipeError(f"{origin}: sources.motion_root: expected a folder holding every motion file, "
+                          f"found {str(root)!r} (leave it out to use their common parent)")
+    out = [MotionInput(id=p.relative_to(root).as_posix(), path=str(p)) for p in files]
     return sorted(out, key=lambda m: m.id)
 
 
