@@ -49,6 +49,9 @@ class StubRenderer:
         bary[face >= 0] = 1.0 / 3.0
         return {"iuv": iuv, "depth": depth, "face_id": face, "barycentric": bary}
 
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]:
+        return [self.render(v, c.K, c.R, c.t) for v, c in zip(vertices, cameras, strict=True)]
+
 
 class GLRenderer:
     """Adapter over mocagen.render.iuv.IUVRenderer (depth is always read: visibility)."""
@@ -64,8 +67,17 @@ class GLRenderer:
         self.impl = IUVRenderer(template, width, height, channels=tuple(gl_channels))
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
-        f = self.impl.render(vertices, K, R, t)
-        return {k: v for k in ("iuv", "depth", "face_id", "barycentric") if (v := getattr(f, k)) is not None}
+        return _as_dict(self.impl.render(vertices, K, R, t))
+
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]:
+        """T frames with rasterization of one overlapping the binning of the next (same pixels)."""
+        if not hasattr(self.impl, "render_batch"):
+            return [self.render(v, c.K, c.R, c.t) for v, c in zip(vertices, cameras, strict=True)]
+        return [_as_dict(f) for f in self.impl.render_batch(vertices, cameras)]
+
+
+def _as_dict(frame: Any) -> dict[str, np.ndarray]:
+    return {k: v for k in ("iuv", "depth", "face_id", "barycentric") if (v := getattr(frame, k)) is not None}
 
 
 def get_renderer(engine: str, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> Any:

@@ -34,6 +34,8 @@ class FrameRenderer(Protocol):
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]: ...
 
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]: ...
+
 
 @dataclass(frozen=True)
 class ClipInput:
@@ -275,14 +277,14 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
         b["pose"][:], b["root_translation"][:] = state.theta[lo:hi], state.trans[lo:hi]
         b["joints3d_world"][:] = joints
         b["shape"][:] = np.asarray(clip.beta, np.float32)
-        for j in range(hi - lo):
-            fc = frame_camera(state.camera, joints[j], verts[j], out_size=w, root_index=PELVIS)
+        cams = [frame_camera(state.camera, joints[j], verts[j], out_size=w, root_index=PELVIS) for j in range(hi - lo)]
+        images = renderer.render_batch(verts, cams)
+        for j, (fc, img) in enumerate(zip(cams, images, strict=True)):
             b["joints2d"][j], b["joints3d_cam"][j] = _project(joints[j], fc.K, fc.R, fc.t, fc.projection)
             b["lsp14_2d"][j], b["lsp14_3d"][j] = _project(lsp[j], fc.K, fc.R, fc.t, fc.projection)
             b["coco17_2d"][j], b["coco17_3d"][j] = _project(coco[j], fc.K, fc.R, fc.t, fc.projection)
             b["K"][j], b["R"][j], b["t"][j], b["crop_box"][j] = fc.K, fc.R, fc.t, fc.box
             b["weak_persp"][j], b["weak_persp_residual"][j] = fc.weak_perspective, fc.wp_residual_px
-            img = renderer.render(verts[j], fc.K, fc.R, fc.t)
             b["iuv"][j] = img["iuv"]
             b["joints_vis"][j] = joints_visible(b["joints2d"][j], b["joints3d_cam"][j, :, 2], img["depth"], tolerance,
                                                 img["iuv"][..., 0], allowed)
