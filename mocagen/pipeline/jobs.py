@@ -200,7 +200,7 @@ def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, sp
         state = prepare_clip(template, r, spec, clip)
     except (InputFileError, RenderError) as exc:
         if r.strict:
-            raise
+            raise InputFileError(clip.sequence_id, None, None, f"{exc} (identity {clip.identity_id}; strict build)") from exc
         return str(exc)
     writer.begin_clip(clip.sequence_index, clip.identity_index, clip.sequence_id, clip.identity_id)
     try:
