@@ -146,3 +146,18 @@ def test_split_lists(tmp_path: Path, motion_dir: Path, tiny_template_path: Path)
         for c in sh.clips:
             assert plan.identity_split[c.identity_index] == sh.split == plan.sequences[c.sequence_index].split
     assert ref.plan_hash != plan.plan_hash
+
+
+def test_unframeable_clips_are_skipped_or_fatal(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    # a camera 0.2 m from the pelvis cannot frame the body: every clip is skipped at render time
+    path = smoke_recipe(tmp_path, motion_dir, tiny_template_path, **{"sampling.camera": {"distance_m": 0.2}})
+    proc = subprocess.run([MOCAGEN, "build", str(path), "--no-progress"], capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stderr
+    m = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert m["frames"] == 0 and len(m["skipped"]) == 10  # 5 sequences x 2 identities
+    assert {s["stage"] for s in m["skipped"]} == {"render"} and all("cannot frame" in s["reason"] for s in m["skipped"])
+    strict_out = tmp_path / "strict"
+    proc = subprocess.run([MOCAGEN, "build", str(path), "--strict", "--no-progress", "--set", f"output.dir={strict_out}"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "strict build" in proc.stderr
+    assert not list((strict_out / "shards").glob("*.h5*"))
