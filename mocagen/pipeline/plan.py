@@ -37,9 +37,11 @@ from mocagen.shards.schema import PLAN_DIR, SPLITS, shard_name
 
 # Planning estimate of compressed bytes a frame (decides shard rollover, so it is a
 # constant, never measured at run time): per pixel for images, flat for ground truth.
-EST_BYTES_PER_PIXEL = {"iuv": 0.26, "depth": 0.35, "face_id": 0.9}
-EST_GT_BYTES = 2500
-EST_FPS_PER_WORKER = 220.0
+# Measured on the demo (person 150-180 of 224 px): IUV 10.4 KB, depth 5.7 KB, face_id +
+# barycentric 28.3 KB a frame at 224x224; ground truth 1.3 KB.
+EST_BYTES_PER_PIXEL = {"iuv": 0.21, "depth": 0.12, "face_id": 0.57}
+EST_GT_BYTES = 1400
+EST_FPS_PER_WORKER = 200.0
 
 
 @dataclass(frozen=True)
