@@ -23,7 +23,15 @@ class _StageGroup(click.Group):
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name not in STAGES:
             return None
-        cmd: click.Command = importlib.import_module(STAGES[cmd_name]).bench
+        try:
+            cmd: click.Command = importlib.import_module(STAGES[cmd_name]).bench
+        except ImportError as exc:  # e.g. the train bench without torch
+
+            @click.command(cmd_name, help=f"(unavailable: {exc})")
+            def unavailable() -> None:
+                raise click.ClickException(f"bench {cmd_name} is unavailable: {exc}")
+
+            return unavailable
         return cmd
 
 
@@ -36,7 +44,7 @@ def bench(ctx: click.Context) -> None:
             click.echo(f"== bench {name}")
             try:
                 cmd = importlib.import_module(STAGES[name]).bench
-            except ModuleNotFoundError as exc:
+            except ImportError as exc:
                 click.echo(f"  unavailable: {exc}")
                 continue
             ctx.invoke(cmd)
