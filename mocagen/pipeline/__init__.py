@@ -68,14 +68,14 @@ def _template_path(recipe: Recipe) -> str:
     return str(path.resolve())
 
 
-def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:
-    """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan."""
+def prepare_plan(recipe: Recipe) -> Plan:
+    """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan. Under
+    ``strict`` the first bad input raises InputFileError."""
+    from mocagen.body.template import load_template
     from mocagen.pipeline.jobs import worker_template
 
     out = Path(recipe.output.dir).resolve()
     tpath = _template_path(recipe)
-    from mocagen.body.template import load_template
-
     template = load_template(tpath)
     worker_template(tpath, template.content_hash)
     motions = resolve_motions(recipe, out)
@@ -84,16 +84,13 @@ def prepare_plan(recipe: Recipe, progress: bool = False) -> Plan:
              for m in motions]
     t0 = time.monotonic()
     workers = effective_workers(recipe.parallel.workers)
-    runner = run_local(probe_motion, tasks, workers, ordered=True) if len(tasks) > 8 and workers > 1 else run_serial(probe_motion, tasks)
-    probes = list(runner)
+    parallel = len(tasks) > 8 and workers > 1
+    probes = list(run_local(probe_motion, tasks, workers, ordered=True) if parallel else run_serial(probe_motion, tasks))
     log.debug("probed %d motions in %.1f s", len(tasks), time.monotonic() - t0)
-    if recipe.strict:
-        bad = [p for p in probes if not p["ok"]]
-        if bad:
-            raise InputFileError(bad[0]["reason"], None, None, "bad input (strict build)")
     plan = make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
     if recipe.strict and plan.skipped:
-        raise InputFileError(plan.skipped[0]["input"], None, None, f"{plan.skipped[0]['reason']} (strict build)")
+        first = plan.skipped[0]
+        raise InputFileError(first["input"], None, None, f"{first['reason']} (strict build)")
     plan.tolerances = _tolerances(plan, workers)
     return plan
 
