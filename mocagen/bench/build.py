@@ -64,6 +64,7 @@ def _foreground(out: Path, n: int = 32) -> float:
 
 
 def run_config(name: str, tmp: Path, template: str | None, motions: Path) -> dict[str, Any]:
+    import os
     from dataclasses import replace
 
     from mocagen.cli.inspect import dataset_summary
@@ -71,6 +72,7 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path) -> dic
 
     cfg = CONFIGS[name]
     recipe = _recipe(tmp, name, cfg, template, motions)
+    load_before = os.getloadavg()[0]
     # Warm-up: a short build with the same workers starts them, loads the template, makes GL contexts.
     warm = replace(recipe, output=replace(recipe.output, dir=str(tmp / f"{name}-warm")),
                    sampling=replace(recipe.sampling, max_frames=4))
@@ -86,7 +88,8 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path) -> dic
         "wall_seconds_with_plan": round(wall, 2), "bytes_per_frame": round(s["bytes_per_frame"]),
         "bytes_per_frame_by_field": {k: round(v) for k, v in s["bytes_per_frame_by_field"].items()},
         "foreground_fraction": round(_foreground(res.out_dir), 3),
-        "max_rss_mb_per_worker": log["max_rss_mb_per_worker"],
+        "max_rss_mb_per_worker": log["max_rss_mb_per_worker"], "cpus": os.cpu_count(),
+        "load_average_1min": [round(load_before, 2), round(os.getloadavg()[0], 2)],
     }  # fmt: skip
 
 
@@ -114,7 +117,8 @@ def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | 
         return
     for r in results:
         fields = ", ".join(f"{k} {v / 1e3:.2f}" for k, v in r["bytes_per_frame_by_field"].items() if v >= 50)
-        click.echo(f"{r['config']:>13}: {r['frames']} frames, {r['frames_per_s']:.0f} frames/s, "
+        click.echo(f"{r['config']:>13}: {r['frames']} frames, {r['frames_per_s']:.0f} frames/s "
+                   f"(load {r['load_average_1min'][0]:.1f} on {r['cpus']} CPUs), "
                    f"{r['bytes_per_frame'] / 1e3:.2f} KB a frame (fg {r['foreground_fraction']:.0%}); KB by field: {fields}")
     main = next((r for r in results if r["config"] == "2w-224"), None)
     if main:
