@@ -3,19 +3,23 @@
 Approximation (what L_msk sees, documented in the README):
 
 * The surface is represented by M fixed samples (face, barycentrics), drawn once by
-  area, half of them the mirror images of the other half; each carries its face's exact part label and (U, V) interpolated from the
-  face's corner charts. Posed samples are the barycentric blends of posed vertices.
+  area, half of them the mirror images of the other half; each carries its face's
+  exact part label and (U, V) interpolated from the face's corner charts. Posed
+  samples are the barycentric blends of posed vertices.
 * Samples are projected with the weak-perspective camera and splatted with an
   isotropic Gaussian (``sigma`` render pixels, cut off at ``radius`` pixels) onto a
   reduced grid of ``res`` x ``res`` pixels (56 for 224 px inputs). No triangles are
   rasterized: coverage comes from sample density, so the silhouette is blurred by
   about ``sigma``.
 * Occlusion is a soft z-buffer: a sample's weight at a pixel is
-  ``g * exp(-(z - z_min) / gamma)`` where ``z_min`` is the nearest sample reaching
-  that pixel (the nearest among samples that round to the pixel when there are
-  any, so a limb in front does not bleed into its neighbours; treated as a constant), so surfaces more than a few ``gamma`` behind
-  the front one vanish. Gradients reach 2-D positions through ``g`` and depth
-  through the exponential; no gradient flows through which sample is nearest.
+  ``g * exp(-max(z - z_core, 0) / gamma)`` normalised over the pixel, ``z_core`` the
+  nearest sample that rounds to the pixel (a constant for the gradient; without one,
+  no cap), so surfaces more than a few ``gamma`` behind the front one vanish and a
+  limb in front does not bleed into its neighbours. Computed as ``g * min(e, E)`` with
+  per-sample ``e`` and per-pixel ``E`` relative to the body's nearest point, exponents
+  floored at -80: occlusion is resolved within 80 ``gamma`` (1.6 m at 0.02) of that
+  point. Gradients reach 2-D positions through ``g`` and depth through ``e``; none
+  flows through which sample is nearest.
 * Occupancy: with ``S`` the summed Gaussian weight at a pixel and ``L`` the level
   expected inside the body (two surface layers at the sample density, see
   ``coverage_level``), ``occ = 1 - exp(-ln2 * (2 S / L)^3)``: 0.5 where ``S = L / 2``
@@ -103,7 +107,8 @@ class SoftRenderer(nn.Module):
         self.register_buffer("uv", torch.as_tensor(s["uv"]))
         r = torch.arange(-radius, radius + 1)
         dy, dx = torch.meshgrid(r, r, indexing="ij")
-        self.register_buffer("flat_offsets", (dy * res + dx).reshape(-1))  # (K,) row-major (dy, dx)
+        padded = res + 4 * radius
+        self.register_buffer("flat_offsets", (dy * padded + dx).reshape(-1))  # (K,) row-major (dy, dx), padded grid
 
     def coverage_level(self, scale: Any) -> Any:
         """(B,) expected summed Gaussian weight inside a body seen through two surface layers.
@@ -118,60 +123,66 @@ class SoftRenderer(nn.Module):
         """(B, V, 3) -> (B, M, 3) posed surface samples."""
         return torch.einsum("bmkc,mk->bmc", vertices[:, self.tri], self.bary)
 
-    def _footprint(self, grid: Any) -> tuple[Any, Any, Any]:
-        """Pixels near each sample: flat index (B, M, K), Gaussian weight g (0 off-grid), validity.
+    def _footprint(self, grid: Any) -> tuple[Any, Any]:
+        """Pixels near each sample on the grid padded by 2 ``radius``: flat index (B, M, K) into
+        (B, P, P) with P = res + 4 radius, and the Gaussian weight g (B, M, K), 0 off the grid.
 
-        Separable: per-axis weights and validity over the 2 r + 1 offsets, then an outer product.
+        Separable: per-axis weights over the 2 r + 1 offsets, then an outer product. Centres
+        are clamped to [-r, res - 1 + r] so every index is inside the padded grid; a clamped
+        sample lies more than r pixels off the grid and has g = 0 everywhere.
         """
         B, M, _ = grid.shape
         R, r = self.res, self.radius
-        n = 2 * r + 1
+        n, P = 2 * r + 1, self.res + 4 * self.radius
         centre = torch.round(grid.detach()).long()  # (B, M, 2)
-        off = torch.arange(-r, r + 1, device=grid.device)
-        pix = centre[..., None] + off  # (B, M, 2, n)
+        pix = centre[..., None] + torch.arange(-r, r + 1, device=grid.device)  # (B, M, 2, n)
         ok = (pix >= 0) & (pix < R)
         g1 = torch.exp((pix.to(grid.dtype) - grid[..., None]) ** 2 * (-0.5 / self.sigma**2)) * ok
         g = (g1[:, :, 1, :, None] * g1[:, :, 0, None, :]).reshape(B, M, n * n)  # (dy, dx) row-major
-        valid = (ok[:, :, 1, :, None] & ok[:, :, 0, None, :]).reshape(B, M, n * n)
-        base = torch.arange(B, device=grid.device)[:, None] * (R * R) + centre[..., 1] * R + centre[..., 0]
-        flat = (base[..., None] + self.flat_offsets).clamp(0, B * R * R - 1)
-        return flat, g, valid
+        c = centre.clamp(-r, R - 1 + r) + 2 * r
+        base = torch.arange(B, device=grid.device)[:, None] * (P * P) + c[..., 1] * P + c[..., 0]
+        return base[..., None] + self.flat_offsets, g
 
     def forward(self, vertices: Any, cam: Any, with_uv: bool = False) -> dict[str, Any]:
         B = vertices.shape[0]
-        R = self.res
+        R, r = self.res, self.radius
+        P, pad = R + 4 * r, 2 * r
         pts = self.points(vertices)
         grid = norm_to_grid(weak_perspective(pts, cam), self.image_size, R)
         depth = pts[..., 2]
-        flat, g, valid = self._footprint(grid)
-        K = flat.shape[-1]
-        # 1. Soft z-buffer: nearest depth reaching each pixel (constant for the gradient).
-        # (no boolean-mask indexing: on CPU it costs 20x a full scatter)
-        inf = torch.full((B * R * R,), float("inf"), dtype=depth.dtype, device=depth.device)
-        dz = torch.where(valid, depth.detach()[:, :, None], inf[0])
-        zall = inf.scatter_reduce(0, flat.reshape(-1), dz.reshape(-1), reduce="amin")
-        c = K // 2  # offset (0, 0): the samples that round to this pixel
-        zcore = inf.scatter_reduce(0, flat[:, :, c].reshape(-1), dz[:, :, c].reshape(-1), reduce="amin")
-        zmin = torch.where(torch.isinf(zcore), zall, zcore)
-        rel = (depth[:, :, None] - torch.where(valid, zmin[flat], depth.detach()[:, :, None])).clamp_min(0.0)
-        w = g * torch.exp(rel * (-1.0 / self.gamma))
-        # 2. Accumulate weights per pixel and per (part, pixel).
-        zeros = torch.zeros(B * R * R, dtype=g.dtype, device=g.device)
+        flat, g = self._footprint(grid)
+        # 1. Soft z-buffer: w = g * exp(-max(z - z_core, 0) / gamma), z_core the nearest sample that
+        # rounds to the pixel. Relative to the body's nearest point z_ref that is
+        # g * min(e, E): e = exp(-(z - z_ref) / gamma) per sample, E the same of z_core per pixel
+        # (a constant; no z_core: no cap). Exponents are floored at -80.
+        zref = depth.detach().min(1, keepdim=True).values
+        e = torch.exp(((depth - zref) * (-1.0 / self.gamma)).clamp_min(-80.0))  # (B, M)
+        inf = torch.full((B * P * P,), float("inf"), dtype=depth.dtype, device=depth.device)
+        zcore = inf.scatter_reduce(0, flat[:, :, flat.shape[-1] // 2].reshape(-1), depth.detach().reshape(-1), reduce="amin")
+        zcore = zcore.reshape(B, P * P)
+        cap = torch.where(torch.isinf(zcore), inf[0], torch.exp(((zcore - zref) * (-1.0 / self.gamma)).clamp_min(-80.0)))
+        w = g * torch.minimum(e[..., None], cap.reshape(-1)[flat])
+        # 2. Accumulate weights per pixel and per (part, pixel) on the padded grid, then crop.
+        zeros = torch.zeros(B * P * P, dtype=g.dtype, device=g.device)
         idx = flat.reshape(-1)
-        S = zeros.index_add(0, idx, g.reshape(-1)).reshape(B, R * R)
-        den = zeros.index_add(0, idx, w.reshape(-1)).reshape(B, R, R)
-        shift = (torch.arange(B, device=g.device)[:, None] * (NUM_PARTS - 1) + self.part[None]) * (R * R)
-        pidx = (flat + shift[..., None]).reshape(-1)
-        num = torch.zeros(B * NUM_PARTS * R * R, dtype=g.dtype, device=g.device)
-        num = num.index_add(0, pidx, w.reshape(-1)).reshape(B, NUM_PARTS, R, R)
+
+        def crop(x: Any) -> Any:
+            return x.reshape(*x.shape[:-1], P, P)[..., pad : pad + R, pad : pad + R]
+
+        S = crop(zeros.index_add(0, idx, g.reshape(-1)).reshape(B, P * P))
+        den = crop(zeros.index_add(0, idx, w.reshape(-1)).reshape(B, P * P))
+        shift = (torch.arange(B, device=g.device)[:, None] * (NUM_PARTS - 1) + self.part[None]) * (P * P)
+        num = torch.zeros(B * NUM_PARTS * P * P, dtype=g.dtype, device=g.device)
+        num = crop(num.index_add(0, (flat + shift[..., None]).reshape(-1), w.reshape(-1)).reshape(B, NUM_PARTS, P * P))
         # 3. Occupancy from the summed coverage relative to its interior level.
         level = self.coverage_level(cam.detach()[:, 0].abs())
-        occ = (1.0 - torch.exp(-math.log(2.0) * (2.0 * S / level[:, None]) ** 3)).reshape(B, R, R)
-        frac = num[:, 1:] / (den[:, None] + 1e-12)
+        occ = 1.0 - torch.exp(-math.log(2.0) * (2.0 * S / level[:, None, None]) ** 3)
+        tiny = torch.finfo(den.dtype).tiny
+        frac = num[:, 1:] / den[:, None].clamp_min(tiny)
         out = {"parts": torch.cat([(1.0 - occ)[:, None], occ[:, None] * frac], 1), "occ": occ}
         if with_uv:
-            uvw = torch.stack([zeros.index_add(0, idx, (w * self.uv[None, :, None, k]).reshape(-1)) for k in range(2)], 1)
-            out["uv"] = uvw.reshape(B, R, R, 2).permute(0, 3, 1, 2) / (den[:, None] + 1e-12)
+            uvw = [crop(zeros.index_add(0, idx, (w * self.uv[None, :, None, k]).reshape(-1)).reshape(B, P * P)) for k in range(2)]
+            out["uv"] = torch.stack(uvw, 1) / den[:, None].clamp_min(tiny)
         return out
 
     @torch.no_grad()

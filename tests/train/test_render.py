@@ -1,0 +1,73 @@
+"""The soft IUV / part-mask renderer: agreement with its hard mode, off-grid bodies,
+occupancy scale, and gradients that move a camera back onto the input masks."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from mocagen.shards.reader import open_dataset
+from mocagen.train.body_torch import BodyModel
+from mocagen.train.data import ShardDataset
+from mocagen.train.losses import mask_loss, posed
+from mocagen.train.render_torch import SoftRenderer
+
+
+def _batch(root, template, res, n=4):
+    ds = ShardDataset(open_dataset(root)["train"], template, input_res=64, render_res=res)
+    b = torch.utils.data.default_collate([ds[i] for i in range(0, 8 * n, 8)])
+    v, _ = posed(BodyModel(template), b["rotmat"], b["beta"])
+    return b, v
+
+
+def test_soft_agrees_with_hard_and_ground_truth(fake_dataset, synth_template):
+    b, v = _batch(fake_dataset, synth_template, 64)
+    r = SoftRenderer(synth_template, res=64, image_size=64, samples=8192)
+    out = r(v, b["cam"], with_uv=True)
+    P = out["parts"]
+    assert torch.allclose(P.sum(1), torch.ones_like(P[:, 0]), atol=1e-4)  # a distribution per pixel
+    hard = r.hard(v, b["cam"])["I"]
+    soft = P.argmax(1)
+    fg = (hard > 0) | (soft > 0)
+    assert (soft == hard)[fg].float().mean() > 0.75
+    gt = b["gt_parts"].argmax(1)
+    fg = (gt > 0) | (soft > 0)
+    assert (soft == gt)[fg].float().mean() > 0.7
+    ratio = out["occ"].sum((1, 2)) / (1 - b["gt_parts"][:, 0]).sum((1, 2))
+    assert ((ratio > 0.75) & (ratio < 1.35)).all(), ratio  # silhouette area within ~30%
+    uv = out["uv"].permute(0, 2, 3, 1)[hard > 0]
+    assert 0.0 <= float(uv.min()) and float(uv.max()) <= 1.0
+
+
+def test_off_grid_bodies_render_empty(synth_template, fake_dataset):
+    b, v = _batch(fake_dataset, synth_template, 32, n=2)
+    r = SoftRenderer(synth_template, res=32, image_size=64, samples=2048, radius=2)
+    for shift in (3.0, -3.0, 1.02):
+        cam = b["cam"].clone()
+        cam[:, 1] += shift
+        out = r(v, cam)
+        occ = out["occ"]
+        assert torch.isfinite(out["parts"]).all()
+        if abs(shift) > 2:
+            assert float(occ.max()) < 1e-6
+        else:
+            # centre moved onto the right edge: covered there, nothing on the left
+            assert float(occ[:, :, -8:].sum()) > 1.0 and float(occ[:, :, :8].sum()) < 1e-3
+
+
+def test_mask_gradients_recover_the_camera(fake_dataset, synth_template):
+    b, v = _batch(fake_dataset, synth_template, 32)
+    r = SoftRenderer(synth_template, res=32, image_size=64, samples=4096)
+    at_truth = float(mask_loss(r(v, b["cam"])["parts"], b["gt_parts"]))
+    cam = (b["cam"] + torch.tensor([0.1, 0.12, -0.1])).requires_grad_(True)
+    start = float(mask_loss(r(v, cam.detach())["parts"], b["gt_parts"]))
+    opt = torch.optim.Adam([cam], lr=0.01)
+    for _ in range(60):
+        loss = mask_loss(r(v, cam)["parts"], b["gt_parts"])
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    err = (cam.detach() - b["cam"]).abs().mean(0).numpy()
+    assert start > at_truth + 3.0
+    final = float(loss.detach())
+    assert final < at_truth + 1.0 and np.all(err < [0.05, 0.03, 0.03]), (final, at_truth, err)
