@@ -114,8 +114,8 @@ def load_checkpoint(path: str | os.PathLike[str], device: Any = "cpu") -> dict[s
     """Tensors and plain values only (``weights_only``): no code runs from the file."""
     try:
         return dict(torch.load(path, map_location=device, weights_only=True))
-    except (OSError, RuntimeError, ValueError) as exc:
-        raise ShardError(f"{path}: not a readable mocagen checkpoint ({exc})") from exc
+    except Exception as exc:  # noqa: BLE001 - pickle/zip/runtime errors of a damaged or foreign file
+        raise ShardError(f"{path}: not a readable mocagen checkpoint ({type(exc).__name__}: {exc})") from exc
 
 
 class _Logger:
