@@ -115,7 +115,10 @@ def load_checkpoint(path: str | os.PathLike[str], device: Any = "cpu") -> dict[s
     try:
         return dict(torch.load(path, map_location=device, weights_only=True))
     except Exception as exc:  # noqa: BLE001 - pickle/zip/runtime errors of a damaged or foreign file
-        raise ShardError(f"{path}: not a readable mocagen checkpoint ({type(exc).__name__}: {exc})") from exc
+        raise ShardError(
+            f"{path}: expected a checkpoint written by 'mocagen train' (tensors only), found an unreadable "
+            f"file ({type(exc).__name__})"
+        ) from exc
 
 
 class _Logger:
