@@ -8,8 +8,12 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("torch")
 sys.path.insert(0, str(Path(__file__).parent))
+
+try:
+    import torch  # noqa: F401
+except ImportError:  # the trainer is an optional extra: without torch, nothing here runs
+    collect_ignore_glob = ["test_*.py"]
 
 from train_fakes import synthetic_template  # noqa: E402
 
