@@ -1,3 +1,3 @@
 from mocagen.cli import main
 
-main()
+raise SystemExit(main())

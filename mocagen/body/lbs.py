@@ -113,14 +113,18 @@ class ShapedBody:
         self.rest_joints = template.rest_joints(beta)
         self.operator = skinning_operator(template.skin_indices, template.skin_weights, self.rest_vertices, len(template.parents))
 
-    def pose(self, theta: np.ndarray, root_translation: np.ndarray | None = None) -> PosedBody:
-        """theta (T, 58, 3) or (58, 3); root_translation (T, 3) or None."""
+    def world(self, theta: np.ndarray, root_translation: np.ndarray | None = None) -> np.ndarray:
+        """(T, 58, 4, 4) float64 joint world transforms (FK only, no skinning)."""
         theta = np.asarray(theta, dtype=np.float64)
         if theta.ndim == 2:
             theta = theta[None]
         T = theta.shape[0]
         trans = np.zeros((T, 3)) if root_translation is None else np.asarray(root_translation, np.float64).reshape(T, 3)
-        world = forward_kinematics(axis_angle_to_matrix(theta), self.rest_joints, self.template.parents, trans)
+        return forward_kinematics(axis_angle_to_matrix(theta), self.rest_joints, self.template.parents, trans)
+
+    def pose(self, theta: np.ndarray, root_translation: np.ndarray | None = None) -> PosedBody:
+        """theta (T, 58, 3) or (58, 3); root_translation (T, 3) or None."""
+        world = self.world(theta, root_translation)
         verts = skin_vertices(self.operator, world, self.rest_joints)
         return PosedBody(vertices=verts, joints=world[..., :3, 3].astype(np.float32), transforms=world.astype(np.float32))
 

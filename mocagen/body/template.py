@@ -129,10 +129,12 @@ class Template:
         """(V, 58) sparse linear blend skinning weights."""
         V, K = self.skin_indices.shape
         rows = np.repeat(np.arange(V), K)
-        return sp.csr_matrix(
+        m = sp.csr_matrix(
             (self.skin_weights.ravel().astype(np.float64), (rows, self.skin_indices.ravel())),
             shape=(V, len(self.parents)),
         )
+        m.eliminate_zeros()  # top-K storage pads rows with zero weights
+        return m
 
     def shaped_vertices(self, beta: np.ndarray | None) -> np.ndarray:
         """Rest vertices of body ``beta`` (up to 50,) -> (V, 3) float32."""

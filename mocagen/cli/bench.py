@@ -26,10 +26,11 @@ class _StageGroup(click.Group):
         try:
             cmd: click.Command = importlib.import_module(STAGES[cmd_name]).bench
         except ImportError as exc:  # e.g. the train bench without torch
+            reason = str(exc)
 
-            @click.command(cmd_name, help=f"(unavailable: {exc})")
+            @click.command(cmd_name, help=f"(unavailable: {reason})")
             def unavailable() -> None:
-                raise click.ClickException(f"bench {cmd_name} is unavailable: {exc}")
+                raise click.ClickException(f"bench {cmd_name} is unavailable: {reason}")
 
             return unavailable
         return cmd

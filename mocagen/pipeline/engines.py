@@ -66,13 +66,13 @@ class GLRenderer:
         gl_channels = ["iuv", "depth"] + (["face_id", "barycentric"] if "face_id" in channels else [])
         self.impl = IUVRenderer(template, width, height, channels=tuple(gl_channels))
 
-    def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
-        return _as_dict(self.impl.render(vertices, K, R, t))
+    def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective") -> dict[str, np.ndarray]:
+        return _as_dict(self.impl.render(vertices, K, R, t, projection))
 
     def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]:
         """T frames with rasterization of one overlapping the binning of the next (same pixels)."""
         if not hasattr(self.impl, "render_batch"):
-            return [self.render(v, c.K, c.R, c.t) for v, c in zip(vertices, cameras, strict=True)]
+            return [self.render(v, c.K, c.R, c.t, c.projection) for v, c in zip(vertices, cameras, strict=True)]
         return [_as_dict(f) for f in self.impl.render_batch(vertices, cameras)]
 
 

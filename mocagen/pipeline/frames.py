@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import scipy.sparse as sp
 
+from mocagen.body.lbs import ShapedBody
 from mocagen.errors import RecipeError, RenderError
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import derive_rng
@@ -100,50 +101,6 @@ def joints_visible(joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.nda
     return vis & on_part
 
 
-class ClipSkinner:
-    """Linear blend skinning of one body shape, fused into one sparse product.
-
-    ``M`` (V, 4J) float32 holds ``w[v, j] * [rest_v, 1][c]`` at column ``4 j + c``, so the
-    posed vertices of T frames are ``M @ G`` with G (4J, 3T) the stacked skinning
-    transforms: one float32 sparse product, ~8x faster than a (V, J) blend followed by
-    a per-vertex transform, equal to ``mocagen.body.lbs.pose_body`` within 1e-5 m.
-    """
-
-    def __init__(self, template: Any, beta: np.ndarray) -> None:
-        self.template = template
-        self.rest_v = np.asarray(template.shaped_vertices(beta), np.float64)
-        self.rest_j = template.rest_joints(beta)
-        W = template.skin_matrix.tocoo()
-        keep = W.data != 0  # top-K storage pads with zero weights (~75% of entries here)
-        W = sp.coo_matrix((W.data[keep], (W.row[keep], W.col[keep])), shape=W.shape)
-        J = len(template.parents)
-        resth = np.concatenate([self.rest_v, np.ones((len(self.rest_v), 1))], axis=1)
-        vals = (W.data[:, None] * resth[W.row]).ravel().astype(np.float32)
-        rows = np.repeat(W.row, 4)
-        cols = (4 * W.col[:, None] + np.arange(4)).ravel()
-        self.M = sp.csr_matrix((vals, (rows, cols)), shape=(len(self.rest_v), 4 * J))
-
-    def world(self, theta: np.ndarray, trans: np.ndarray) -> np.ndarray:
-        """(T, 58, 4, 4) float64 joint world transforms."""
-        from mocagen.body.lbs import forward_kinematics
-        from mocagen.body.rotations import axis_angle_to_matrix
-
-        rot = axis_angle_to_matrix(np.asarray(theta, np.float64))
-        return forward_kinematics(rot, self.rest_j, self.template.parents, np.asarray(trans, np.float64))
-
-    def pose(self, theta: np.ndarray, trans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(T, 58, 3) axis-angle, (T, 3) -> vertices (T, V, 3) float32, joints (T, 58, 3) float64."""
-        world = self.world(theta, trans)
-        T, J = world.shape[:2]
-        R = world[..., :3, :3]
-        t = world[..., :3, 3] - np.einsum("tjab,jb->tja", R, self.rest_j)
-        A = np.concatenate([R, t[..., None]], axis=-1)  # (T, J, 3, 4)
-        G = np.ascontiguousarray(A.transpose(1, 3, 0, 2).reshape(4 * J, 3 * T), dtype=np.float32)
-        # (V, 3T) -> (T, V, 3) as a strided view: consumers read one frame at a time.
-        verts = np.asarray(self.M @ G).reshape(-1, T, 3).transpose(1, 0, 2)
-        return verts, world[..., :3, 3]
-
-
 def camera_spec(recipe: Recipe) -> Any:
     """mocagen.sampling.camera.CameraSpec of a recipe (person_px scaled to the resolution)."""
     from mocagen.sampling.camera import CameraSpec, Uniform
@@ -193,7 +150,7 @@ class ClipState:
     trans: np.ndarray  # (T, 3)
     frames: np.ndarray  # (T,) frame indices in the 30 fps clip
     camera: Any
-    skinner: ClipSkinner
+    body: ShapedBody
 
 
 def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> ClipState:
@@ -206,15 +163,15 @@ def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> C
     frames = frame_indices(motion.num_frames, recipe)
     theta, trans = motion.theta[frames], motion.root_translation[frames]
     camera = sample_clip_camera(recipe, spec, clip, trans)
-    skinner = ClipSkinner(template, clip.beta)
+    body = ShapedBody(template, clip.beta)
     if camera.projection == "perspective":
-        joints = skinner.world(theta, trans)[..., :3, 3]
+        joints = body.world(theta, trans)[..., :3, 3]
         z = (joints @ camera.R.T + camera.t)[..., 2]
         if z.min() <= MIN_DEPTH_M + BODY_RADIUS_M:
             f = int(frames[int(np.argmin(z.min(axis=1)))])
             raise RenderError(f"{clip.sequence_id}: frame {f}: a joint comes {z.min():.2f} m from the camera "
                               f"(needs > {MIN_DEPTH_M + BODY_RADIUS_M:.2f} m); the camera cannot frame this clip")
-    return ClipState(clip, theta, trans, frames, camera, skinner)
+    return ClipState(clip, theta, trans, frames, camera, body)
 
 
 _KEYPOINT_REGRESSORS: dict[int, sp.csr_matrix] = {}
@@ -262,7 +219,7 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
     from mocagen.sampling.camera import frame_camera
 
-    template, clip = state.skinner.template, state.clip
+    template, clip = state.body.template, state.clip
     w, h = recipe.render.resolution
     channels = tuple(recipe.render.channels)
     # ~100 ms per body: computed once per identity at planning time, not once per clip.
@@ -271,7 +228,8 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)
-        verts, joints = state.skinner.pose(state.theta[lo:hi], state.trans[lo:hi])
+        posed = state.body.pose(state.theta[lo:hi], state.trans[lo:hi])
+        verts, joints = posed.vertices, posed.joints.astype(np.float64)
         lsp, coco = _keypoints(template, verts)
         b = _empty_batch(hi - lo, w, h, channels)
         b["pose"][:], b["root_translation"][:] = state.theta[lo:hi], state.trans[lo:hi]

@@ -52,3 +52,24 @@ def test_shape_changes_skeleton_consistently(template):
     v1 = template.shaped_vertices(beta)
     assert np.abs(np.asarray(template.joint_regressor @ v1.astype(np.float64)) - j1).max() < 1e-4
     assert np.linalg.norm(j1 - j0, axis=1).max() > 0.005  # the first component really changes the body
+
+
+def test_fused_float32_skinning_matches_a_float64_reference(template):
+    """ShapedBody's fused float32 operator against plain per-vertex LBS in float64."""
+    from mocagen.body.lbs import ShapedBody
+
+    rng = np.random.default_rng(4)
+    beta = rng.normal(size=50)
+    theta = rng.normal(0.0, 0.5, (5, 58, 3))
+    trans = rng.normal(0.0, 1.0, (5, 3))
+    body = ShapedBody(template, beta)
+    posed = body.pose(theta, trans)
+    G = body.world(theta, trans)
+    A = G.copy()
+    A[..., :3, 3] -= np.einsum("tjab,jb->tja", G[..., :3, :3], body.rest_joints)
+    W = template.skin_matrix.toarray()  # (V, 58)
+    blended = np.einsum("vj,tjab->tvab", W, A)
+    v = body.rest_vertices.astype(np.float64)
+    ref = np.einsum("tvab,vb->tva", blended[..., :3, :3], v) + blended[..., :3, 3]
+    assert np.abs(posed.vertices - ref).max() < 2e-5  # metres
+    assert np.abs(posed.joints - G[..., :3, 3]).max() < 1e-5

@@ -1,12 +1,12 @@
-"""The pipeline's fused skinning equals mocagen.body.lbs.pose_body."""
+"""The pipeline's keypoints and skinning equal the body stage's reference."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from mocagen.body.lbs import pose_body
+from mocagen.body.lbs import ShapedBody, pose_body
 from mocagen.body.template import load_template
-from mocagen.pipeline.frames import ClipSkinner, _keypoints
+from mocagen.pipeline.frames import _keypoints
 
 
 def test_fused_skinning_matches_pose_body(tiny_template_path) -> None:
@@ -15,7 +15,8 @@ def test_fused_skinning_matches_pose_body(tiny_template_path) -> None:
     beta = rng.normal(size=50).astype(np.float32)
     theta = rng.normal(size=(9, 58, 3)) * 0.4
     trans = rng.normal(size=(9, 3))
-    verts, joints = ClipSkinner(t, beta).pose(theta, trans)
+    posed = ShapedBody(t, beta).pose(theta, trans)
+    verts, joints = posed.vertices, posed.joints
     ref = pose_body(t, theta, beta, trans)
     assert verts.shape == ref.vertices.shape and verts.dtype == np.float32
     assert np.abs(verts - ref.vertices).max() < 1e-5  # metres
