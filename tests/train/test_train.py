@@ -133,3 +133,11 @@ def test_cli_train_progress_and_ablation(fake_dataset, template_file, tmp_path):
     results = json.loads((tmp_path / "abl" / "ablation.json").read_text())
     assert len(results) == 6 and all(r["frames"] == 16 for r in results.values())
     assert "msk" not in (tmp_path / "abl" / "no_msk" / "losses.csv").read_text().splitlines()[0]
+
+
+def test_bench_train_reports_shares(template):  # noqa: ARG001 - needs the cached real template
+    from mocagen.bench.train import run_bench
+
+    r = run_bench("tiny", batch=2, res=64, render_res=16, repeat=1, device="cpu")
+    assert r["forward_ms"] > 0 and r["forward_backward_ms"] > r["forward_ms"] * 0.5
+    assert 0.0 < r["render_and_compare_share"] < 5.0 and r["batch"] == 2
