@@ -10,7 +10,7 @@ Augmentations (all applied consistently to the image and every target):
 * scale ``a`` and translation ``d`` in normalised coordinates: ``x' = a x + d``
   (image warped with nearest-neighbour sampling; ``s' = a s``, ``t' = a t + d``);
 * horizontal reflection ``u -> W - 1 - u``: part labels through ``template.part_flip``,
-  U, V unchanged (the template's right charts mirror the left ones), 2-D/3-D joints through
+  U, V through mocagen.body.atlas.flip_iuv (right charts mirror the left ones; torso U -> 1 - U), 2-D/3-D joints through
   ``template.joint_flip`` (3-D x negated), pose permuted with y, z axis-angle components
   negated, dense correspondences through ``template.vertex_flip``, ``tx' = -tx - 2 / W``;
   beta through :func:`shape_flip_signs` (each principal component of a mirror-symmetric
@@ -27,6 +27,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from mocagen.body.atlas import flip_iuv
 from mocagen.body.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.body.template import Template
 from mocagen.errors import require
@@ -171,9 +172,7 @@ class ShardDataset:
     def apply_flip(self, s: dict[str, np.ndarray]) -> None:
         """Horizontal reflection u -> W - 1 - u of image and targets, in place."""
         W = s["size"][0]
-        iuv = s["iuv"][:, ::-1].copy()
-        iuv[..., 0] = self.part_flip[iuv[..., 0]]
-        s["iuv"] = iuv
+        s["iuv"] = flip_iuv(s["iuv"])  # parts through part_flip, torso U -> 255 - U
         jf = self.joint_flip
         s["pose"] = flip_pose(s["pose"], jf)
         s["beta"] = s["beta"] * self.beta_flip[: len(s["beta"])]
