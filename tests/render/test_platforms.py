@@ -91,9 +91,11 @@ def test_egl_device_choice() -> None:
 def test_prepare_worker_sets_llvmpipe_threads(monkeypatch) -> None:
     monkeypatch.setenv("LP_NUM_THREADS", "1")  # records the original, restored afterwards
     monkeypatch.delenv("LP_NUM_THREADS")
-    platforms.prepare_worker(1)
-    assert os.environ.get("LP_NUM_THREADS") is None or (os.cpu_count() or 1) <= 1
-    platforms.prepare_worker(os.cpu_count() or 1)
+    cores = os.cpu_count() or 1
+    platforms.prepare_worker(cores - 2)  # two spare cores: llvmpipe keeps its threads
+    assert os.environ.get("LP_NUM_THREADS") is None or cores <= 2
+    monkeypatch.delenv("LP_NUM_THREADS", raising=False)
+    platforms.prepare_worker(cores - 1)  # one spare core: rasterize in the calling thread
     assert os.environ["LP_NUM_THREADS"] == "0"
     monkeypatch.setenv("LP_NUM_THREADS", "3")
     platforms.prepare_worker(64)

@@ -52,13 +52,14 @@ def create_platform(names: list[str] | None = None) -> Platform:
 def prepare_worker(workers_per_machine: int) -> None:
     """Call at the start of a render worker process, before its first frame.
 
-    Tunes malloc (see base.tune_malloc) and, when the workers fill the machine's cores
-    and ``LP_NUM_THREADS`` is unset, sets it to 0 so llvmpipe rasterizes in the calling
-    thread (its helper threads only compete with the other workers then). No effect on a
-    context that already exists.
+    Tunes malloc (see base.tune_malloc) and, when fewer than two cores are left beside
+    the workers and ``LP_NUM_THREADS`` is unset, sets it to 0 so llvmpipe rasterizes in
+    the calling thread: its helper threads then only compete with the workers (measured
+    on 2 cores, 224 px: one process 375 frames/s with LP_NUM_THREADS=0 against 220 with
+    llvmpipe's threads). No effect on a context that already exists.
     """
     tune_malloc()
-    if workers_per_machine >= (os.cpu_count() or 1):
+    if (os.cpu_count() or 1) - workers_per_machine < 2:
         os.environ.setdefault("LP_NUM_THREADS", "0")
 
 
