@@ -192,6 +192,13 @@ def _convert_tuple(tp: Any, value: Any, key: str, origin: str) -> tuple[Any, ...
     return tuple(_convert(a, v, f"{key}[{i}]", origin) for i, (a, v) in enumerate(zip(args, value, strict=True)))
 
 
+def dataclass_from_mapping(cls: type, raw: Any, origin: str) -> Any:
+    """Build dataclass ``cls`` from a YAML mapping with the recipe's checks (unknown keys with
+    near-miss suggestions, types, nested sections); errors name ``origin`` and the dotted key.
+    Shared by recipes and the trainer's configs."""
+    return _convert_dataclass(cls, raw, "", origin)
+
+
 def _convert_dataclass(tp: type, value: Any, key: str, origin: str) -> Any:
     if value is None:
         value = {}

@@ -8,7 +8,6 @@ found, and a near miss when there is one. Every key is documented in the README
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 import yaml
 
 from mocagen.errors import RecipeError
+from mocagen.recipe.load import dataclass_from_mapping
 from mocagen.train.data import AugmentConfig
 from mocagen.train.losses import LossWeights
 
@@ -95,43 +95,6 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
-def _check_type(value: Any, hint: Any, where: str, source: str) -> Any:
-    hint_s = str(hint)
-    allowed: list[type] = []
-    for name, typ in (("bool", bool), ("int", int), ("float", float), ("str", str)):
-        if name in hint_s.replace("Optional", ""):
-            allowed.append(typ)
-    if value is None and "None" in hint_s:
-        return None
-    if float in allowed and isinstance(value, int) and not isinstance(value, bool):
-        return float(value) if int not in allowed else value
-    if isinstance(value, bool) and bool not in allowed:
-        allowed = []
-    if not any(isinstance(value, t) for t in allowed):
-        raise RecipeError(f"{source}: {where}: expected {hint_s}, found {value!r}")
-    return value
-
-
-def _fill(cls: Any, raw: Any, prefix: str, source: str) -> Any:
-    if not isinstance(raw, dict):
-        raise RecipeError(f"{source}: {prefix or 'top level'}: expected a mapping, found {raw!r}")
-    flds = {f.name: f for f in dataclasses.fields(cls)}
-    kwargs: dict[str, Any] = {}
-    for key, value in raw.items():
-        where = f"{prefix}{key}"
-        if key not in flds:
-            near = difflib.get_close_matches(str(key), list(flds), n=1)
-            hint = f"; did you mean '{prefix}{near[0]}'?" if near else f"; known keys: {sorted(flds)}"
-            raise RecipeError(f"{source}: unknown key '{where}'{hint}")
-        typ = flds[key].type
-        sub = getattr(cls, "__dataclass_fields__", {})[key].default_factory  # type: ignore[misc]
-        if dataclasses.is_dataclass(sub):
-            kwargs[key] = _fill(sub, value, f"{where}.", source)
-        else:
-            kwargs[key] = _check_type(value, typ, where, source)
-    return cls(**kwargs)
-
-
 def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str, Any] | None = None) -> TrainConfig:
     """Read a YAML training config (None: all defaults) and apply ``section.key`` overrides."""
     raw: dict[str, Any] = {}
@@ -149,4 +112,4 @@ def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str,
         for h in heads:
             node = node.setdefault(h, {})
         node[last] = value
-    return _fill(TrainConfig, raw, "", source)
+    return dataclass_from_mapping(TrainConfig, raw, source)

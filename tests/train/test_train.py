@@ -104,7 +104,7 @@ def test_config_errors_name_key_and_near_miss(tmp_path):
     with pytest.raises(RecipeError, match=r"c.yaml: unknown key 'optim.lr_generatr'; did you mean 'optim.lr_generator'"):
         load_config(p)
     p.write_text("data:\n  batch_size: many\n")
-    with pytest.raises(RecipeError, match=r"data.batch_size: expected int, found 'many'"):
+    with pytest.raises(RecipeError, match=r"c.yaml: data.batch_size: expected an int, found 'many'"):
         load_config(p)
     p.write_text("loss:\n  msk: 0\n  adv: 1\n")
     cfg = load_config(p)
