@@ -11,7 +11,7 @@ import hashlib
 import json
 import os
 import zipfile
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -252,5 +252,3 @@ def _check_shapes(t: Template, path: Path) -> None:
     if t.faces.size and (t.faces.min() < 0 or t.faces.max() >= dims["V"]):
         raise TemplateError(f"{path}: faces index outside 0..{dims['V'] - 1}")
 
-
-TEMPLATE_FIELDS = tuple(f.name for f in fields(Template))
