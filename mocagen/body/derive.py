@@ -113,8 +113,10 @@ def build_template(out: str | Path | None = None, **options: Any) -> Template:
     reg_v, reg_j = _with_mirrors(verts[:n_reg], joints[:n_reg], flip)
     joint_reg = regressors.fit_joint_regressor(reg_v, reg_j, W, fixed)
     reg_err = regressors.regressor_error_mm(joint_reg, verts[held], joints[held])
-    mean_heads = (pop.bone_heads[fit] + 0).mean(0)  # only for locating eye vertices
-    mean_heads = mean_heads - mean_heads[0] + (np.asarray(joint_reg @ space.mean.astype(np.float64))[JOINT_INDEX["pelvis"]])
+    # Mean bone heads moved so anny's root (our pelvis) sits on the mean body's pelvis: only
+    # used to find the eye vertices for the COCO face keypoints.
+    mean_heads = pop.bone_heads[fit].mean(0)
+    mean_heads += np.asarray(joint_reg @ space.mean.astype(np.float64))[JOINT_INDEX["pelvis"]] - mean_heads[0]
     lsp, coco = _keypoints(a, space.mean, W, mean_heads, joint_reg)
     # 5. Atlas on the mean body.
     mean_joints = np.asarray(joint_reg @ space.mean.astype(np.float64))
