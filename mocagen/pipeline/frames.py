@@ -16,7 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import scipy.sparse as sp
 
-from mocagen.body.lbs import ShapedBody
+from mocagen.body.lbs import ShapedBody, skin_vertices
 from mocagen.errors import RecipeError, RenderError
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import derive_rng
@@ -87,18 +87,24 @@ def joints_visible(joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.nda
     front of it (within the tolerance) is hidden.
 
     Args: joints2d (J, 2) px; joints_depth (J,) m; depth (H, W) m; tolerance (J,) m;
-    index (H, W) part index I; allowed (J, 25) from part_table.
+    index (H, W) part index I; allowed (J, 25) from part_table. T frames at once:
+    joints2d (T, J, 2), joints_depth (T, J), depth and index (T, H, W) -> (T, J).
     """
     from mocagen.render.groundtruth import joint_visibility
 
     vis = joint_visibility(joints2d, joints_depth, depth, tolerance)
-    H, W = index.shape
+    one = index.ndim == 2
+    idx = index[None] if one else index
+    T, H, W = idx.shape
+    P = np.asarray(joints2d).reshape(T, -1, 2)
+    J = P.shape[1]
     d = np.arange(-radius_px, radius_px + 1)
-    rows = np.clip(np.rint(joints2d[:, 1]).astype(np.int64)[:, None, None] + d[None, :, None], 0, H - 1)
-    cols = np.clip(np.rint(joints2d[:, 0]).astype(np.int64)[:, None, None] + d[None, None, :], 0, W - 1)
-    parts = index[rows, cols].reshape(len(joints2d), -1)
-    on_part = np.take_along_axis(allowed, parts.astype(np.int64), axis=1).any(axis=1)
-    return vis & on_part
+    rows = np.clip(np.rint(P[..., 1]).astype(np.int64)[..., None, None] + d[:, None], 0, H - 1)
+    cols = np.clip(np.rint(P[..., 0]).astype(np.int64)[..., None, None] + d[None, :], 0, W - 1)
+    parts = idx[np.arange(T)[:, None, None, None], rows, cols].reshape(T, J, -1).astype(np.int64)
+    on_part = allowed[np.arange(J)[None, :, None], parts].any(axis=2)
+    out = vis.reshape(T, J) & on_part
+    return out[0] if one else out
 
 
 def camera_spec(recipe: Recipe) -> Any:
@@ -174,50 +180,19 @@ def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> C
     return ClipState(clip, theta, trans, frames, camera, body)
 
 
-_KEYPOINT_REGRESSORS: dict[int, sp.csr_matrix] = {}
-
-
-def _keypoints(template: Any, vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """LSP-14 and COCO-17 keypoints of (T, V, 3) vertices -> (T, 14, 3), (T, 17, 3) float64
-    (one stacked (31, V) sparse regressor, applied frame by frame: fastest measured)."""
-    key = id(template)
-    if key not in _KEYPOINT_REGRESSORS:
-        _KEYPOINT_REGRESSORS.clear()
-        _KEYPOINT_REGRESSORS[key] = sp.vstack([template.lsp14_regressor, template.coco17_regressor]).tocsr()
-    reg = _KEYPOINT_REGRESSORS[key]
-    kp = np.stack([np.asarray(reg @ v, np.float64) for v in vertices])
-    return kp[:, :14], kp[:, 14:]
-
-
-def _project(points: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str) -> tuple[np.ndarray, np.ndarray]:
-    """(N, 3) world -> (N, 2) pixels, (N, 3) camera coordinates."""
-    cam = points @ R.T + t
-    xy = cam[:, :2] if projection == "orthographic" else cam[:, :2] / cam[:, 2:3]
-    return xy @ K[:2, :2].T + K[:2, 2], cam
-
-
-_GT_SHAPES = {
-    "pose": (58, 3), "shape": (50,), "root_translation": (3,), "joints3d_world": (58, 3), "joints3d_cam": (58, 3),
-    "joints2d": (58, 2), "lsp14_2d": (14, 2), "lsp14_3d": (14, 3), "coco17_2d": (17, 2), "coco17_3d": (17, 3),
-    "K": (3, 3), "R": (3, 3), "t": (3,), "weak_persp": (3,), "weak_persp_residual": (), "crop_box": (4,),
-}  # fmt: skip
-
-
-def _empty_batch(n: int, w: int, h: int, channels: tuple[str, ...]) -> dict[str, np.ndarray]:
-    b = {k: np.zeros((n, *s), np.float32) for k, s in _GT_SHAPES.items()}
-    b["joints_vis"] = np.zeros((n, 58), np.uint8)
-    b["iuv"] = np.zeros((n, h, w, 3), np.uint8)
-    if "depth" in channels:
-        b["depth"] = np.zeros((n, h, w), np.uint16)
-    if "face_id" in channels:
-        b["face_id"] = np.full((n, h, w), -1, np.int32)
-        b["barycentric"] = np.zeros((n, h, w, 3), np.float16)
-    return b
+def keypoint_operator(body: ShapedBody) -> sp.csr_matrix:
+    """(31, 4J) fused operator of LSP-14 then COCO-17 keypoints: the template's keypoint
+    regressors applied to ``body``'s skinning operator, so that
+    ``skin_vertices(op, world, rest_joints)`` gives the keypoints of T frames in one small
+    product, without the vertices (regressor @ (S @ A) = (regressor @ S) @ A)."""
+    t = body.template
+    reg = sp.vstack([t.lsp14_regressor, t.coco17_regressor]).tocsr().astype(np.float64)
+    return (reg @ body.operator.astype(np.float64)).astype(np.float32).tocsr()
 
 
 def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> Iterator[dict[str, np.ndarray]]:
     """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
-    from mocagen.sampling.camera import frame_camera
+    from mocagen.sampling.camera import frame_cameras, project_frames
 
     template, clip = state.body.template, state.clip
     w, h = recipe.render.resolution
@@ -225,33 +200,44 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     # ~100 ms per body: computed once per identity at planning time, not once per clip.
     tolerance = clip.tolerance if clip.tolerance is not None else identity_tolerance(template, clip.beta)
     allowed = part_table(template)
+    body = state.body
+    keypoints = keypoint_operator(body)
     T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)
-        posed = state.body.pose(state.theta[lo:hi], state.trans[lo:hi])
-        verts, joints = posed.vertices, posed.joints.astype(np.float64)
-        lsp, coco = _keypoints(template, verts)
-        b = _empty_batch(hi - lo, w, h, channels)
-        b["pose"][:], b["root_translation"][:] = state.theta[lo:hi], state.trans[lo:hi]
-        b["joints3d_world"][:] = joints
-        b["shape"][:] = np.asarray(clip.beta, np.float32)
-        cams = [frame_camera(state.camera, joints[j], verts[j], out_size=w, root_index=PELVIS) for j in range(hi - lo)]
+        world = body.world(state.theta[lo:hi], state.trans[lo:hi])
+        verts = skin_vertices(body.operator, world, body.rest_joints)
+        joints = world[..., :3, 3]
+        kp = skin_vertices(keypoints, world, body.rest_joints).astype(np.float64)
+        lsp, coco = kp[:, :14], kp[:, 14:]
+        cams = frame_cameras(state.camera, joints, verts, out_size=w, root_index=PELVIS)
         images = renderer.render_batch(verts, cams)
-        for j, (fc, img) in enumerate(zip(cams, images, strict=True)):
-            b["joints2d"][j], b["joints3d_cam"][j] = _project(joints[j], fc.K, fc.R, fc.t, fc.projection)
-            b["lsp14_2d"][j], b["lsp14_3d"][j] = _project(lsp[j], fc.K, fc.R, fc.t, fc.projection)
-            b["coco17_2d"][j], b["coco17_3d"][j] = _project(coco[j], fc.K, fc.R, fc.t, fc.projection)
-            b["K"][j], b["R"][j], b["t"][j], b["crop_box"][j] = fc.K, fc.R, fc.t, fc.box
-            b["weak_persp"][j], b["weak_persp_residual"][j] = fc.weak_perspective, fc.wp_residual_px
-            b["iuv"][j] = img["iuv"]
-            b["joints_vis"][j] = joints_visible(b["joints2d"][j], b["joints3d_cam"][j, :, 2], img["depth"], tolerance,
-                                                img["iuv"][..., 0], allowed)
-            if "depth" in channels:
-                b["depth"][j] = np.clip(np.rint(img["depth"] * 1000.0), 0, 65535).astype(np.uint16)
-            if "face_id" in channels:
-                b["face_id"][j], b["barycentric"][j] = img["face_id"], img["barycentric"]
-        b["sequence_index"] = np.full(hi - lo, clip.sequence_index, np.int32)
-        b["identity_index"] = np.full(hi - lo, clip.identity_index, np.int32)
-        b["frame_index"] = state.frames[lo:hi].astype(np.int32)
-        b["source_fps"] = np.full(hi - lo, clip.source_fps, np.float32)
+        K = np.stack([fc.K for fc in cams])
+        R, t, proj = state.camera.R, state.camera.t, state.camera.projection
+        n = hi - lo
+        b: dict[str, np.ndarray] = {
+            "pose": state.theta[lo:hi], "shape": np.broadcast_to(np.asarray(clip.beta, np.float32), (n, 50)),
+            "root_translation": state.trans[lo:hi], "joints3d_world": joints,
+            "joints2d": np.stack([fc.joints2d for fc in cams]).astype(np.float32),
+            "joints3d_cam": joints @ R.T + t,
+            "K": K, "R": np.broadcast_to(R, (n, 3, 3)), "t": np.broadcast_to(t, (n, 3)),
+            "crop_box": np.stack([fc.box for fc in cams]),
+            "weak_persp": np.stack([fc.weak_perspective for fc in cams]),
+            "weak_persp_residual": np.array([fc.wp_residual_px for fc in cams]),
+            "iuv": np.stack([img["iuv"] for img in images]),
+            "sequence_index": np.full(n, clip.sequence_index, np.int32),
+            "identity_index": np.full(n, clip.identity_index, np.int32),
+            "frame_index": state.frames[lo:hi].astype(np.int32),
+            "source_fps": np.full(n, clip.source_fps, np.float32),
+        }  # fmt: skip
+        for name, points in (("lsp14", lsp), ("coco17", coco)):
+            b[f"{name}_2d"], b[f"{name}_3d"] = project_frames(points, K, R, t, proj)
+        depth = np.stack([img["depth"] for img in images])
+        b["joints_vis"] = joints_visible(b["joints2d"], b["joints3d_cam"][..., 2], depth, tolerance,
+                                         b["iuv"][..., 0], allowed).astype(np.uint8)
+        if "depth" in channels:
+            b["depth"] = np.clip(np.rint(depth * 1000.0), 0, 65535).astype(np.uint16)
+        if "face_id" in channels:
+            b["face_id"] = np.stack([img["face_id"] for img in images])
+            b["barycentric"] = np.stack([img["barycentric"] for img in images]).astype(np.float16)
         yield b

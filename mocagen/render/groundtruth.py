@@ -117,18 +117,28 @@ def joint_visibility(
         joints2d: (J, 2) crop pixel coordinates; joints_depth (J,) camera z in metres.
         depth: (H, W) float32 camera z of the rendered frame (0 = background).
         tolerance_m: scalar or (J,) (see joint_depth_tolerance).
+        (T frames at once: joints2d (T, J, 2), joints_depth (T, J), depth (T, H, W).)
     Returns:
-        (J,) bool.
+        (J,) bool, or (T, J).
     """
-    H, W = depth.shape
-    row, col, inside = _pixel_index(joints2d, W, H)
-    surface = depth[row, col].astype(np.float64)
-    for j in np.flatnonzero(inside & (surface <= 0)):
-        win = depth[max(row[j] - 1, 0) : row[j] + 2, max(col[j] - 1, 0) : col[j] + 2]
-        fg = win[win > 0]
-        surface[j] = fg.min() if fg.size else 0.0
-    gap = np.asarray(joints_depth, np.float64) - surface
-    return inside & (surface > 0) & (gap <= np.broadcast_to(tolerance_m, gap.shape))
+    depth = np.asarray(depth)
+    one = depth.ndim == 2
+    D = depth[None] if one else depth
+    T, H, W = D.shape
+    P = np.asarray(joints2d, np.float64).reshape(T, -1, 2)
+    J = P.shape[1]
+    row, col, inside = _pixel_index(P.reshape(-1, 2), W, H)
+    row, col, inside = row.reshape(T, J), col.reshape(T, J), inside.reshape(T, J)
+    d = np.arange(-1, 2)
+    rows = np.clip(row[..., None, None] + d[:, None], 0, H - 1)
+    cols = np.clip(col[..., None, None] + d[None, :], 0, W - 1)
+    win = D[np.arange(T)[:, None, None, None], rows, cols].reshape(T, J, 9)  # centre: index 4
+    nearest_fg = np.where(win > 0, win, np.inf).min(axis=-1)
+    surface = win[..., 4].astype(np.float64)
+    surface = np.where(surface > 0, surface, np.where(np.isfinite(nearest_fg), nearest_fg, 0.0))
+    gap = np.asarray(joints_depth, np.float64).reshape(T, J) - surface
+    vis = inside & (surface > 0) & (gap <= np.broadcast_to(tolerance_m, gap.shape))
+    return vis[0] if one else vis
 
 
 def joint_part_sets(skin_indices: np.ndarray, skin_weights: np.ndarray, faces: np.ndarray,

@@ -17,7 +17,8 @@ look-at point, 0 = in front of the body, elevation, distance, field of view, rol
 person height in the crop). Per frame: ``frame_camera(camera, vertices, joints) ->
 FrameCamera`` frames the person's projected box so that its longer side is
 ``camera.person_px`` pixels in an ``out_size`` square crop and fits the weak-perspective
-camera to the projected joints.
+camera to the projected joints; ``frame_cameras`` does T frames of a clip at once
+(vectorized: what the builder uses).
 """
 
 from __future__ import annotations
@@ -285,14 +286,20 @@ def project(
 
 
 def crop_intrinsics(K: np.ndarray, box: np.ndarray, out_size: int) -> np.ndarray:
-    """(3, 3) intrinsics of the square crop ``box`` = [x0, y0, x1, y1] resized to ``out_size``.
+    """(3, 3) intrinsics of the square crop ``box`` = [x0, y0, x1, y1] resized to ``out_size``
+    ((T, 3, 3) for (T, 4) boxes).
 
     Pixel edges map to edges: full-frame u = x0 is crop u' = -0.5, so
     ``u' = s (u - x0) - 0.5`` with ``s = out_size / (x1 - x0)``.
     """
-    s = out_size / float(box[2] - box[0])
-    A = np.array([[s, 0.0, -s * box[0] - 0.5], [0.0, s, -s * box[1] - 0.5], [0.0, 0.0, 1.0]])
-    return A @ np.asarray(K, np.float64)
+    box = np.asarray(box, np.float64)
+    b = box.reshape(-1, 4)
+    s = out_size / (b[:, 2] - b[:, 0])
+    A = np.zeros((len(b), 3, 3))
+    A[:, 0, 0] = A[:, 1, 1] = s
+    A[:, 0, 2], A[:, 1, 2], A[:, 2, 2] = -s * b[:, 0] - 0.5, -s * b[:, 1] - 0.5, 1.0
+    out = A @ np.asarray(K, np.float64)
+    return out[0] if box.ndim == 1 else out
 
 
 def fit_weak_perspective(X: np.ndarray, x_n: np.ndarray) -> tuple[np.ndarray, float]:
@@ -303,48 +310,122 @@ def fit_weak_perspective(X: np.ndarray, x_n: np.ndarray) -> tuple[np.ndarray, fl
     Returns:
         (3,) float64 (s, tx, ty) and the RMS residual in normalised units.
     """
-    N = X.shape[0]
-    A = np.zeros((2 * N, 3))
-    A[0::2, 0], A[1::2, 0] = X[:, 0], X[:, 1]
-    A[0::2, 1] = 1.0
-    A[1::2, 2] = 1.0
-    b = np.asarray(x_n, np.float64).reshape(-1)
-    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
-    res = (A @ sol - b).reshape(N, 2)
-    return sol, float(np.sqrt(np.mean(np.sum(res**2, axis=1))))
+    sol, rms = fit_weak_perspectives(np.asarray(X)[None], np.asarray(x_n)[None])
+    return sol[0], float(rms[0])
 
 
-def person_box(uv: np.ndarray, person_px: float, out_size: int) -> np.ndarray:
-    """Square crop box [x0, y0, x1, y1] centred on the bounding box of ``uv`` (N, 2)
-    whose longer side becomes ``person_px`` of ``out_size`` pixels."""
-    lo, hi = uv.min(axis=0), uv.max(axis=0)
-    extent = float(np.max(hi - lo))
-    if not extent > 0:
-        raise RenderError(f"person box: expected a body of positive size on screen, found extent {extent} px")
-    side = extent * out_size / person_px
-    c = (lo + hi) / 2
-    return np.array([c[0] - side / 2, c[1] - side / 2, c[0] + side / 2, c[1] + side / 2])
+def fit_weak_perspectives(X: np.ndarray, x_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """fit_weak_perspective of T frames at once: X (T, N, 3), x_n (T, N, 2) -> (T, 3), (T,).
 
-
-def _projected_bounds(vertices: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, float]:
-    """(2,) min and max full-frame pixel coordinates of (V, 3) vertices, and their min z.
-
-    float32 and per-axis reductions: ~10x faster than project() on 14k vertices, and the
-    box only needs the extremes (u is monotonic in x / z when K has no skew).
+    Closed form of the 3-unknown linear least squares: s is the regression slope of the
+    centred points, (tx, ty) the mean offset.
     """
-    cam = np.asarray(vertices, np.float32) @ camera.R.T.astype(np.float32)
-    cam += camera.t.astype(np.float32)
-    z = np.ascontiguousarray(cam[:, 2])
-    zmin = float(z.min())
+    P, q = np.asarray(X, np.float64)[..., :2], np.asarray(x_n, np.float64)
+    Pm, qm = P.mean(axis=1, keepdims=True), q.mean(axis=1, keepdims=True)
+    var = ((P - Pm) ** 2).sum(axis=(1, 2))
+    s = np.divide(((P - Pm) * (q - qm)).sum(axis=(1, 2)), var, out=np.zeros_like(var), where=var > 0)
+    t = qm[:, 0] - s[:, None] * Pm[:, 0]
+    res = s[:, None, None] * P + t[:, None] - q
+    rms = np.sqrt((res**2).sum(axis=2).mean(axis=1))
+    return np.concatenate([s[:, None], t], axis=1), rms
+
+
+def projected_bounds(vertices: np.ndarray, camera: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Full-frame pixel bounds of posed bodies under the sequence camera.
+
+    Args:
+        vertices: (T, V, 3) world vertices of T frames (or (V, 3) for one).
+    Returns:
+        lo, hi: (T, 2) float64 min and max pixel coordinates; zmin: (T,) float64 nearest depth.
+
+    OpenCV's affine transform in float32 over all T x V points, then per-frame extremes
+    of x / z and y / z (u is monotonic in x / z when K has no skew): ~2x faster than
+    per-frame numpy (0.07 vs 0.16 ms a frame for 14k vertices); the box only needs the
+    extremes.
+    """
+    import cv2
+
+    v = np.asarray(vertices, np.float32)
+    v = v[None] if v.ndim == 2 else v
+    T, V = v.shape[:2]
+    M = np.concatenate([camera.R, camera.t[:, None]], axis=1).astype(np.float32)
+    cam = cv2.transform(np.ascontiguousarray(v).reshape(-1, 1, 3), M).reshape(T, V, 3)
+    z = cam[..., 2]
+    zmin = z.min(axis=1).astype(np.float64)
     K = camera.K
-    if camera.projection == "orthographic" or K[0, 1] != 0 or zmin <= 0:
-        uv, _ = project(vertices, K, camera.R, camera.t, camera.projection)
-        return uv.min(axis=0), uv.max(axis=0), zmin
+    if camera.projection == "orthographic" or K[0, 1] != 0 or not zmin.min() > 0:
+        uv = [project(f, K, camera.R, camera.t, camera.projection)[0] for f in v]
+        return np.array([p.min(axis=0) for p in uv]), np.array([p.max(axis=0) for p in uv]), zmin
     inv = np.float32(1.0) / z
-    x, y = cam[:, 0] * inv, cam[:, 1] * inv
-    lo = np.array([x.min(), y.min()], np.float64) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
-    hi = np.array([x.max(), y.max()], np.float64) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    x, y = cam[..., 0] * inv, cam[..., 1] * inv
+    f, c = np.array([K[0, 0], K[1, 1]]), np.array([K[0, 2], K[1, 2]])
+    lo = np.stack([x.min(axis=1), y.min(axis=1)], axis=1).astype(np.float64) * f + c
+    hi = np.stack([x.max(axis=1), y.max(axis=1)], axis=1).astype(np.float64) * f + c
     return lo, hi, zmin
+
+
+def project_frames(
+    points: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Project T frames of world points, each frame with its own intrinsics.
+
+    Args:
+        points: (T, N, 3) world coordinates; K: (T, 3, 3) (e.g. the crops' intrinsics);
+        R (3, 3), t (3,): world-to-camera, shared by the frames.
+    Returns:
+        uv: (T, N, 2) float64 pixel coordinates; cam: (T, N, 3) float64 camera coordinates.
+    """
+    cam = np.asarray(points, np.float64) @ np.asarray(R, np.float64).T + np.asarray(t, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = cam[..., :2] if projection == "orthographic" else cam[..., :2] / cam[..., 2:3]
+    return np.einsum("tab,tnb->tna", K[:, :2, :2], xy) + K[:, None, :2, 2], cam
+
+
+def frame_cameras(
+    camera: Camera,
+    joints3d: np.ndarray,
+    vertices: np.ndarray,
+    out_size: int | None = None,
+    person_px: float | None = None,
+    root_index: int = 1,
+) -> list[FrameCamera]:
+    """Frame T posed bodies at once: tracking crop, crop intrinsics, weak-perspective fit.
+
+    Args:
+        camera: the sequence camera (sample_camera / make_camera).
+        joints3d: (T, J, 3) world joints (e.g. PosedBody.joints).
+        vertices: (T, V, 3) world vertices (their projected box is the person box).
+        out_size, person_px: override the camera's values.
+        root_index: joint the weak-perspective 3D joints are centred on (1 = pelvis).
+    Raises:
+        RenderError when part of a body is closer than MIN_DEPTH_M or behind the camera.
+    """
+    out = int(out_size or camera.out_size)
+    px = float(person_px or camera.person_px)
+    J = np.asarray(joints3d, np.float64)
+    # 1. Person box in the full frame from the projected vertices: a square around their
+    #    bounding box whose longer side becomes px of the out pixels.
+    lo, hi, zmin = projected_bounds(vertices, camera)
+    if camera.projection == "perspective" and not zmin.min() > MIN_DEPTH_M:
+        k = int(np.argmin(zmin))
+        raise RenderError(f"frame_camera: frame {k}: body reaches {zmin[k]:.3f} m from the camera; expected > {MIN_DEPTH_M} m")
+    extent = (hi - lo).max(axis=1)
+    if not (extent > 0).all():
+        raise RenderError(f"person box: expected a body of positive size on screen, found extent {extent.min()} px")
+    half, centre = (extent * out / px / 2)[:, None], (lo + hi) / 2
+    box = np.concatenate([centre - half, centre + half], axis=1)
+    K = crop_intrinsics(camera.K, box, out)
+    # 2. Joints in the crop, and the weak-perspective camera fitted to them.
+    j2d, cam = project_frames(J, K, camera.R, camera.t, camera.projection)
+    jz = cam[..., 2]
+    X = (J - J[:, root_index : root_index + 1]) @ camera.R.T
+    wp, res_n = fit_weak_perspectives(X, 2.0 * j2d / out - 1.0)
+    return [
+        FrameCamera(K=K[k], R=camera.R, t=camera.t, box=box[k], out_size=out, projection=camera.projection,
+                    weak_perspective=wp[k], wp_residual_px=float(res_n[k]) * out / 2.0, joints2d=j2d[k],
+                    joints_depth=jz[k], min_depth_m=float(zmin[k]))
+        for k in range(len(J))
+    ]  # fmt: skip
 
 
 def frame_camera(
@@ -355,34 +436,8 @@ def frame_camera(
     person_px: float | None = None,
     root_index: int = 1,
 ) -> FrameCamera:
-    """Frame one posed body: tracking crop, crop intrinsics, weak-perspective fit.
-
-    Args:
-        camera: the sequence camera (sample_camera / make_camera).
-        joints3d: (J, 3) world joints of this frame (e.g. PosedBody.joints[i]).
-        vertices: (V, 3) world vertices of this frame (their projected box is the person box).
-        out_size, person_px: override the camera's values.
-        root_index: joint the weak-perspective 3D joints are centred on (1 = pelvis).
-    Raises:
-        RenderError when part of the body is closer than MIN_DEPTH_M or behind the camera.
-    """
-    out = int(out_size or camera.out_size)
-    px = float(person_px or camera.person_px)
-    # 1. Person box in the full frame from the projected vertices.
-    lo, hi, zmin = _projected_bounds(vertices, camera)
-    if camera.projection == "perspective" and not zmin > MIN_DEPTH_M:
-        raise RenderError(f"frame_camera: body reaches {zmin:.3f} m from the camera; expected > {MIN_DEPTH_M} m")
-    box = person_box(np.stack([lo, hi]), px, out)
-    K = crop_intrinsics(camera.K, box, out)
-    # 2. Joints in the crop, and the weak-perspective camera fitted to them.
-    j2d, jz = project(joints3d, K, camera.R, camera.t, camera.projection)
-    X = (np.asarray(joints3d, np.float64) - np.asarray(joints3d[root_index], np.float64)) @ camera.R.T
-    wp, res_n = fit_weak_perspective(X, 2.0 * j2d / out - 1.0)
-    return FrameCamera(
-        K=K, R=camera.R, t=camera.t, box=box, out_size=out, projection=camera.projection,
-        weak_perspective=wp, wp_residual_px=res_n * out / 2.0, joints2d=j2d, joints_depth=jz,
-        min_depth_m=zmin,
-    )  # fmt: skip
+    """Frame one posed body (frame_cameras of one frame): joints3d (J, 3), vertices (V, 3)."""
+    return frame_cameras(camera, np.asarray(joints3d)[None], np.asarray(vertices)[None], out_size, person_px, root_index)[0]
 
 
 def weak_perspective_project(wp: np.ndarray, X: np.ndarray, out_size: int) -> np.ndarray:

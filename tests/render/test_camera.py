@@ -10,7 +10,9 @@ from mocagen.sampling.camera import (
     CameraSpec,
     Uniform,
     crop_intrinsics,
+    fit_weak_perspective,
     frame_camera,
+    frame_cameras,
     make_camera,
     project,
     sample_camera,
@@ -120,3 +122,36 @@ def test_frame_record() -> None:
         "K": (3, 3), "R": (3, 3), "t": (3,), "box": (4,), "weak_perspective": (3,), "wp_residual_px": (),
     }  # fmt: skip
     assert all(v.dtype == np.float32 for v in rec.values())
+
+
+def test_weak_perspective_closed_form_equals_lstsq() -> None:
+    rng = np.random.default_rng(7)
+    X = rng.normal(size=(24, 3))
+    x_n = 0.8 * X[:, :2] + [0.1, -0.2] + rng.normal(scale=0.05, size=(24, 2))
+    sol, rms = fit_weak_perspective(X, x_n)
+    A = np.zeros((48, 3))
+    A[0::2, 0], A[1::2, 0], A[0::2, 1], A[1::2, 2] = X[:, 0], X[:, 1], 1.0, 1.0
+    want, *_ = np.linalg.lstsq(A, x_n.reshape(-1), rcond=None)
+    np.testing.assert_allclose(sol, want, atol=1e-12)
+    assert sol[0] == pytest.approx(0.8, abs=0.05)
+    assert rms == pytest.approx(np.sqrt(np.mean(np.sum((A @ want - x_n.reshape(-1)).reshape(24, 2) ** 2, axis=1))), rel=1e-12)
+
+
+@pytest.mark.parametrize("projection", ["perspective", "orthographic"])
+def test_frame_cameras_batch_equals_single_frames(projection: str) -> None:
+    rng = np.random.default_rng(8)
+    V = np.stack([_body(rng) + [0.1 * k, 0.0, -0.2 * k] for k in range(5)])
+    J = V[:, :20]
+    cam = make_camera(30, 10, 4, 45, projection=projection)
+    batch = frame_cameras(cam, J, V, out_size=128)
+    assert len(batch) == 5
+    for k, got in enumerate(batch):
+        want = frame_camera(cam, J[k], V[k], out_size=128)
+        for name in ("K", "box", "weak_perspective", "joints2d", "joints_depth"):
+            np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=1e-12, atol=1e-9)
+        assert got.wp_residual_px == pytest.approx(want.wp_residual_px, abs=1e-9)
+        uv, _ = project(V[k], got.K, cam.R, cam.t, projection)
+        # the box's longer side is person_px of the crop, centred on the body
+        extent = uv.max(axis=0) - uv.min(axis=0)
+        assert extent.max() == pytest.approx(cam.person_px, rel=1e-5)
+        np.testing.assert_allclose((uv.max(axis=0) + uv.min(axis=0)) / 2, [63.5, 63.5], atol=1e-4)
