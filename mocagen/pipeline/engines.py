@@ -49,8 +49,9 @@ class StubRenderer:
         bary[face >= 0] = 1.0 / 3.0
         return {"iuv": iuv, "depth": depth, "face_id": face, "barycentric": bary}
 
-    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]:
-        return [self.render(v, c.K, c.R, c.t) for v, c in zip(vertices, cameras, strict=True)]
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
+        frames = [self.render(v, c.K, c.R, c.t) for v, c in zip(vertices, cameras, strict=True)]
+        return {k: np.stack([f[k] for f in frames]) for k in frames[0]}
 
 
 class GLRenderer:
@@ -69,11 +70,11 @@ class GLRenderer:
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective") -> dict[str, np.ndarray]:
         return _as_dict(self.impl.render(vertices, K, R, t, projection))
 
-    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]:
-        """T frames with rasterization of one overlapping the binning of the next (same pixels)."""
-        if not hasattr(self.impl, "render_batch"):
-            return [self.render(v, c.K, c.R, c.t, c.projection) for v, c in zip(vertices, cameras, strict=True)]
-        return [_as_dict(f) for f in self.impl.render_batch(vertices, cameras)]
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
+        """T frames (same pixels as T render calls), read straight into (T, ...) arrays."""
+        out = self.impl.batch_arrays(len(cameras))
+        self.impl.render_batch(vertices, cameras, out=out)
+        return out
 
 
 def _as_dict(frame: Any) -> dict[str, np.ndarray]:

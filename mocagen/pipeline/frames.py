@@ -35,7 +35,9 @@ class FrameRenderer(Protocol):
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]: ...
 
-    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> list[dict[str, np.ndarray]]: ...
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
+        """T frames at once: the same channels as render, stacked into (T, ...) arrays."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -224,7 +226,7 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
             "crop_box": np.stack([fc.box for fc in cams]),
             "weak_persp": np.stack([fc.weak_perspective for fc in cams]),
             "weak_persp_residual": np.array([fc.wp_residual_px for fc in cams]),
-            "iuv": np.stack([img["iuv"] for img in images]),
+            "iuv": images["iuv"],
             "sequence_index": np.full(n, clip.sequence_index, np.int32),
             "identity_index": np.full(n, clip.identity_index, np.int32),
             "frame_index": state.frames[lo:hi].astype(np.int32),
@@ -232,12 +234,11 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
         }  # fmt: skip
         for name, points in (("lsp14", lsp), ("coco17", coco)):
             b[f"{name}_2d"], b[f"{name}_3d"] = project_frames(points, K, R, t, proj)
-        depth = np.stack([img["depth"] for img in images])
+        depth = images["depth"]
         b["joints_vis"] = joints_visible(b["joints2d"], b["joints3d_cam"][..., 2], depth, tolerance,
                                          b["iuv"][..., 0], allowed).astype(np.uint8)
         if "depth" in channels:
             b["depth"] = np.clip(np.rint(depth * 1000.0), 0, 65535).astype(np.uint16)
         if "face_id" in channels:
-            b["face_id"] = np.stack([img["face_id"] for img in images])
-            b["barycentric"] = np.stack([img["barycentric"] for img in images]).astype(np.float16)
+            b["face_id"], b["barycentric"] = images["face_id"], images["barycentric"].astype(np.float16)
         yield b

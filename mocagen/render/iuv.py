@@ -257,7 +257,9 @@ class IUVRenderer:
             timings["readback"] = timings.get("readback", 0.0) + time.perf_counter() - t0
         return frame
 
-    def render_batch(self, vertices: np.ndarray, cameras: Sequence[Any], in_flight: int = 8) -> list[RenderedFrame]:
+    def render_batch(
+        self, vertices: np.ndarray, cameras: Sequence[Any], in_flight: int = 8, out: dict[str, np.ndarray] | None = None
+    ) -> list[RenderedFrame]:
         """Render T frames, up to ``in_flight`` of them in flight at once.
 
         Same pixels as T calls of render_frame; each frame goes to its own framebuffer and
@@ -266,6 +268,9 @@ class IUVRenderer:
 
         Args:
             vertices: (T, V, 3) world positions; cameras: T FrameCamera-like (K, R, t, projection).
+            out: optional (T, ...) arrays by channel name (batch_arrays) that frames are read
+                straight into (no per-frame arrays to stack); the returned frames' fields are
+                then views of them.
         """
         from OpenGL import GL
 
@@ -277,7 +282,7 @@ class IUVRenderer:
         queue: deque[int] = deque()
         for k, cam in enumerate(cameras):
             if len(queue) == len(slots):
-                frames.append(self._read(queue.popleft()))
+                frames.append(self._read(queue.popleft(), out, len(frames)))
             fbo = slots[k % len(slots)]
             GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
             self._upload(vertices[k], cam.K, cam.R, cam.t, getattr(cam, "projection", "perspective"))
@@ -285,7 +290,7 @@ class IUVRenderer:
             GL.glFlush()
             queue.append(fbo)
         while queue:
-            frames.append(self._read(queue.popleft()))
+            frames.append(self._read(queue.popleft(), out, len(frames)))
         GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, self.fbo)
         return frames
 
@@ -336,7 +341,15 @@ class IUVRenderer:
             GL.glClearBufferfv(GL.GL_COLOR, 3, zero)
         GL.glClearBufferfv(GL.GL_DEPTH, 0, np.ones(1, np.float32))
 
-    def _read(self, fbo: int | None = None) -> RenderedFrame:
+    def batch_arrays(self, n: int) -> dict[str, np.ndarray]:
+        """Empty (n, ...) arrays of this renderer's channels, for render_batch(out=...)."""
+        H, W = self.height, self.width
+        shapes = {"iuv": ((H, W, 3), np.uint8), "depth": ((H, W), np.float32), "depth_mm": ((H, W), np.uint16),
+                  "face_id": ((H, W), np.int32), "barycentric": ((H, W, 3), np.float32)}  # fmt: skip
+        return {c: np.empty((n, *shapes[c][0]), shapes[c][1]) for c in self.channels}
+
+    def _read(self, fbo: int | None = None, arrays: dict[str, np.ndarray] | None = None, k: int = 0) -> RenderedFrame:
+        """Read the frame in ``fbo``, into ``arrays[channel][k]`` when given."""
         from OpenGL import GL
 
         from mocagen.render.gl import read_attachment
@@ -344,25 +357,31 @@ class IUVRenderer:
         if fbo is not None:
             GL.glBindFramebuffer(GL.GL_READ_FRAMEBUFFER, fbo)
         H, W = self.height, self.width
+
+        def dest(name: str, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+            return arrays[name][k] if arrays is not None and name in arrays else np.empty(shape, dtype)
+
         out = RenderedFrame()
         if "iuv" in self.channels:
             read_attachment(0, "rgba8", self._rgba)
-            out.iuv = cv2.cvtColor(self._rgba, cv2.COLOR_RGBA2RGB)
+            out.iuv = cv2.cvtColor(self._rgba, cv2.COLOR_RGBA2RGB, dst=dest("iuv", (H, W, 3), np.uint8))
         if self.want_depth:
-            depth = read_attachment(1, "r32f", np.empty((H, W), np.float32))
+            depth = read_attachment(1, "r32f", dest("depth", (H, W), np.float32))
             if "depth" in self.channels:
                 out.depth = depth
             if "depth_mm" in self.channels:
-                out.depth_mm = np.clip(np.rint(depth * 1000.0), 0, 65535).astype(np.uint16)
+                out.depth_mm = dest("depth_mm", (H, W), np.uint16)
+                np.copyto(out.depth_mm, np.clip(np.rint(depth * 1000.0), 0, 65535), casting="unsafe")
         if self.exact:
-            face = read_attachment(2, "r32i", np.empty((H, W), np.int32))
+            face = read_attachment(2, "r32i", dest("face_id", (H, W), np.int32))
             if "face_id" in self.channels:
                 out.face_id = face
             if "barycentric" in self.channels:
                 bary = read_attachment(3, "rgba32f", np.empty((H, W, 4), np.float32))[..., :3]
                 # llvmpipe's interpolants sum to 1 only within ~1e-3: renormalise.
                 total = bary.sum(axis=-1, keepdims=True)
-                out.barycentric = np.divide(bary, total, out=np.zeros_like(bary), where=total > 0)
+                out.barycentric = np.divide(bary, total, out=dest("barycentric", (H, W, 3), np.float32), where=total > 0)
+                out.barycentric[(total <= 0)[..., 0]] = 0.0
         return out
 
     def close(self) -> None:
