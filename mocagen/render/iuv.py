@@ -15,6 +15,7 @@ Per frame only positions are uploaded; the camera (K, R, t) is a uniform.
 from __future__ import annotations
 
 import ctypes
+import os
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -195,6 +196,11 @@ class IUVRenderer:
         GL.glBindVertexArray(0)
         self._rgba = np.empty((self.height, self.width, 4), np.uint8)
         self._state_set = False
+        # llvmpipe without rasterizer threads draws each frame at its flush, so frames in
+        # flight overlap nothing and only spread the working set: one framebuffer is
+        # faster (measured 2.75 vs 2.83 ms a frame at 224 px, 4.1 vs 4.7 at 512).
+        renderer = GL.glGetString(GL.GL_RENDERER) or b""
+        self.in_flight = 1 if b"llvmpipe" in renderer and os.environ.get("LP_NUM_THREADS") == "0" else 8
 
     def _bind_state(self) -> None:
         from OpenGL import GL
@@ -258,16 +264,19 @@ class IUVRenderer:
         return frame
 
     def render_batch(
-        self, vertices: np.ndarray, cameras: Sequence[Any], in_flight: int = 8, out: dict[str, np.ndarray] | None = None
-    ) -> list[RenderedFrame]:
+        self, vertices: np.ndarray, cameras: Sequence[Any], in_flight: int | None = None,
+        out: dict[str, np.ndarray] | None = None,
+    ) -> list[RenderedFrame]:  # fmt: skip
         """Render T frames, up to ``in_flight`` of them in flight at once.
 
         Same pixels as T calls of render_frame; each frame goes to its own framebuffer and
-        is flushed, so llvmpipe rasterizes frame k in its threads while this thread bins
-        frame k + 1; frames are read back in order.
+        is flushed, so llvmpipe rasterizes frame k in its threads (or a GPU draws it) while
+        this thread bins frame k + 1; frames are read back in order.
 
         Args:
             vertices: (T, V, 3) world positions; cameras: T FrameCamera-like (K, R, t, projection).
+            in_flight: framebuffers in use; default ``self.in_flight`` (8, or 1 for
+                llvmpipe with LP_NUM_THREADS=0).
             out: optional (T, ...) arrays by channel name (batch_arrays) that frames are read
                 straight into (no per-frame arrays to stack); the returned frames' fields are
                 then views of them.
@@ -277,7 +286,7 @@ class IUVRenderer:
         if len(vertices) != len(cameras):
             raise RenderError(f"render_batch: {len(vertices)} vertex frames but {len(cameras)} cameras")
         self._bind_state()
-        slots = self._slots(max(1, int(in_flight)))
+        slots = self._slots(max(1, int(self.in_flight if in_flight is None else in_flight)))
         frames: list[RenderedFrame] = []
         queue: deque[int] = deque()
         for k, cam in enumerate(cameras):
