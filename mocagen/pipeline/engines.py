@@ -70,10 +70,16 @@ class GLRenderer:
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective") -> dict[str, np.ndarray]:
         return _as_dict(self.impl.render(vertices, K, R, t, projection))
 
-    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
-        """T frames (same pixels as T render calls), read straight into (T, ...) arrays."""
+    @property
+    def vertex_index(self) -> np.ndarray:
+        """(N,) template vertex of each render-mesh vertex (see render_batch's ``expanded``)."""
+        return self.impl.mesh.vertex_index
+
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any], expanded: bool = False) -> dict[str, np.ndarray]:
+        """T frames (same pixels as T render calls), read straight into (T, ...) arrays.
+        ``expanded``: vertices are (T, N, 3) in render-mesh order (``vertex_index``)."""
         out = self.impl.batch_arrays(len(cameras))
-        self.impl.render_batch(vertices, cameras, out=out)
+        self.impl.render_batch(vertices, cameras, out=out, expanded=expanded)
         return out
 
 

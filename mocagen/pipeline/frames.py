@@ -36,7 +36,9 @@ class FrameRenderer(Protocol):
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]: ...
 
     def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
-        """T frames at once: the same channels as render, stacked into (T, ...) arrays."""
+        """T frames at once: the same channels as render, stacked into (T, ...) arrays.
+        A renderer with a ``vertex_index`` (N,) attribute also takes ``expanded=True``
+        with (T, N, 3) vertices in that order."""
         ...
 
 
@@ -204,16 +206,20 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     allowed = part_table(template)
     body = state.body
     keypoints = keypoint_operator(body)
+    # A renderer with a seam-split mesh (GL) takes vertices in its own order: skinning with
+    # the operator's rows in that order makes them directly (no per-frame expansion).
+    vertex_index = getattr(renderer, "vertex_index", None)
+    skinning = body.operator if vertex_index is None else body.operator[vertex_index]
     T = len(state.frames)
     for lo in range(0, T, BATCH):
         hi = min(lo + BATCH, T)
         world = body.world(state.theta[lo:hi], state.trans[lo:hi])
-        verts = skin_vertices(body.operator, world, body.rest_joints)
+        verts = skin_vertices(skinning, world, body.rest_joints)
         joints = world[..., :3, 3]
         kp = skin_vertices(keypoints, world, body.rest_joints).astype(np.float64)
         lsp, coco = kp[:, :14], kp[:, 14:]
         cams = frame_cameras(state.camera, joints, verts, out_size=w, root_index=PELVIS)
-        images = renderer.render_batch(verts, cams)
+        images = renderer.render_batch(verts, cams) if vertex_index is None else renderer.render_batch(verts, cams, expanded=True)
         K = np.stack([fc.K for fc in cams])
         R, t, proj = state.camera.R, state.camera.t, state.camera.projection
         n = hi - lo

@@ -265,7 +265,7 @@ class IUVRenderer:
 
     def render_batch(
         self, vertices: np.ndarray, cameras: Sequence[Any], in_flight: int | None = None,
-        out: dict[str, np.ndarray] | None = None,
+        out: dict[str, np.ndarray] | None = None, expanded: bool = False,
     ) -> list[RenderedFrame]:  # fmt: skip
         """Render T frames, up to ``in_flight`` of them in flight at once.
 
@@ -280,6 +280,9 @@ class IUVRenderer:
             out: optional (T, ...) arrays by channel name (batch_arrays) that frames are read
                 straight into (no per-frame arrays to stack); the returned frames' fields are
                 then views of them.
+            expanded: ``vertices`` are (T, N, 3) float32 render-mesh positions already (e.g.
+                skinned with operator rows taken by ``self.mesh.vertex_index``): uploaded
+                as they are, with no per-frame expansion.
         """
         from OpenGL import GL
 
@@ -294,7 +297,7 @@ class IUVRenderer:
                 frames.append(self._read(queue.popleft(), out, len(frames)))
             fbo = slots[k % len(slots)]
             GL.glBindFramebuffer(GL.GL_FRAMEBUFFER, fbo)
-            self._upload(vertices[k], cam.K, cam.R, cam.t, getattr(cam, "projection", "perspective"))
+            self._upload(vertices[k], cam.K, cam.R, cam.t, getattr(cam, "projection", "perspective"), expanded)
             self._draw()
             GL.glFlush()
             queue.append(fbo)
@@ -316,13 +319,19 @@ class IUVRenderer:
             self._renderbuffers += rbs
         return self._fbos[:n]
 
-    def _upload(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str) -> None:
+    def _upload(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str,
+                expanded: bool = False) -> None:  # fmt: skip
         from OpenGL import GL
 
         from mocagen.render.gl import projection_matrix
 
-        self.mesh.expand(vertices, out=self._positions)
-        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, self._positions.nbytes, ctypes.c_void_p(self._positions.ctypes.data))
+        if expanded:
+            if vertices.shape != self._positions.shape:
+                raise RenderError(f"vertices: expected render-mesh positions {self._positions.shape}, found {vertices.shape}")
+            pos = np.ascontiguousarray(vertices, np.float32)
+        else:
+            pos = self.mesh.expand(vertices, out=self._positions)
+        GL.glBufferSubData(GL.GL_ARRAY_BUFFER, 0, pos.nbytes, ctypes.c_void_p(pos.ctypes.data))
         P = projection_matrix(np.asarray(K, np.float64), self.width, self.height, self.near, self.far, projection)
         GL.glUniformMatrix3fv(self._uniforms["R"], 1, GL.GL_TRUE, np.asarray(R, np.float32))
         GL.glUniform3fv(self._uniforms["t"], 1, np.asarray(t, np.float32).reshape(3))

@@ -127,5 +127,17 @@ def test_render_batch_equals_single_frames(renderer, fake_body) -> None:
         np.testing.assert_array_equal(got.iuv, want.iuv)
         np.testing.assert_array_equal(got.depth, want.depth)
         np.testing.assert_array_equal(got.face_id, want.face_id)
+    # straight into (T, ...) arrays, from vertices already in render-mesh order
+    out = renderer.batch_arrays(11)
+    expanded = np.stack(verts)[:, renderer.mesh.vertex_index]
+    again = renderer.render_batch(expanded, cams, out=out, expanded=True)
+    for k, want in enumerate(batch):
+        assert np.shares_memory(again[k].iuv, out["iuv"])
+        np.testing.assert_array_equal(out["iuv"][k], want.iuv)
+        np.testing.assert_array_equal(out["depth"][k], want.depth)
+        np.testing.assert_array_equal(out["face_id"][k], want.face_id)
+        np.testing.assert_array_equal(out["barycentric"][k], want.barycentric)
     with pytest.raises(RenderError, match="cameras"):
         renderer.render_batch(np.stack(verts[:2]), cams[:1])
+    with pytest.raises(RenderError, match="render-mesh positions"):
+        renderer.render_batch(np.stack(verts[:2]), cams[:2], expanded=True)
