@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import RecipeError
+from mocagen.errors import RecipeError, RenderError
 
 _RENDERERS: dict[tuple[Any, ...], Any] = {}
 
@@ -49,7 +49,9 @@ class StubRenderer:
         bary[face >= 0] = 1.0 / 3.0
         return {"iuv": iuv, "depth": depth, "face_id": face, "barycentric": bary}
 
-    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any], expanded: bool = False) -> dict[str, np.ndarray]:
+        if expanded:
+            raise RenderError("stub renderer: expected template vertices (it has no render mesh), found expanded=True")
         frames = [self.render(v, c.K, c.R, c.t) for v, c in zip(vertices, cameras, strict=True)]
         return {k: np.stack([f[k] for f in frames]) for k in frames[0]}
 

@@ -35,10 +35,10 @@ class FrameRenderer(Protocol):
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]: ...
 
-    def render_batch(self, vertices: np.ndarray, cameras: list[Any]) -> dict[str, np.ndarray]:
+    def render_batch(self, vertices: np.ndarray, cameras: list[Any], expanded: bool = False) -> dict[str, np.ndarray]:
         """T frames at once: the same channels as render, stacked into (T, ...) arrays.
-        A renderer with a ``vertex_index`` (N,) attribute also takes ``expanded=True``
-        with (T, N, 3) vertices in that order."""
+        ``expanded`` (only for a renderer with a ``vertex_index`` (N,) attribute):
+        vertices are (T, N, 3) in that order."""
         ...
 
 
@@ -219,7 +219,7 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
         kp = skin_vertices(keypoints, world, body.rest_joints).astype(np.float64)
         lsp, coco = kp[:, :14], kp[:, 14:]
         cams = frame_cameras(state.camera, joints, verts, out_size=w, root_index=PELVIS)
-        images = renderer.render_batch(verts, cams) if vertex_index is None else renderer.render_batch(verts, cams, expanded=True)
+        images = renderer.render_batch(verts, cams, expanded=vertex_index is not None)
         K = np.stack([fc.K for fc in cams])
         R, t, proj = state.camera.R, state.camera.t, state.camera.projection
         n = hi - lo
