@@ -63,8 +63,10 @@ def _foreground(out: Path, n: int = 32) -> float:
     return sum(fg) / len(fg)
 
 
-def run_config(name: str, tmp: Path, template: str | None, motions: Path) -> dict[str, Any]:
+def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat: int = 1) -> dict[str, Any]:
     import os
+    import shutil
+    import statistics
     from dataclasses import replace
 
     from mocagen.cli.inspect import dataset_summary
@@ -77,15 +79,20 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path) -> dic
     warm = replace(recipe, output=replace(recipe.output, dir=str(tmp / f"{name}-warm")),
                    sampling=replace(recipe.sampling, max_frames=4))
     build(warm, progress=False)
-    t0 = time.monotonic()
-    res = build(recipe, progress=False)
-    wall = time.monotonic() - t0
-    log = json.loads((res.out_dir / "build_log.json").read_text())
+    runs: list[float] = []
+    for k in range(max(1, repeat)):
+        if k:  # a fresh build each time (a rerun would reuse the finished shards)
+            shutil.rmtree(recipe.output.dir)
+        t0 = time.monotonic()
+        res = build(recipe, progress=False)
+        wall = time.monotonic() - t0
+        log = json.loads((res.out_dir / "build_log.json").read_text())
+        runs.append(log["frames_per_s"])
     s = dataset_summary(res.out_dir)
     return {
         "config": name, "workers": cfg["workers"], "resolution": cfg["size"], "channels": cfg["channels"],
-        "frames": s["frames"], "render_seconds": log["render_seconds"], "frames_per_s": log["frames_per_s"],
-        "wall_seconds_with_plan": round(wall, 2), "bytes_per_frame": round(s["bytes_per_frame"]),
+        "frames": s["frames"], "render_seconds": log["render_seconds"], "frames_per_s": round(statistics.median(runs), 1),
+        "frames_per_s_runs": runs, "wall_seconds_with_plan": round(wall, 2), "bytes_per_frame": round(s["bytes_per_frame"]),
         "bytes_per_frame_by_field": {k: round(v) for k, v in s["bytes_per_frame_by_field"].items()},
         "foreground_fraction": round(_foreground(res.out_dir), 3),
         "max_rss_mb_per_worker": log["max_rss_mb_per_worker"], "cpus": os.cpu_count(),
@@ -98,7 +105,10 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path) -> dic
 @click.option("--config", "configs", multiple=True, type=click.Choice(sorted(CONFIGS)), help="Only these configurations.")
 @click.option("--template", default=None, help="Template file (default: the cached one).")
 @click.option("--keep", default=None, type=click.Path(file_okay=False), help="Keep the bench datasets in this directory.")
-def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | None = None, keep: str | None = None) -> None:
+@click.option("--repeat", default=1, show_default=True, type=click.IntRange(1, 20),
+              help="Measured builds per configuration; frames/s is their median (all runs are in the JSON).")
+def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | None = None, keep: str | None = None,
+          repeat: int = 1) -> None:  # fmt: skip
     """End-to-end build speed (frames/s) and size (bytes a frame)."""
     from mocagen.motion.synth import write_synth_clips
 
@@ -108,7 +118,7 @@ def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | 
     motions.mkdir(exist_ok=True)
     write_synth_clips(motions)
     try:
-        results = [run_config(name, tmp, template, motions) for name in (configs or CONFIGS)]
+        results = [run_config(name, tmp, template, motions, repeat) for name in (configs or CONFIGS)]
     finally:
         if not keep:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -117,7 +127,8 @@ def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | 
         return
     for r in results:
         fields = ", ".join(f"{k} {v / 1e3:.2f}" for k, v in r["bytes_per_frame_by_field"].items() if v >= 50)
-        click.echo(f"{r['config']:>13}: {r['frames']} frames, {r['frames_per_s']:.0f} frames/s "
+        spread = f" (runs {min(r['frames_per_s_runs']):.0f}-{max(r['frames_per_s_runs']):.0f})" if len(r["frames_per_s_runs"]) > 1 else ""
+        click.echo(f"{r['config']:>13}: {r['frames']} frames, {r['frames_per_s']:.0f} frames/s{spread} "
                    f"(load {r['load_average_1min'][0]:.1f} on {r['cpus']} CPUs), "
                    f"{r['bytes_per_frame'] / 1e3:.2f} KB a frame (fg {r['foreground_fraction']:.0%}); KB by field: {fields}")
     main = next((r for r in results if r["config"] == "2w-224"), None)
