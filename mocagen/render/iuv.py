@@ -52,7 +52,8 @@ void main() {{
 }}
 """
 
-# Adds exact face ids (gl_PrimitiveIDIn = template face index) and barycentrics.
+# Adds exact face ids (gl_PrimitiveIDIn = render face index, mapped to template faces on
+# readback through RenderMesh.face_order) and barycentrics.
 _GEOMETRY = """#version 330 core
 layout(triangles) in;
 layout(triangle_strip, max_vertices = 3) out;
@@ -157,6 +158,7 @@ class IUVRenderer:
         self.want_depth = "depth" in channels or "depth_mm" in channels
         self.cull, self.near, self.far = cull, float(near), float(far)
         self._positions = np.empty((self.mesh.num_vertices, 3), np.float32)
+        self._face_order = self.mesh.face_order.astype(np.int32)
         self._setup_gl()
 
     # -- setup -------------------------------------------------------------------------
@@ -393,6 +395,8 @@ class IUVRenderer:
         if self.exact:
             face = read_attachment(2, "r32i", dest("face_id", (H, W), np.int32))
             if "face_id" in self.channels:
+                fg = face >= 0  # GL primitive ids count render faces: map to template faces
+                face[fg] = self._face_order[face[fg]]
                 out.face_id = face
             if "barycentric" in self.channels:
                 bary = read_attachment(3, "rgba32f", np.empty((H, W, 4), np.float32))[..., :3]

@@ -3,8 +3,13 @@
 A template vertex on a seam carries several (part, U, V) corners. The render mesh has
 one vertex per unique (template vertex, part, U, V) corner, so U, V and the part are
 static per-vertex attributes and each frame only uploads positions, expanded from the
-posed template vertices by ``vertex_index``. Face order is kept: face k of the render
-mesh is face k of the template (so GL primitive ids are template face ids).
+posed template vertices by ``vertex_index``.
+
+Faces are reordered for vertex locality (``vertex_cache_order``) and vertices numbered
+by first use: llvmpipe shades a vertex once per reuse only while it is still in its small
+vertex cache, so the template's own order shades 27,700 vertices a frame for 14,910
+render vertices and this one 17,100 (5-7% less GL time at 224 px, same pixels). Render
+face k is template face ``face_order[k]``, with its corners in the template's order.
 """
 
 from __future__ import annotations
@@ -27,9 +32,11 @@ class RenderMesh:
         vertex_index: (N,) int64 template vertex of each render vertex.
         uv: (N, 2) float32 (U, V) in [0, 1].
         part: (N,) uint32 DensePose part 1..24.
-        faces: (F, 3) uint32 triangles over render vertices (template face order).
-        source_faces: (F, 3) int64 the template's triangles.
-        face_parts: (F,) uint8 part of each face.
+        faces: (F, 3) uint32 triangles over render vertices, in drawing order.
+        face_order: (F,) int64 template face of each render face (GL primitive id k is
+            template face face_order[k]).
+        source_faces: (F, 3) int64 the template's triangles (template order).
+        face_parts: (F,) uint8 part of each template face.
         num_source_vertices: V of the template.
     """
 
@@ -37,6 +44,7 @@ class RenderMesh:
     uv: np.ndarray
     part: np.ndarray
     faces: np.ndarray
+    face_order: np.ndarray
     source_faces: np.ndarray
     face_parts: np.ndarray
     num_source_vertices: int
@@ -82,11 +90,75 @@ def split_seams(faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray
     keys[:, 2:] = uv.reshape(-1, 2).view(np.int32)
     uniq, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
     corner_uv = uv.reshape(-1, 2)[first]
+    render_faces = inverse.reshape(F, 3)
+    # 2. Drawing order for vertex locality, vertices renumbered by first use.
+    order = vertex_cache_order(render_faces, len(uniq))
+    drawn = render_faces[order]
+    flat = drawn.reshape(-1)
+    _, first_use = np.unique(flat, return_index=True)
+    old_of_new = flat[np.sort(first_use)]
+    new_of_old = np.empty(len(uniq), np.int64)
+    new_of_old[old_of_new] = np.arange(len(old_of_new))
     return RenderMesh(
-        vertex_index=uniq[:, 0].copy(), uv=np.ascontiguousarray(corner_uv, np.float32),
-        part=uniq[:, 1].astype(np.uint32), faces=inverse.reshape(F, 3).astype(np.uint32),
-        source_faces=faces, face_parts=parts.astype(np.uint8), num_source_vertices=V,
+        vertex_index=uniq[old_of_new, 0].copy(), uv=np.ascontiguousarray(corner_uv[old_of_new], np.float32),
+        part=uniq[old_of_new, 1].astype(np.uint32), faces=new_of_old[drawn].astype(np.uint32),
+        face_order=order, source_faces=faces, face_parts=parts.astype(np.uint8), num_source_vertices=V,
     )  # fmt: skip
+
+
+def vertex_cache_order(faces: np.ndarray, num_vertices: int, cache_size: int = 32) -> np.ndarray:
+    """(F,) int64 face order with vertex locality: Tipsify (Sander, Nehab, Barczak, "Fast
+    Triangle Reordering for Vertex Locality and Reduced Overdraw", SIGGRAPH 2007).
+
+    Fans out around one vertex at a time, then moves to the adjacent vertex that is still
+    in a modelled FIFO cache of ``cache_size`` entries and has faces left (dead-end: the
+    most recent such vertex, else the next unfinished one in index order). Linear time;
+    0.06 s for the template's 27,420 faces. Deterministic.
+    """
+    faces = np.asarray(faces, np.int64)
+    F = len(faces)
+    if F == 0:
+        return np.zeros(0, np.int64)
+    flat = faces.reshape(-1)
+    counts = np.bincount(flat, minlength=num_vertices)
+    start = np.concatenate([[0], np.cumsum(counts)]).tolist()
+    adjacent = (np.argsort(flat, kind="stable") // 3).tolist()  # faces of each vertex, by start
+    live, stamp = counts.tolist(), [0] * num_vertices
+    corners = faces.tolist()
+    emitted = [False] * F
+    out: list[int] = []
+    dead_end: list[int] = []
+    time, cursor, fan = cache_size + 1, 0, int(flat.min())
+    while fan >= 0:
+        candidates = []
+        for i in range(start[fan], start[fan + 1]):
+            f = adjacent[i]
+            if emitted[f]:
+                continue
+            emitted[f] = True
+            out.append(f)
+            for v in corners[f]:
+                dead_end.append(v)
+                candidates.append(v)
+                live[v] -= 1
+                if time - stamp[v] > cache_size:  # not in the cache: it enters now
+                    stamp[v] = time
+                    time += 1
+        best, best_priority = -1, -1
+        for v in candidates:
+            if live[v] > 0:
+                # still cached after emitting its remaining faces: the oldest such first
+                priority = time - stamp[v] if time - stamp[v] + 2 * live[v] <= cache_size else 0
+                if priority > best_priority:
+                    best, best_priority = v, priority
+        while best < 0 and dead_end:
+            v = dead_end.pop()
+            best = v if live[v] > 0 else -1
+        while best < 0 and cursor < num_vertices:
+            best = cursor if live[cursor] > 0 else -1
+            cursor += 1
+        fan = best
+    return np.asarray(out, np.int64)
 
 
 def as_render_mesh(mesh: Any) -> RenderMesh:

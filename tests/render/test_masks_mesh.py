@@ -59,11 +59,12 @@ def test_split_seams_counts_and_attributes() -> None:
     uv = np.array([[[0, 0], [1, 0], [0, 1]], [[0.5, 0.5], [1, 0], [1, 1]]], np.float32)
     m = split_seams(faces, parts, uv)
     assert m.num_vertices == 5  # vertex 2 split in two, vertex 1 shared
-    np.testing.assert_array_equal(m.vertex_index[m.faces], faces)
-    np.testing.assert_array_equal(m.uv[m.faces], uv)
+    assert sorted(m.face_order) == [0, 1]
+    np.testing.assert_array_equal(m.vertex_index[m.faces], faces[m.face_order])
+    np.testing.assert_array_equal(m.uv[m.faces], uv[m.face_order])
     # a part seam splits too
     m2 = split_seams(faces, np.array([1, 2]), np.array([[[0, 0], [1, 0], [0, 1]], [[0, 1], [1, 0], [1, 1]]], np.float32))
-    assert m2.num_vertices == 6 and (m2.part[m2.faces] == [[1], [2]]).all()
+    assert m2.num_vertices == 6 and (m2.part[m2.faces] == np.array([[1], [2]])[m2.face_order]).all()
     pos = np.arange(12, dtype=np.float32).reshape(4, 3)
     np.testing.assert_array_equal(m.expand(pos), pos[m.vertex_index])
 
@@ -72,9 +73,13 @@ def test_split_seams_on_fake_body(fake_body) -> None:
     b = fake_body
     m = as_render_mesh(b)
     assert m.num_vertices >= len(b.vertices)
-    np.testing.assert_array_equal(m.vertex_index[m.faces], b.faces)
-    np.testing.assert_array_equal(m.uv[m.faces], b.corner_uv)
-    np.testing.assert_array_equal(m.part[m.faces], np.repeat(b.face_parts[:, None], 3, 1))
+    np.testing.assert_array_equal(np.sort(m.face_order), np.arange(len(b.faces)))  # a permutation
+    np.testing.assert_array_equal(m.vertex_index[m.faces], b.faces[m.face_order])
+    np.testing.assert_array_equal(m.uv[m.faces], b.corner_uv[m.face_order])
+    np.testing.assert_array_equal(m.part[m.faces], np.repeat(b.face_parts[m.face_order, None], 3, 1))
+    # vertices are numbered by first use in drawing order
+    _, first = np.unique(m.faces.reshape(-1), return_index=True)
+    assert (np.diff(first) > 0).all()
 
 
 def test_split_seams_errors() -> None:
@@ -88,3 +93,31 @@ def test_split_seams_errors() -> None:
         split_seams(faces, np.array([1, 2]), uv)
     with pytest.raises(RenderError, match="expected a Template"):
         as_render_mesh(object())
+
+
+def _fifo_misses(faces: np.ndarray, size: int = 32) -> float:
+    """Average cache miss ratio (vertex shadings per triangle) of a FIFO vertex cache."""
+    from collections import deque
+
+    cache: deque[int] = deque(maxlen=size)
+    misses = 0
+    for v in faces.reshape(-1).tolist():
+        if v not in cache:
+            misses += 1
+            cache.append(v)
+    return misses / len(faces)
+
+
+def test_vertex_cache_order_is_a_permutation_with_locality() -> None:
+    from mocagen.render.mesh import vertex_cache_order
+
+    n = 40  # a 40 x 40 grid of quads, two triangles each, in random order
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, :-1].ravel(), idx[1:, 1:].ravel()
+    faces = np.concatenate([np.stack([a, b, c], 1), np.stack([b, d, c], 1)])
+    faces = faces[np.random.default_rng(0).permutation(len(faces))]
+    order = vertex_cache_order(faces, (n + 1) ** 2)
+    np.testing.assert_array_equal(np.sort(order), np.arange(len(faces)))
+    assert _fifo_misses(faces) > 2.5  # random order: nearly every corner misses
+    assert _fifo_misses(faces[order]) < 0.9  # Tipsify's paper: ~0.7 on regular meshes at size 32
+    np.testing.assert_array_equal(vertex_cache_order(faces, (n + 1) ** 2), order)  # deterministic

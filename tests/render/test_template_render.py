@@ -49,8 +49,8 @@ def test_split_mesh_of_template(body) -> None:
     t = body[0]
     m = as_render_mesh(t)
     assert t.num_vertices <= m.num_vertices <= 3 * len(t.faces)
-    np.testing.assert_array_equal(m.vertex_index[m.faces], t.faces)
-    np.testing.assert_array_equal(m.uv[m.faces], t.corner_uv)
+    np.testing.assert_array_equal(m.vertex_index[m.faces], t.faces[m.face_order])
+    np.testing.assert_array_equal(m.uv[m.faces], t.corner_uv[m.face_order])
 
 
 @pytest.mark.parametrize("pose,az,el", [(0, 0, 5), (0, 180, 5), (1, 40, 20), (2, -70, -5)])
