@@ -88,6 +88,7 @@ def _worker(
     out: dict[str, Any] = {"wall_s": wall, "frames": frames, "cpu_ms_per_frame": 1000 * cpu / frames}
     out.update({f"{k}_ms": 1000 * v / frames for k, v in (timings or {}).items()})
     out["platform"] = r.context.name
+    out["in_flight"] = r.in_flight
     out["LP_NUM_THREADS"] = os.environ.get("LP_NUM_THREADS")
     return out
 
@@ -173,7 +174,7 @@ def run_bench(sizes: tuple[int, ...], frames: int, source: str, pyrender_frames:
             row[f"{procs}proc"] = _parallel(source, size, frames, procs)
         b = _spawn(_worker, [(source, size, frames, False, None, 1, True)])[0]
         row["1proc_batch"] = {"fps": b["frames"] / b["wall_s"], "ms_per_frame": 1000 * b["wall_s"] / b["frames"],
-                              "cpu_ms_per_frame": b["cpu_ms_per_frame"]}  # fmt: skip
+                              "cpu_ms_per_frame": b["cpu_ms_per_frame"], "in_flight": b["in_flight"]}  # fmt: skip
         if pyrender_frames:
             pr = _spawn(_pyrender_worker, [(source, size, pyrender_frames)])[0]
             row["pyrender"] = pr if "error" in pr else {"fps": pr["frames"] / pr["wall_s"], "ms_per_frame": 1000 * pr["wall_s"] / pr["frames"]}
@@ -191,7 +192,7 @@ def _print(res: dict[str, Any]) -> None:
                    f"cpu {row['1proc']['cpu_ms_per_frame']:.2f} ms; "
                    f"2 procs {row['2proc']['fps']:.0f} fps ({row['2proc']['fps_per_proc']:.0f}/proc, cpu {row['2proc']['cpu_ms_per_frame']:.2f} ms); "
                    f"split upload {s.get('upload', 0):.2f} / draw {s.get('draw', 0):.2f} / readback {s.get('readback', 0):.2f} ms")  # fmt: skip
-        click.echo(f"  render_batch (16 frames, 8 in flight), 1 proc: {row['1proc_batch']['fps']:.0f} fps")
+        click.echo(f"  render_batch (16 frames, {row['1proc_batch']['in_flight']} in flight), 1 proc: {row['1proc_batch']['fps']:.0f} fps")
         pr = row.get("pyrender")
         if pr:
             click.echo(f"  pyrender: {pr['fps']:.0f} fps ({pr['ms_per_frame']:.2f} ms/frame)" if "fps" in pr else f"  pyrender: {pr['error']}")
