@@ -8,7 +8,8 @@ posed template vertices by ``vertex_index``.
 Faces are reordered for vertex locality (``vertex_cache_order``) and vertices numbered
 by first use: llvmpipe shades a vertex once per reuse only while it is still in its small
 vertex cache, so the template's own order shades 27,700 vertices a frame for 14,910
-render vertices and this one 17,100 (5-7% less GL time at 224 px, same pixels). Render
+render vertices and this one 17,100 (5-7% less GL time at 224 px; the same pixels except
+where two faces tie in the depth test, 2 pixels in 830 frames). Render
 face k is template face ``face_order[k]``, with its corners in the template's order.
 """
 

@@ -14,7 +14,7 @@ Conventions (also in the README, section "Rendering"):
 
 Per sequence: ``sample_camera(rng, spec, look_at) -> Camera`` (azimuth around the
 look-at point, 0 = in front of the body, elevation, distance, field of view, roll,
-person height in the crop). Per frame: ``frame_camera(camera, vertices, joints) ->
+person height in the crop). Per frame: ``frame_camera(camera, joints, vertices) ->
 FrameCamera`` frames the person's projected box so that its longer side is
 ``camera.person_px`` pixels in an ``out_size`` square crop and fits the weak-perspective
 camera to the projected joints; ``frame_cameras`` does T frames of a clip at once
