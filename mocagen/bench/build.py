@@ -65,7 +65,6 @@ def _foreground(out: Path, n: int = 32) -> float:
 
 def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat: int = 1) -> dict[str, Any]:
     import os
-    import shutil
     import statistics
     from dataclasses import replace
 

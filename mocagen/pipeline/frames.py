@@ -198,13 +198,13 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
     """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
     from mocagen.sampling.camera import frame_cameras, project_frames
 
-    template, clip = state.body.template, state.clip
-    w, h = recipe.render.resolution
+    body, clip = state.body, state.clip
+    template = body.template
+    w = recipe.render.resolution[0]  # square (camera_spec)
     channels = tuple(recipe.render.channels)
     # ~100 ms per body: computed once per identity at planning time, not once per clip.
     tolerance = clip.tolerance if clip.tolerance is not None else identity_tolerance(template, clip.beta)
     allowed = part_table(template)
-    body = state.body
     keypoints = keypoint_operator(body)
     # A renderer with a seam-split mesh (GL) takes vertices in its own order: skinning with
     # the operator's rows in that order makes them directly (no per-frame expansion).
