@@ -25,7 +25,7 @@ import numpy as np
 
 from mocagen.body.rotations import euler_to_matrix
 from mocagen.errors import InputFileError
-from mocagen.motion.clip import SourceClip
+from mocagen.motion.clip import SourceClip, check_clip_length
 from mocagen.motion.kinematics import end_site_positions, forward_kinematics
 from mocagen.motion.units import (
     check_unit_scale,
@@ -327,6 +327,7 @@ def parse_bvh(path: str | os.PathLike[str], raw: bytes, unit_scale: float | None
     rest = rest[1:] if rest.startswith("\n") else rest
     data, frame_time, declared, frames_line = _parse_motion(path, rest, line0, num_channels)
     notes = _check_frame_count(path, frames_line, declared, data.shape[0])
+    check_clip_length(path, data.shape[0], _frame_rate(frame_time), frames_line + 1)  # the 'Frame Time:' line
     rotations, translations, moving_child = _channel_arrays(joints, data)
     clip = SourceClip(
         path=path,

@@ -9,6 +9,32 @@ from typing import Any
 
 import numpy as np
 
+from mocagen.errors import InputFileError
+
+# Longest clip accepted, after resampling to 30 fps (10 minutes): a few header bytes
+# ("Frame Time: 100000") must not turn into millions of resampled frames.
+CLIP_FPS = 30.0
+MAX_CLIP_SECONDS = 600.0
+MAX_CLIP_FRAMES = int(MAX_CLIP_SECONDS * CLIP_FPS)
+
+
+def resampled_frames(num_frames: int, fps: float, out_fps: float = CLIP_FPS) -> int:
+    """Frames of a ``num_frames`` clip at ``fps`` once resampled to ``out_fps`` (same span)."""
+    return int(np.floor((num_frames - 1) * out_fps / fps + 1e-6)) + 1 if num_frames > 1 else 1
+
+
+def check_clip_length(path: str, num_frames: int, fps: float, where: object = None) -> None:
+    """Raise InputFileError naming ``path`` when the clip, resampled to 30 fps, would exceed
+    MAX_CLIP_FRAMES (MAX_CLIP_SECONDS)."""
+    seconds = (num_frames - 1) / fps if num_frames > 1 else 0.0
+    if not np.isfinite(seconds) or seconds > MAX_CLIP_SECONDS:
+        n = resampled_frames(num_frames, fps) if np.isfinite(seconds) else "inf"
+        raise InputFileError(
+            path, where, f"a clip of at most {MAX_CLIP_SECONDS:g} s ({MAX_CLIP_FRAMES} frames at 30 fps)",
+            f"{num_frames} frames at {fps:g} fps = {seconds:g} s ({n} frames at 30 fps)",
+        )
+
+
 
 @dataclass
 class SourceClip:

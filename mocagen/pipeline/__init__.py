@@ -24,15 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import InputFileError, RecipeError, ShardError
+from mocagen.errors import InputFileError, RecipeError
 from mocagen.pipeline.executors import Progress, effective_workers, run_local, run_serial, run_tasks
 from mocagen.pipeline.frames import ClipInput
 from mocagen.pipeline.inputs import resolve_identities, resolve_motions
 from mocagen.pipeline.jobs import ProbeTask, ShardTask, identity_tolerances, probe_motion
 from mocagen.pipeline.manifest import manifest_doc, write_manifest
-from mocagen.pipeline.plan import Plan, make_plan, plan_summary, write_plan
+from mocagen.pipeline.plan import Plan, check_existing_plan, make_plan, plan_summary, write_plan
 from mocagen.recipe.schema import Recipe
-from mocagen.shards.schema import INCOMPLETE_SUFFIX, PLAN_DIR, SHARD_DIR
+from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR
 
 log = logging.getLogger(__name__)
 
@@ -125,18 +125,7 @@ def shard_tasks(plan: Plan) -> list[ShardTask]:
 
 
 def _check_existing(out: Path, plan: Plan) -> None:
-    existing = out / PLAN_DIR / "plan.json"
-    if not existing.is_file():
-        return
-    try:
-        old = json.loads(existing.read_text()).get("plan_hash")
-    except (OSError, json.JSONDecodeError):
-        return
-    if old != plan.plan_hash:
-        raise ShardError(
-            f"{out}: holds the build of another plan ({str(old)[:12]} != {plan.plan_hash[:12]}: recipe, inputs or "
-            "template changed); build into a new output.dir or delete this one"
-        )
+    check_existing_plan(out, plan.plan_hash)
 
 
 def _clean_partials(out: Path) -> None:

@@ -112,19 +112,12 @@ def joints_visible(joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.nda
 
 
 def camera_spec(recipe: Recipe) -> Any:
-    """mocagen.sampling.camera.CameraSpec of a recipe (person_px scaled to the resolution)."""
-    from mocagen.sampling.camera import CameraSpec, Uniform
-
-    c = recipe.sampling.camera
+    """The recipe's mocagen.sampling.camera.CameraSpec (``sampling.camera``; the crop side is
+    ``render.resolution``, square, checked when the recipe is loaded)."""
     w, h = recipe.render.resolution
     if w != h:
         raise RecipeError(f"{recipe.source_path}: render.resolution: expected a square [S, S] (the crop is square), found [{w}, {h}]")
-    px = c.person_px or (150.0 * w / 224.0, 180.0 * w / 224.0)
-    return CameraSpec(
-        azimuth_deg=Uniform(*c.azimuth_deg), elevation_deg=Uniform(*c.elevation_deg),
-        distance_m=Uniform(*c.distance_m), fov_deg=Uniform(*c.fov_deg), roll_deg=Uniform(*c.roll_deg),
-        person_px=Uniform(*px), image_size=(int(c.image_size[0]), int(c.image_size[1])), out_size=int(w), projection=c.projection,
-    )  # fmt: skip
+    return recipe.sampling.camera
 
 
 def sample_clip_camera(recipe: Recipe, spec: Any, clip: ClipInput, root_translation: np.ndarray) -> Any:
@@ -140,7 +133,7 @@ def sample_clip_camera(recipe: Recipe, spec: Any, clip: ClipInput, root_translat
     keys = (clip.sequence_id,) if recipe.sampling.camera.per == "sequence" else (clip.sequence_id, clip.identity_id)
     root = np.asarray(root_translation, np.float64)
     look_at = root.mean(axis=0) + [0.0, LOOK_AT_HEIGHT_M, 0.0]
-    cam = sample_camera(derive_rng(recipe.seed, "camera", *keys), spec, look_at)
+    cam = sample_camera(derive_rng(recipe.seed, "camera", *keys), spec, look_at, recipe.render.resolution[0])
     reach = float(np.hypot(*(root[:, [0, 2]] - look_at[[0, 2]]).T).max())
     if reach < 1e-6:
         return cam

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import InputFileError
+from mocagen.errors import InputFileError, ShardError
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import (
@@ -33,7 +33,14 @@ from mocagen.sampling.split import (
     split_from_labels,
     write_split_lists,
 )
-from mocagen.shards.schema import PLAN_DIR, SPLITS, shard_name
+from mocagen.shards.schema import (
+    MANIFEST_NAME,
+    PLAN_DIR,
+    SHARD_DIR,
+    SHARD_SUFFIX,
+    SPLITS,
+    shard_name,
+)
 
 # Planning estimate of compressed bytes a frame (decides shard rollover, so it is a
 # constant, never measured at run time): per pixel for images, flat for ground truth.
@@ -209,6 +216,34 @@ def _apply_split_lists(recipe: Recipe, good: list[Any], identities: Any,
     sub = IdentityInput([identities.ids[k] for k in keep_ids], identities.betas[keep_ids], identities.source, {})
     id_labels = [lists["identities"][i] for i in sub.ids]
     return kept, sub, split_from_labels(labels, id_labels, recipe.sampling.shapes_per_sequence, recipe.seed)
+
+
+def check_existing_plan(out_dir: Path, plan_hash: str) -> None:
+    """Before writing a plan into ``out_dir``: refuse a directory whose stored plan differs
+    and has published shards (``shards/*.h5``); a different plan no shard was published
+    from (a build that stopped before its first shard) is replaced, and its manifest.json
+    removed, so a corrected recipe can be rerun into the same directory."""
+    existing = out_dir / PLAN_DIR / "plan.json"
+    if not existing.is_file():
+        return
+    try:
+        old = json.loads(existing.read_text()).get("plan_hash")
+    except (OSError, ValueError, AttributeError):
+        old = None
+    if old == plan_hash:
+        return
+    shards = sorted((out_dir / SHARD_DIR).glob("*" + SHARD_SUFFIX))
+    if shards:
+        raise ShardError(
+            f"{out_dir}: holds the build of another plan ({str(old)[:12]} != {plan_hash[:12]}: recipe, inputs or "
+            f"template changed; {len(shards)} shards published); build into a new output.dir or delete this one"
+        )
+    manifest = out_dir / MANIFEST_NAME
+    try:
+        if manifest.is_file() and json.loads(manifest.read_text()).get("plan_hash") != plan_hash:
+            manifest.unlink()
+    except (OSError, ValueError, AttributeError):
+        manifest.unlink(missing_ok=True)
 
 
 def write_plan(plan: Plan, out_dir: Path) -> None:

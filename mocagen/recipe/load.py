@@ -23,32 +23,106 @@ from mocagen.errors import RecipeError
 from mocagen.recipe.schema import (
     CHANNEL_CHOICES,
     CHOICES,
+    CODEC_LEVELS,
+    LIMITS,
+    MAX_CHUNK_BYTES,
     NON_CONTENT_KEYS,
+    Bound,
     IdentitySource,
     Recipe,
 )
 
 _MAX_RECIPE_BYTES = 1 << 20
+# A recipe's YAML once aliases are expanded (what the loader deep-copies): at most this many
+# nodes + string characters, and this many levels of nesting. A 648-byte alias bomb would
+# expand to ~10^9 nodes; a real recipe is a few hundred.
+MAX_EXPANDED_SIZE = 1 << 20
+MAX_NESTING = 32
 
 
 def load_recipe(path: str | os.PathLike[str], overrides: list[str] | tuple[str, ...] = ()) -> Recipe:
     """Load and validate a recipe file; ``overrides`` are ``key=value`` strings (``--set``)."""
+    raw = read_yaml_mapping(path, "recipe")
+    return recipe_from_dict(raw, str(path), overrides)
+
+
+def read_yaml_mapping(path: str | os.PathLike[str], what: str = "recipe") -> dict[str, Any]:
+    """A YAML file's top-level mapping ({} for an empty file), bounded: under 1 MiB, UTF-8,
+    at most MAX_EXPANDED_SIZE once aliases are expanded. Every failure is one RecipeError
+    line naming the file (recipes and the trainer's configs)."""
     path = Path(path)
     if not path.is_file():
-        raise RecipeError(f"{path}: recipe file not found")
-    if path.stat().st_size > _MAX_RECIPE_BYTES:
-        raise RecipeError(f"{path}: expected a recipe under 1 MiB, found {path.stat().st_size} bytes")
+        raise RecipeError(f"{path}: {what} file not found")
     try:
-        raw = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f":{mark.line + 1}" if mark is not None else ""
-        raise RecipeError(f"{path}{where}: not valid YAML ({getattr(exc, 'problem', exc)})") from exc
+        size = path.stat().st_size
+        if size > _MAX_RECIPE_BYTES:
+            raise RecipeError(f"{path}: expected a {what} under 1 MiB, found {size} bytes")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise RecipeError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise RecipeError(f"{path}:{line}: expected UTF-8 text, found byte 0x{data[exc.start]:02x} "
+                          f"at offset {exc.start}") from None
+    raw = _parse_yaml(text, str(path))
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise RecipeError(f"{path}: expected a mapping of sections at the top, found {type(raw).__name__}")
-    return recipe_from_dict(raw, str(path), overrides)
+    return raw
+
+
+def _parse_yaml(text: str, where: str) -> Any:
+    """yaml.safe_load, then the expansion bound; errors are one line starting ``where``."""
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        raise RecipeError(f"{where}{line}: not valid YAML ({getattr(exc, 'problem', None) or exc})") from None
+    except RecursionError:
+        raise RecipeError(f"{where}: expected at most {MAX_NESTING} levels of nesting, found more") from None
+    except ValueError as exc:  # e.g. an int of more than 4,300 digits
+        raise RecipeError(f"{where}: not valid YAML ({exc})") from None
+    _check_expanded(raw, where)
+    return raw
+
+
+def _check_expanded(raw: Any, where: str) -> None:
+    """Refuse YAML whose aliases expand beyond MAX_EXPANDED_SIZE, or that refers to itself.
+    Sizes are memoized per object, so a shared (aliased) node is measured once."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+
+    def size(x: Any, depth: int) -> int:
+        if isinstance(x, str):
+            return 1 + len(x)
+        if not isinstance(x, (dict, list)):
+            return 1
+        key = id(x)
+        if key in sizes:
+            return sizes[key]
+        if key in active:
+            raise RecipeError(f"{where}: expected a recipe without recursive aliases, found one that contains itself")
+        if depth > MAX_NESTING:
+            raise RecipeError(f"{where}: expected at most {MAX_NESTING} levels of nesting, found more")
+        active.add(key)
+        items = [v for kv in x.items() for v in kv] if isinstance(x, dict) else x
+        total = 1
+        for item in items:
+            total += size(item, depth + 1)
+            if total > MAX_EXPANDED_SIZE:
+                break
+        active.discard(key)
+        sizes[key] = total
+        return total
+
+    n = size(raw, 0)
+    if n > MAX_EXPANDED_SIZE:
+        raise RecipeError(f"{where}: expected YAML of at most {MAX_EXPANDED_SIZE} values and characters once "
+                          f"aliases (*name) are expanded, found more than {MAX_EXPANDED_SIZE} (an alias bomb?)")
 
 
 def recipe_from_dict(raw: dict[str, Any], origin: str = "<recipe>", overrides: list[str] | tuple[str, ...] = ()) -> Recipe:
@@ -58,8 +132,7 @@ def recipe_from_dict(raw: dict[str, Any], origin: str = "<recipe>", overrides: l
         apply_override(raw, item, origin)
     recipe = _convert(Recipe, raw, "", origin)
     recipe = dataclasses.replace(recipe, source_path=origin)
-    _check_values(recipe, origin)
-    return recipe
+    return _check_values(recipe, origin)
 
 
 def apply_override(raw: dict[str, Any], item: str, origin: str) -> None:
@@ -71,7 +144,10 @@ def apply_override(raw: dict[str, Any], item: str, origin: str) -> None:
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise RecipeError(f"{origin}: --set {key}: value {text!r} is not valid YAML ({exc})") from exc
+        raise RecipeError(f"{origin}: --set {key}: value {text!r} is not valid YAML ({exc})") from None
+    except RecursionError:
+        raise RecipeError(f"{origin}: --set {key}: expected at most {MAX_NESTING} levels of nesting") from None
+    _check_expanded(value, f"{origin}: --set {key}")
     parts = key.split(".")
     node = raw
     for i, part in enumerate(parts[:-1]):
@@ -169,7 +245,10 @@ def _convert(tp: Any, value: Any, key: str, origin: str) -> Any:
         raise _fail(origin, key, tp, value)
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
+            try:
+                return float(value)
+            except OverflowError:  # an int beyond float range
+                raise _fail(origin, key, tp, value, "it is too large") from None
         raise _fail(origin, key, tp, value)
     if tp is str:
         if isinstance(value, str):
@@ -226,50 +305,143 @@ def _suggest(name: str, names: list[str], key: str) -> str:
 # ---------------------------------------------------------------- value checks
 
 
-def _check_values(r: Recipe, origin: str) -> None:
+def _check_values(r: Recipe, origin: str) -> Recipe:
+    """Every value check a worker would otherwise fail on, in key order; returns the recipe
+    with ``output.dir`` expanded (``~``)."""
+
     def bad(key: str, expected: str, found: Any, hint: str = "") -> RecipeError:
-        return RecipeError(f"{origin}: {key}: expected {expected}, found {found!r}" + (f". {hint}" if hint else ""))
+        return RecipeError(f"{origin}: {key}: expected {expected}, found {_show(found)}" + (f". {hint}" if hint else ""))
 
     for key, choices in CHOICES.items():
         got = _get(r, key)
         if got not in choices:
             close = difflib.get_close_matches(str(got), choices, n=1)
             raise bad(key, " or ".join(choices), got, f"did you mean {close[0]!r}?" if close else "")
+    _check_sources(r, bad)
+    comp = r.output.compression
+    if comp.codec in CODEC_LEVELS:  # before the generic 0..22: name the codec's own range
+        lo, hi = CODEC_LEVELS[comp.codec]
+        if not lo <= comp.level <= hi:
+            raise bad("output.compression.level", f"an int in {lo}..{hi} for codec {comp.codec!r}", comp.level)
+    for key, bound in LIMITS.items():
+        _check_bound(key, _get(r, key), bound, bad)
     for ch in r.render.channels:
         if ch not in CHANNEL_CHOICES:
             close = difflib.get_close_matches(ch, CHANNEL_CHOICES, n=1)
             raise bad("render.channels", "channels among " + ", ".join(CHANNEL_CHOICES), ch, f"did you mean {close[0]!r}?" if close else "")
     if "iuv" not in r.render.channels:
         raise bad("render.channels", "a list containing 'iuv'", list(r.render.channels))
+    if len(set(r.render.channels)) != len(r.render.channels):
+        raise bad("render.channels", "each channel once", list(r.render.channels))
     w, h = r.render.resolution
-    if not (16 <= w <= 4096 and 16 <= h <= 4096):
-        raise bad("render.resolution", "[width, height] in 16..4096", [w, h])
-    positive = {
-        "sampling.shapes_per_sequence": r.sampling.shapes_per_sequence,
-        "sampling.frame_stride": r.sampling.frame_stride,
-        "output.compression.chunk_frames": r.output.compression.chunk_frames,
-        "output.compression.gt_chunk_frames": r.output.compression.gt_chunk_frames,
-    }
-    for key, val in positive.items():
-        if val < 1:
-            raise bad(key, "an int >= 1", val)
-    if r.sampling.max_frames is not None and r.sampling.max_frames < 1:
-        raise bad("sampling.max_frames", "null or an int >= 1", r.sampling.max_frames)
-    if not 0.0 < r.split.train_fraction < 1.0:
-        raise bad("split.train_fraction", "a number strictly between 0 and 1", r.split.train_fraction)
-    if r.output.shard_size_mb <= 0:
-        raise bad("output.shard_size_mb", "a positive number of MB", r.output.shard_size_mb)
-    if r.parallel.workers < 0:
-        raise bad("parallel.workers", "an int >= 0 (0 = one per CPU)", r.parallel.workers)
+    if w != h:
+        raise bad("render.resolution", "a square [S, S] (the crop is square)", [w, h])
+    px = r.sampling.camera.person_px
+    if px is not None and px[1] > w:
+        raise bad("sampling.camera.person_px", f"[lo, hi] within the {w} px crop (render.resolution)", list(px))
+    _check_chunks(r, bad)
+    ident = r.sources.identities
+    count = ident.random if ident.random is not None else ident.sample
+    if count is not None and r.sampling.shapes_per_sequence > count:
+        raise bad("sampling.shapes_per_sequence", f"at most the {count} identities of sources.identities",
+                  r.sampling.shapes_per_sequence)
+    if r.parallel.scheduler is not None and not r.parallel.scheduler.strip():
+        raise bad("parallel.scheduler", "null or an address like tcp://HOST:PORT", r.parallel.scheduler)
+    out_dir = _check_output_dir(r.output.dir, bad)
+    return dataclasses.replace(r, output=dataclasses.replace(r.output, dir=out_dir))
+
+
+BadFn = typing.Callable[..., RecipeError]
+
+
+def _show(found: Any) -> str:
+    if isinstance(found, tuple):
+        found = list(found)
+    text = repr(found)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _hint(key: str) -> Any:
+    """The type annotation of dotted ``key`` of Recipe."""
+    tp: Any = Recipe
+    for part in key.split("."):
+        tp = typing.get_type_hints(tp)[part]
+    return tp
+
+
+def _check_bound(key: str, value: Any, bound: Bound, bad: BadFn) -> None:
+    """A scalar, or every item of a tuple (and lo <= hi for a [lo, hi] number range)."""
+    if value is None:
+        return
+    tp = _hint(key)
+    if type(None) in get_args(tp):  # an optional key, given
+        tp = next(a for a in get_args(tp) if a is not type(None))
+    if isinstance(value, tuple):
+        integer = get_args(tp)[0] is int
+        if integer:
+            if not all(bound.holds(v) for v in value):
+                raise bad(key, f"{_describe(tp)} {bound.describe(True)}", value)
+            return
+        if not all(bound.holds(v) for v in value) or value[0] > value[1]:
+            raise bad(key, f"[lo, hi] with lo <= hi, each {bound.describe(False)}", value)
+        return
+    integer = tp is int
+    if not bound.holds(value):
+        raise bad(key, f"{_describe(tp)} {bound.describe(integer)}", value)
+
+
+def _check_sources(r: Recipe, bad: BadFn) -> None:
     ident = r.sources.identities
     given = [k for k in ("path", "sample", "random") if getattr(ident, k) is not None]
     if len(given) != 1:
         raise bad("sources.identities", "exactly one of a bank path, {sample: N} or {random: N}", dataclasses.asdict(ident))
     if not r.sources.motions and not r.sources.motion_manifest:
         raise bad("sources.motions", "motion globs, 'builtin:synth' or sources.motion_manifest", [])
-    for key, rng in (("sampling.camera.distance_m", r.sampling.camera.distance_m), ("sampling.camera.fov_deg", r.sampling.camera.fov_deg)):
-        if rng[0] > rng[1] or rng[0] <= 0:
-            raise bad(key, "[lo, hi] with 0 < lo <= hi", list(rng))
+    for i, m in enumerate(r.sources.motions):
+        if not m.strip():
+            raise bad(f"sources.motions[{i}]", "a glob or file path", m)
+    paths = {"sources.identities": ident.path, "sources.motion_manifest": r.sources.motion_manifest,
+             "sources.motion_root": r.sources.motion_root, "sources.template": r.sources.template,
+             "split.lists": r.split.lists}
+    for key, value in paths.items():
+        if value is not None and not value.strip():
+            raise bad(key, "null or a file path", value)
+    jm = r.sources.joint_map
+    if jm != "auto":
+        from mocagen.retarget.maps import BUILTIN_MAPS
+
+        if jm not in BUILTIN_MAPS and Path(jm).suffix.lower() not in (".yaml", ".yml"):
+            raise bad("sources.joint_map", f"'auto', a built-in map ({', '.join(BUILTIN_MAPS)}) or a .yaml joint map file", jm)
+
+
+def _check_chunks(r: Recipe, bad: BadFn) -> None:
+    """HDF5 refuses chunks of 4 GiB or more: chunk_frames x the largest frame of a field."""
+    from mocagen.shards.schema import FRAME_FIELDS, frame_nbytes
+
+    w, h = r.render.resolution
+    sizes = frame_nbytes(r.render.channels, h, w)
+    comp = r.output.compression
+    for key, frames, image in (("output.compression.chunk_frames", comp.chunk_frames, True),
+                               ("output.compression.gt_chunk_frames", comp.gt_chunk_frames, False)):
+        biggest, name = max((n, f) for f, n in sizes.items() if FRAME_FIELDS[f].is_image == image)
+        if frames * biggest > MAX_CHUNK_BYTES:
+            most = MAX_CHUNK_BYTES // biggest
+            raise bad(key, f"an int in 1..{most} (HDF5 chunks under 4 GiB: {name} is {biggest} bytes a frame "
+                           f"at {w}x{h})", frames)
+
+
+def _check_output_dir(value: str, bad: BadFn) -> str:
+    """``~`` expanded; empty, the filesystem root and the home directory itself refused."""
+    if not value.strip():
+        raise bad("output.dir", "a dataset directory", value)
+    expanded = os.path.expanduser(value)
+    resolved = Path(expanded).resolve()
+    if resolved == Path(resolved.anchor):
+        raise bad("output.dir", "a dataset directory, not the filesystem root", value)
+    home = Path.home().resolve()
+    if resolved == home:
+        raise bad("output.dir", f"a dataset directory, not the home directory itself ({home})", value)
+    return expanded
 
 
 def _get(obj: Any, dotted: str) -> Any:

@@ -10,6 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from mocagen.motion.clip import MAX_CLIP_FRAMES
+from mocagen.sampling.camera import MIN_DEPTH_M, CameraSpec
+from mocagen.sampling.identities import MAX_RECIPE_IDENTITIES
 from mocagen.shards.schema import CHANNELS, CODECS
 
 
@@ -51,40 +54,16 @@ class Sources:
 
 
 @dataclass(frozen=True)
-class CameraSampling:
-    """Camera distribution (mocagen.sampling.camera.CameraSpec); ranges are uniform
-    [low, high] or one number.
-
-    azimuth_deg: around the body, 0 = in front. elevation_deg: above the horizon.
-    distance_m: camera to look-at point. fov_deg: vertical field of view of the full frame.
-    roll_deg: around the optical axis. person_px: longer side of the person's box in the
-    crop (None: [150, 180] scaled by resolution / 224). image_size: [width, height] of the
-    full frame filmed. projection: "perspective" or "orthographic". per: one camera per
-    "sequence" (MOCA; shared by its identities) or per "clip" (sequence, identity).
-    """
-
-    azimuth_deg: tuple[float, float] = (-180.0, 180.0)
-    elevation_deg: tuple[float, float] = (-10.0, 30.0)
-    distance_m: tuple[float, float] = (3.0, 8.0)
-    fov_deg: tuple[float, float] = (30.0, 60.0)
-    roll_deg: tuple[float, float] = (0.0, 0.0)
-    person_px: tuple[float, float] | None = None
-    image_size: tuple[int, int] = (1920, 1080)
-    projection: Literal["perspective", "orthographic"] = "perspective"
-    per: Literal["sequence", "clip"] = "sequence"
-
-
-@dataclass(frozen=True)
 class Sampling:
     """shapes_per_sequence: identities rendered per sequence (MOCA: 8).
     frame_stride: keep every n-th frame of the 30 fps clip.
     max_frames: cap per sequence after striding (None: all).
-    camera: CameraSampling."""
+    camera: mocagen.sampling.camera.CameraSpec."""
 
     shapes_per_sequence: int = 8
     frame_stride: int = 1
     max_frames: int | None = None
-    camera: CameraSampling = field(default_factory=CameraSampling)
+    camera: CameraSpec = field(default_factory=CameraSpec)
 
 
 @dataclass(frozen=True)
@@ -167,7 +146,78 @@ class Recipe:
     source_path: str = field(default="<recipe>", compare=False)
 
 
-# Value checks beyond types: dotted key -> (predicate, expected description).
+@dataclass(frozen=True)
+class Bound:
+    """Allowed numbers of a key: lo..hi, inclusive unless ``open_lo`` / ``open_hi``; None is
+    unbounded. Every number must also be finite. For a ``[lo, hi]`` range both ends obey the
+    bound and lo <= hi."""
+
+    lo: float | None = None
+    hi: float | None = None
+    open_lo: bool = False
+    open_hi: bool = False
+
+    def holds(self, x: float) -> bool:
+        if x != x or x in (float("inf"), float("-inf")):
+            return False
+        if self.lo is not None and (x <= self.lo if self.open_lo else x < self.lo):
+            return False
+        return not (self.hi is not None and (x >= self.hi if self.open_hi else x > self.hi))
+
+    def describe(self, integer: bool) -> str:
+        """``in 1..4096`` for ints, ``in (0, 180)`` / ``in [0, 1e+06]`` / ``> 0`` for numbers."""
+        lo, hi = (None if v is None else (int(v) if integer else v) for v in (self.lo, self.hi))
+        if integer and lo is not None and hi is not None:
+            return f"in {lo}..{hi}"
+        if lo is not None and hi is not None:
+            return f"in {'(' if self.open_lo else '['}{lo:g}, {hi:g}{')' if self.open_hi else ']'}"
+        if lo is not None:
+            return f"{'>' if self.open_lo else '>='} {lo:g}"
+        return f"{'<' if self.open_hi else '<='} {hi:g}" if hi is not None else "(finite)"
+
+
+SEED_MAX = 2**63 - 1
+MAX_SHAPES_PER_SEQUENCE = 1000
+MAX_IMAGE_SIDE = 16384
+MAX_CHUNK_FRAMES = 1024
+MAX_GT_CHUNK_FRAMES = 65536
+MAX_CHUNK_BYTES = 2**32 - 1  # HDF5's limit on one chunk
+MAX_SHARD_MB = 1_000_000.0
+MAX_WORKERS = 4096
+# Codec levels (output.compression.level) a codec accepts; lzf and none ignore it.
+CODEC_LEVELS: dict[str, tuple[int, int]] = {"zstd": (1, 22), "gzip": (0, 9)}
+
+# Every numeric key and its bound (ints: lo..hi; numbers and [lo, hi] ranges: finite and
+# within). tests/recipe/test_limits.py checks that every int / number key of Recipe is here;
+# the README's recipe table lists them. Cross-key rules (person_px <= the crop side, square
+# resolution, codec levels, chunk bytes, output.dir) are in mocagen.recipe.load._check_values.
+LIMITS: dict[str, Bound] = {
+    "seed": Bound(0, SEED_MAX),
+    "sources.identities.sample": Bound(1, MAX_RECIPE_IDENTITIES),
+    "sources.identities.random": Bound(1, MAX_RECIPE_IDENTITIES),
+    "sources.identities.seed": Bound(0, SEED_MAX),
+    "sampling.shapes_per_sequence": Bound(1, MAX_SHAPES_PER_SEQUENCE),
+    "sampling.frame_stride": Bound(1, MAX_CLIP_FRAMES),
+    "sampling.max_frames": Bound(1, MAX_CLIP_FRAMES),
+    "sampling.camera.azimuth_deg": Bound(-360.0, 360.0),
+    "sampling.camera.elevation_deg": Bound(-90.0, 90.0),
+    "sampling.camera.distance_m": Bound(MIN_DEPTH_M, 1000.0, open_lo=True),
+    "sampling.camera.fov_deg": Bound(0.0, 180.0, open_lo=True, open_hi=True),
+    "sampling.camera.roll_deg": Bound(-360.0, 360.0),
+    "sampling.camera.person_px": Bound(0.0, float(MAX_IMAGE_SIDE), open_lo=True),
+    "sampling.camera.image_size": Bound(1, MAX_IMAGE_SIDE),
+    "split.train_fraction": Bound(0.0, 1.0, open_lo=True, open_hi=True),
+    "split.train_sequences": Bound(1, None),
+    "split.train_identities": Bound(1, None),
+    "render.resolution": Bound(16, 4096),
+    "output.shard_size_mb": Bound(0.0, MAX_SHARD_MB, open_lo=True),
+    "output.compression.level": Bound(0, 22),
+    "output.compression.chunk_frames": Bound(1, MAX_CHUNK_FRAMES),
+    "output.compression.gt_chunk_frames": Bound(1, MAX_GT_CHUNK_FRAMES),
+    "parallel.workers": Bound(0, MAX_WORKERS),
+}
+
+# Value checks beyond types: dotted key -> allowed values.
 CHOICES: dict[str, tuple[str, ...]] = {
     "output.compression.codec": CODECS,
 }

@@ -34,7 +34,7 @@ from mocagen.body.rotations import (
 )
 from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
 from mocagen.errors import InputFileError
-from mocagen.motion.clip import RetargetedClip, SourceClip
+from mocagen.motion.clip import RetargetedClip, SourceClip, check_clip_length, resampled_frames
 from mocagen.motion.kinematics import forward_kinematics as source_fk
 from mocagen.retarget.contact import local_from_world, plant_feet
 from mocagen.retarget.maps import JointMap, get_map
@@ -65,7 +65,8 @@ class Transfer:
 def resample_source(clip: SourceClip, fps: float = TARGET_FPS) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Local rotations (T', J, 3, 3), root translation (T', 3), local translations or None at ``fps``."""
     T = clip.num_frames
-    n_out = int(np.floor((T - 1) * fps / clip.fps + 1e-6)) + 1 if T > 1 else 1
+    check_clip_length(clip.path, T, clip.fps)  # any reader: bounded before allocating
+    n_out = resampled_frames(T, clip.fps, fps)
     if T == 1 or abs(clip.fps - fps) < 1e-9:
         return clip.rotations, clip.root_translation, clip.local_translations
     x = np.arange(n_out) * (clip.fps / fps)

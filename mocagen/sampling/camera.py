@@ -23,38 +23,36 @@ camera to the projected joints; ``frame_cameras`` does T frames of a clip at onc
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
-from mocagen.errors import RecipeError, RenderError
+from mocagen.errors import RenderError
 
 PROJECTIONS = ("perspective", "orthographic")
 MIN_DEPTH_M = 0.05  # near clip of the renderer; a body closer than this cannot be framed
 
 
-@dataclass(frozen=True)
-class Uniform:
-    """A uniform distribution on [low, high] (low == high: a constant)."""
-
-    low: float
-    high: float
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.low) and np.isfinite(self.high)) or self.high < self.low:
-            raise RecipeError(f"camera range: expected low <= high (finite), found [{self.low}, {self.high}]")
-
-    def sample(self, rng: np.random.Generator) -> float:
-        return float(self.low) if self.high == self.low else float(rng.uniform(self.low, self.high))
+Range = tuple[float, float]
 
 
-def _u(low: float, high: float) -> Uniform:
-    return Uniform(float(low), float(high))
+def person_px_default(out_size: int) -> Range:
+    """The person's box side when ``person_px`` is None: [150, 180] px at 224, scaled."""
+    return (150.0 * out_size / 224.0, 180.0 * out_size / 224.0)
+
+
+def _draw(rng: np.random.Generator, r: Range) -> float:
+    """A uniform draw on [lo, hi]; lo == hi is a constant and draws nothing."""
+    return float(r[0]) if r[1] == r[0] else float(rng.uniform(r[0], r[1]))
 
 
 @dataclass(frozen=True)
 class CameraSpec:
-    """Distributions of the per-sequence camera (all uniform, degrees / metres / pixels).
+    """Distributions of the per-sequence camera: the recipe's ``sampling.camera`` section
+    (``mocagen.recipe.schema`` uses this class; its bounds are checked where the recipe is
+    loaded, ``mocagen.recipe.schema.LIMITS``). Ranges are uniform [low, high]; degrees,
+    metres, pixels.
 
     Attributes:
         azimuth_deg: rotation of the camera around the world Y axis through the look-at
@@ -63,56 +61,23 @@ class CameraSpec:
         distance_m: camera centre to look-at point.
         fov_deg: vertical field of view of the full frame (``image_size``).
         roll_deg: rotation around the optical axis.
-        person_px: longer side of the person's box in the output crop, pixels.
+        person_px: longer side of the person's box in the output crop, pixels (None:
+            ``person_px_default(out_size)``, [150, 180] scaled by out_size / 224).
         image_size: (width, height) of the full frame the camera films, pixels.
-        out_size: side of the square crop that is rendered, pixels.
         projection: "perspective" or "orthographic" (same scale at the look-at point).
+        per: one camera per "sequence" (MOCA; shared by its identities) or per "clip"
+            (sequence, identity); used by the builder (mocagen.pipeline.frames).
     """
 
-    azimuth_deg: Uniform = field(default_factory=lambda: _u(-180, 180))
-    elevation_deg: Uniform = field(default_factory=lambda: _u(-10, 30))
-    distance_m: Uniform = field(default_factory=lambda: _u(3.0, 8.0))
-    fov_deg: Uniform = field(default_factory=lambda: _u(30, 60))
-    roll_deg: Uniform = field(default_factory=lambda: _u(0, 0))
-    person_px: Uniform = field(default_factory=lambda: _u(150, 180))
+    azimuth_deg: tuple[float, float] = (-180.0, 180.0)
+    elevation_deg: tuple[float, float] = (-10.0, 30.0)
+    distance_m: tuple[float, float] = (3.0, 8.0)
+    fov_deg: tuple[float, float] = (30.0, 60.0)
+    roll_deg: tuple[float, float] = (0.0, 0.0)
+    person_px: tuple[float, float] | None = None
     image_size: tuple[int, int] = (1920, 1080)
-    out_size: int = 224
-    projection: str = "perspective"
-
-    def __post_init__(self) -> None:
-        if self.projection not in PROJECTIONS:
-            raise RecipeError(f"camera.projection: expected one of {PROJECTIONS}, found {self.projection!r}")
-        if self.distance_m.low <= MIN_DEPTH_M:
-            raise RecipeError(f"camera.distance_m: expected > {MIN_DEPTH_M} m, found {self.distance_m.low}")
-        if not (0 < self.fov_deg.low and self.fov_deg.high < 180):
-            raise RecipeError(f"camera.fov_deg: expected within (0, 180), found [{self.fov_deg.low}, {self.fov_deg.high}]")
-        if not 0 < self.person_px.low <= self.person_px.high <= self.out_size:
-            raise RecipeError(
-                f"camera.person_px: expected within (0, out_size={self.out_size}], found "
-                f"[{self.person_px.low}, {self.person_px.high}]"
-            )
-
-    @classmethod
-    def from_dict(cls, d: dict, where: str = "camera") -> CameraSpec:
-        """Build from a recipe mapping: ranges as [low, high] or a number; unknown keys raise."""
-        known = {f for f in cls.__dataclass_fields__}
-        kw: dict = {}
-        for key, value in d.items():
-            if key not in known:
-                raise RecipeError(f"{where}: unknown key {key!r}; expected one of {sorted(known)}")
-            if key in ("image_size",):
-                kw[key] = (int(value[0]), int(value[1]))
-            elif key in ("out_size",):
-                kw[key] = int(value)
-            elif key == "projection":
-                kw[key] = str(value)
-            elif isinstance(value, (int, float)):
-                kw[key] = _u(value, value)
-            elif isinstance(value, (list, tuple)) and len(value) == 2:
-                kw[key] = _u(*value)
-            else:
-                raise RecipeError(f"{where}.{key}: expected [low, high] or a number, found {value!r}")
-        return cls(**kw)
+    projection: Literal["perspective", "orthographic"] = "perspective"
+    per: Literal["sequence", "clip"] = "sequence"
 
 
 @dataclass(frozen=True)
@@ -238,7 +203,9 @@ def make_camera(
     )  # fmt: skip
 
 
-def sample_camera(rng: np.random.Generator, spec: CameraSpec | None = None, look_at: np.ndarray | None = None) -> Camera:
+def sample_camera(
+    rng: np.random.Generator, spec: CameraSpec | None = None, look_at: np.ndarray | None = None, out_size: int = 224
+) -> Camera:
     """Sample the camera of one sequence.
 
     Args:
@@ -246,14 +213,17 @@ def sample_camera(rng: np.random.Generator, spec: CameraSpec | None = None, look
         spec: distributions; None = CameraSpec() defaults.
         look_at: (3,) world point the camera aims at, e.g. the mean pelvis position of the
             sequence; default (0, 1, 0).
+        out_size: side of the square crop, pixels (person_px's default scales with it).
     """
     spec = spec or CameraSpec()
+    px = spec.person_px or person_px_default(out_size)
     # Fixed draw order, so adding a field later never reshuffles the others.
     az, el, dist, fov, roll, px = (
-        spec.azimuth_deg.sample(rng), spec.elevation_deg.sample(rng), spec.distance_m.sample(rng),
-        spec.fov_deg.sample(rng), spec.roll_deg.sample(rng), spec.person_px.sample(rng),
+        _draw(rng, spec.azimuth_deg), _draw(rng, spec.elevation_deg), _draw(rng, spec.distance_m),
+        _draw(rng, spec.fov_deg), _draw(rng, spec.roll_deg), _draw(rng, px),
     )  # fmt: skip
-    return make_camera(az, el, dist, fov, look_at, roll, px, spec.image_size, spec.out_size, spec.projection)
+    size = (int(spec.image_size[0]), int(spec.image_size[1]))
+    return make_camera(az, el, dist, fov, look_at, roll, px, size, int(out_size), spec.projection)
 
 
 def to_camera_frame(points: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:

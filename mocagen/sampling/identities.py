@@ -23,6 +23,8 @@ from mocagen.errors import InputFileError
 
 NUM_BETAS = 50
 MAX_IDENTITIES = 5_000_000  # refuse banks a malformed file could make us allocate beyond
+# Most identities a recipe may sample or draw ({sample: N} / {random: N}); MOCA uses 2,781.
+MAX_RECIPE_IDENTITIES = 100_000
 _NUMERIC_META = ("stature_m", "mass_kg", "bmi", "age_years")
 
 
