@@ -10,13 +10,9 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-import yaml
-
-from mocagen.errors import RecipeError
-from mocagen.recipe.load import dataclass_from_mapping
+from mocagen.recipe.load import dataclass_from_mapping, read_yaml_mapping
 from mocagen.train.data import AugmentConfig
 from mocagen.train.losses import LossWeights
 
@@ -100,12 +96,7 @@ def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str,
     raw: dict[str, Any] = {}
     source = str(path) if path is not None else "<defaults>"
     if path is not None:
-        try:
-            raw = yaml.safe_load(Path(path).read_text()) or {}
-        except OSError as exc:
-            raise RecipeError(f"{source}: cannot read ({exc})") from exc
-        except yaml.YAMLError as exc:
-            raise RecipeError(f"{source}: not valid YAML ({exc})") from exc
+        raw = read_yaml_mapping(path, "config")  # bounded, UTF-8, one-line errors (as recipes)
     for dotted, value in (overrides or {}).items():
         node = raw
         *heads, last = dotted.split(".")

@@ -131,3 +131,26 @@ def test_uppercase_suffix(tmp_path, small_bvh):
     p.write_text(small_bvh)
     assert load_motion(p).num_frames == 3
     assert np.isfinite(load_motion(p).offsets).all()
+
+
+def test_long_clip_is_refused_before_resampling(small_bvh):
+    # 3 rows and 'Frame Time: 100000' (a 5 KB file) would resample to 6,000,001 frames (4.5 GiB)
+    msg = _err(small_bvh.replace("Frame Time: .0333333", "Frame Time: 100000"))
+    assert msg == ("bad.bvh:32: expected a clip of at most 600 s (18000 frames at 30 fps), found 3 frames at "
+                   "1e-05 fps = 200000 s (6000001 frames at 30 fps)")
+    ok = parse_bvh("ok.bvh", small_bvh.replace("Frame Time: .0333333", "Frame Time: 300").encode())  # exactly 600 s
+    assert ok.num_frames == 3 and ok.fps == pytest.approx(1 / 300)
+
+
+def test_resampling_is_bounded_for_every_reader(small_bvh):
+    from mocagen.retarget.transfer import resample_source
+
+    clip = parse_bvh("slow.fbx", small_bvh.encode())
+    clip.fps = 0.001  # as an FBX or any other reader could declare
+    with pytest.raises(InputFileError) as info:
+        resample_source(clip)
+    assert str(info.value) == ("slow.fbx: expected a clip of at most 600 s (18000 frames at 30 fps), found 3 frames "
+                               "at 0.001 fps = 2000 s (60001 frames at 30 fps)")
+    clip.fps = 1 / 300
+    rot, root, _ = resample_source(clip)
+    assert rot.shape[0] == root.shape[0] == 18001

@@ -9,7 +9,7 @@ import pytest
 from mocagen.errors import RecipeError
 from mocagen.recipe import load_recipe, recipe_from_dict, recipe_hash
 
-BASE = {"sources": {"motions": "data/*.bvh", "identities": {"random": 4}}}
+BASE = {"sources": {"motions": "data/*.bvh", "identities": {"random": 16}}}
 
 
 def _write(tmp_path: Path, text: str) -> Path:
@@ -19,9 +19,9 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 
 def test_defaults_and_types(tmp_path: Path) -> None:
-    p = _write(tmp_path, "sources: {motions: 'a/*.bvh', identities: bank.csv}\nrender: {resolution: [512, 256]}\n")
+    p = _write(tmp_path, "sources: {motions: 'a/*.bvh', identities: bank.csv}\nrender: {resolution: [512, 512]}\n")
     r = load_recipe(p)
-    assert r.render.resolution == (512, 256)
+    assert r.render.resolution == (512, 512)
     assert r.sources.motions == ("a/*.bvh",)
     assert r.sources.identities.path == "bank.csv"
     assert r.sampling.shapes_per_sequence == 8
@@ -48,11 +48,11 @@ def test_unknown_section_lists_choices() -> None:
     [
         ({"render": {"resolution": 512}}, "render.resolution: expected [an int, an int], found 512"),
         ({"seed": "x"}, "seed: expected an int, found 'x'"),
-        ({"sampling": {"frame_stride": 0}}, "sampling.frame_stride: expected an int >= 1, found 0"),
+        ({"sampling": {"frame_stride": 0}}, "sampling.frame_stride: expected an int in 1..18000, found 0"),
         ({"parallel": {"backend": "dusk"}}, "did you mean 'dask'"),
         ({"render": {"channels": ["iuv", "deph"]}}, "did you mean 'depth'"),
         ({"output": {"compression": {"codec": "zstdd"}}}, "did you mean 'zstd'"),
-        ({"split": {"train_fraction": 1.5}}, "strictly between 0 and 1"),
+        ({"split": {"train_fraction": 1.5}}, "split.train_fraction: expected a number in (0, 1), found 1.5"),
         ({"strict": "yes"}, "strict: expected true/false"),
     ],
 )
@@ -66,8 +66,8 @@ def test_bad_values(patch: dict, needle: str) -> None:
 
 def test_overrides_and_hash() -> None:
     r0 = recipe_from_dict(BASE, "r.yaml")
-    r1 = recipe_from_dict(BASE, "r.yaml", ["render.resolution=[64, 48]", "parallel.workers=7", "sources.identities=bank.npz"])
-    assert r1.render.resolution == (64, 48)
+    r1 = recipe_from_dict(BASE, "r.yaml", ["render.resolution=[64, 64]", "parallel.workers=7", "sources.identities=bank.npz"])
+    assert r1.render.resolution == (64, 64)
     assert r1.parallel.workers == 7
     assert r1.sources.identities.path == "bank.npz"
     # parallel settings and output dir do not change the content hash; resolution does

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mocagen.errors import RecipeError, RenderError
+from mocagen.errors import RenderError
 from mocagen.sampling.camera import (
     CameraSpec,
-    Uniform,
     crop_intrinsics,
     fit_weak_perspective,
     frame_camera,
@@ -45,7 +44,7 @@ def test_azimuth_90_sees_left_side() -> None:
 
 
 def test_sample_camera_ranges_and_determinism() -> None:
-    spec = CameraSpec(elevation_deg=Uniform(5, 20), distance_m=Uniform(3, 4), person_px=Uniform(150, 180))
+    spec = CameraSpec(elevation_deg=(5.0, 20.0), distance_m=(3.0, 4.0), person_px=(150.0, 180.0))
     cams = [sample_camera(np.random.default_rng(s), spec) for s in range(50)]
     d = np.array([np.linalg.norm(c.center - [0, 1, 0]) for c in cams])
     assert d.min() >= 3 - 1e-9 and d.max() <= 4 + 1e-9
@@ -102,14 +101,12 @@ def test_crop_intrinsics_maps_edges() -> None:
 
 
 def test_errors() -> None:
-    with pytest.raises(RecipeError, match="projection"):
-        CameraSpec(projection="fisheye")
-    with pytest.raises(RecipeError, match="low <= high"):
-        Uniform(3, 1)
-    with pytest.raises(RecipeError, match="unknown key 'fov'"):
-        CameraSpec.from_dict({"fov": 3})
-    spec = CameraSpec.from_dict({"fov_deg": [40, 50], "distance_m": 5, "projection": "orthographic"})
-    assert spec.distance_m == Uniform(5, 5) and spec.projection == "orthographic"
+    # bad distributions (fov, ranges, unknown keys) are refused where the recipe is loaded:
+    # tests/recipe/test_limits.py; a constant range draws nothing from the generator
+    spec = CameraSpec(fov_deg=(40.0, 50.0), distance_m=(5.0, 5.0), projection="orthographic")
+    cam = sample_camera(np.random.default_rng(3), spec, out_size=112)
+    assert cam.distance_m == 5.0 and cam.projection == "orthographic" and cam.out_size == 112
+    assert 150 * 112 / 224 <= cam.person_px <= 180 * 112 / 224  # person_px None: scaled to the crop
     V = _body(np.random.default_rng(2))
     with pytest.raises(RenderError, match="from the camera"):
         frame_camera(make_camera(0, 0, 0.3, 45), V[:5], V)
