@@ -33,3 +33,26 @@ def test_every_recipe_key_is_in_the_readme() -> None:
     assert len(keys) > 30
     missing = [k for k in keys if f"`{k}`" not in section]
     assert not missing, f"recipe keys not documented in README (build section): {missing}"
+
+
+def test_every_bound_is_in_the_readme_table() -> None:
+    from mocagen.recipe.load import _hint
+    from mocagen.recipe.schema import LIMITS
+
+    text = README.read_text()
+    rows = {}
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`"):
+            rows.setdefault(cells[0].strip("`"), cells[2])
+    worded = {"seed": "`0..2^63-1`", "sources.identities.seed": None, "sources.identities.sample": None,
+              "sources.identities.random": None, "sampling.camera.person_px": "`(0, S]`",
+              "output.compression.level": "zstd `1..22`, gzip `0..9`, else `0..22`"}
+    assert "`1..100000`" in rows["sources.identities"] and "`0..2^63-1`" in rows["sources.identities"]
+    for key, bound in LIMITS.items():
+        if key in worded:
+            assert worded[key] is None or worded[key] in rows[key], key
+            continue
+        tp = str(_hint(key))
+        desc = bound.describe("int" in tp).removeprefix("in ")
+        assert f"`{desc}`" in rows[key], (key, desc, rows.get(key))
