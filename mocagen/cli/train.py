@@ -24,12 +24,18 @@ def _overrides(pairs: tuple[str, ...]) -> dict[str, object]:
 @click.option("--resume", is_flag=True, help="Continue from OUTPUT_DIR/ckpt-last.pt when it exists.")
 @click.option("--ablation", "ablation_dir", type=click.Path(file_okay=False), default=None,
               help="Train every loss combination (full, then each term dropped) into this directory and compare.")
+@click.option("--keep", type=click.IntRange(min=0), default=None, metavar="K",
+              help="Keep the newest K ckpt-STEP.pt files besides step 0 (default: output.keep, else all).")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
-def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | None, no_progress: bool) -> None:
+def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | None, keep: int | None,
+          no_progress: bool) -> None:  # fmt: skip
     """Train on the shards named in CONFIG (see README, "Reading shards and training")."""
     from mocagen.train.config import load_config
 
-    cfg = load_config(config, _overrides(sets))
+    overrides = _overrides(sets)
+    if keep is not None:
+        overrides["output.keep"] = keep
+    cfg = load_config(config, overrides)
     if ablation_dir is not None:
         from mocagen.train.ablation import run_ablation
 

@@ -73,11 +73,13 @@ class OptimConfig:
 
 @dataclass
 class OutputConfig:
-    """dir: run directory (checkpoints, losses.csv, config.json); checkpoint_every, log_every: steps."""
+    """dir: run directory (checkpoints, losses.csv, config.json); checkpoint_every, log_every: steps;
+    keep: newest ckpt-STEP.pt files kept besides step 0 (None: all)."""
 
     dir: str = "runs/densarac"
     checkpoint_every: int = 500
     log_every: int = 10
+    keep: int | None = None
 
 
 @dataclass

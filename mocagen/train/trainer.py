@@ -2,9 +2,14 @@
 
 Run directory (``output.dir``): ``config.json`` (resolved config), ``losses.csv`` (one
 row per logged step: step, epoch, every enabled term, total, disc, seconds),
-``ckpt-last.pt`` (model, discriminators, optimisers, step; written atomically every
-``checkpoint_every`` steps and at the end) and TensorBoard events under ``tb/`` when
-``torch.utils.tensorboard`` is importable.
+``ckpt-last.pt`` (model, discriminators, optimisers, step; written every
+``checkpoint_every`` steps and at the end; ``--resume`` continues from it), the learning
+curve's ``ckpt-STEP.pt`` (``STEP`` zero-padded to 7 digits; model and discriminators,
+no optimiser state) before the first step, every ``checkpoint_every`` steps and at the
+end, of which ``output.keep`` keeps the newest K besides step 0 (None: all), and
+TensorBoard events under ``tb/`` when ``torch.utils.tensorboard`` is importable. Every
+checkpoint is written atomically: a temporary file in the run directory, fsync, rename,
+fsync of the directory.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import csv
 import json
 import logging
 import os
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.body.template import Template, load_template
-from mocagen.errors import ShardError, require
+from mocagen.errors import RecipeError, ShardError, require
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig
@@ -32,6 +38,28 @@ from mocagen.train.render_torch import SoftRenderer
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 log = logging.getLogger(__name__)
 CKPT_NAME = "ckpt-last.pt"
+STEP_CKPT = re.compile(r"ckpt-(\d+)\.pt")
+
+
+def step_checkpoint_name(step: int) -> str:
+    return f"ckpt-{step:07d}.pt"
+
+
+def step_checkpoints(run_dir: str | os.PathLike[str]) -> list[tuple[int, Path]]:
+    """The run's ``ckpt-STEP.pt`` files as (step, path), by step."""
+    found = [(int(m.group(1)), p) for p in Path(run_dir).iterdir() if (m := STEP_CKPT.fullmatch(p.name))]
+    return sorted(found)
+
+
+def prune_step_checkpoints(run_dir: Path, keep: int | None) -> list[Path]:
+    """Delete all but the newest ``keep`` step checkpoints (step 0 is always kept); returns the deleted."""
+    if keep is None:
+        return []
+    later = [p for s, p in step_checkpoints(run_dir) if s > 0]
+    doomed = later[: max(len(later) - keep, 0)]
+    for p in doomed:
+        p.unlink()
+    return doomed
 
 
 def pick_device(name: str) -> Any:
@@ -99,15 +127,48 @@ def train_step(p: Parts, batch: dict[str, Any], cfg: TrainConfig) -> dict[str, f
     return out
 
 
-def save_checkpoint(path: Path, p: Parts, cfg: TrainConfig, step: int, epoch: int, template_hash: str) -> None:
+def _atomic_save(state: dict[str, Any], path: Path) -> None:
+    """torch.save to a temporary file in the same directory, fsync, rename over ``path``, fsync the directory."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.incomplete")
+    try:
+        with open(tmp, "wb") as fh:
+            torch.save(state, fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    try:
+        fd = os.open(path.parent, os.O_RDONLY)
+    except OSError:  # a directory that cannot be opened (some platforms): the rename is done
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def save_checkpoint(path: Path, p: Parts, cfg: TrainConfig, step: int, epoch: int, template_hash: str,
+                    optimisers: bool = True) -> None:  # fmt: skip
+    """Model, discriminators, step, epoch, resolved config (and the optimisers unless ``optimisers=False``)."""
     state = {
-        "model": p.model.state_dict(), "disc": p.disc.state_dict(), "opt_g": p.opt_g.state_dict(),
-        "opt_d": p.opt_d.state_dict(), "step": step, "epoch": epoch, "config_json": json.dumps(cfg.to_dict()),
-        "template_hash": template_hash,
+        "model": p.model.state_dict(), "disc": p.disc.state_dict(), "step": step, "epoch": epoch,
+        "config_json": json.dumps(cfg.to_dict()), "template_hash": template_hash,
     }  # fmt: skip
-    tmp = path.with_name(path.name + ".incomplete")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    if optimisers:
+        state.update(opt_g=p.opt_g.state_dict(), opt_d=p.opt_d.state_dict())
+    _atomic_save(state, path)
+
+
+def save_step_checkpoint(run_dir: Path, p: Parts, cfg: TrainConfig, step: int, epoch: int, template_hash: str) -> Path:
+    """``ckpt-STEP.pt`` (no optimiser state), then prune to ``output.keep``."""
+    path = run_dir / step_checkpoint_name(step)
+    save_checkpoint(path, p, cfg, step, epoch, template_hash, optimisers=False)
+    prune_step_checkpoints(run_dir, cfg.output.keep)
+    return path
 
 
 def load_checkpoint(path: str | os.PathLike[str], device: Any = "cpu") -> dict[str, Any]:
@@ -166,6 +227,8 @@ def make_loader(cfg: TrainConfig, template: Template, split_name: str, augment: 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[str, float]], None] | None = None) -> Path:
     """Train per ``cfg``; returns the checkpoint path. ``progress(step, losses)`` is called every step."""
+    if cfg.output.keep is not None and cfg.output.keep < 0:
+        raise RecipeError(f"output.keep: expected a count >= 0 (or null for all), found {cfg.output.keep}")
     run_dir = Path(cfg.output.dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     split = open_dataset(cfg.data.dataset)[cfg.data.split]
@@ -185,6 +248,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
     columns = [t for t in TERMS if cfg.loss.enabled(t)] + ["total"] + (["disc"] if cfg.loss.enabled("adv") else [])
     logger = _Logger(run_dir, columns, resume)
     t0 = time.perf_counter()
+    if step == 0 and not (run_dir / step_checkpoint_name(0)).exists():
+        save_step_checkpoint(run_dir, p, cfg, 0, epoch, template.content_hash)
     p.model.train()
     try:
         while step < total_steps:
@@ -200,8 +265,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
                     logger.write({"step": step, "epoch": epoch, **losses, "seconds": round(time.perf_counter() - t0, 3)})
                 if step % cfg.output.checkpoint_every == 0:
                     save_checkpoint(ckpt, p, cfg, step, epoch, template.content_hash)
+                    save_step_checkpoint(run_dir, p, cfg, step, epoch, template.content_hash)
             epoch += 1
     finally:
         logger.close()
     save_checkpoint(ckpt, p, cfg, step, epoch, template.content_hash)
+    if not (run_dir / step_checkpoint_name(step)).exists():
+        save_step_checkpoint(run_dir, p, cfg, step, epoch, template.content_hash)
     return ckpt

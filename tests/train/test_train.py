@@ -96,6 +96,9 @@ def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path)
     assert state["step"] == 9
     rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
     assert [int(r["step"]) for r in rows] == list(range(1, 10))
+    from mocagen.train.trainer import step_checkpoints
+
+    assert [s for s, _ in step_checkpoints(tmp_path)] == [0, 3, 6, 9]  # the resumed run keeps the first's
 
 
 def test_config_errors_name_key_and_near_miss(tmp_path):
@@ -128,7 +131,7 @@ def test_cli_train_progress_and_ablation(fake_dataset, template_file, tmp_path):
     assert "checkpoint:" in res.output and len((tmp_path / "run" / "losses.csv").read_text().splitlines()) == 3
     res = CliRunner().invoke(cmd, [str(p), "--set", "optim.steps=2", "--ablation", str(tmp_path / "abl")])
     assert res.exit_code == 0, res.output
-    header = res.output.strip().splitlines()[-12]
+    header = next(line for line in res.output.splitlines() if line.startswith("metric "))
     assert all(v in header for v in ("full", "-rpj", "-msk", "-adv", "-rec", "-rgr")), res.output
     results = json.loads((tmp_path / "abl" / "ablation.json").read_text())
     assert len(results) == 6 and all(r["frames"] == 16 for r in results.values())
