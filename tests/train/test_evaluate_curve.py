@@ -161,18 +161,21 @@ def test_geodesic_exact_at_small_and_large_angles():
 # ------------------------------------------------------------------ sampling, baseline
 
 
-def test_max_frames_samples_evenly(run4, fake_dataset, monkeypatch):
-    from mocagen.train.data import ShardDataset
-    from mocagen.train.evaluate import evaluate, sample_indices
+def test_max_frames_samples_evenly(run4, fake_dataset, template_file):
+    from mocagen.train.evaluate import evaluate, evaluate_mean, sample_indices
 
     assert sample_indices(16, 5).tolist() == [0, 4, 8, 11, 15]
     assert sample_indices(16, 40).tolist() == list(range(16)) and sample_indices(1000, 1).tolist() == [0]
-    seen: list[int] = []
-    orig = ShardDataset.__getitem__
-    monkeypatch.setattr(ShardDataset, "__getitem__", lambda self, i: (seen.append(int(i)), orig(self, i))[1])
     res = evaluate(run4 / "ckpt-0000004.pt", str(fake_dataset), "test", max_frames=5)
-    assert seen == [0, 4, 8, 11, 15]  # from both test clips, not the first 5 frames of the first
-    assert res["frames"] == 5 and res["frame_indices"] == seen and res["split_frames"] == 16
+    assert res["frames"] == 5 and res["frame_indices"] == [0, 4, 8, 11, 15] and res["split_frames"] == 16
+    # which frames were evaluated, seen through the metrics: the mean pose's body-joint error is
+    # the mean angle of the true rotations of exactly those frames (both test clips, not the first 5)
+    cfg = _cfg(fake_dataset, template_file, run4, 1, 1)
+    m = evaluate_mean(cfg, "test", max_frames=5)
+    split = open_dataset(fake_dataset)["test"]
+    ang = [np.degrees(np.linalg.norm(split.read(i, ["pose"])["pose"][SMPL24_INDEX[1:]], axis=-1)).mean() for i in range(16)]
+    assert m["body23_rot_deg"] == pytest.approx(np.mean([ang[i] for i in (0, 4, 8, 11, 15)]), rel=1e-4)
+    assert abs(m["body23_rot_deg"] - np.mean(ang[:5])) > 1e-3
 
 
 def test_baseline_mean_on_dataset_matches_hand_values(fake_dataset, template_file, tmp_path):
