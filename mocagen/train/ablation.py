@@ -1,8 +1,12 @@
 """Ablation runner: train the paper's loss combinations with one config and evaluate each.
 
-Variants: ``full`` (every term of the config on), then each of L_rpj, L_msk, L_adv, L_rec,
-L_rgr dropped in turn (``-rpj`` ...), the way DenseRaC's ablation table drops terms one at a
-time. Each variant trains into ``OUT/<variant>``; results go to ``OUT/ablation.json``.
+Variants: ``full`` (every term of the config on); each render-and-compare term dropped in
+turn (``-rpj``, ``-msk``, ``-adv``), the way DenseRaC's ablation table drops terms one at
+a time; ``supervised`` (only L_rec + L_rgr: what the render-and-compare terms add); and
+``-rec-rgr`` (no 3-D supervision: L_rpj + L_msk + L_adv alone, what render-and-compare
+learns by itself). Variants whose terms are all off in the config are left out. Each
+variant trains into ``OUT/<name>`` (``-`` written ``no_``); results go to
+``OUT/ablation.json``.
 """
 
 from __future__ import annotations
@@ -19,13 +23,29 @@ from mocagen.train.losses import TERMS
 from mocagen.train.trainer import train
 
 
+VARIANTS: dict[str, tuple[str, ...]] = {
+    "full": (),
+    "-msk": ("msk",),
+    "-adv": ("adv",),
+    "-rpj": ("rpj",),
+    "supervised": ("rpj", "msk", "adv"),
+    "-rec-rgr": ("rec", "rgr"),
+}
+
+
 def variants(cfg: TrainConfig) -> dict[str, TrainConfig]:
-    out = {"full": copy.deepcopy(cfg)}
-    for term in TERMS:
-        if cfg.loss.enabled(term):
-            v = copy.deepcopy(cfg)
+    """name -> config with the variant's terms switched off (variants that would switch off
+    nothing the config has on, or every term, are skipped; ``full`` is always there)."""
+    on = {t for t in TERMS if cfg.loss.enabled(t)}
+    out = {}
+    for name, off in VARIANTS.items():
+        dropped = on & set(off)
+        if name != "full" and (not dropped or dropped == on):
+            continue
+        v = copy.deepcopy(cfg)
+        for term in dropped:
             setattr(v.loss, term, 0.0)
-            out[f"-{term}"] = v
+        out[name] = v
     return out
 
 
@@ -37,7 +57,7 @@ def run_ablation(cfg: TrainConfig, out_dir: str | Path, split: str | None = None
     for name, v in variants(cfg).items():
         if only and name not in only:
             continue
-        v.output.dir = str(out_dir / name.replace("-", "no_"))
+        v.output.dir = str(out_dir / name.replace("-", "no_", 1).replace("-", "_no_"))
         if progress:
             progress(name)
         ckpt = train(v)

@@ -11,7 +11,7 @@ from mocagen.errors import require
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 nn: Any = torch.nn
 
-BACKBONES = ("resnet50", "resnet18", "tiny")
+BACKBONES = ("resnet50", "resnet18", "small", "tiny")
 
 
 class BasicBlock(nn.Module):
@@ -104,12 +104,56 @@ class TinyCNN(nn.Module):
         return torch.flatten(self.pool(self.features(x)), 1)
 
 
-def build_backbone(name: str) -> Any:
-    """``resnet50`` | ``resnet18`` | ``tiny`` -> module with ``feature_dim`` (randomly initialised)."""
+class SmallCNN(nn.Module):
+    """A CPU-sized encoder that keeps the body's layout: five stride-2 stages of two 3x3
+    convolutions (32, 64, 128, 192, 256 channels), then the 4 x 4 map is flattened (not
+    averaged) into a 512-D feature.
+
+    Why not global average pooling: articulated pose is *where* the parts are. A shallow
+    net whose pooled features are averaged over the image sees part histograms, which
+    give the global orientation and little else (the tiny backbone learned only the root).
+    The flattened map keeps a coarse position of every feature; with ``in_channels`` 29
+    (parts one-hot + U, V, see :class:`mocagen.train.model.DenseRaC`) the first layers need
+    not decode part numbers from one grey level.
+    """
+
+    def __init__(self, in_channels: int = 3, widths: tuple[int, ...] = (32, 64, 128, 192, 256), grid: int = 4,
+                 feature_dim: int = 512) -> None:  # fmt: skip
+        super().__init__()
+        layers: list[Any] = []
+        a = in_channels
+        for b in widths:
+            layers += [nn.Conv2d(a, b, 3, 2, 1, bias=False), nn.BatchNorm2d(b), nn.ReLU(inplace=True),
+                       nn.Conv2d(b, b, 3, 1, 1, bias=False), nn.BatchNorm2d(b), nn.ReLU(inplace=True)]  # fmt: skip
+            a = b
+        self.features = nn.Sequential(*layers)
+        self.pool = nn.AdaptiveAvgPool2d(grid)  # identity for 128 px inputs (128 / 2^5 = 4)
+        self.fc = nn.Sequential(nn.Linear(a * grid * grid, feature_dim), nn.ReLU(inplace=True))
+        self.feature_dim = feature_dim
+
+    def forward(self, x: Any) -> Any:
+        return self.fc(torch.flatten(self.pool(self.features(x)), 1))
+
+
+def build_backbone(name: str, in_channels: int = 3) -> Any:
+    """``resnet50`` | ``resnet18`` | ``small`` | ``tiny`` -> module with ``feature_dim``
+    (randomly initialised). ``in_channels``: 3 (I/24, U, V) or 29 (see mocagen.train.model.encode_iuv)."""
     if name not in BACKBONES:
         raise ValueError(f"backbone: expected one of {BACKBONES}, found {name!r}")
     if name == "tiny":
-        return TinyCNN()
+        net = TinyCNN()
+        if in_channels != 3:
+            net.features[0] = nn.Conv2d(in_channels, net.features[0].out_channels, 3, 2, 1, bias=False)
+        return net
+    if name == "small":
+        return SmallCNN(in_channels)
+    net = _resnet(name)
+    if in_channels != 3:
+        net.conv1 = nn.Conv2d(in_channels, 64, 7, 2, 3, bias=False)
+    return net
+
+
+def _resnet(name: str) -> Any:
     try:
         import torchvision.models as tvm  # type: ignore[import-not-found]
 

@@ -37,11 +37,14 @@ class DataConfig:
 
 @dataclass
 class ModelConfig:
-    """backbone: resnet50 | resnet18 | tiny; iterations: regressor updates; hidden: FC width."""
+    """backbone: resnet50 | resnet18 | small | tiny; iterations: regressor updates; hidden: FC
+    width; encoding: iuv (3 channels) | onehot (25 part channels + U, V); dropout: regressor."""
 
     backbone: str = "resnet50"
     iterations: int = 3
     hidden: int = 1024
+    encoding: str = "iuv"
+    dropout: float = 0.5
 
 
 @dataclass
@@ -57,11 +60,19 @@ class RenderConfig:
 
 @dataclass
 class OptimConfig:
-    """Adam; lr_generator, lr_discriminator; epochs, or steps when set (takes precedence);
-    seed of initialisation, shuffling and augmentation."""
+    """Adam; lr_generator, lr_discriminator; schedule: constant | cosine (both learning rates
+    decay to 0 over the run after ``warmup_steps`` of linear warm-up); weight_decay (AdamW
+    when > 0); disc_every: discriminator update every n generator steps; disc_r1: weight
+    of the discriminator's R1 gradient penalty on real samples (0 = off); epochs, or steps when set (takes precedence); seed of initialisation,
+    shuffling and augmentation."""
 
     lr_generator: float = 1e-5
     lr_discriminator: float = 1e-4
+    schedule: str = "constant"
+    warmup_steps: int = 0
+    weight_decay: float = 0.0
+    disc_every: int = 1
+    disc_r1: float = 0.0
     epochs: int = 30
     steps: int | None = None
     seed: int = 0

@@ -28,6 +28,9 @@ class LossWeights:
         adv: least-squares GAN loss of the pose and shape discriminators (generator side).
         rec: squared error of pelvis-relative 3-D joints, metres^2.
         rgr: squared error of [rotation matrices of theta, beta, camera].
+        rgr_pose, rgr_shape, rgr_cam: the weights of its three parts inside L_rgr: the
+            squared Frobenius error of the 58 rotation matrices (mean over joints), the mean
+            squared error of the 50 betas and of (s, tx, ty).
     """
 
     rpj: float = 1.0
@@ -35,6 +38,9 @@ class LossWeights:
     adv: float = 0.01
     rec: float = 10.0
     rgr: float = 1.0
+    rgr_pose: float = 1.0
+    rgr_shape: float = 1.0
+    rgr_cam: float = 1.0
 
     def enabled(self, term: str) -> bool:
         return float(getattr(self, term)) > 0.0
@@ -101,6 +107,7 @@ def generator_losses(pred: dict[str, Any], batch: dict[str, Any], body: Any, ren
         e_rot = ((pred["rotmat"] - batch["rotmat"]) ** 2).sum((-1, -2)).mean(-1)
         e_beta = ((pred["beta"] - batch["beta"]) ** 2).mean(-1)
         e_cam = ((pred["cam"] - batch["cam"]) ** 2).mean(-1)
-        out["rgr"] = _masked_mean(e_rot + e_beta + e_cam, batch["has_smpl"])
+        e = weights.rgr_pose * e_rot + weights.rgr_shape * e_beta + weights.rgr_cam * e_cam
+        out["rgr"] = _masked_mean(e, batch["has_smpl"])
     out["total"] = sum(getattr(weights, k) * v for k, v in out.items())
     return out

@@ -51,17 +51,48 @@ class Regressor(nn.Module):
         return params
 
 
+ENCODINGS = ("iuv", "onehot")
+
+
+def encode_iuv(image: Any, encoding: str) -> Any:
+    """(B, 3, H, W) network input (I/24, U, V) -> the backbone's input.
+
+    ``iuv``: as is (3 channels; what an ImageNet-pretrained ResNet's first layer takes).
+    ``onehot``: 29 channels, the 25 part indicators (background + 24 parts), U, V and the
+    pixel's normalised x, y in [-1, 1] (CoordConv, Liu et al. 2018). The same information,
+    but a part is one channel instead of one of 25 grey levels, and where a feature sits
+    is an input value rather than something the convolutions must infer from borders.
+    """
+    if encoding == "iuv":
+        return image
+    B, _, H, W = image.shape
+    parts = torch.round(image[:, 0] * 24.0).long().clamp(0, 24)
+    onehot = torch.nn.functional.one_hot(parts, 25).permute(0, 3, 1, 2).to(image.dtype)
+    ys = torch.linspace(-1.0, 1.0, H, device=image.device, dtype=image.dtype)
+    xs = torch.linspace(-1.0, 1.0, W, device=image.device, dtype=image.dtype)
+    grid = torch.stack(torch.meshgrid(xs, ys, indexing="xy"), 0).expand(B, 2, H, W)
+    return torch.cat([onehot, image[:, 1:], grid], 1)
+
+
+def encoded_channels(encoding: str) -> int:
+    return 3 if encoding == "iuv" else 29
+
+
 class DenseRaC(nn.Module):
     """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3)."""
 
-    def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024) -> None:
+    def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024,
+                 encoding: str = "iuv", dropout: float = 0.5) -> None:  # fmt: skip
         super().__init__()
+        if encoding not in ENCODINGS:
+            raise ValueError(f"model.encoding: expected one of {ENCODINGS}, found {encoding!r}")
         self.backbone_name = backbone
-        self.backbone = build_backbone(backbone)
-        self.regressor = Regressor(self.backbone.feature_dim, iterations, hidden)
+        self.encoding = encoding
+        self.backbone = build_backbone(backbone, encoded_channels(encoding))
+        self.regressor = Regressor(self.backbone.feature_dim, iterations, hidden, dropout)
 
     def forward(self, image: Any) -> dict[str, Any]:
-        p = self.regressor(self.backbone(image))
+        p = self.regressor(self.backbone(encode_iuv(image, self.encoding)))
         B = p.shape[0]
         rot = rot6d_to_matrix(p[:, : NUM_JOINTS * 6].reshape(B, NUM_JOINTS, 6))
         beta = p[:, NUM_JOINTS * 6 : NUM_JOINTS * 6 + NUM_BETAS]

@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import logging
+import math
 import os
 import re
 import time
@@ -97,18 +98,45 @@ class Parts:
 def build_parts(cfg: TrainConfig, template: Template, image_size: int) -> Parts:
     device = pick_device(cfg.device)
     torch.manual_seed(cfg.optim.seed)
-    model = DenseRaC(cfg.model.backbone, cfg.model.iterations, cfg.model.hidden).to(device)
+    m = cfg.model
+    model = DenseRaC(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout).to(device)
     disc = Discriminators().to(device)
     body = BodyModel(template).to(device)
     r = cfg.render
     renderer = SoftRenderer(template, cfg.data.render_res, image_size, r.samples, r.sigma, r.radius, r.gamma).to(device)
-    opt_g = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr_generator)
-    opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.optim.lr_discriminator)
+    o = cfg.optim
+    adam = torch.optim.AdamW if o.weight_decay > 0 else torch.optim.Adam
+    extra = {"weight_decay": o.weight_decay} if o.weight_decay > 0 else {}
+    opt_g = adam(model.parameters(), lr=o.lr_generator, **extra)
+    opt_d = torch.optim.Adam(disc.parameters(), lr=o.lr_discriminator)
+    if o.schedule not in ("constant", "cosine"):
+        raise ValueError(f"optim.schedule: expected constant or cosine, found {o.schedule!r}")
     return Parts(model, disc, body, renderer, opt_g, opt_d, device)
 
 
-def train_step(p: Parts, batch: dict[str, Any], cfg: TrainConfig) -> dict[str, float]:
-    """One generator step and (with L_adv on) one discriminator step; returns the loss values."""
+def lr_factor(step: int, total: int, schedule: str, warmup: int) -> float:
+    """Learning-rate multiplier at ``step`` (0-based) of ``total``: linear warm-up over
+    ``warmup`` steps, then 1 (``constant``) or a cosine decay to 0 at ``total`` (``cosine``)."""
+    if warmup > 0 and step < warmup:
+        return (step + 1) / warmup
+    if schedule == "cosine":
+        t = (step - warmup) / max(total - warmup, 1)
+        return 0.5 * (1.0 + math.cos(math.pi * min(max(t, 0.0), 1.0)))
+    return 1.0
+
+
+def set_learning_rates(p: Parts, cfg: TrainConfig, step: int, total: int) -> None:
+    """Both optimisers' rates at ``step`` (stateless, so a resumed run continues the schedule)."""
+    o = cfg.optim
+    f = lr_factor(step, total, o.schedule, o.warmup_steps)
+    for opt, base in ((p.opt_g, o.lr_generator), (p.opt_d, o.lr_discriminator)):
+        for group in opt.param_groups:
+            group["lr"] = base * f
+
+
+def train_step(p: Parts, batch: dict[str, Any], cfg: TrainConfig, step: int = 0) -> dict[str, float]:
+    """One generator step and (with L_adv on, every ``optim.disc_every`` steps) one
+    discriminator step; returns the loss values and D's mean real / fake scores."""
     batch = {k: v.to(p.device, non_blocking=True) for k, v in batch.items()}
     pred = p.model(batch["image"])
     terms = generator_losses(pred, batch, p.body, p.renderer, p.disc, cfg.loss)
@@ -116,15 +144,30 @@ def train_step(p: Parts, batch: dict[str, Any], cfg: TrainConfig) -> dict[str, f
     terms["total"].backward()
     p.opt_g.step()
     out = {k: float(v.detach()) for k, v in terms.items()}
-    if cfg.loss.enabled("adv"):
-        real = p.disc(batch["rotmat"], batch["beta"])
-        fake = p.disc(pred["rotmat"].detach(), pred["beta"].detach())
-        d_loss = lsgan_discriminator(real, fake)
-        p.opt_d.zero_grad(set_to_none=True)
-        d_loss.backward()
-        p.opt_d.step()
-        out["disc"] = float(d_loss.detach())
+    if cfg.loss.enabled("adv") and step % max(cfg.optim.disc_every, 1) == 0:
+        out.update(discriminator_step(p, batch, pred, cfg.optim.disc_r1))
     return out
+
+
+def discriminator_step(p: Parts, batch: dict[str, Any], pred: dict[str, Any], r1: float) -> dict[str, float]:
+    """LSGAN discriminator update with an R1 penalty ``r1 / 2 * E ||grad_x D(x_real)||^2``
+    (Mescheder et al. 2018): it keeps D smooth around the real poses, so D cannot saturate
+    (score 1 on every real, 0 on every fake) and its gradient stays useful to the generator."""
+    rot = batch["rotmat"].detach().requires_grad_(r1 > 0)
+    beta = batch["beta"].detach().requires_grad_(r1 > 0)
+    real = p.disc(rot, beta)
+    fake = p.disc(pred["rotmat"].detach(), pred["beta"].detach())
+    d_loss = lsgan_discriminator(real, fake)
+    total = d_loss
+    if r1 > 0:
+        grads = torch.autograd.grad(sum(r.sum() for r in real), (rot, beta), create_graph=True)
+        penalty = sum(g.pow(2).reshape(g.shape[0], -1).sum(1).mean() for g in grads)
+        total = d_loss + 0.5 * r1 * penalty
+    p.opt_d.zero_grad(set_to_none=True)
+    total.backward()
+    p.opt_d.step()
+    return {"disc": float(d_loss.detach()), "d_real": float(sum(r.detach().mean() for r in real) / len(real)),
+            "d_fake": float(sum(f.detach().mean() for f in fake) / len(fake))}  # fmt: skip
 
 
 def _atomic_save(state: dict[str, Any], path: Path) -> None:
@@ -245,7 +288,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
         log.info("resumed %s at step %d", ckpt, step)
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
     total_steps = cfg.optim.steps if cfg.optim.steps is not None else cfg.optim.epochs * len(loader)
-    columns = [t for t in TERMS if cfg.loss.enabled(t)] + ["total"] + (["disc"] if cfg.loss.enabled("adv") else [])
+    columns = [t for t in TERMS if cfg.loss.enabled(t)] + ["total"] + (["disc", "d_real", "d_fake"] if cfg.loss.enabled("adv") else [])
     logger = _Logger(run_dir, columns, resume)
     t0 = time.perf_counter()
     if step == 0 and not (run_dir / step_checkpoint_name(0)).exists():
@@ -257,7 +300,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
             for batch in loader:
                 if step >= total_steps:
                     break
-                losses = train_step(p, batch, cfg)
+                set_learning_rates(p, cfg, step, total_steps)
+                losses = train_step(p, batch, cfg, step)
                 step += 1
                 if progress is not None:
                     progress(step, losses)

@@ -132,7 +132,7 @@ def test_cli_train_progress_and_ablation(fake_dataset, template_file, tmp_path):
     res = CliRunner().invoke(cmd, [str(p), "--set", "optim.steps=2", "--ablation", str(tmp_path / "abl")])
     assert res.exit_code == 0, res.output
     header = next(line for line in res.output.splitlines() if line.startswith("metric "))
-    assert all(v in header for v in ("full", "-rpj", "-msk", "-adv", "-rec", "-rgr")), res.output
+    assert all(v in header for v in ("full", "-rpj", "-msk", "-adv", "supervised", "-rec-rgr")), res.output
     results = json.loads((tmp_path / "abl" / "ablation.json").read_text())
     assert len(results) == 6 and all(r["frames"] == 16 for r in results.values())
     assert "msk" not in (tmp_path / "abl" / "no_msk" / "losses.csv").read_text().splitlines()[0]
