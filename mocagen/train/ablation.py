@@ -22,7 +22,6 @@ from mocagen.train.evaluate import evaluate, format_table
 from mocagen.train.losses import TERMS
 from mocagen.train.trainer import train
 
-
 VARIANTS: dict[str, tuple[str, ...]] = {
     "full": (),
     "-msk": ("msk",),
