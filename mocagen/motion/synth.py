@@ -49,6 +49,8 @@ PARENTS = np.array([p for _, p, _ in _SKELETON], dtype=np.int64)
 _REST = np.array([pos for _, _, pos in _SKELETON], dtype=np.float64)
 OFFSETS = np.where(PARENTS[:, None] >= 0, _REST - _REST[np.maximum(PARENTS, 0)], _REST)
 _FEET = [NAMES.index(n) for n in ("LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase")]
+END_SITES = {NAMES.index(n): np.array(v) for n, v in (("LeftToeBase", (0, 0, 0.06)), ("RightToeBase", (0, 0, 0.06)),
+             ("HeadTop_End", (0, 0.02, 0)), ("LeftHandMiddle1", (0.03, -0.05, 0)), ("RightHandMiddle1", (-0.03, -0.05, 0)))}  # fmt: skip
 
 
 def _rot(x: np.ndarray | float = 0.0, y: np.ndarray | float = 0.0, z: np.ndarray | float = 0.0) -> np.ndarray:
@@ -217,7 +219,5 @@ def write_synth_clips(out_dir: str | os.PathLike[str]) -> list[Path]:
     out = []
     for name in CLIPS:
         rot, root = synth_clip(name)
-        end = {NAMES.index(n): np.array(v) for n, v in (("LeftToeBase", (0, 0, 0.06)), ("RightToeBase", (0, 0, 0.06)),
-               ("HeadTop_End", (0, 0.02, 0)), ("LeftHandMiddle1", (0.03, -0.05, 0)), ("RightHandMiddle1", (-0.03, -0.05, 0)))}  # fmt: skip
-        out.append(write_bvh(Path(out_dir) / f"{name}.bvh", NAMES, PARENTS, OFFSETS, rot, root, FPS, end))
+        out.append(write_bvh(Path(out_dir) / f"{name}.bvh", NAMES, PARENTS, OFFSETS, rot, root, FPS, END_SITES))
     return out
