@@ -150,9 +150,29 @@ def check(files: tuple[str, ...], joint_map: str | None, unit_scale: float | Non
 
 @motions.command("synth")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output directory.")
-def synth(out_dir: str) -> None:
-    """Write the built-in procedural clips (walk, run, jump, ...) as BVH into OUT."""
-    from mocagen.motion.synth import write_synth_clips
+@click.option("--n", "count", type=int, default=None, metavar="N",
+              help="Generate N clips of a motion set (synth-SEED-00000.bvh ...) instead of the 8 built-in clips.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Motion set seed (with --n).")
+@click.option("--start", type=int, default=0, show_default=True, help="First clip index (with --n).")
+@click.option("--workers", type=int, default=1, show_default=True, help="Processes (with --n; same bytes).")
+def synth(out_dir: str, count: int | None, seed: int, start: int, workers: int) -> None:  # fmt: skip
+    """Write the built-in procedural clips (walk, run, jump, ...) as BVH into OUT, or with
+    --n N the clips START .. START+N-1 of generated motion set SEED (README 'Generated motion sets')."""
+    import time
 
-    for path in write_synth_clips(out_dir):
-        click.echo(str(path))
+    if count is None:
+        from mocagen.motion.synth import write_synth_clips
+
+        for path in write_synth_clips(out_dir):
+            click.echo(str(path))
+        return
+    if count < 1 or start < 0 or workers < 1:
+        click.echo(f"error: motions synth: expected --n >= 1, --start >= 0, --workers >= 1, found "
+                   f"--n {count} --start {start} --workers {workers}", err=True)  # fmt: skip
+        sys.exit(2)
+    from mocagen.motion.synth_gen import write_generated
+
+    t0 = time.perf_counter()
+    paths = write_generated(out_dir, count, seed, start, workers)
+    click.echo(f"{len(paths)} clips of set {seed} ({paths[0].name} .. {paths[-1].name}) -> {out_dir} "
+               f"in {time.perf_counter() - t0:.1f} s")  # fmt: skip

@@ -25,9 +25,21 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from mocagen.motion.bvh_write import write_bvh
+from mocagen.motion.kinematics import end_site_positions, forward_kinematics
 from mocagen.motion.synth import END_SITES, FPS, NAMES, OFFSETS, PARENTS
-from mocagen.motion.synth_gestures import SIDES, UPPER, add, add_gestures, blend, bump, ease, keys, resting_style
+from mocagen.motion.synth_gestures import (
+    SIDES,
+    UPPER,
+    add,
+    add_gestures,
+    blend,
+    bump,
+    ease,
+    keys,
+    resting_style,
+)
 from mocagen.motion.synth_pose import LIMITS, J, clip_angles, joint_matrices, reach_m, solve_leg
+from mocagen.motion.units import vertical_extent
 
 GENERATOR_VERSION = 1
 PRE = 60  # frames simulated before frame 0 (a clip may start mid-stride), then dropped
@@ -130,8 +142,8 @@ def _locomote(c: _Clip, kind: str, a: int, b: int, lead: int, last: bool, moving
         v *= 1 - ease(t, T - ramp - 0.2, T - 0.2)
     # 1. Heading: a gentle curve, maybe one turn; on-the-spot turns for "turn".
     if kind == "turn":
-        omega = u(40, 75) * rng.choice([-1, 1]) * bump(t, t_go, t_go + 0.3, T - 0.4, T)
-        gate = np.abs(omega) / 90
+        omega = u(40, 70) * rng.choice([-1, 1]) * bump(t, t_go, t_go + 0.3, T - 0.4, T)
+        gate = np.clip(np.abs(omega) / 25, 0, 1)  # steps keep up with the turn (hip twist < ~30 deg)
     else:
         omega = np.full(n, u(-15, 15) * (0.5 if kind == "run" else 1.0) if mode == "fwd" else u(-8, 8))
         if mode == "fwd" and rng.random() < 0.45:
@@ -148,6 +160,9 @@ def _locomote(c: _Clip, kind: str, a: int, b: int, lead: int, last: bool, moving
     # 2. Footsteps: foot k lifts at phase k (Left on even k), swings 2(1 - beta) steps, and
     #    lands where the pelvis will be 45% into its stance.
     f = np.maximum((f0 + f1 * v) * gate, 1e-6)
+    if vs == 0:  # from standing: the next foot lifts as soon as the pelvis moves
+        c.phase = max(c.phase, c.next_step - 0.02)
+        c.next_step = int(np.ceil(c.phase))
     phi = c.phase + np.cumsum(f) / FPS
     tt = c.t[a:b]
 
@@ -156,7 +171,8 @@ def _locomote(c: _Clip, kind: str, a: int, b: int, lead: int, last: bool, moving
 
     swing_ph, k = 2 * (1 - beta), c.next_step
     while k <= phi[-1]:
-        t_lift, t_land = at(k), at(k + swing_ph)
+        t_lift = at(k)
+        t_land = max(at(k + swing_ph), t_lift + 0.2)
         if t_land > (tt[-1] - 0.1 if stop else np.inf):
             break
         t_ref = at(k + swing_ph + 0.9 * beta)
@@ -383,14 +399,14 @@ def _ankle_rolled(A: np.ndarray, yaw: np.ndarray, side: str, theta: np.ndarray) 
     r = np.radians(theta)
     rolled = np.stack([np.full_like(r, -ball_off[0]), -ball_off[1] * np.cos(r) + ball_off[2] * np.sin(r),
                        -ball_off[1] * np.sin(r) - ball_off[2] * np.cos(r)], -1)  # fmt: skip  # Rx(theta) @ -ball_off
-    return ball[:, None] + np.einsum("tab,gb->tga", Ry, rolled)
+    return ball[:, None] + rolled[None] @ np.swapaxes(Ry, -1, -2)
 
 
 def _stance_targets(side: str, R0: np.ndarray, p0: np.ndarray, hip_rel: np.ndarray, A: np.ndarray,
                     yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """Ankle targets (T, 3) and heel rise (T,) deg of a planted foot: the least roll onto
     the ball that lets the leg reach and keeps ankle dorsiflexion inside LIMITS."""
-    fine = np.linspace(0.0, 45.0, 181)
+    fine = np.linspace(0.0, 45.0, 91)
     ank = _ankle_rolled(A, yaw, side, fine)
     ok = np.linalg.norm(ank - (p0 + hip_rel)[:, None], axis=-1) <= REACH * 0.999
     fallback = np.where(ok.any(1), np.argmax(ok, 1), 0)
@@ -458,10 +474,32 @@ def _legs(c: _Clip, R0: np.ndarray, p0: np.ndarray) -> dict[str, np.ndarray]:
     return out
 
 
+MIN_EXTENT_M = 1.15  # BVH has no unit field: readers infer cm from the body's median height
+
+
+def _median_extent(rot: np.ndarray, root: np.ndarray) -> float:
+    """The body height the BVH reader's unit inference sees (same frame sampling)."""
+    sel = slice(None, None, max(1, len(rot) // 64))
+    wr, wp = forward_kinematics(PARENTS, rot[sel], root[sel], OFFSETS)
+    sites = end_site_positions(wr, wp, np.array(list(END_SITES)), np.array(list(END_SITES.values())))
+    return vertical_extent(np.concatenate([wp, sites], 1))
+
+
 def generate_clip(seed: int, index: int) -> tuple[np.ndarray, np.ndarray, dict[str, object]]:
     """Clip ``index`` of set ``seed``: local rotations (T, 25, 3, 3), root translation
-    (T, 3) metres, and what it holds ({"frames", "activities", "gestures"})."""
-    rng = np.random.default_rng([int(seed), int(index)])
+    (T, 3) metres, and what it holds ({"frames", "activities", "gestures", "attempt"}).
+    Drawn from ``default_rng([seed, index])``; a clip whose median body height would be
+    under MIN_EXTENT_M (bent over most of the time: read as inches) is drawn again from
+    ``default_rng([seed, index, attempt])``, attempt = 1, 2, 3."""
+    for attempt in range(4):
+        rng = np.random.default_rng([int(seed), int(index)] + ([attempt] if attempt else []))
+        rot, root, info = _draw_clip(rng)
+        if attempt == 3 or _median_extent(rot, root) >= MIN_EXTENT_M:
+            return rot, root, {**info, "attempt": attempt}
+    raise AssertionError("unreachable")
+
+
+def _draw_clip(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, dict[str, object]]:
     frames = int(np.clip(np.round(rng.lognormal(np.log(100.0), 0.35)), 60, 200))
     c = _Clip(rng, frames)
     program = _program(rng, frames)
@@ -476,7 +514,8 @@ def generate_clip(seed: int, index: int) -> tuple[np.ndarray, np.ndarray, dict[s
         else:
             _ACTIVITIES[kind](c, a, b, lead, last)
     gestures = add_gestures(rng, c.pose, PRE, c.n)
-    hips = clip_angles("Hips", np.stack([c.pitch, c.psi + c.yaw, c.roll], -1))
+    heading = (c.psi + c.yaw + 180.0) % 360.0 - 180.0  # free, but written in [-180, 180)
+    hips = clip_angles("Hips", np.stack([c.pitch, heading, c.roll], -1))
     R0 = joint_matrices("Hips", hips)
     p0 = c.P + c.off[:, :1] * _left(c.psi) + c.off[:, 2:] * _fwd(c.psi)
     p0[:, 1] = STAND_Y + c.off[:, 1]
@@ -491,10 +530,30 @@ def generate_clip(seed: int, index: int) -> tuple[np.ndarray, np.ndarray, dict[s
     return rot[PRE:], p0[PRE:], info
 
 
-def write_generated(out_dir: str | os.PathLike[str], n: int, seed: int, start: int = 0) -> list[Path]:
-    """Write clips ``start .. start + n - 1`` of set ``seed`` as ``<out_dir>/synth-<seed>-<index>.bvh``."""
-    out = []
-    for index in range(start, start + n):
-        rot, root, _ = generate_clip(seed, index)
-        out.append(write_bvh(Path(out_dir) / clip_name(seed, index), NAMES, PARENTS, OFFSETS, rot, root, FPS, END_SITES))
-    return out
+def write_clip(out_dir: str | os.PathLike[str], seed: int, index: int) -> Path:
+    """Write clip ``index`` of set ``seed`` as ``<out_dir>/synth-<seed>-<index:05d>.bvh`` (atomically)."""
+    rot, root, _ = generate_clip(seed, index)
+    return write_bvh(Path(out_dir) / clip_name(seed, index), NAMES, PARENTS, OFFSETS, rot, root, FPS, END_SITES)
+
+
+def _write_many(args: tuple[str, int, list[int]]) -> list[Path]:
+    out_dir, seed, indices = args
+    return [write_clip(out_dir, seed, i) for i in indices]
+
+
+def write_generated(out_dir: str | os.PathLike[str], n: int, seed: int, start: int = 0, workers: int = 1,
+                    skip_existing: bool = False) -> list[Path]:  # fmt: skip
+    """Write clips ``start .. start + n - 1`` of set ``seed`` into ``out_dir``; returns their
+    paths in index order. ``workers`` > 1 spreads them over processes (same bytes);
+    ``skip_existing`` keeps files already there (a cache)."""
+    paths = [Path(out_dir) / clip_name(seed, i) for i in range(start, start + n)]
+    todo = [start + k for k, p in enumerate(paths) if not (skip_existing and p.is_file())]
+    if workers <= 1 or len(todo) < 64:
+        _write_many((str(out_dir), seed, todo))
+        return paths
+    from concurrent.futures import ProcessPoolExecutor
+
+    chunks = [todo[k::workers * 4] for k in range(workers * 4)]
+    with ProcessPoolExecutor(workers) as pool:
+        list(pool.map(_write_many, [(str(out_dir), seed, c) for c in chunks if c]))
+    return paths

@@ -47,16 +47,17 @@ _MIRROR = np.array([1.0, -1.0, -1.0])
 J = {n: i for i, n in enumerate(NAMES)}
 
 
+_FRAMES = {f"{side}{j}": Rotation.from_euler("z", deg, degrees=True).as_matrix()
+           for side, deg in (("Left", 30.0), ("Right", -30.0)) for j in ("Arm", "ForeArm", "Hand")}  # fmt: skip
+
+
 def limits(name: str) -> tuple[Range, Range, Range]:
     """The (x, y, z) ranges of joint ``name`` in the left-side convention."""
     return LIMITS[name.replace("Right", "Left", 1) if name.startswith("Right") else name]
 
 
 def _frame(name: str) -> np.ndarray | None:
-    if name.endswith(("Arm", "ForeArm", "Hand")) and not name.endswith("UpLeg"):
-        deg = 30.0 if name.startswith("Left") else -30.0
-        return Rotation.from_euler("z", deg, degrees=True).as_matrix()
-    return None
+    return _FRAMES.get(name)
 
 
 def clip_angles(name: str, angles: np.ndarray) -> np.ndarray:
@@ -69,10 +70,8 @@ def clip_angles(name: str, angles: np.ndarray) -> np.ndarray:
 def joint_matrices(name: str, angles: np.ndarray) -> np.ndarray:
     """(T, 3) left-convention (x, y, z) degrees -> (T, 3, 3) local rotations of ``name``."""
     a = np.asarray(angles, np.float64).reshape(-1, 3) * (_MIRROR if name.startswith("Right") else 1.0)
-    if name == "Hips":
-        R = Rotation.from_euler("YXZ", a[:, [1, 0, 2]], degrees=True).as_matrix()
-    else:
-        R = Rotation.from_euler("XZY", a[:, [0, 2, 1]], degrees=True).as_matrix()
+    x, y, z = _rx(a[:, 0]), _ry(a[:, 1]), _rz(a[:, 2])
+    R = y @ x @ z if name == "Hips" else x @ z @ y
     B = _frame(name)
     return R if B is None else B @ R @ B.T
 
@@ -87,6 +86,12 @@ def joint_angles(name: str, R: np.ndarray) -> np.ndarray:
     else:
         a = Rotation.from_matrix(R).as_euler("XZY", degrees=True)[:, [0, 2, 1]]
     return a * (_MIRROR if name.startswith("Right") else 1.0)
+
+
+def _rz(deg: np.ndarray | float) -> np.ndarray:
+    r = np.radians(np.atleast_1d(deg))
+    c, s, z, o = np.cos(r), np.sin(r), np.zeros_like(r), np.ones_like(r)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
 
 
 # --- legs -------------------------------------------------------------------------

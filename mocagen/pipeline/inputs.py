@@ -70,6 +70,24 @@ def synth_motions(out_dir: Path) -> Path:
     return out_dir
 
 
+def generated_motions(spec: str, origin: str) -> list[Path]:
+    """``builtin:synth:N[:SEED]``: clips 0 .. N-1 of generated motion set SEED (default 0),
+    written on first use into ``$MOCAGEN_CACHE/synth/v<generator version>-seed<SEED>/``."""
+    from mocagen.body.template import cache_dir
+    from mocagen.motion import synth_gen
+
+    parts = spec.split(":")[2:]
+    try:
+        count, seed = int(parts[0]), int(parts[1]) if len(parts) == 2 else 0
+    except (ValueError, IndexError):
+        count, seed = 0, 0
+    if count < 1 or len(parts) > 2:
+        raise RecipeError(f"{origin}: sources.motions: expected 'builtin:synth:N' or 'builtin:synth:N:SEED' "
+                          f"with N >= 1, found {spec!r}")  # fmt: skip
+    folder = cache_dir() / "synth" / f"v{synth_gen.GENERATOR_VERSION}-seed{seed}"
+    return synth_gen.write_generated(folder, count, seed, workers=os.cpu_count() or 1, skip_existing=True)
+
+
 def resolve_input_path(recipe: Recipe, path: str) -> Path:
     """A recipe's input path: as given (absolute, ~, or relative to the working directory),
     else relative to the recipe's folder, else to its parent (a repository's recipes/)."""
@@ -93,6 +111,9 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
     for pattern in src.motions:
         if pattern == BUILTIN_SYNTH:
             files += sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))
+            continue
+        if pattern.startswith(BUILTIN_SYNTH + ":"):
+            files += generated_motions(pattern, origin)
             continue
         matched = [Path(p) for p in glob.glob(os.path.expanduser(pattern), recursive=True)]
         matched = [p for p in matched if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES]
