@@ -45,7 +45,7 @@ GENERATOR_VERSION = 1
 PRE = 60  # frames simulated before frame 0 (a clip may start mid-stride), then dropped
 ANKLE_Y = 0.075  # rest ankle height: a flat foot stands on the ground
 REACH = reach_m("Left")
-STAND_Y = ANKLE_Y + 0.024 + 0.985 * REACH  # pelvis height when standing, knees soft
+STAND_Y = ANKLE_Y + 0.024 + 0.993 * REACH  # pelvis height when standing, knees soft
 _SGN = {"Left": 1.0, "Right": -1.0}
 _THETA = np.linspace(0.0, 45.0, 46)  # heel rise (rolling onto the ball), degrees
 # kind -> (probability, shortest, longest seconds)
