@@ -62,7 +62,7 @@ def clip_name(seed: int, index: int) -> str:
     return f"synth-{seed}-{index:05d}.bvh"
 
 
-def _ry(deg: np.ndarray) -> np.ndarray:
+def _ry(deg: np.ndarray | float) -> np.ndarray:
     r = np.radians(np.atleast_1d(deg))
     c, s, z, o = np.cos(r), np.sin(r), np.zeros_like(r), np.ones_like(r)
     return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2)
@@ -102,7 +102,7 @@ class _Clip:
         self.pitch, self.roll, self.yaw = np.zeros(n), np.zeros(n), np.zeros(n)
         self.pose = resting_style(rng, n)
         self.swings: list[_Swing] = []
-        self.pos, self.heading, self.phase, self.v = np.zeros(3), rng.uniform(-180, 180), rng.integers(2) - 0.02, 0.0
+        self.pos, self.heading, self.phase, self.v = np.zeros(3), float(rng.uniform(-180, 180)), float(rng.integers(2)) - 0.02, 0.0
         self.next_step = int(np.ceil(self.phase))  # the foot that lifts next: Left on even steps
         self.width, self.toe_out = rng.uniform(0.08, 0.12), rng.uniform(0.0, 10.0)
         self.feet = {s: (self.stance_point(s, self.pos, self.heading), self.heading + _SGN[s] * self.toe_out) for s in SIDES}
@@ -211,7 +211,7 @@ def _squat(c: _Clip, a: int, b: int, lead: int, last: bool) -> None:
     t0, T = lead / FPS, t[-1]
     reps = 2 if T - t0 > 2.8 and c.rng.random() < 0.5 else 1
     d = (T - t0) / reps
-    amt = sum(bump(t, t0 + r * d, t0 + r * d + 0.45 * d, t0 + r * d + 0.55 * d, t0 + (r + 1) * d) for r in range(reps))
+    amt = np.sum([bump(t, t0 + r * d, t0 + r * d + 0.45 * d, t0 + r * d + 0.55 * d, t0 + (r + 1) * d) for r in range(reps)], 0)
     if last and c.rng.random() < 0.3:
         amt = np.maximum(amt, ease(t, T - 0.55 * d, T - 0.1 * d))
     depth = u(0.15, 0.4)
@@ -359,7 +359,8 @@ _ACTIVITIES = {"idle": _idle, "squat": _squat, "sit": _sit, "bend": _bend, "lung
 
 def _program(rng: np.random.Generator, frames: int) -> list[tuple[str, float, float]]:
     """Activities (kind, start s, end s) filling ``frames`` frames."""
-    total, t, out = frames / FPS, 0.0, []
+    total, t = frames / FPS, 0.0
+    out: list[tuple[str, float, float]] = []
     while total - t > 1e-6:
         left = total - t
         moving = bool(out) and out[-1][0] in GAITS  # one locomotion at a time: it ends standing
