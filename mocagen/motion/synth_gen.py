@@ -266,7 +266,7 @@ def _lunge(c: _Clip, a: int, b: int, lead: int, last: bool) -> None:
     t0, T = lead / FPS + u(0.05, 0.25), t[-1]
     side = SIDES[int(c.rng.integers(2))]
     A, yaw = c.feet[side]
-    L, step = u(0.45, 0.7), u(0.45, 0.6)
+    L, step = u(0.35, 0.55), u(0.45, 0.6)
     stay = last and c.rng.random() < 0.4
     c.swing(_Swing(side, c.t[a] + t0, c.t[a] + t0 + step, A + L * _fwd(c.heading), yaw, clear=u(0.05, 0.09)))
     back = T - step - 0.1
@@ -274,7 +274,7 @@ def _lunge(c: _Clip, a: int, b: int, lead: int, last: bool) -> None:
         c.swing(_Swing(side, c.t[a] + back, c.t[a] + back + step, A, yaw, clear=u(0.05, 0.09)))
     amt = _envelope(t, t0 + 0.6 * step, back + 0.3 * step, 0.4, stay)
     c.off[a:b, 2] += L * 0.45 * amt
-    c.off[a:b, 1] -= u(0.10, 0.2) * amt
+    c.off[a:b, 1] -= u(0.06, 0.14) * amt
     c.pitch[a:b] += u(0, 10) * amt
 
 
