@@ -13,6 +13,7 @@ from __future__ import annotations
 import glob
 import hashlib
 import json
+import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,6 +109,11 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
     if src.motion_manifest:
         return _read_motion_manifest(resolve_input_path(recipe, src.motion_manifest), out_dir, origin)
     files: list[Path] = []
+    for pattern in src.optional_motions:
+        matched = _glob_motions(pattern)
+        if not matched:
+            logging.getLogger(__name__).info("%s: sources.optional_motions: nothing matches %r", origin, pattern)
+        files += matched
     for pattern in src.motions:
         if pattern == BUILTIN_SYNTH:
             files += sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))
@@ -115,8 +121,7 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
         if pattern.startswith(BUILTIN_SYNTH + ":"):
             files += generated_motions(pattern, origin)
             continue
-        matched = [Path(p) for p in glob.glob(os.path.expanduser(pattern), recursive=True)]
-        matched = [p for p in matched if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES]
+        matched = _glob_motions(pattern)
         if not matched:
             raise RecipeError(f"{origin}: sources.motions: expected files matching {pattern!r} "
                               f"(suffix {', '.join(MOTION_SUFFIXES)}), found none; point it at your files with "
@@ -129,6 +134,11 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
                           f"found {str(root)!r} (leave it out to use their common parent)")
     out = [MotionInput(id=p.relative_to(root).as_posix(), path=str(p)) for p in files]
     return sorted(out, key=lambda m: m.id)
+
+
+def _glob_motions(pattern: str) -> list[Path]:
+    matched = [Path(p) for p in glob.glob(os.path.expanduser(pattern), recursive=True)]
+    return [p for p in matched if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES]
 
 
 def _common_root(files: list[Path]) -> Path:

@@ -397,9 +397,10 @@ def _check_sources(r: Recipe, bad: BadFn) -> None:
         raise bad("sources.identities", "exactly one of a bank path, {sample: N} or {random: N}", dataclasses.asdict(ident))
     if not r.sources.motions and not r.sources.motion_manifest:
         raise bad("sources.motions", "motion globs, 'builtin:synth' or sources.motion_manifest", [])
-    for i, m in enumerate(r.sources.motions):
-        if not m.strip():
-            raise bad(f"sources.motions[{i}]", "a glob or file path", m)
+    for key in ("motions", "optional_motions"):
+        for i, m in enumerate(getattr(r.sources, key)):
+            if not m.strip():
+                raise bad(f"sources.{key}[{i}]", "a glob or file path", m)
     paths = {"sources.identities": ident.path, "sources.motion_manifest": r.sources.motion_manifest,
              "sources.motion_root": r.sources.motion_root, "sources.template": r.sources.template,
              "split.lists": r.split.lists}

@@ -37,6 +37,8 @@ class Sources:
 
     motions: glob patterns or files (a string or a list), or ``builtin:synth`` (the
         procedural clips of ``mocagen motions synth``, written into OUT/inputs/motions).
+    optional_motions: globs like ``motions`` that may match nothing (a corpus that is only
+        on some machines, e.g. ``../shared/data/motion/**/*.bvh``): logged, not an error.
     motion_manifest: a JSON manifest (manifests/*.json) listing motion files with sha256;
         used instead of ``motions`` when set.
     motion_root: directory sequence ids are relative to (default: the common parent).
@@ -46,6 +48,7 @@ class Sources:
     """
 
     motions: tuple[str, ...] = ()
+    optional_motions: tuple[str, ...] = ()
     motion_manifest: str | None = None
     motion_root: str | None = None
     identities: IdentitySource = field(default_factory=IdentitySource)
