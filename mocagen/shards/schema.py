@@ -11,6 +11,11 @@ Layout of a shard (HDF5, every dataset has N = number of frames as first axis):
 * ``/clips/<name>`` for every entry of :data:`CLIP_FIELDS` (C = number of clips);
 * file attributes :data:`SHARD_ATTRS`.
 
+Every dataset is chunked with HDF5's ``fletcher32`` checksum after its codec: a damaged
+chunk fails the read (h5py raises OSError; the reader, a ShardError naming the file and
+dataset) instead of decoding to wrong values. Variable-length strings (``/clips/*_id``)
+are covered only by the shard's sha256 in the manifest.
+
 Conventions (also in the README, "Shard schema"):
 
 * World frame: metres, Y up, body faces +Z, person's left = +X (mocagen.body.skeleton).
@@ -145,6 +150,7 @@ SHARD_ATTRS: dict[str, tuple[str, str]] = {
     "width": ("int", "image width W, pixels"),
     "channels": ("str", "JSON list of the image channels present"),
     "compression": ("str", "JSON of the compression settings used"),
+    "codec_library": ("str", "library and version that encoded the chunks (same data + same library = same bytes)"),
     "skipped": ("str", "JSON list of the clips planned here but skipped, with reasons"),
 }
 

@@ -3,9 +3,22 @@
 ``ShardWriter(path, height=, width=, channels=, compression=, attrs=)`` writes
 ``path + ".incomplete"``; ``close()`` flushes, fsyncs, hashes and renames it to
 ``path``, so a file under its final name is always complete. ``abort()`` removes
-the partial file. Frames are buffered and written in whole chunks, so every
-HDF5 chunk is compressed exactly once (no chunk-cache thrash) and the bytes are
-the same whatever the order of calls that produced the same frames.
+the partial file.
+
+Byte-identical output. The same frames give the same file bytes, whatever the batching
+of the calls that delivered them and whatever else the writing process loaded:
+
+* Chunks are encoded here, not by HDF5's filter pipeline (see :class:`ChunkEncoder`),
+  and stored with ``write_direct_chunk``; the bytes depend on one codec library.
+* Frames are buffered and every chunk is written whole, once, one chunk per resize, in
+  one canonical order (by the row its chunk ends at, then field order), so the file
+  layout does not depend on how many frames each ``add_frames`` call carried.
+* No timestamps (``track_times=False``), attributes in a fixed order, the format
+  bounded by ``libver``.
+
+Integrity: every dataset carries HDF5's ``fletcher32`` checksum, one per chunk; HDF5
+verifies it on every read, so a flipped byte fails the read instead of decoding to
+wrong frames (the reader names file, dataset and rows).
 """
 
 from __future__ import annotations
@@ -34,6 +47,9 @@ from mocagen.shards.schema import (
 # Chunk cache per dataset while writing; whole-chunk writes need little, reads of a
 # full chunk of 512x512 IUV need 12 MiB.
 _RDCC_NBYTES = 64 << 20
+# Oldest file-format objects (readable by HDF5 >= 1.8), newest allowed v1.10: the format
+# of a shard does not follow the HDF5 version that writes it.
+_LIBVER = ("earliest", "v110")
 
 
 @dataclass(frozen=True)
@@ -49,8 +65,82 @@ class ShardInfo:
     identities: list[int]
 
 
+# Fletcher-32 as HDF5 computes it (H5_checksum_fletcher32): 16-bit big-endian words, an odd
+# last byte as the high byte of a last word, both sums mod 65535 with 0 kept for all-zero
+# input and 65535 for other multiples of 65535; HDF5 appends it little-endian.
+_F32_BLOCK = 1 << 20  # words per partial sum: products < 2**32, sums < 2**52
+
+
+def fletcher32(data: bytes | memoryview) -> int:
+    """HDF5's fletcher32 checksum of ``data`` (the 4 bytes its filter appends, as an int)."""
+    a = np.frombuffer(data, np.uint8)
+    if len(a) % 2:
+        a = np.concatenate([a, np.zeros(1, np.uint8)])
+    w = (a[0::2].astype(np.int64) << 8) | a[1::2]
+    m = len(w)
+    if m == 0 or not w.any():
+        return 0
+    s1 = int(w.sum()) % 65535
+    s2 = 0  # sum over i of the prefix sums = sum_j w_j * (m - j)
+    for lo in range(0, m, _F32_BLOCK):
+        weights = np.arange(m - lo, max(m - lo - _F32_BLOCK, 0), -1, dtype=np.int64) % 65535
+        s2 = (s2 + int(np.dot(w[lo : lo + _F32_BLOCK], weights))) % 65535
+    return ((s2 or 65535) << 16) | (s1 or 65535)
+
+
+class ChunkEncoder:
+    """Encodes whole chunks as HDF5's filter pipeline (shuffle, codec, fletcher32) would.
+
+    Why not let HDF5 compress: hdf5plugin's Zstd filter (libh5zstd.so) bundles zstd but
+    exports its ZSTD_* symbols and calls them through the PLT, so when a process has a
+    libzstd.so in its global symbol scope before the filter is loaded (Mesa pulls the
+    system libzstd in with the GL context), the filter binds part of its zstd to that
+    library: a render worker that created its GL context before ``import hdf5plugin``
+    wrote other bytes than one that imported hdf5plugin first (a resumed build reads a
+    shard first), for the same data. Here zstd is python-zstandard, whose zstd is linked
+    in with hidden symbols (nothing can interpose it), gzip is the interpreter's zlib;
+    the filter is used only to decode. The bytes then depend on the codec library alone
+    (its version is recorded in the shard attribute ``codec_library``), never on import
+    order or worker history. lzf and none go through HDF5 (its own code, no interposed
+    library); the fletcher32 of every codec is HDF5's checksum, computed by
+    :func:`fletcher32` for the chunks encoded here.
+    """
+
+    def __init__(self, compression: Compression) -> None:
+        self.codec = compression.codec
+        self.level = compression.level
+        self.library = ""
+        self._compress: Any = None
+        if self.codec == "zstd":
+            try:
+                import zstandard
+            except ImportError as exc:  # pragma: no cover - a core dependency
+                raise ShardError(f"output.compression.codec: zstd needs python-zstandard ({exc}); pip install zstandard") from exc
+            cctx = zstandard.ZstdCompressor(level=self.level, write_content_size=True, write_checksum=False, threads=0)
+            self._compress = cctx.compress
+            self.library = f"python-zstandard {zstandard.__version__} (zstd {zstandard.ZSTD_VERSION[0]}.{zstandard.ZSTD_VERSION[1]}.{zstandard.ZSTD_VERSION[2]})"
+        elif self.codec == "gzip":
+            import zlib
+
+            self._compress = lambda raw: zlib.compress(raw, self.level)
+            self.library = f"zlib {zlib.ZLIB_RUNTIME_VERSION}"
+
+    @property
+    def direct(self) -> bool:
+        """True when chunks are encoded here (zstd, gzip)."""
+        return self._compress is not None
+
+    def encode(self, chunk: np.ndarray, shuffle: bool) -> bytes:
+        """The stored bytes of one whole chunk (C-contiguous array of the chunk's shape)."""
+        raw = np.ascontiguousarray(chunk)
+        size = raw.dtype.itemsize
+        buf = raw.view(np.uint8).reshape(-1, size).T.tobytes() if shuffle and size > 1 else raw.tobytes()
+        body = self._compress(buf)
+        return body + fletcher32(body).to_bytes(4, "little")
+
+
 def filter_kwargs(compression: Compression, image: bool) -> dict[str, Any]:
-    """h5py ``create_dataset`` keyword arguments of a codec."""
+    """h5py ``create_dataset`` keyword arguments of a codec (with fletcher32 always)."""
     if compression.codec == "zstd":
         import hdf5plugin
 
@@ -60,11 +150,12 @@ def filter_kwargs(compression: Compression, image: bool) -> dict[str, Any]:
     elif compression.codec == "lzf":
         kw = {"compression": "lzf"}
     elif compression.codec == "none":
-        return {}
+        kw = {}
     else:
         raise ShardError(f"output.compression.codec: expected zstd, gzip, lzf or none, found {compression.codec!r}")
-    if not image and compression.gt_shuffle:
+    if not image and compression.gt_shuffle and compression.codec != "none":
         kw["shuffle"] = True
+    kw["fletcher32"] = True
     return kw
 
 
@@ -122,7 +213,8 @@ class ShardWriter:
         self.fields: list[FieldSpec] = fields_for_channels(self.channels)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp_path.unlink(missing_ok=True)
-        self._h5 = h5py.File(self.tmp_path, "w", rdcc_nbytes=_RDCC_NBYTES, locking=False)
+        self._encoder = ChunkEncoder(compression)
+        self._h5 = h5py.File(self.tmp_path, "w", rdcc_nbytes=_RDCC_NBYTES, locking=False, libver=_LIBVER)
         base = {
             "schema_version": SCHEMA_VERSION,
             "mocagen_version": __version__,
@@ -130,6 +222,7 @@ class ShardWriter:
             "width": self.width,
             "channels": json.dumps(list(self.channels)),
             "compression": json.dumps(asdict(compression), sort_keys=True),
+            "codec_library": self._encoder.library or f"hdf5 {h5py.version.hdf5_version}",
         }
         for key, val in {**base, **(attrs or {})}.items():
             self._h5.attrs[key] = val
@@ -210,23 +303,48 @@ class ShardWriter:
                 raise ShardError(f"{self.path}: field {spec.name}: expected shape {want}, found {tuple(got)}")
         return n
 
+    def _step(self, spec: FieldSpec) -> int:
+        return self.compression.chunk_frames if spec.is_image else self.compression.gt_chunk_frames
+
     def _flush(self, final: bool) -> None:
-        """Write each field's buffered frames in whole multiples of its chunk length."""
-        for spec in self.fields:
-            pending = self._pending[spec.name]
-            have = sum(len(p) for p in pending)
-            step = self.compression.chunk_frames if spec.is_image else self.compression.gt_chunk_frames
+        """Write the buffered frames in whole chunks (a last partial chunk when ``final``).
+
+        Chunks go one by one, ordered by the row they end at, then by field order: the
+        same frames give the same sequence of HDF5 calls however they were delivered.
+        """
+        jobs = []  # (end row, field number, spec, rows)
+        for k, spec in enumerate(self.fields):
+            have = sum(len(p) for p in self._pending[spec.name])
+            step = self._step(spec)
             count = have if final else (have // step) * step
             if count == 0:
                 continue
+            pending = self._pending[spec.name]
             data = np.concatenate(pending) if len(pending) > 1 else pending[0]
-            ds = self._datasets[spec.name]
-            lo = ds.shape[0]
-            ds.resize(lo + count, axis=0)
-            ds[lo : lo + count] = data[:count]
             self._pending[spec.name] = [data[count:]] if count < len(data) else []
+            lo = self._datasets[spec.name].shape[0]
+            for a in range(0, count, step):
+                rows = data[a : min(a + step, count)]
+                jobs.append((lo + a + len(rows), k, spec, rows))
+        for _end, _k, spec, rows in sorted(jobs, key=lambda j: (j[0], j[1])):
+            self._write_chunk(spec, rows)
         self._written = self._datasets["iuv"].shape[0]
         self._pending_frames = sum(len(p) for p in self._pending["iuv"])
+
+    def _write_chunk(self, spec: FieldSpec, rows: np.ndarray) -> None:
+        """Append ``rows`` (at most one chunk) at the end of dataset ``spec.name``."""
+        ds = self._datasets[spec.name]
+        lo, n, step = ds.shape[0], len(rows), self._step(spec)
+        ds.resize(lo + n, axis=0)
+        if not self._encoder.direct:
+            ds[lo : lo + n] = rows
+            return
+        if n < step:  # an edge chunk is stored whole, padded with the fill value (0)
+            full = np.zeros((step, *rows.shape[1:]), rows.dtype)
+            full[:n] = rows
+            rows = full
+        shuffle = bool(ds.shuffle)
+        ds.id.write_direct_chunk((lo,) + (0,) * (ds.ndim - 1), self._encoder.encode(rows, shuffle), 0)
 
     def close(self) -> ShardInfo:
         """Finish the file, fsync, hash and rename to the final name."""
@@ -237,8 +355,11 @@ class ShardWriter:
         for name, spec in CLIP_FIELDS.items():
             values = self._clips[name]
             data = np.array(values, dtype=object) if spec.dtype == "str" else np.asarray(values, dtype=spec.dtype).reshape(-1)
-            grp.create_dataset(name, data=data, dtype=numpy_dtype(spec) if spec.dtype == "str" else spec.dtype,
-                               track_times=False)
+            if spec.dtype == "str":
+                grp.create_dataset(name, data=data, dtype=numpy_dtype(spec), track_times=False)
+            else:  # chunked, for a fletcher32 checksum (HDF5 computes it: tiny datasets)
+                grp.create_dataset(name, data=data, dtype=spec.dtype, chunks=(max(len(data), 1),),
+                                   fletcher32=True, track_times=False)
         self._h5.attrs["num_frames"] = self._written
         self._h5.attrs["num_clips"] = len(self._clips["sequence_index"])
         self._h5.close()
