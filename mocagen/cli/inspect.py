@@ -14,6 +14,8 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
     import h5py
     import hdf5plugin  # noqa: F401 - Zstd shards
 
+    from mocagen.errors import ShardError
+    from mocagen.pipeline.checks import REPAIR
     from mocagen.pipeline.manifest import read_manifest
     from mocagen.shards.schema import SHARD_DIR
 
@@ -21,10 +23,18 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
     m = read_manifest(out)
     per_field: dict[str, int] = {}
     for s in m["shards"]:
-        with h5py.File(out / SHARD_DIR / s["name"], "r", locking=False) as f:
-            for name, ds in f.items():
-                if hasattr(ds, "id") and not isinstance(ds, h5py.Group):
-                    per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
+        path = out / SHARD_DIR / s["name"]
+        if not path.is_file():
+            raise ShardError(f"{path}: expected the shard the manifest lists, found no file; {REPAIR}")
+        try:
+            with h5py.File(path, "r", locking=False) as f:
+                for name, ds in f.items():
+                    if hasattr(ds, "id") and not isinstance(ds, h5py.Group):
+                        per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
+        except (OSError, KeyError) as exc:  # truncated or damaged file
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ShardError(f"{path}: expected a readable HDF5 shard of {s['bytes']} bytes, found "
+                             f"{path.stat().st_size} bytes that do not open ({reason}); {REPAIR}") from exc
     frames = max(int(m["frames"]), 1)
     return {
         "dir": str(out), "schema_version": m["schema_version"], "mocagen_version": m["mocagen_version"],

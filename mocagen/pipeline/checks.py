@@ -40,6 +40,11 @@ from mocagen.shards.schema import (
 )
 from mocagen.shards.writer import sha256_file
 
+# How to repair a damaged or incomplete dataset (validate's failures, inspect, the reader).
+REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir=OUT' again with the recipe that built it "
+          "(OUT/plan/recipe.json is its resolved form): shards missing or differing from their record "
+          "are rendered again, byte-identical; the others are kept")
+
 
 @dataclass(frozen=True)
 class Finding:
@@ -63,12 +68,14 @@ def check_files(out: Path, manifest: dict[str, Any]) -> list[Finding]:
             bad.append(f"{s['name']} missing")
         elif p.stat().st_size != s["bytes"] or sha256_file(p) != s["sha256"]:
             bad.append(f"{s['name']} sha256/size differs from the manifest")
-    found.append(Finding("hashes", not bad, "; ".join(bad[:5]) or f"{len(manifest['shards'])} shards match manifest sha256"))
+    detail = "; ".join(bad[:5]) + (f" (and {len(bad) - 5} more)" if len(bad) > 5 else "") + f"; {REPAIR}" if bad else ""
+    found.append(Finding("hashes", not bad, detail or f"{len(manifest['shards'])} shards match manifest sha256"))
     listed = {s["name"] for s in manifest["shards"]}
     extra = sorted(p.name for p in shard_dir.glob("*" + SHARD_SUFFIX) if p.name not in listed)
     partial = sorted(p.name for p in shard_dir.glob("*" + INCOMPLETE_SUFFIX))
     found.append(Finding("leftovers", not extra and not partial,
-                         f"unlisted {extra[:5]}, partial {partial[:5]}" if extra or partial else "no unlisted or partial shard files"))
+                         f"unlisted {extra[:5]}, partial {partial[:5]} (a build into this dir was interrupted: {REPAIR})"
+                         if extra or partial else "no unlisted or partial shard files"))
     return found
 
 
@@ -122,7 +129,8 @@ def check_schema(out: Path, manifest: dict[str, Any]) -> list[Finding]:
         except (OSError, KeyError, ValueError) as exc:
             errs = [f"unreadable ({exc})"]
         bad += [f"{s['name']}: {e}" for e in errs]
-    return [Finding("schema", not bad, "; ".join(bad[:5]) or f"{len(manifest['shards'])} shards follow schema v{SCHEMA_VERSION}")]
+    detail = "; ".join(bad[:5]) + f"; {REPAIR}" if bad else f"{len(manifest['shards'])} shards follow schema v{SCHEMA_VERSION}"
+    return [Finding("schema", not bad, detail)]
 
 
 def check_split(dataset: Any) -> list[Finding]:

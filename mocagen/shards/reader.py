@@ -5,6 +5,11 @@ A dataset directory holds ``manifest.json`` and ``shards/{split}-{index:05d}.h5`
 frames by global index within a split, and iterates clips. Every shard's
 ``schema_version`` is checked when the dataset is opened.
 
+Integrity: every chunk carries HDF5's fletcher32 checksum (schema), verified by HDF5
+on every read; a damaged chunk raises ShardError naming the file, the dataset and the
+rows, never wrong frames. ``open_dataset(root, verify=True)`` also checks each shard's
+sha256 against the manifest before anything is read (it reads every byte once).
+
 Multi-process data loaders: a :class:`Dataset` holds no open HDF5 handle until a
 frame is read, and reopens its handles in every new process (it remembers the pid
 that opened them; pickling drops them), so it can be handed to forked or spawned
@@ -80,6 +85,23 @@ class ShardMeta:
     clips: list[Clip] = field(default_factory=list)
 
 
+def damaged(path: Path, what: str, exc: BaseException) -> ShardError:
+    """The one-line error of a shard whose stored bytes fail to decode."""
+    reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return ShardError(f"{path}: {what}: expected intact data, found a chunk that fails its fletcher32 checksum "
+                      f"or does not decode (HDF5: {reason}); "
+                      f"rebuild it: run 'mocagen build' again with the recipe and output.dir of this dataset "
+                      f"(shards that differ from their record are rendered again)")
+
+
+def _read_rows(fh: Any, path: Path, name: str, rows: Any) -> np.ndarray:
+    try:
+        return np.asarray(fh[name][rows])
+    except OSError as exc:
+        where = "" if rows == () else f" rows {rows.start}..{rows.stop - 1}" if isinstance(rows, slice) else f" row {rows}"
+        raise damaged(path, f"dataset {name!r}{where}", exc) from exc
+
+
 def _attr(attrs: Any, key: str, path: Path, default: Any = None) -> Any:
     if key not in attrs:
         if default is not None:
@@ -97,27 +119,34 @@ def read_shard_meta(path: Path, split_hint: str | None = None) -> ShardMeta:
     except OSError as exc:
         raise ShardError(f"{path}: not a readable HDF5 shard ({exc})") from exc
     with fh:
-        version = int(_attr(fh.attrs, "schema_version", path))
-        if version != SCHEMA_VERSION:
-            raise ShardError(
-                f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
-                "rebuild the dataset with this mocagen or read it with the version that wrote it"
-            )
-        split = str(_attr(fh.attrs, "split", path, split_hint or ""))
-        n = int(fh["iuv"].shape[0]) if "iuv" in fh else 0
-        meta = ShardMeta(
-            path=path, split=split, index=int(_attr(fh.attrs, "shard_index", path, -1)), num_frames=n,
-            height=int(_attr(fh.attrs, "height", path)), width=int(_attr(fh.attrs, "width", path)),
-            channels=tuple(json.loads(_attr(fh.attrs, "channels", path, '["iuv"]'))),
-            fields=tuple(k for k in FRAME_FIELDS if k in fh),
-            attrs={k: _attr(fh.attrs, k, path) for k in fh.attrs},
-        )  # fmt: skip
-        if "iuv" not in fh:
-            raise ShardError(f"{path}: dataset 'iuv': expected (N, H, W, 3) uint8, found none")
-        for name in meta.fields:
-            if fh[name].shape[0] != n:
-                raise ShardError(f"{path}: dataset {name!r}: expected {n} rows like 'iuv', found {fh[name].shape[0]}")
-        meta.clips = _read_clips(fh, meta)
+        try:
+            return _shard_meta(fh, path, split_hint)
+        except (OSError, KeyError) as exc:  # a damaged header, clip table or link
+            raise damaged(path, "header", exc) from exc
+
+
+def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
+    version = int(_attr(fh.attrs, "schema_version", path))
+    if version != SCHEMA_VERSION:
+        raise ShardError(
+            f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
+            "rebuild the dataset with this mocagen or read it with the version that wrote it"
+        )
+    split = str(_attr(fh.attrs, "split", path, split_hint or ""))
+    n = int(fh["iuv"].shape[0]) if "iuv" in fh else 0
+    meta = ShardMeta(
+        path=path, split=split, index=int(_attr(fh.attrs, "shard_index", path, -1)), num_frames=n,
+        height=int(_attr(fh.attrs, "height", path)), width=int(_attr(fh.attrs, "width", path)),
+        channels=tuple(json.loads(_attr(fh.attrs, "channels", path, '["iuv"]'))),
+        fields=tuple(k for k in FRAME_FIELDS if k in fh),
+        attrs={k: _attr(fh.attrs, k, path) for k in fh.attrs},
+    )  # fmt: skip
+    if "iuv" not in fh:
+        raise ShardError(f"{path}: dataset 'iuv': expected (N, H, W, 3) uint8, found none")
+    for name in meta.fields:
+        if fh[name].shape[0] != n:
+            raise ShardError(f"{path}: dataset {name!r}: expected {n} rows like 'iuv', found {fh[name].shape[0]}")
+    meta.clips = _read_clips(fh, meta)
     return meta
 
 
@@ -131,7 +160,7 @@ def _read_clips(fh: Any, meta: ShardMeta) -> list[Clip]:
     count = int(g["frame_start"].shape[0])
     if count > _MAX_CLIPS:
         raise ShardError(f"{meta.path}: clips: expected at most {_MAX_CLIPS}, found {count}")
-    cols = {k: g[k][()] for k in CLIP_FIELDS}
+    cols = {k: _read_rows(fh, meta.path, f"clips/{k}", ()) for k in CLIP_FIELDS}
     clips = []
     for i in range(count):
         row, num = int(cols["frame_start"][i]), int(cols["num_frames"][i])
@@ -147,8 +176,9 @@ def _read_clips(fh: Any, meta: ShardMeta) -> list[Clip]:
     return clips
 
 
-def _manifest_shard_names(manifest: Any) -> list[str]:
-    """Every shard file name the manifest lists (any dict with a ``name`` ending .h5)."""
+def _manifest_shard_names(manifest: Any, digests: dict[str, str] | None = None) -> list[str]:
+    """Every shard file name the manifest lists (any dict with a ``name`` ending .h5);
+    fills ``digests`` with name -> sha256 where the manifest gives one."""
     found: list[str] = []
 
     def walk(node: Any) -> None:
@@ -156,6 +186,8 @@ def _manifest_shard_names(manifest: Any) -> list[str]:
             name = node.get("name") or node.get("file")
             if isinstance(name, str) and name.endswith(SHARD_SUFFIX):
                 found.append(Path(name).name)
+                if digests is not None and isinstance(node.get("sha256"), str):
+                    digests[Path(name).name] = node["sha256"]
             for v in node.values():
                 walk(v)
         elif isinstance(node, list):
@@ -229,7 +261,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
         if absent:
             raise ShardError(f"{self.shards[k].path}: fields {absent}: not in this split (has {list(self.fields)})")
         fh = self._file(k)
-        out = {name: np.asarray(fh[name][row]) for name in names}
+        out = {name: _read_rows(fh, self.shards[k].path, name, row) for name in names}
         out["index"] = np.asarray(int(index) % max(len(self), 1))
         return out
 
@@ -247,7 +279,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
         k, row = self.locate(clip.start)
         names = self.fields if fields is None else tuple(fields)
         fh = self._file(k)
-        return {name: np.asarray(fh[name][row : row + clip.num_frames]) for name in names}
+        return {name: _read_rows(fh, self.shards[k].path, name, slice(row, row + clip.num_frames)) for name in names}
 
     def iter_clips(self, fields: Sequence[str] | None = None) -> Iterator[tuple[Clip, dict[str, np.ndarray]]]:
         for clip in self._clips:
@@ -294,11 +326,13 @@ class Dataset:
             s.close()
 
 
-def open_dataset(root: str | os.PathLike[str]) -> Dataset:
+def open_dataset(root: str | os.PathLike[str], verify: bool = False) -> Dataset:
     """Open a ``mocagen build`` output directory (``manifest.json`` + ``shards/``).
 
     Raises ShardError naming the file when the manifest is missing or unreadable, a
-    shard it lists is missing, or a shard is of another schema version.
+    shard it lists is missing or damaged, or a shard is of another schema version.
+    Damaged chunks are detected by their fletcher32 checksum when read; ``verify=True``
+    also compares every shard's sha256 with the manifest first (reads every byte once).
     """
     root = Path(root)
     mpath = root / MANIFEST_NAME
@@ -315,12 +349,22 @@ def open_dataset(root: str | os.PathLike[str]) -> Dataset:
             "rebuild the dataset with this mocagen"
         )
     shard_dir = root / SHARD_DIR
-    names = _manifest_shard_names(manifest)
+    digests: dict[str, str] = {}
+    names = _manifest_shard_names(manifest, digests)
     if names:
         missing = [n for n in names if not (shard_dir / n).is_file()]
         if missing:
             raise ShardError(f"{shard_dir}: manifest lists {len(names)} shards, missing {missing[:5]}")
         paths = [shard_dir / n for n in names]
+        if verify:
+            from mocagen.shards.writer import sha256_file
+
+            for p in paths:
+                want = digests.get(p.name)
+                if want is not None and sha256_file(p) != want:
+                    raise ShardError(f"{p}: sha256: expected {want[:16]}... (manifest), found {sha256_file(p)[:16]}...; "
+                                     "the shard is damaged: run 'mocagen build' again with the recipe and output.dir "
+                                     "of this dataset (it renders such shards again)")
     else:
         paths = sorted(p for p in shard_dir.glob(f"*{SHARD_SUFFIX}") if not p.name.endswith(INCOMPLETE_SUFFIX))
     shards = [read_shard_meta(p, split_hint=p.name.split("-")[0]) for p in paths]
