@@ -98,3 +98,79 @@ def test_dask_scheduler_gives_identical_shards(tmp_path: Path, motion_dir: Path,
     assert str(os.getpid()) not in log["max_rss_mb_per_worker"]  # shards were written by the cluster's workers
     assert _hashes(a / "out") == _hashes(b / "out")
     assert (a / "out" / "manifest.json").read_bytes() == (b / "out" / "manifest.json").read_bytes()
+
+
+# -- the README's promise with the real renderer: kill -9 twice, resume; rm a shard, repair --
+
+SMOKE = Path(__file__).resolve().parents[2] / "recipes" / "smoke.yaml"
+# 8 sequences x 1 body x 4 frames, one clip a shard: 8 shards of 4 frames.
+SMOKE_SET = ["--set", "sampling.max_frames=4", "--set", "sampling.shapes_per_sequence=1", "--set", "output.shard_size_mb=0.1"]
+
+
+def _smoke(out: Path, **popen: object) -> subprocess.Popen:
+    args = [sys.executable, "-m", "mocagen", "build", str(SMOKE), "--no-progress", "--set", f"output.dir={out}",
+            *SMOKE_SET, "--workers", "2", "--backend", "local"]
+    return subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, **popen)
+
+
+def _finish(out: Path) -> None:
+    proc = _smoke(out)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+
+
+def _kill_after(out: Path, published: int) -> int:
+    """Start a build and kill -9 it (driver and workers: its whole session) once
+    ``published`` shards exist under their final names; returns how many there were."""
+    shards = out / "shards"
+    proc = _smoke(out, start_new_session=True)
+    deadline = time.monotonic() + 300
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            done = len(list(shards.glob("*.h5"))) if shards.is_dir() else 0
+            if done >= published:
+                os.killpg(proc.pid, signal.SIGKILL)
+                break
+            time.sleep(0.02)
+    finally:
+        proc.wait()
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # workers that outlived the group kill
+        except ProcessLookupError:
+            pass
+    assert proc.returncode == -signal.SIGKILL, "the build finished before it could be killed"
+    return len(list(shards.glob("*.h5")))
+
+
+@pytest.mark.gl
+def test_real_build_killed_twice_resumes_byte_identical(tmp_path: Path, template) -> None:  # noqa: ARG001
+    """kill -9 at two points, resume: every shard's sha256 and manifest.json are those of
+    an uninterrupted build. A resumed worker reads shards (importing hdf5plugin) before it
+    creates its GL context, a fresh one the other way round: the bytes must not care."""
+    from mocagen.errors import RenderError
+    from mocagen.render.platforms import get_context
+
+    try:
+        get_context()
+    except RenderError as exc:
+        pytest.skip(f"no off-screen GL: {exc}")
+    clean, run = tmp_path / "clean", tmp_path / "run"
+    _finish(clean)
+    ref = _hashes(clean)
+    assert len(ref) == 8
+    first = _kill_after(run, 2)
+    assert 2 <= first < len(ref)
+    assert not (run / "manifest.json").exists()
+    second = _kill_after(run, first + 2)
+    assert first + 2 <= second < len(ref)
+    _finish(run)
+    assert _hashes(run) == ref
+    assert (run / "manifest.json").read_bytes() == (clean / "manifest.json").read_bytes()
+    assert not list((run / "shards").glob("*.incomplete"))
+
+    # repair: rm one shard (not the first, so the worker reads others before rendering it)
+    victim = sorted(ref)[-1]
+    (run / "shards" / victim).unlink()
+    _finish(run)
+    assert _hashes(run) == ref
+    assert (run / "manifest.json").read_bytes() == (clean / "manifest.json").read_bytes()
