@@ -174,3 +174,36 @@ def test_real_build_killed_twice_resumes_byte_identical(tmp_path: Path, template
     _finish(run)
     assert _hashes(run) == ref
     assert (run / "manifest.json").read_bytes() == (clean / "manifest.json").read_bytes()
+
+
+def test_flipped_shard_fails_validate_with_the_repair_and_the_rerun_repairs_it(
+        tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    """A byte flipped in the middle of a chunk: the reader names file and dataset, validate
+    fails saying which command repairs it, and that command gives the shard back."""
+    import h5py
+
+    from mocagen.errors import ShardError
+    from mocagen.pipeline.checks import validate_dataset
+    from mocagen.shards.reader import open_dataset
+
+    path = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    build(load_recipe(path), progress=False)
+    out = tmp_path / "out"
+    ref = _hashes(out)
+    shard = out / "shards" / "train-00000.h5"
+    with h5py.File(shard, "r") as f:
+        info = f["joints2d"].id.get_chunk_info(0)
+    with open(shard, "r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 2)
+        b = fh.read(1)
+        fh.seek(-1, 1)
+        fh.write(bytes([b[0] ^ 0xFF]))
+    with pytest.raises(ShardError, match=r"train-00000\.h5: dataset 'joints2d' row 0: .*fletcher32"):
+        open_dataset(out)["train"].read(0)
+    failed = [f for f in validate_dataset(out, sample=4) if not f.ok]
+    assert [f.check for f in failed] == ["hashes"]
+    assert "train-00000.h5 sha256/size differs" in failed[0].detail
+    assert "repair: run 'mocagen build RECIPE --set output.dir=OUT' again" in failed[0].detail
+    build(load_recipe(path), progress=False)
+    assert _hashes(out) == ref
+    assert all(f.ok for f in validate_dataset(out, sample=4))
