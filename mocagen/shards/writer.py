@@ -359,7 +359,7 @@ class ShardWriter:
                 grp.create_dataset(name, data=data, dtype=numpy_dtype(spec), track_times=False)
             else:  # chunked, for a fletcher32 checksum (HDF5 computes it: tiny datasets)
                 grp.create_dataset(name, data=data, dtype=spec.dtype, chunks=(max(len(data), 1),),
-                                   fletcher32=True, track_times=False)
+                                   maxshape=(None,), fletcher32=True, track_times=False)
         self._h5.attrs["num_frames"] = self._written
         self._h5.attrs["num_clips"] = len(self._clips["sequence_index"])
         self._h5.close()

@@ -155,6 +155,15 @@ def test_bytes_do_not_depend_on_batching_or_time(tmp_path: Path) -> None:
     assert a == b == c
 
 
+def test_empty_shard_reads(tmp_path: Path) -> None:
+    """A shard whose every clip was skipped: no frames, empty checksummed clip table."""
+    path = tmp_path / "train-00000.h5"
+    write(path, [])
+    with h5py.File(path, "r") as f:
+        assert f["iuv"].shape == (0, H, W, 3) and f["clips/frame_start"].shape == (0,)
+        assert f["clips/frame_start"].fletcher32
+
+
 def _dataset(tmp_path: Path) -> Path:
     """A dataset dir of one shard with a manifest (as a build lays it out)."""
     root = tmp_path / "ds"
