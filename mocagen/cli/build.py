@@ -1,7 +1,9 @@
 """``mocagen build RECIPE``: build (or resume) a dataset.
 
 Exit status: 0 everything built; 3 built, but some inputs were skipped (listed in
-manifest.json); 2 bad recipe or input (``--strict``); 1 other errors.
+manifest.json); 2 bad recipe or input (``--strict``), or an output.dir holding other
+files (without ``--force``); 1 other errors (another build holds output.dir, disk
+full, dask scheduler unreachable or lost, ...).
 """
 
 from __future__ import annotations
@@ -41,17 +43,18 @@ def _build_log(out_dir: object) -> dict:
 @click.option("--workers", type=int, default=None, help="Worker processes (overrides parallel.workers; 0 = one per CPU).")
 @click.option("--backend", type=click.Choice(["local", "dask", "serial"]), default=None, help="Overrides parallel.backend.")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT", help="Run shard jobs on this dask.distributed scheduler.")
+@click.option("--force", is_flag=True, help="Build into an output.dir that holds files of no mocagen build.")
 @click.option("--no-progress", is_flag=True, help="No progress line.")
 @click.option("--json", "as_json", is_flag=True, help="Print the plan summary / manifest totals as JSON.")
 def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: bool | None, workers: int | None,
-          backend: str | None, scheduler: str | None, no_progress: bool, as_json: bool) -> None:
+          backend: str | None, scheduler: str | None, force: bool, no_progress: bool, as_json: bool) -> None:
     """Build the dataset of RECIPE into its output.dir; rerun the same command to resume."""
     from mocagen.pipeline import build as run_build
     from mocagen.recipe import load_recipe
 
     recipe = load_recipe(recipe_path, overrides)
     res = run_build(recipe, dry_run=dry_run, scheduler=scheduler, workers=workers, backend=backend,
-                    strict=strict, progress=not no_progress)
+                    strict=strict, progress=not no_progress, force=force)
     if dry_run:
         click.echo(json.dumps(res.summary, indent=1)) if as_json else _print_plan(res.summary, str(res.out_dir))
         return

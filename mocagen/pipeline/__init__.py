@@ -1,7 +1,8 @@
 """The build pipeline: recipe -> inputs -> plan -> shard jobs -> workers -> manifest.
 
 Only this package knows the stage order. ``build(recipe)`` is what
-``mocagen build RECIPE`` runs:
+``mocagen build RECIPE`` runs, holding the output directory's lock throughout
+(``lock.BuildLock``; a directory with other files is refused unless ``force``):
 
 1. inputs: motion files (globs / manifest / built-in clips), identity bank, template;
 2. probe every motion (sha256, retarget once into ``OUT/inputs/clips``; bad ones skipped);
@@ -28,7 +29,14 @@ from mocagen.errors import InputFileError, RecipeError, ShardError
 from mocagen.pipeline.executors import Progress, effective_workers, run_local, run_serial, run_tasks
 from mocagen.pipeline.frames import ClipInput
 from mocagen.pipeline.inputs import resolve_identities, resolve_motions
-from mocagen.pipeline.jobs import ProbeTask, ShardTask, identity_tolerances, probe_motion
+from mocagen.pipeline.jobs import (
+    ProbeTask,
+    ShardTask,
+    disk_full_error,
+    identity_tolerances,
+    probe_motion,
+)
+from mocagen.pipeline.lock import BuildLock, DriverLink, foreign_entries
 from mocagen.pipeline.manifest import manifest_doc, write_manifest
 from mocagen.pipeline.plan import Plan, make_plan, plan_summary, write_plan
 from mocagen.recipe.schema import Recipe
@@ -68,9 +76,10 @@ def _template_path(recipe: Recipe) -> str:
     return str(path.resolve())
 
 
-def prepare_plan(recipe: Recipe) -> Plan:
+def prepare_plan(recipe: Recipe, driver: DriverLink | None = None) -> Plan:
     """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan. Under
-    ``strict`` the first bad input raises InputFileError."""
+    ``strict`` the first bad input raises InputFileError. ``driver``: the build's lock
+    (probing workers exit when its driver dies)."""
     from mocagen.body.template import load_template
     from mocagen.pipeline.jobs import worker_template
 
@@ -80,8 +89,8 @@ def prepare_plan(recipe: Recipe) -> Plan:
     worker_template(tpath, template.content_hash)
     motions = resolve_motions(recipe, out)
     identities = resolve_identities(recipe, template, out)
-    tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map)
-             for m in motions]
+    tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map,
+                       driver) for m in motions]
     t0 = time.monotonic()
     workers = effective_workers(recipe.parallel.workers)
     parallel = len(tasks) > 8 and workers > 1
@@ -107,8 +116,8 @@ def _tolerances(plan: Plan, workers: int) -> np.ndarray:
     return out
 
 
-def shard_tasks(plan: Plan) -> list[ShardTask]:
-    """One ShardTask per planned shard."""
+def shard_tasks(plan: Plan, driver: DriverLink | None = None) -> list[ShardTask]:
+    """One ShardTask per planned shard (``driver``: the lock of the build running them)."""
     out = str(Path(plan.recipe.output.dir).resolve())
     seqs = plan.sequences
     tasks = []
@@ -120,7 +129,7 @@ def shard_tasks(plan: Plan) -> list[ShardTask]:
             for c in job.clips
         )
         tasks.append(ShardTask(out, job.name, job.split, job.index, clips, plan.recipe, plan.recipe_hash,
-                               plan.template_path, plan.template_hash, job.num_frames))
+                               plan.template_path, plan.template_hash, job.num_frames, driver))
     return tasks
 
 
@@ -150,22 +159,51 @@ def _clean_partials(out: Path) -> None:
                 p.unlink(missing_ok=True)
 
 
+def _check_output_dir(recipe: Recipe, out: Path, force: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory, found the file {out}")
+    other = [] if force else foreign_entries(out)
+    if other:
+        shown = ", ".join(repr(n) for n in other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")
+        raise RecipeError(f"{recipe.source_path}: output.dir: expected a new or empty directory or one of a mocagen "
+                          f"build, found {out} holding {shown}; pass --force to build into it anyway")
+
+
 def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None, workers: int | None = None,
-          backend: str | None = None, strict: bool | None = None, progress: bool = True) -> BuildResult:
-    """Build (or resume) the dataset of ``recipe``; see the module docstring."""
+          backend: str | None = None, strict: bool | None = None, progress: bool = True,
+          force: bool = False) -> BuildResult:
+    """Build (or resume) the dataset of ``recipe``; see the module docstring. One build
+    per output directory at a time (BuildLockedError for the second); a full disk is
+    one ShardError naming the file."""
     chosen: Any = backend or ("dask" if scheduler else recipe.parallel.backend)
     par = replace(recipe.parallel, workers=recipe.parallel.workers if workers is None else workers, backend=chosen,
                   scheduler=scheduler or recipe.parallel.scheduler)
     recipe = replace(recipe, parallel=par, strict=recipe.strict if strict is None else strict)
-    t0 = time.monotonic()
-    plan = prepare_plan(recipe)
     out = Path(recipe.output.dir).resolve()
+    _check_output_dir(recipe, out, force)
+    lock = BuildLock(out)
+    try:
+        link = lock.acquire()
+        return _build_locked(recipe, out, link, dry_run, progress)
+    except OSError as exc:
+        full = disk_full_error(exc, out)
+        if full is None:
+            raise
+        raise full from None
+    finally:
+        lock.release()
+
+
+def _build_locked(recipe: Recipe, out: Path, link: DriverLink, dry_run: bool, progress: bool) -> BuildResult:
+    par = recipe.parallel
+    t0 = time.monotonic()
+    plan = prepare_plan(recipe, link)
     if dry_run:
         return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0)
     _check_existing(out, plan)
     write_plan(plan, out)
     _clean_partials(out)
-    tasks = shard_tasks(plan)
+    tasks = shard_tasks(plan, link)
     planned = {j.name: j.num_frames for j in plan.shards}
     bar = Progress(plan.frames(), len(tasks), out, enabled=progress)
     stop = threading.Event()

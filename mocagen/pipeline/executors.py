@@ -8,14 +8,18 @@ into the (shared) output directory.
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import socket
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
-from mocagen.errors import DependencyError
+from mocagen.errors import DependencyError, MocagenError, RecipeError
 from mocagen.pipeline.jobs import PROGRESS_DIR, ShardTask, run_shard_task
 
 
@@ -41,27 +45,89 @@ def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int, ordered:
     yield from parallel(delayed(fn)(item) for item in items)
 
 
+class SchedulerError(MocagenError):
+    """The dask scheduler cannot be reached, or the connection to it was lost."""
+
+
+CONNECT_TIMEOUT_S = 5.0
+
+
+def check_scheduler(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+    """A TCP connect to ``scheduler`` (tcp://HOST:PORT) within ``timeout_s``, else one
+    SchedulerError line (distributed itself retries for its whole timeout)."""
+    parts = urlsplit(scheduler)
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host = port = None
+    if parts.scheme not in ("tcp", "tls") or not host or not port:
+        raise RecipeError(f"parallel.scheduler: expected tcp://HOST:PORT, found {scheduler!r}")
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as exc:
+        reason = "timed out" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise SchedulerError(f"{scheduler}: cannot reach the dask scheduler ({reason}); start it "
+                             f"(dask scheduler --port {port}) or fix --scheduler / parallel.scheduler") from None
+
+
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """distributed logs every lost connection with tracebacks; we report one line instead
+    (its logs stay on with --debug)."""
+    if logging.getLogger().isEnabledFor(logging.DEBUG):
+        yield
+        return
+    names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
+    saved = {n: logging.getLogger(n).level for n in names}
+    for n in names:
+        logging.getLogger(n).setLevel(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        for n, level in saved.items():
+            logging.getLogger(n).setLevel(level)
+
+
 def run_dask(fn: Callable[[Any], Any], items: list[Any], scheduler: str | None, workers: int) -> Iterator[Any]:
-    """dask.distributed: ``scheduler`` tcp://HOST:PORT, or a LocalCluster of ``workers`` processes."""
+    """dask.distributed: ``scheduler`` tcp://HOST:PORT, or a LocalCluster of ``workers`` processes.
+    An unreachable or lost scheduler is one SchedulerError line (within ~5 s)."""
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError as exc:
         raise DependencyError(f"parallel.backend: dask needs dask.distributed ({exc}); pip install 'mocagen[dist]'") from exc
-    cluster = None
-    if scheduler:
-        client = Client(scheduler, timeout="30s")
-    else:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1")
-        client = Client(cluster)
-    try:
-        futures = client.map(fn, items, pure=False)
-        for fut in as_completed(futures):
-            yield fut.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+    from concurrent.futures import CancelledError
+
+    where = scheduler or "the dask LocalCluster"
+    with _quiet_distributed():
+        cluster = None
+        if scheduler:
+            check_scheduler(scheduler)
+            try:
+                client = Client(scheduler, timeout=f"{int(2 * CONNECT_TIMEOUT_S)}s")
+            except (OSError, TimeoutError) as exc:
+                raise SchedulerError(f"{scheduler}: cannot connect to the dask scheduler ({exc})") from None
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, host="127.0.0.1")
+            client = Client(cluster)
+        try:
+            futures = client.map(fn, items, pure=False)
+            for fut in as_completed(futures):
+                try:
+                    result = fut.result()
+                except Exception as exc:
+                    if fut.status == "error" and not isinstance(exc, CancelledError):
+                        raise  # the task itself failed: its own error
+                    raise SchedulerError(f"{where}: lost the dask scheduler ({type(exc).__name__}: "
+                                         f"{str(exc).splitlines()[0] if str(exc) else 'no reason given'}); "
+                                         "rerun the same command to resume") from None
+                yield result
+        finally:
+            with contextlib.suppress(Exception):
+                client.close(timeout=2)
+            if cluster is not None:
+                with contextlib.suppress(Exception):
+                    cluster.close()
 
 
 def run_tasks(tasks: list[ShardTask], backend: str, workers: int, scheduler: str | None) -> Iterator[dict[str, Any]]:

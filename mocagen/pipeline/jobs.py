@@ -1,8 +1,10 @@
 """Shard jobs: what a worker (joblib process or Dask worker) runs.
 
-``run_shard_task(task)`` renders the clips of one planned shard into
-``shards/NAME.incomplete`` and publishes it as ``shards/NAME`` with a sidecar
-``shards/NAME.json`` (sha256, counts, skipped clips). A shard already published is
+``run_shard_task(task)`` renders the clips of one planned shard into a file of its
+own (``shards/NAME.PID-RANDOM.incomplete``), checks that the build driver is still
+alive and publishes it as ``shards/NAME`` with a sidecar ``shards/NAME.json``
+(sha256, counts, skipped clips). A worker whose driver is gone stops (see
+``mocagen.pipeline.lock``) and publishes nothing. A shard already published is
 reused as is, which is how a resumed build skips finished work. Progress (frames
 done) is written to ``shards/.progress/NAME`` so the driver can show frames/s on any
 backend sharing the output directory.
@@ -10,10 +12,12 @@ backend sharing the output directory.
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
 import resource
+import secrets
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,9 +27,16 @@ import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
 from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip
+from mocagen.pipeline.lock import (
+    DriverLink,
+    check_driver,
+    ensure_driver,
+    guard_driver,
+    release_driver,
+)
 from mocagen.recipe.schema import Recipe
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
-from mocagen.shards.writer import ShardWriter, sha256_file
+from mocagen.shards.writer import ShardWriter, fsync_dir, sha256_file
 
 PROGRESS_DIR = ".progress"
 log = logging.getLogger(__name__)
@@ -46,6 +57,7 @@ class ShardTask:
     template_path: str
     template_hash: str
     planned_frames: int = 0
+    driver: DriverLink | None = None
 
 
 def worker_template(path: str, expected_hash: str) -> Any:
@@ -125,15 +137,35 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
     return info
 
 
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def disk_full_error(exc: BaseException, path: str | os.PathLike[str]) -> ShardError | None:
+    """A one-line ShardError naming the file when ``exc`` (or its cause) is a full disk
+    (ENOSPC, EDQUOT, EFBIG, also as h5py reports it); None for any other error."""
+    seen: BaseException | None = exc
+    while seen is not None:
+        text = str(seen)
+        if isinstance(seen, OSError) and (seen.errno in _DISK_FULL or "No space left on device" in text
+                                          or "errno = 28" in text or "Disk quota exceeded" in text):
+            where = getattr(seen, "filename", None) or path
+            return ShardError(f"{where}: no space left on device; free space (or build into another output.dir) "
+                              "and rerun the same command to resume")
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
 class _Progress:
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, driver: DriverLink | None = None) -> None:
         self.path = path
+        self.driver = driver
         self.frames = 0
         self.last = 0.0
         self.peak_rss_mb = _rss_mb()
         path.parent.mkdir(parents=True, exist_ok=True)
 
     def add(self, n: int) -> None:
+        check_driver(self.driver, self.path.name)
         self.frames += n
         now = time.monotonic()
         if now - self.last > 0.5:
@@ -155,14 +187,38 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
     shard_dir = Path(task.out_dir) / SHARD_DIR
     final = shard_dir / task.name
     sidecar = shard_dir / (task.name + ".json")
-    reused = _reuse(final, sidecar) if final.is_file() else None
-    if reused is not None:
-        return {**reused, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
-    _prepare_worker(task)
-    info = _write_shard(task, final)
-    peak = info.pop("peak_rss_mb")
-    _write_json(sidecar, info)
+    guard_driver(task.driver)
+    try:
+        reused = _reuse(final, sidecar) if final.is_file() else None
+        if reused is not None:
+            return {**reused, "status": "reused", "seconds": 0.0, "max_rss_mb": _rss_mb(), "pid": os.getpid()}
+        _prepare_worker(task)
+        info = _publish_shard(task, final)
+        peak = info.pop("peak_rss_mb")
+        _write_json(sidecar, info)
+    except OSError as exc:
+        full = disk_full_error(exc, shard_dir)
+        if full is None:
+            raise
+        raise full from None
+    finally:
+        release_driver(task.driver)
     return {**info, "status": "written", "seconds": time.monotonic() - t0, "max_rss_mb": peak, "pid": os.getpid()}
+
+
+def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
+    """Write the shard under a name no other writer uses, then rename it to ``final``
+    if the driver is still alive (a file of a dead build is deleted, never published)."""
+    staged = final.with_name(f"{final.name}.{os.getpid()}-{secrets.token_hex(3)}{INCOMPLETE_SUFFIX}")
+    try:
+        info = _write_shard(task, staged)
+        ensure_driver(task.driver, final.name)
+        os.replace(staged, final)
+    except BaseException:
+        staged.unlink(missing_ok=True)
+        raise
+    fsync_dir(final.parent)
+    return {**info, "name": final.name}
 
 
 def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
@@ -176,11 +232,11 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     attrs = {"template_hash": task.template_hash, "recipe_hash": task.recipe_hash, "split": task.split,
              "shard_index": task.index}
     writer = ShardWriter(final, h, w, r.render.channels, Compression(**asdict(r.output.compression)), attrs)
-    progress = _Progress(final.parent / PROGRESS_DIR / task.name)
+    progress = _Progress(final.parent / PROGRESS_DIR / task.name, task.driver)
     skipped: list[dict[str, str]] = []
     try:
         for clip in task.clips:
-            reason = _write_clip(writer, template, renderer, r, spec, clip, progress)
+            reason = _write_clip(writer, task.name, template, renderer, r, spec, clip, progress)
             if reason:
                 skipped.append({"input": clip.sequence_id, "identity": clip.identity_id, "stage": "render", "reason": reason})
         writer.set_attrs(skipped=json.dumps(skipped, sort_keys=True))
@@ -193,7 +249,7 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     return {**asdict(info), "skipped": skipped, "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
 
 
-def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, spec: Any,
+def _write_clip(writer: ShardWriter, name: str, template: Any, renderer: Any, r: Recipe, spec: Any,
                 clip: ClipInput, progress: _Progress) -> str | None:
     """Write one clip; returns None, or the reason it was skipped (non-strict builds)."""
     try:
@@ -209,7 +265,7 @@ def _write_clip(writer: ShardWriter, template: Any, renderer: Any, r: Recipe, sp
             progress.add(len(batch["iuv"]))
     except RenderError as exc:
         # prepare_clip checked the framing; failing now is not a bad input but a fault.
-        raise ShardError(f"{writer.path.name}: {clip.sequence_id} / {clip.identity_id}: {exc}") from exc
+        raise ShardError(f"{name}: {clip.sequence_id} / {clip.identity_id}: {exc}") from exc
     writer.end_clip()
     return None
 
@@ -247,6 +303,7 @@ class ProbeTask:
     template_path: str
     template_hash: str
     joint_map: str
+    driver: DriverLink | None = None
 
 
 def probe_motion(task: ProbeTask) -> dict[str, Any]:
@@ -258,6 +315,7 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     from mocagen.pipeline.clips import load_or_retarget
     from mocagen.pipeline.inputs import sha256_path
 
+    guard_driver(task.driver)
     try:
         if not os.path.isfile(task.path):
             raise InputFileError(task.path, None, "an existing motion file", "no such file")
@@ -268,8 +326,15 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
         clip, cached = load_or_retarget(task.path, digest, Path(task.out_dir), template, task.template_hash, task.joint_map)
     except MocagenError as exc:
         return {"ok": False, "reason": str(exc)}
+    except OSError as exc:
+        full = disk_full_error(exc, task.out_dir)
+        if full is not None:
+            raise full from None
+        return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
     except Exception as exc:  # noqa: BLE001 - a reader bug on one bad file must not stop the build
         return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
+    finally:
+        release_driver(task.driver)
     return {"ok": True, "sha256": digest, "clip_frames": clip.num_frames, "source_fps": clip.source_fps,
             "cache": str(cached)}
 
