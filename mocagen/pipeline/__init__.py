@@ -189,7 +189,7 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
         full = disk_full_error(exc, out)
         if full is None:
             raise
-        raise full from None
+        raise full from exc
     finally:
         lock.release()
 

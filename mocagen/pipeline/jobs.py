@@ -18,6 +18,7 @@ import logging
 import os
 import resource
 import secrets
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -155,6 +156,24 @@ def disk_full_error(exc: BaseException, path: str | os.PathLike[str]) -> ShardEr
     return None
 
 
+def _drop_h5py_dealloc_noise() -> None:
+    """After a failed write (a full disk), h5py prints "Exception ignored in ObjectID.__dealloc__"
+    with a traceback for every object of the aborted file it frees; the shard error says it
+    once. Other unraisable exceptions go to the previous hook."""
+    previous = sys.unraisablehook
+    if getattr(previous, "_mocagen", False):
+        return
+
+    def hook(unraisable: Any) -> None:
+        if "h5py" in repr(getattr(unraisable, "object", "")) and "ref count" in str(unraisable.exc_value):
+            log.debug("h5py: %s", unraisable.exc_value)
+            return
+        previous(unraisable)
+
+    hook._mocagen = True  # type: ignore[attr-defined]
+    sys.unraisablehook = hook
+
+
 class _Progress:
     def __init__(self, path: Path, driver: DriverLink | None = None) -> None:
         self.path = path
@@ -188,6 +207,7 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
     final = shard_dir / task.name
     sidecar = shard_dir / (task.name + ".json")
     guard_driver(task.driver)
+    _drop_h5py_dealloc_noise()
     try:
         reused = _reuse(final, sidecar) if final.is_file() else None
         if reused is not None:
@@ -197,10 +217,10 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
         peak = info.pop("peak_rss_mb")
         _write_json(sidecar, info)
     except OSError as exc:
-        full = disk_full_error(exc, shard_dir)
+        full = disk_full_error(exc, final)
         if full is None:
             raise
-        raise full from None
+        raise full from exc
     finally:
         release_driver(task.driver)
     return {**info, "status": "written", "seconds": time.monotonic() - t0, "max_rss_mb": peak, "pid": os.getpid()}
@@ -216,6 +236,7 @@ def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
         os.replace(staged, final)
     except BaseException:
         staged.unlink(missing_ok=True)
+        staged.with_name(staged.name + INCOMPLETE_SUFFIX).unlink(missing_ok=True)  # a writer that failed to start
         raise
     fsync_dir(final.parent)
     return {**info, "name": final.name}
@@ -316,6 +337,7 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     from mocagen.pipeline.inputs import sha256_path
 
     guard_driver(task.driver)
+    digest = ""
     try:
         if not os.path.isfile(task.path):
             raise InputFileError(task.path, None, "an existing motion file", "no such file")
@@ -327,9 +349,11 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     except MocagenError as exc:
         return {"ok": False, "reason": str(exc)}
     except OSError as exc:
-        full = disk_full_error(exc, task.out_dir)
+        from mocagen.pipeline.clips import cache_path
+
+        full = disk_full_error(exc, cache_path(Path(task.out_dir), digest, task.template_hash) if digest else task.out_dir)
         if full is not None:
-            raise full from None
+            raise full from exc
         return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
     except Exception as exc:  # noqa: BLE001 - a reader bug on one bad file must not stop the build
         return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
