@@ -26,7 +26,14 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, RecipeError, ShardError
-from mocagen.pipeline.executors import Progress, effective_workers, run_local, run_serial, run_tasks
+from mocagen.pipeline.executors import (
+    Progress,
+    check_scheduler,
+    effective_workers,
+    run_local,
+    run_serial,
+    run_tasks,
+)
 from mocagen.pipeline.frames import ClipInput
 from mocagen.pipeline.inputs import resolve_identities, resolve_motions
 from mocagen.pipeline.jobs import (
@@ -181,6 +188,8 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
     recipe = replace(recipe, parallel=par, strict=recipe.strict if strict is None else strict)
     out = Path(recipe.output.dir).resolve()
     _check_output_dir(recipe, out, force)
+    if par.scheduler and not dry_run:
+        check_scheduler(par.scheduler)  # before planning: an unreachable scheduler fails in seconds
     lock = BuildLock(out)
     try:
         link = lock.acquire()

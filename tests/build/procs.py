@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -79,3 +80,33 @@ def wait_until(cond: object, timeout: float, step: float = 0.02) -> bool:
             return True
         time.sleep(step)
     return False
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def listening(port: int) -> bool:
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=1).close()
+    except OSError:
+        return False
+    return True
+
+
+def start_dask(port: int, nworkers: int = 1) -> tuple[subprocess.Popen[bytes], subprocess.Popen[bytes]]:
+    """A ``dask scheduler`` on 127.0.0.1:PORT (up when this returns) and a ``dask worker``
+    process of ``nworkers`` single-threaded workers, neither a child of the build driver."""
+    env = mocagen_env()
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
+    sched = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
+                              "--port", str(port), "--no-dashboard"], **quiet)  # type: ignore[call-overload]
+    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", f"tcp://127.0.0.1:{port}",
+                               "--nworkers", str(nworkers), "--nthreads", "1", "--no-dashboard"],
+                              **quiet)  # type: ignore[call-overload]
+    if not wait_until(lambda: listening(port), 60, step=0.2):
+        sched.kill(), worker.kill()
+        raise RuntimeError("the dask scheduler never came up")
+    return sched, worker

@@ -9,7 +9,16 @@ import time
 from pathlib import Path
 
 import pytest
-from procs import alive, descendants, run_build, slow_recipe, start_build, wait_until
+from procs import (
+    alive,
+    descendants,
+    free_port,
+    run_build,
+    slow_recipe,
+    start_build,
+    start_dask,
+    wait_until,
+)
 
 from mocagen.shards.writer import sha256_file
 
@@ -64,3 +73,31 @@ def test_workers_exit_with_their_killed_driver(tmp_path: Path, tiny_template_pat
     for p in shards.glob("*.h5"):
         assert p.stat().st_size > 1000
         assert (shards / (p.name + ".json")).read_text().count(sha256_file(p)) == 1
+
+
+def test_remote_dask_worker_drops_the_shard_of_a_killed_driver(tmp_path: Path, tiny_template_path: Path) -> None:
+    """A dask worker is no child of the driver: it sees the output dir's lock go (within ~1 s)
+    and abandons its shard at the next frame batch instead of publishing it."""
+    pytest.importorskip("distributed")
+    port = free_port()
+    sched, worker = start_dask(port)
+    recipe = slow_recipe(tmp_path, tiny_template_path, **{"render.resolution": [128, 128]})
+    shards = tmp_path / "out" / "shards"
+    proc = start_build(str(recipe), "--no-progress", "--scheduler", f"tcp://127.0.0.1:{port}")
+    try:
+        assert wait_until(lambda: any(shards.glob("*.incomplete")) or proc.poll() is not None, 120)
+        assert proc.poll() is None, proc.communicate()[1]
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        before = _published(shards)
+        # The lost task stops; its partial file is deleted, nothing is renamed to a final name.
+        dropped = wait_until(lambda: not any(shards.glob("*.incomplete")), 10)
+        time.sleep(2.0)
+        after = _published(shards)
+    finally:
+        for p in (proc, worker, sched):
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert dropped, sorted(p.name for p in shards.glob("*.incomplete"))
+    assert after == before, sorted(set(after) - set(before))
