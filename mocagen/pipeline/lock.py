@@ -14,6 +14,9 @@ A ``DriverLink`` (pid, host, token, lock path) travels with every worker task.
   a watchdog thread that sees ``os.getppid()`` change; either exits the process at once;
 * any other worker (a remote Dask worker) checks every second that the lock is still
   held under the link's token and, if not, abandons the task at its next frame batch.
+  Where flock is not shared between machines (an NFS mount with ``local_lock``), seen
+  as a free lock at the task's first check, the driver's heartbeat (it touches the lock
+  file every 2 s) decides instead: older than ``HEARTBEAT_STALE_S``, the driver is gone.
 
 ``ensure_driver(link, name)`` is the last check before a shard is renamed to its
 final name, so a worker whose driver is gone never publishes a shard.
@@ -42,6 +45,8 @@ from mocagen.errors import MocagenError
 LOCK_NAME = ".mocagen.lock"
 # What a directory holding a mocagen build may contain (anything else: not ours).
 BUILD_ENTRIES = frozenset({LOCK_NAME, "plan", "shards", "inputs", "manifest.json", "build_log.json"})
+HEARTBEAT_S = 2.0
+HEARTBEAT_STALE_S = 15.0
 _PR_SET_PDEATHSIG = 1
 _ORPHAN_EXIT = 75
 
@@ -90,6 +95,8 @@ class BuildLock:
         self.path = self.out_dir / LOCK_NAME
         self.fd: int | None = None
         self.link: DriverLink | None = None
+        self._stop = threading.Event()
+        self._beat: threading.Thread | None = None
 
     def acquire(self) -> DriverLink:
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -106,7 +113,17 @@ class BuildLock:
         os.ftruncate(fd, 0)
         os.pwrite(fd, (json.dumps({"pid": link.pid, "host": link.host, "token": link.token}) + "\n").encode(), 0)
         self.fd, self.link = fd, link
+        self._stop.clear()
+        self._beat = threading.Thread(target=self._heartbeat, args=(fd,), name="mocagen-lock-heartbeat", daemon=True)
+        self._beat.start()
         return link
+
+    def _heartbeat(self, fd: int) -> None:
+        while not self._stop.wait(HEARTBEAT_S):
+            try:
+                os.utime(fd)
+            except OSError:
+                pass
 
     def _busy_message(self, holder: dict[str, Any]) -> str:
         pid, host = holder.get("pid"), holder.get("host")
@@ -119,6 +136,10 @@ class BuildLock:
                 "wait for it to end or build into another output.dir")
 
     def release(self) -> None:
+        self._stop.set()
+        if self._beat is not None:
+            self._beat.join(timeout=5)
+            self._beat = None
         if self.fd is not None:
             fcntl.flock(self.fd, fcntl.LOCK_UN)
             os.close(self.fd)
@@ -145,25 +166,38 @@ def foreign_entries(out_dir: Path) -> list[str]:
 
 # --- the worker side -------------------------------------------------------------------
 
-_STATE: dict[str, Any] = {"link": None, "child": False, "lost": False, "active": 0, "thread": None}
+_STATE: dict[str, Any] = {"link": None, "child": False, "lost": False, "active": 0, "thread": None,
+                          "flock_shared": True}
 _STATE_LOCK = threading.Lock()
 
 
-def lock_held_by(link: DriverLink) -> bool:
-    """True while some process holds ``link.lock_path`` exclusively under ``link.token``."""
+def lock_state(link: DriverLink) -> tuple[bool, bool, float]:
+    """(locked by someone, file names ``link.token``, heartbeat age s) of ``link.lock_path``."""
     try:
         fd = os.open(link.lock_path, os.O_RDONLY | os.O_CLOEXEC)
     except OSError:
-        return False
+        return False, False, float("inf")
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            locked = False
+            fcntl.flock(fd, fcntl.LOCK_UN)
         except OSError:
-            return _read_holder(fd).get("token") == link.token  # locked: by our driver?
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False  # nobody holds it: the driver is gone
+            locked = True
+        return locked, _read_holder(fd).get("token") == link.token, time.time() - os.fstat(fd).st_mtime
     finally:
         os.close(fd)
+
+
+def lock_held_by(link: DriverLink) -> bool:
+    """True while ``link``'s driver holds its lock: locked under its token (or, where flock
+    is not shared between machines, a fresh heartbeat under its token)."""
+    locked, ours, age_s = lock_state(link)
+    if not ours:
+        return False  # gone, or another build took the directory over
+    if locked:
+        return True
+    return not _STATE["flock_shared"] and age_s < HEARTBEAT_STALE_S
 
 
 def driver_alive(link: DriverLink) -> bool:
@@ -214,13 +248,16 @@ def guard_driver(link: DriverLink | None) -> None:
     with _STATE_LOCK:
         if _STATE["link"] != link:
             child = os.getppid() == link.pid and link.host == socket.gethostname()
-            _STATE.update(link=link, child=child, lost=False)
+            # The driver has just sent this task: a free lock now means flock is not shared.
+            shared = child or link.host == socket.gethostname() or lock_state(link)[0]
+            _STATE.update(link=link, child=child, lost=False, flock_shared=shared)
             if child:
                 _set_parent_death_signal()
         _STATE["active"] += 1
         if _STATE["thread"] is None:
-            _STATE["thread"] = threading.Thread(target=_watch, name="mocagen-driver-watch", daemon=True)
-            _STATE["thread"].start()
+            watch = threading.Thread(target=_watch, name="mocagen-driver-watch", daemon=True)
+            watch.start()
+            _STATE["thread"] = watch
     _exit_if_orphaned()  # the driver may have died before the signal was set up
 
 

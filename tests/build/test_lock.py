@@ -122,3 +122,22 @@ def test_empty_or_missing_dir_needs_no_force(tmp_path: Path, motion_dir: Path, t
     res = build(load_recipe(smoke_recipe(other, motion_dir, tiny_template_path, **{"output.dir": str(other / "x" / "y")})),
                 progress=False)
     assert res.manifest is not None and (other / "x" / "y" / LOCK_NAME).is_file()
+
+
+def test_heartbeat_decides_where_flock_is_not_shared(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A remote worker that found the lock free at its first check (flock not shared between
+    machines) trusts the driver's heartbeat: fresh is alive, older than 15 s is gone."""
+    from mocagen.pipeline import lock
+
+    monkeypatch.setattr(lock, "HEARTBEAT_S", 0.05)
+    with BuildLock(tmp_path / "out") as link:
+        path = Path(link.lock_path)
+        os.utime(path, (1.0, 1.0))
+        assert wait_until(lambda: path.stat().st_mtime > 1e9, 5), "no heartbeat"
+    monkeypatch.setitem(lock._STATE, "flock_shared", False)
+    assert lock_held_by(link)  # unlocked, but its token and a fresh heartbeat
+    os.utime(path, (path.stat().st_atime, path.stat().st_mtime - lock.HEARTBEAT_STALE_S - 1))
+    assert not lock_held_by(link)
+    monkeypatch.setitem(lock._STATE, "flock_shared", True)
+    os.utime(path)
+    assert not lock_held_by(link)  # flock is shared: a free lock is a dead driver
