@@ -40,6 +40,7 @@ def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int, ordered:
         return
     from joblib import Parallel, delayed
 
+    _mute_resource_tracker()
     parallel = Parallel(n_jobs=min(workers, len(items)), backend="loky",
                         return_as="generator" if ordered else "generator_unordered")
     yield from parallel(delayed(fn)(item) for item in items)
@@ -86,6 +87,15 @@ def _quiet_distributed() -> Iterator[None]:
     finally:
         for n, level in saved.items():
             logging.getLogger(n).setLevel(level)
+
+
+def _mute_resource_tracker() -> None:
+    """loky's resource tracker (a process started with the first workers) warns about the
+    semaphores of workers joblib killed after a failed job; the job's error is the message."""
+    rule = "ignore:resource_tracker:UserWarning"
+    current = os.environ.get("PYTHONWARNINGS", "")
+    if rule not in current:
+        os.environ["PYTHONWARNINGS"] = f"{current},{rule}" if current else rule
 
 
 def run_dask(fn: Callable[[Any], Any], items: list[Any], scheduler: str | None, workers: int) -> Iterator[Any]:

@@ -143,12 +143,13 @@ _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
 def disk_full_error(exc: BaseException, path: str | os.PathLike[str]) -> ShardError | None:
     """A one-line ShardError naming the file when ``exc`` (or its cause) is a full disk
-    (ENOSPC, EDQUOT, EFBIG, also as h5py reports it); None for any other error."""
+    (ENOSPC, EDQUOT, EFBIG, also as h5py reports it: an OSError or RuntimeError whose text
+    has HDF5's ``errno = 28``); None for any other error."""
     seen: BaseException | None = exc
     while seen is not None:
         text = str(seen)
-        if isinstance(seen, OSError) and (seen.errno in _DISK_FULL or "No space left on device" in text
-                                          or "errno = 28" in text or "Disk quota exceeded" in text):
+        if (isinstance(seen, OSError) and seen.errno in _DISK_FULL) or (
+                isinstance(seen, (OSError, RuntimeError)) and _is_disk_full_text(text)):
             where = getattr(seen, "filename", None) or path
             return ShardError(f"{where}: no space left on device; free space (or build into another output.dir) "
                               "and rerun the same command to resume")
@@ -156,22 +157,43 @@ def disk_full_error(exc: BaseException, path: str | os.PathLike[str]) -> ShardEr
     return None
 
 
-def _drop_h5py_dealloc_noise() -> None:
-    """After a failed write (a full disk), h5py prints "Exception ignored in ObjectID.__dealloc__"
-    with a traceback for every object of the aborted file it frees; the shard error says it
-    once. Other unraisable exceptions go to the previous hook."""
-    previous = sys.unraisablehook
-    if getattr(previous, "_mocagen", False):
+def _is_disk_full_text(text: str) -> bool:
+    return "No space left on device" in text or "errno = 28" in text or "Disk quota exceeded" in text
+
+
+def _mute_freed_h5py_errors() -> None:
+    """After a full disk, every h5py object of the aborted file prints its failed flush
+    (a traceback through sys.excepthook, then "Exception ignored" through
+    sys.unraisablehook) when freed, some while the error is raised; the shard error says
+    it once. Only messages of a full disk are muted."""
+    if getattr(sys.unraisablehook, "_mocagen", False):
         return
+    prev_unraisable, prev_except = sys.unraisablehook, sys.excepthook
 
-    def hook(unraisable: Any) -> None:
-        if "h5py" in repr(getattr(unraisable, "object", "")) and "ref count" in str(unraisable.exc_value):
-            log.debug("h5py: %s", unraisable.exc_value)
-            return
-        previous(unraisable)
+    def unraisable(info: Any) -> None:
+        if not _is_disk_full_text(str(info.exc_value)):
+            prev_unraisable(info)
 
-    hook._mocagen = True  # type: ignore[attr-defined]
-    sys.unraisablehook = hook
+    def excepthook(kind: type[BaseException], value: BaseException, tb: Any) -> None:
+        if not _is_disk_full_text(str(value)):
+            prev_except(kind, value, tb)
+
+    unraisable._mocagen = True  # type: ignore[attr-defined]
+    sys.unraisablehook, sys.excepthook = unraisable, excepthook
+
+
+_BROKEN: list[BaseException] = []
+
+
+def _keep_broken_file(exc: BaseException, worker: bool) -> None:
+    """Keep the h5py objects of a file that failed on a full disk alive (``exc`` holds them
+    through its frames): HDF5 can crash freeing them. Such a worker process ends without
+    the interpreter's teardown, which would free them."""
+    if worker and not _BROKEN:
+        import atexit
+
+        atexit.register(os._exit, 1)
+    _BROKEN.append(exc)
 
 
 class _Progress:
@@ -207,7 +229,7 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
     final = shard_dir / task.name
     sidecar = shard_dir / (task.name + ".json")
     guard_driver(task.driver)
-    _drop_h5py_dealloc_noise()
+    _mute_freed_h5py_errors()
     try:
         reused = _reuse(final, sidecar) if final.is_file() else None
         if reused is not None:
@@ -216,10 +238,11 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
         info = _publish_shard(task, final)
         peak = info.pop("peak_rss_mb")
         _write_json(sidecar, info)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
         full = disk_full_error(exc, final)
         if full is None:
             raise
+        _keep_broken_file(exc, worker=task.driver is not None and task.driver.pid != os.getpid())
         raise full from exc
     finally:
         release_driver(task.driver)
