@@ -185,15 +185,24 @@ def _mute_freed_h5py_errors() -> None:
 _BROKEN: list[BaseException] = []
 
 
-def _keep_broken_file(exc: BaseException, worker: bool) -> None:
+def _keep_broken_file(exc: BaseException) -> None:
     """Keep the h5py objects of a file that failed on a full disk alive (``exc`` holds them
-    through its frames): HDF5 can crash freeing them. Such a worker process ends without
-    the interpreter's teardown, which would free them."""
-    if worker and not _BROKEN:
+    through its frames): HDF5 crashes (SIGSEGV) freeing them. The process then ends with
+    status 1, the status of this error, without the interpreter's teardown."""
+    if not _BROKEN:
         import atexit
 
-        atexit.register(os._exit, 1)
+        atexit.register(_exit_without_teardown)
     _BROKEN.append(exc)
+
+
+def _exit_without_teardown() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(ShardError.exit_code)
 
 
 class _Progress:
@@ -242,7 +251,7 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
         full = disk_full_error(exc, final)
         if full is None:
             raise
-        _keep_broken_file(exc, worker=task.driver is not None and task.driver.pid != os.getpid())
+        _keep_broken_file(exc)
         raise full from exc
     finally:
         release_driver(task.driver)

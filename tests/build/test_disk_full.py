@@ -29,13 +29,14 @@ def small_disk(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Path]
         subprocess.run(["umount", "-l", str(out)], check=False)
 
 
-@pytest.mark.parametrize(("small_disk", "where"), [(3 << 20, "workers"), (256 << 10, "driver")],
+@pytest.mark.parametrize(("small_disk", "where"), [(3 << 20, "workers"), (3 << 20, "serial"), (256 << 10, "driver")],
                          indirect=["small_disk"])
 def test_disk_full_is_one_line(tmp_path: Path, tiny_template_path: Path, small_disk: Path, where: str) -> None:
     # 3 MB: the clip cache and plan fit, the 12 shards (12.5 MB) do not; 256 KB: the clip
     # cache (~600 KB) written while planning does not fit.
+    # serial: the shard is written (and fails) in the driver process itself.
     recipe = slow_recipe(tmp_path, tiny_template_path)
-    res = run_build(str(recipe), "--no-progress")
+    res = run_build(str(recipe), "--no-progress", *(["--backend", "serial"] if where == "serial" else []))
     lines = [line for line in res.stderr.splitlines() if line.strip()]
     assert res.returncode == 1, res.stderr
     assert "Traceback" not in res.stderr and len(lines) == 1, res.stderr
@@ -43,7 +44,7 @@ def test_disk_full_is_one_line(tmp_path: Path, tiny_template_path: Path, small_d
     shards = small_disk / "shards"
     published = sorted(shards.glob("*.h5")) if shards.is_dir() else []
     named = lines[0].split(": ")[1]
-    if where == "workers":
+    if where in ("workers", "serial"):
         assert named.startswith(f"{shards}/") and named.endswith(".h5"), lines[0]  # the shard
     else:
         assert named.startswith(f"{small_disk}/inputs/clips/") and named.endswith(".npz"), lines[0]  # the clip cache
