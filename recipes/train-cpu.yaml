@@ -1,0 +1,48 @@
+# The CPU learning proof (README "Does it learn?"): about 25 minutes of training on 2 cores.
+#   mocagen build recipes/train-cpu-data.yaml         # out/train-cpu, ~4 min
+#   mocagen train recipes/train-cpu.yaml              # runs/train-cpu
+#   mocagen evaluate runs/train-cpu/ --curve --max-frames 1024
+# Why these settings (measured, README "Does it learn?"):
+# - backbone small + encoding onehot: a 6.4 M-parameter CNN whose 4 x 4 map is flattened, not
+#   averaged, fed the parts as 25 one-hot channels + U, V + pixel coordinates. ResNet-50 from
+#   scratch costs ~8x more per step on this CPU; the averaged tiny CNN learned only the root.
+# - 128 px input and 32 px render grid: the 128 px shards hold what the network sees.
+# - lr 1e-3 with a cosine decay: the paper's 1e-5 fine-tunes a pretrained ResNet-50 at batch
+#   128; from scratch at batch 32 it moves nothing in 2,000 steps.
+# - rgr_pose 20: L_rgr's rotation part is a mean over 58 joints, 28 of them fingers that
+#   barely move; without the weight beta's error (~1 per coefficient) drowns it.
+# - disc_r1 1: R1 penalty on D so it does not saturate (README: D's real/fake scores).
+data:
+  dataset: out/train-cpu
+  batch_size: 32
+  workers: 1
+  input_res: 128
+  render_res: 32
+  correspondences: 256
+model:
+  backbone: small
+  encoding: onehot
+  dropout: 0.1
+render:
+  samples: 2048
+loss:
+  rpj: 1.0
+  msk: 0.05
+  adv: 0.01
+  rec: 10.0
+  rgr: 1.0
+  rgr_pose: 20.0
+  rgr_shape: 5.0
+optim:
+  lr_generator: 1.0e-3
+  lr_discriminator: 1.0e-4
+  schedule: cosine
+  warmup_steps: 50
+  disc_r1: 1.0
+  steps: 2000
+  seed: 0
+output:
+  dir: runs/train-cpu
+  checkpoint_every: 250
+  log_every: 25
+device: cpu
