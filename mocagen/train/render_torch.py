@@ -3,14 +3,23 @@
 Approximation (what L_msk sees, documented in the README):
 
 * The surface is represented by M fixed samples (face, barycentrics), drawn once by
-  area, half of them the mirror images of the other half; each carries its face's
-  exact part label and (U, V) interpolated from the face's corner charts. Posed
-  samples are the barycentric blends of posed vertices.
-* Samples are projected with the weak-perspective camera and splatted with an
-  isotropic Gaussian (``sigma`` render pixels, cut off at ``radius`` pixels) onto a
-  reduced grid of ``res`` x ``res`` pixels (56 for 224 px inputs). No triangles are
-  rasterized: coverage comes from sample density, so the silhouette is blurred by
-  about ``sigma``.
+  area (systematic sampling along the face order, so no region gets a clump or a gap),
+  half of them the mirror images of the other half; each carries its face's exact part
+  label and (U, V) interpolated from the face's corner charts. Posed samples are the
+  barycentric blends of posed vertices.
+* Samples are projected with the weak-perspective camera onto a reduced grid of ``res`` x
+  ``res`` pixels (56 for 224 px inputs) and splatted with a pixel footprint. ``kernel="box"``
+  (default): a sample's weight in each axis goes to the pixel it lies in, shared linearly
+  with the neighbour over the ``ramp`` px next to the pixel border (``ramp`` = 1 is bilinear
+  splatting, ``ramp`` -> 0 the exact box): the render pixel's footprint is its own square,
+  the block the input part masks are averaged over, so L_msk compares like with like;
+  positions get gradients from the samples within ``ramp / 2`` of a border.
+  ``kernel="gaussian"``: an isotropic Gaussian (``sigma`` px, cut off at ``radius`` px).
+* Coverage counts surface layers: each sample's weight is its share of its posed face's
+  projected area in render pixels (a constant for the gradient), so a pixel fully inside
+  the silhouette sums to the number of surface layers it sees (>= 2 for a closed surface)
+  whatever the surface's slant; occupancy ``occ = 1 - exp(-ln2 S^3)`` is 0.5 where ``S = 1``
+  (the edge of a filtered 2-layer step), ~1 inside, 0 away from the body.
 * Occlusion is a soft z-buffer: a sample's weight at a pixel is
   ``g * exp(-max(z - z_core, 0) / gamma)`` normalised over the pixel, ``z_core`` the
   nearest sample that rounds to the pixel (a constant for the gradient; without one,
@@ -20,15 +29,15 @@ Approximation (what L_msk sees, documented in the README):
   floored at -80: occlusion is resolved within 80 ``gamma`` (1.6 m at 0.02) of that
   point. Gradients reach 2-D positions through ``g`` and depth through ``e``; none
   flows through which sample is nearest.
-* Occupancy: with ``S`` the summed Gaussian weight at a pixel and ``L`` the level
-  expected inside the body (two surface layers at the sample density, see
-  ``coverage_level``), ``occ = 1 - exp(-ln2 * (2 S / L)^3)``: 0.5 where ``S = L / 2``
-  (the edge of a blurred step), ~1 inside, 0 away from the body.
-* Part probabilities ``P_p = occ * sum_{k in p} w_k / sum_k w_k``; ``P_0 = 1 - occ``;
-  U, V are the ``w``-weighted means.
+* Part probabilities ``P_p = occ * sum_{k in p} w_k / sum_k w_k`` (so a pixel's parts sum to
+  its occupancy); ``P_0 = 1 - occ``; U, V are the ``w``-weighted means.
 
 Pixel grid: render pixel ``i`` is centred on image pixel ``(i + 0.5) * W / res - 0.5``,
 so a ``W / res`` block average of the input image lines up with it.
+
+``hard``: labels of the front-most sample per pixel; with ``supersample`` k > 1 on a k times
+finer grid, then the majority per k x k block (what ``part_masks(...).argmax`` gives of the
+input), chosen automatically from the sample density.
 """
 
 from __future__ import annotations
@@ -45,6 +54,7 @@ torch: Any = require("torch", "train", "the DenseRaC trainer")
 nn: Any = torch.nn
 
 NUM_PARTS = 25  # 0 = background, 1..24 DensePose parts
+KERNELS = ("box", "gaussian")
 
 
 def sample_surface(template: Template, count: int, seed: int = 0, symmetric: bool = True) -> dict[str, np.ndarray]:
@@ -70,7 +80,8 @@ def sample_surface(template: Template, count: int, seed: int = 0, symmetric: boo
     faces = np.asarray(template.faces, dtype=np.int64)
     v = template.vertices[faces].astype(np.float64)
     area = 0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1)
-    face = rng.choice(len(area), size=count, p=area / area.sum())
+    cdf = np.cumsum(area) / area.sum()
+    face = np.minimum(np.searchsorted(cdf, (np.arange(count) + rng.random()) / count), len(area) - 1)
     r1, r2 = rng.random(count), rng.random(count)
     s = np.sqrt(r1)
     bary = np.stack([1 - s, s * (1 - r2), s * r2], 1)
@@ -99,64 +110,88 @@ class SoftRenderer(nn.Module):
     """
 
     def __init__(self, template: Template, res: int = 56, image_size: int = 224, samples: int = 8192,
-                 sigma: float = 0.6, radius: int = 2, gamma: float = 0.02, seed: int = 0) -> None:  # fmt: skip
+                 sigma: float = 0.6, radius: int = 2, gamma: float = 0.02, seed: int = 0,
+                 kernel: str = "box", ramp: float = 0.5) -> None:  # fmt: skip
         super().__init__()
+        if kernel not in KERNELS:
+            raise ValueError(f"SoftRenderer kernel: expected one of {list(KERNELS)}, found {kernel!r}")
+        if not 0.0 < ramp <= 1.0:
+            raise ValueError(f"SoftRenderer ramp: expected a width in (0, 1] px, found {ramp}")
+        self.kernel, self.ramp = kernel, float(ramp)
+        if kernel == "box":
+            radius = 1
         self.res, self.image_size, self.sigma, self.radius, self.gamma = res, image_size, sigma, radius, gamma
         s = sample_surface(template, samples, seed)
         v = template.vertices[template.faces].astype(np.float64)
         self.area_m2 = float(0.5 * np.linalg.norm(np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]), axis=1).sum())
         self.num_samples = samples
-        self.level_factor = 1.0
         self.register_buffer("tri", torch.as_tensor(s["tri"]))
         self.register_buffer("bary", torch.as_tensor(s["bary"]))
         self.register_buffer("part", torch.as_tensor(s["part"]))
         self.register_buffer("uv", torch.as_tensor(s["uv"]))
-        r = torch.arange(-radius, radius + 1)
-        dy, dx = torch.meshgrid(r, r, indexing="ij")
-        padded = res + 4 * radius
-        self.register_buffer("flat_offsets", (dy * padded + dx).reshape(-1))  # (K,) row-major (dy, dx), padded grid
+        tv = template.vertices[s["tri"]].astype(np.float64)
+        rest = 0.5 * np.linalg.norm(np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]), axis=1)
+        # a sample stands for area_m2 / M of rest surface; its face's posed projected / rest area scales that
+        scale = self.area_m2 / samples / np.maximum(rest, 1e-12)
+        self.register_buffer("area_scale", torch.as_tensor(scale, dtype=torch.float32))
+        self.kernel_mass = 1.0 if kernel == "box" else 2.0 * math.pi * sigma**2
 
-    def coverage_level(self, scale: Any) -> Any:
-        """(B,) expected summed Gaussian weight inside a body seen through two surface layers.
-
-        One front-facing layer holds ``M / area`` samples per m^2, i.e. ``M / area / (s R / 2)^2``
-        per render pixel, each of weight ``2 pi sigma^2``; a closed surface shows at least two.
-        """
-        per_px = self.num_samples / self.area_m2 / (scale.clamp_min(1e-3) * self.res / 2.0) ** 2
-        return 2.0 * 2.0 * math.pi * self.sigma**2 * per_px * self.level_factor
+    def coverage_weights(self, tri_vertices: Any, cam: Any) -> Any:
+        """(B, M) layers of surface per unit kernel weight: each sample's share of its face's projected area
+        in render px^2 (a constant for the gradient), so the summed coverage counts surface layers."""
+        with torch.no_grad():
+            e1, e2 = tri_vertices[:, :, 1] - tri_vertices[:, :, 0], tri_vertices[:, :, 2] - tri_vertices[:, :, 0]
+            proj = 0.5 * (e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]).abs()  # (B, M) m^2 in the image plane
+            px = (cam[:, 0].abs() * self.res / 2.0) ** 2  # render px per m^2
+            return proj * self.area_scale * px[:, None] / self.kernel_mass
 
     def points(self, vertices: Any) -> Any:
         """(B, V, 3) -> (B, M, 3) posed surface samples."""
         return torch.einsum("bmkc,mk->bmc", vertices[:, self.tri], self.bary)
 
-    def _footprint(self, grid: Any) -> tuple[Any, Any]:
+    def _footprint(self, grid: Any) -> tuple[Any, Any, Any]:
         """Pixels near each sample on the grid padded by 2 ``radius``: flat index (B, M, K) into
-        (B, P, P) with P = res + 4 radius, and the Gaussian weight g (B, M, K), 0 off the grid.
+        (B, P, P) with P = res + 4 radius, the kernel weight g (B, M, K), 0 off the grid, and the
+        flat index (B, M) of the pixel the sample rounds to.
 
-        Separable: per-axis weights over the 2 r + 1 offsets, then an outer product. Centres
-        are clamped to [-r, res - 1 + r] so every index is inside the padded grid; a clamped
-        sample lies more than r pixels off the grid and has g = 0 everywhere.
+        Separable: per-axis weights over the taps, then an outer product. Gaussian: the 2 r + 1
+        pixels around the rounded centre; bilinear: the 2 pixels either side (weights 1 - f, f).
+        Tap pixels are clamped to [-2 r, res - 1 + 2 r] so every index is inside the padded
+        grid; a clamped tap lies off the grid and has g = 0.
         """
         B, M, _ = grid.shape
         R, r = self.res, self.radius
-        n, P = 2 * r + 1, self.res + 4 * self.radius
+        P, pad = R + 4 * r, 2 * r
         centre = torch.round(grid.detach()).long()  # (B, M, 2)
-        pix = centre[..., None] + torch.arange(-r, r + 1, device=grid.device)  # (B, M, 2, n)
-        ok = (pix >= 0) & (pix < R)
-        g1 = torch.exp((pix.to(grid.dtype) - grid[..., None]) ** 2 * (-0.5 / self.sigma**2)) * ok
+        if self.kernel == "box":
+            lo = torch.floor(grid.detach())
+            f = grid - lo  # (B, M, 2), carries the gradient
+            pix = lo.long()[..., None] + torch.arange(2, device=grid.device)  # (B, M, 2, 2)
+            hi = ((f - 0.5) / self.ramp + 0.5).clamp(0.0, 1.0)  # share of the upper pixel
+            g1 = torch.stack([1.0 - hi, hi], -1)
+        else:
+            pix = centre[..., None] + torch.arange(-r, r + 1, device=grid.device)  # (B, M, 2, n)
+            g1 = torch.exp((pix.to(grid.dtype) - grid[..., None]) ** 2 * (-0.5 / self.sigma**2))
+        g1 = g1 * ((pix >= 0) & (pix < R))
+        n = pix.shape[-1]
         g = (g1[:, :, 1, :, None] * g1[:, :, 0, None, :]).reshape(B, M, n * n)  # (dy, dx) row-major
-        c = centre.clamp(-r, R - 1 + r) + 2 * r
-        base = torch.arange(B, device=grid.device)[:, None] * (P * P) + c[..., 1] * P + c[..., 0]
-        return base[..., None] + self.flat_offsets, g
+        q = pix.clamp(-pad, R - 1 + pad) + pad
+        b0 = torch.arange(B, device=grid.device)[:, None, None, None] * (P * P)
+        flat = (b0 + q[:, :, 1, :, None] * P + q[:, :, 0, None, :]).reshape(B, M, n * n)
+        c = centre.clamp(-pad, R - 1 + pad) + pad
+        core = torch.arange(B, device=grid.device)[:, None] * (P * P) + c[..., 1] * P + c[..., 0]
+        return flat, g, core
 
     def forward(self, vertices: Any, cam: Any, with_uv: bool = False) -> dict[str, Any]:
         B = vertices.shape[0]
         R, r = self.res, self.radius
         P, pad = R + 4 * r, 2 * r
-        pts = self.points(vertices)
+        tv = vertices[:, self.tri]  # (B, M, 3, 3)
+        pts = torch.einsum("bmkc,mk->bmc", tv, self.bary)
         grid = norm_to_grid(weak_perspective(pts, cam), self.image_size, R)
         depth = pts[..., 2]
-        flat, g = self._footprint(grid)
+        flat, g, core = self._footprint(grid)
+        g = g * self.coverage_weights(tv, cam)[..., None]
         # 1. Soft z-buffer: w = g * exp(-max(z - z_core, 0) / gamma), z_core the nearest sample that
         # rounds to the pixel. Relative to the body's nearest point z_ref that is
         # g * min(e, E): e = exp(-(z - z_ref) / gamma) per sample, E the same of z_core per pixel
@@ -164,7 +199,7 @@ class SoftRenderer(nn.Module):
         zref = depth.detach().min(1, keepdim=True).values
         e = torch.exp(((depth - zref) * (-1.0 / self.gamma)).clamp_min(-80.0))  # (B, M)
         inf = torch.full((B * P * P,), float("inf"), dtype=depth.dtype, device=depth.device)
-        zcore = inf.scatter_reduce(0, flat[:, :, flat.shape[-1] // 2].reshape(-1), depth.detach().reshape(-1), reduce="amin")
+        zcore = inf.scatter_reduce(0, core.reshape(-1), depth.detach().reshape(-1), reduce="amin")
         zcore = zcore.reshape(B, P * P)
         cap = torch.where(torch.isinf(zcore), inf[0], torch.exp(((zcore - zref) * (-1.0 / self.gamma)).clamp_min(-80.0)))
         w = g * torch.minimum(e[..., None], cap.reshape(-1)[flat])
@@ -180,9 +215,9 @@ class SoftRenderer(nn.Module):
         shift = (torch.arange(B, device=g.device)[:, None] * (NUM_PARTS - 1) + self.part[None]) * (P * P)
         num = torch.zeros(B * NUM_PARTS * P * P, dtype=g.dtype, device=g.device)
         num = crop(num.index_add(0, (flat + shift[..., None]).reshape(-1), w.reshape(-1)).reshape(B, NUM_PARTS, P * P))
-        # 3. Occupancy from the summed coverage relative to its interior level.
-        level = self.coverage_level(cam.detach()[:, 0].abs())
-        occ = 1.0 - torch.exp(-math.log(2.0) * (2.0 * S / level[:, None, None]) ** 3)
+        # 3. Occupancy from the summed coverage S in surface layers: a closed surface shows at least 2
+        # inside the silhouette, so S = 1 at the edge of a filtered 2-layer step (occ 0.5), ~1 inside.
+        occ = 1.0 - torch.exp(-math.log(2.0) * S**3)
         tiny = torch.finfo(den.dtype).tiny
         frac = num[:, 1:] / den[:, None].clamp_min(tiny)
         out = {"parts": torch.cat([(1.0 - occ)[:, None], occ[:, None] * frac], 1), "occ": occ}
@@ -192,10 +227,40 @@ class SoftRenderer(nn.Module):
         return out
 
     @torch.no_grad()
-    def hard(self, vertices: Any, cam: Any) -> dict[str, Any]:
-        """Non-differentiable labels: ``I`` (B, res, res) int64 from the nearest sample within half a pixel."""
+    def hard(self, vertices: Any, cam: Any, supersample: int | None = None) -> dict[str, Any]:
+        """Non-differentiable labels: ``I`` (B, res, res) int64 and ``uv`` (B, res, res, 2).
+
+        ``supersample`` k = 1: each pixel takes the nearest sample that rounds to it (any
+        coverage of its square makes it foreground). k > 1: labels on the k res grid the same
+        way, then the majority label of each k x k block (ties to the lower label, background
+        first), i.e. the block reduction the input part masks get; ``uv`` is the mean over the
+        block's sub-pixels of the winning label. Needs about k^2 times the samples of k = 1.
+        ``None``: the largest k <= image_size / res (at most 4) that leaves >= 4 samples of one
+        surface layer per fine pixel at the batch's median camera scale.
+        """
+        if supersample is None:
+            supersample = self.auto_supersample(cam)
+        if supersample <= 1:
+            return self._hard(vertices, cam, self.res)
+        B, R, k = vertices.shape[0], self.res, int(supersample)
+        fine = self._hard(vertices, cam, R * k)
+        lab = fine["I"].reshape(B, R, k, R, k).permute(0, 1, 3, 2, 4).reshape(B, R * R, k * k)
+        counts = torch.zeros(B * R * R, NUM_PARTS, dtype=torch.int64, device=lab.device)
+        counts.scatter_add_(1, lab.reshape(B * R * R, k * k), torch.ones_like(lab.reshape(B * R * R, k * k)))
+        labels = counts.argmax(1).reshape(B, R * R)
+        uvf = fine["uv"].reshape(B, R, k, R, k, 2).permute(0, 1, 3, 2, 4, 5).reshape(B, R * R, k * k, 2)
+        win = (lab == labels[..., None]) & (labels[..., None] > 0)
+        uv = (uvf * win[..., None]).sum(2) / win.sum(2, keepdim=True).clamp_min(1)
+        return {"I": labels.reshape(B, R, R), "uv": uv.reshape(B, R, R, 2)}
+
+    def auto_supersample(self, cam: Any) -> int:
+        """See :meth:`hard`: k from the expected samples per render pixel of one surface layer."""
+        scale = max(float(cam[:, 0].abs().median()), 1e-3)
+        per_px = self.num_samples / self.area_m2 / (scale * self.res / 2.0) ** 2
+        return max(1, min(int(math.sqrt(per_px / 4.0)), self.image_size // self.res, 4))
+
+    def _hard(self, vertices: Any, cam: Any, R: int) -> dict[str, Any]:
         B = vertices.shape[0]
-        R = self.res
         pts = self.points(vertices)
         grid = norm_to_grid(weak_perspective(pts, cam), self.image_size, R)
         M = pts.shape[1]

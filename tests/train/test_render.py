@@ -26,17 +26,31 @@ def test_soft_agrees_with_hard_and_ground_truth(fake_dataset, synth_template):
     out = r(v, b["cam"], with_uv=True)
     P = out["parts"]
     assert torch.allclose(P.sum(1), torch.ones_like(P[:, 0]), atol=1e-4)  # a distribution per pixel
-    hard = r.hard(v, b["cam"])["I"]
+    # the hard render with block-majority pixels (4 x 4 finer grid) is what the soft one approximates
+    hard = SoftRenderer(synth_template, res=64, image_size=64, samples=8192 * 16).hard(v, b["cam"], supersample=4)["I"]
     soft = P.argmax(1)
     fg = (hard > 0) | (soft > 0)
-    assert (soft == hard)[fg].float().mean() > 0.75
+    assert (soft == hard)[fg].float().mean() > 0.8
+    assert 0.85 < float((soft > 0).sum() / (hard > 0).sum()) < 1.1
+    # the fakes' ground truth is a full-resolution point z-buffer: every pixel a sample touches is
+    # foreground, ~28% more area than the block majority of the same body (thin tubes)
     gt = b["gt_parts"].argmax(1)
     fg = (gt > 0) | (soft > 0)
-    assert (soft == gt)[fg].float().mean() > 0.7
+    assert (soft == gt)[fg].float().mean() > 0.6
     ratio = out["occ"].sum((1, 2)) / (1 - b["gt_parts"][:, 0]).sum((1, 2))
-    assert ((ratio > 0.75) & (ratio < 1.35)).all(), ratio  # silhouette area within ~30%
+    assert ((ratio > 0.6) & (ratio < 0.85)).all(), ratio
     uv = out["uv"].permute(0, 2, 3, 1)[hard > 0]
     assert 0.0 <= float(uv.min()) and float(uv.max()) <= 1.0
+
+
+def test_hard_supersampled_is_the_block_majority(fake_dataset, synth_template):
+    b, v = _batch(fake_dataset, synth_template, 16, n=2)
+    r = SoftRenderer(synth_template, res=16, image_size=64, samples=20000)
+    fine = SoftRenderer(synth_template, res=64, image_size=64, samples=20000)  # same samples (same seed)
+    lab = fine.hard(v, b["cam"], supersample=1)["I"].numpy()
+    counts = np.stack([(lab == p).reshape(2, 16, 4, 16, 4).sum((2, 4)) for p in range(25)], -1)
+    np.testing.assert_array_equal(r.hard(v, b["cam"], supersample=4)["I"].numpy(), counts.argmax(-1))
+    assert r.auto_supersample(b["cam"]) == 4 and fine.auto_supersample(b["cam"]) == 1
 
 
 def test_off_grid_bodies_render_empty(synth_template, fake_dataset):
