@@ -5,6 +5,12 @@ which ~55 ms render-and-compare, batch 128 on a V100).
 Inputs are synthetic tensors of the real shapes (IUV images, part masks, dense
 correspondences); the template is the cached one. Times are medians over ``--repeat`` runs
 after one warm-up.
+
+With a dataset (``--data DIR``, default ``out/smoke`` when it exists) it also times the data
+loader (``ShardDataset`` with the default augmentations, shuffled, ``--workers`` processes):
+``loader_samples_per_s`` over ``--loader-batches`` batches after one warm-up, next to
+``step_samples_per_s`` of full training steps (``trainer.train_step``: generator and
+discriminator updates) on batches from it, and their ratio.
 """
 
 from __future__ import annotations
@@ -46,7 +52,55 @@ def _time(fn: Any, repeat: int, sync: Any) -> float:
     return statistics.median(out) * 1000.0
 
 
-def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str) -> dict[str, Any]:
+def run_loader_bench(data: str, batch: int, res: int, render_res: int, workers: int, batches: int, cfg: Any,
+                     parts: Any, template: Any, repeat: int, run: int = 1) -> dict[str, Any]:  # fmt: skip
+    """Loader samples/s and the training step rate on its batches (see the module docstring)."""
+    from mocagen.errors import require
+    from mocagen.shards.reader import open_dataset
+    from mocagen.train.data import AugmentConfig, ChunkRunSampler, ShardDataset
+    from mocagen.train.trainer import train_step
+
+    torch = require("torch", "train", "mocagen bench train")
+    split = open_dataset(data)[cfg.data.split]
+    ds = ShardDataset(split, template, res, render_res, cfg.data.correspondences, AugmentConfig(), seed=0)
+    B = min(batch, len(ds))
+    order: dict[str, Any] = {"shuffle": True, "generator": torch.Generator().manual_seed(0)}
+    if run > 1:
+        order = {"sampler": ChunkRunSampler(ds, run, seed=0)}
+    loader = torch.utils.data.DataLoader(ds, batch_size=B, drop_last=True, num_workers=workers, **order)
+
+    def batches_of() -> Any:
+        while True:
+            ds.epoch += 1
+            yield from loader
+
+    it = batches_of()
+    first = next(it)  # warm-up: worker start, file handles
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(batches):
+        next(it)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    del it
+    step_cfg = cfg
+    times = []
+    train_step(parts, first, step_cfg)  # warm-up
+    for _ in range(repeat):
+        t = time.perf_counter()
+        train_step(parts, first, step_cfg)
+        times.append(time.perf_counter() - t)
+    step_s = statistics.median(times)
+    loader_rate = batches * B / wall
+    return {
+        "data": str(data), "loader_workers": workers, "loader_run": run, "loader_batch": B, "loader_samples_per_s": round(loader_rate, 1),
+        "loader_cpu_ms_per_sample": round(cpu * 1000 / (batches * B), 2) if workers == 0 else None,
+        "train_step_ms": round(step_s * 1000, 1), "step_samples_per_s": round(B / step_s, 1),
+        "loader_vs_step": round(loader_rate * step_s / B, 2),
+    }  # fmt: skip
+
+
+def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str,
+              samples: int | None = None, data: str | None = None, workers: int = 0,
+              loader_batches: int = 8, run: int = 1) -> dict[str, Any]:  # fmt: skip
     from mocagen.body.template import load_template
     from mocagen.errors import require
 
@@ -56,8 +110,16 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
     from mocagen.train.trainer import build_parts
 
     template = load_template()
-    cfg = load_config(None, {"model.backbone": backbone, "data.render_res": render_res, "device": device})
-    p = build_parts(cfg, template, res)
+    overrides: dict[str, Any] = {"model.backbone": backbone, "data.render_res": render_res, "device": device}
+    if samples is not None:
+        overrides["render.samples"] = samples
+    cfg = load_config(None, overrides)
+    image_size = res
+    if data is not None:
+        from mocagen.shards.reader import open_dataset
+
+        image_size = open_dataset(data)[cfg.data.split].image_size[1]
+    p = build_parts(cfg, template, image_size)
     b = {k: v.to(p.device) for k, v in _batch(torch, template, batch, res, render_res, 256).items()}
     sync = torch.cuda.synchronize if p.device.type == "cuda" else (lambda: None)
 
@@ -79,12 +141,15 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
     t_fwd = _time(forward, repeat, sync)
     t_step = _time(step, repeat, sync)
     t_rac = _time(render_and_compare, repeat, sync)
+    loader = {} if data is None else run_loader_bench(data, batch, res, render_res, workers, loader_batches, cfg, p,
+                                                      template, repeat, run)  # fmt: skip
     return {
         "device": str(p.device), "threads": torch.get_num_threads(), "backbone": backbone, "batch": batch,
         "input_res": res, "render_res": render_res, "render_samples": cfg.render.samples,
         "forward_ms": round(t_fwd, 1), "forward_backward_ms": round(t_step, 1),
         "backward_ms_est": round(t_step - t_fwd, 1), "render_and_compare_ms": round(t_rac, 1),
         "render_and_compare_share": round(t_rac / t_step, 3), "ms_per_frame": round(t_step / batch, 2),
+        "samples_per_s": round(batch * 1000.0 / t_step, 1), **loader,
     }  # fmt: skip
 
 
@@ -95,10 +160,22 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
 @click.option("--render-res", default=56, show_default=True)
 @click.option("--repeat", default=3, show_default=True)
 @click.option("--device", default="auto", show_default=True)
+@click.option("--samples", type=int, default=None, help="Soft-renderer surface samples (default: the config's).")
+@click.option("--data", type=click.Path(file_okay=False), default=None,
+              help="Dataset for the loader timing (default: out/smoke when it exists; none: no loader timing).")
+@click.option("--workers", default=0, show_default=True, help="DataLoader worker processes of the loader timing.")
+@click.option("--loader-batches", default=8, show_default=True)
+@click.option("--run", default=1, show_default=True,
+              help="Loader order: 1 = plain shuffle; N = random runs of N consecutive frames (ChunkRunSampler).")
 @click.option("--json", "as_json", is_flag=True)
-def bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str, as_json: bool) -> None:
-    """Trainer forward/backward per batch and the render-and-compare share."""
-    r = run_bench(backbone, batch, res, render_res, repeat, device)
+def bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str, samples: int | None,
+          data: str | None, workers: int, loader_batches: int, run: int, as_json: bool) -> None:  # fmt: skip
+    """Trainer forward/backward per batch, the render-and-compare share, and the loader's rate."""
+    from pathlib import Path
+
+    if data is None and (Path("out/smoke") / "manifest.json").is_file():
+        data = "out/smoke"
+    r = run_bench(backbone, batch, res, render_res, repeat, device, samples, data, workers, loader_batches, run)
     if as_json:
         click.echo(json.dumps(r))
         return

@@ -192,6 +192,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         state["_handles"], state["_pid"] = {}, -1
+        state.pop("_dsets", None)  # open h5py datasets do not pickle
         return state
 
     def __repr__(self) -> str:
@@ -233,6 +234,58 @@ class Split(Sequence[dict[str, np.ndarray]]):
         out["index"] = np.asarray(int(index) % max(len(self), 1))
         return out
 
+    def _dataset(self, k: int, name: str) -> Any:
+        """The open h5py dataset ``name`` of shard ``k``, looked up once per process."""
+        fh = self._file(k)  # resets the handles (and this cache) in a new process
+        cache = self.__dict__.setdefault("_dsets", {})
+        if cache.get("pid") != self._pid:
+            cache.clear()
+            cache["pid"] = self._pid
+        ds = cache.get((k, name))
+        if ds is None:
+            ds = cache[(k, name)] = fh[name]
+        return ds
+
+    def read_many(self, indices: Sequence[int] | np.ndarray, fields: Sequence[str] | None = None) -> dict[str, np.ndarray]:
+        """Several frames in one HDF5 read per field and shard: field -> (N, ...) array in the order of
+        ``indices`` (repeats allowed), plus ``"index"`` (N,). Chunk-aligned: per field, the rows that
+        fall in one HDF5 chunk are read as one slice (so each chunk is decompressed once per call);
+        unchunked fields, per run of consecutive rows. No fancy-index selections (slow in h5py)."""
+        names = self.fields if fields is None else tuple(fields)
+        absent = [f for f in names if f not in self.fields]
+        if absent:
+            where = self.shards[0].path if self.shards else self.name
+            raise ShardError(f"{where}: fields {absent}: not in this split (has {list(self.fields)})")
+        idx = np.asarray(indices, dtype=np.int64).reshape(-1)
+        loc = [self.locate(int(i)) for i in idx]
+        shard = np.array([k for k, _ in loc], np.int64)
+        row = np.array([r for _, r in loc], np.int64)
+        out: dict[str, np.ndarray] = {}
+        for k in np.unique(shard):
+            sel = np.nonzero(shard == k)[0]
+            rows, inverse = np.unique(row[sel], return_inverse=True)
+            for name in names:
+                ds = self._dataset(int(k), name)
+                if name not in out:
+                    out[name] = np.empty((len(idx), *ds.shape[1:]), ds.dtype)
+                group = rows // ds.chunks[0] if ds.chunks else np.cumsum(np.diff(rows, prepend=rows[0] - 1) != 1)
+                starts = np.flatnonzero(np.diff(group, prepend=group[0] - 1))
+                ends = np.append(starts[1:], len(rows))
+                picked = np.empty((len(rows), *ds.shape[1:]), ds.dtype)
+                for a, b in zip(starts, ends, strict=True):
+                    lo, hi = int(rows[a]), int(rows[b - 1]) + 1
+                    if hi - lo == b - a:  # consecutive rows: no intermediate copy
+                        ds.read_direct(picked, np.s_[lo:hi], np.s_[a:b])
+                    else:
+                        picked[a:b] = ds[lo:hi][rows[a:b] - lo]
+                out[name][sel] = picked[inverse]
+        for name in names:  # an empty request still returns typed, empty arrays
+            if name not in out:
+                ds = self._dataset(0, name)
+                out[name] = np.empty((0, *ds.shape[1:]), ds.dtype)
+        out["index"] = idx % max(len(self), 1)
+        return out
+
     def __getitem__(self, index: Any) -> Any:
         if isinstance(index, slice):
             return [self.read(i) for i in range(*index.indices(len(self)))]
@@ -260,6 +313,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
             except Exception:  # noqa: BLE001 - closing is best effort
                 pass
         self._handles = {}
+        self.__dict__.pop("_dsets", None)
 
 
 class Dataset:

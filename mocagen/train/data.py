@@ -36,6 +36,7 @@ from mocagen.shards.reader import Split
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 
 PELVIS = 1
+NUM_LABELS = 25  # background + 24 DensePose parts
 _FIELDS = ("iuv", "pose", "shape", "joints3d_cam", "joints2d", "joints_vis", "R", "weak_persp")
 
 
@@ -84,15 +85,42 @@ def camera_pose(pose: np.ndarray, R: np.ndarray) -> np.ndarray:
     return out
 
 
+_BLOCK_INDEX: dict[tuple[int, int, int], np.ndarray] = {}
+
+
+def _block_index(H: int, W: int, res: int) -> np.ndarray:
+    """(H * W,) intp: the render pixel (row-major on the res x res grid) each image pixel averages into."""
+    key = (H, W, res)
+    if key not in _BLOCK_INDEX:
+        rows, cols = np.arange(H) // (H // res), np.arange(W) // (W // res)
+        _BLOCK_INDEX[key] = (rows[:, None] * res + cols[None, :]).astype(np.intp).reshape(-1)
+    return _BLOCK_INDEX[key]
+
+
 def part_masks(labels: np.ndarray, res: int) -> np.ndarray:
-    """Part labels (H, W) -> (25, res, res) float32 fractions of each block (sum 1 per pixel)."""
+    """Part labels (H, W) -> (25, res, res) float32 fractions of each block (sum 1 per pixel).
+
+    When ``res`` divides H and W: one ``np.bincount`` of ``label * res^2 + block`` (no one-hot);
+    otherwise exact area weights of each image pixel in each (fractional) block, per axis.
+    Labels above 24 count as nothing.
+    """
     H, W = labels.shape
-    onehot = (labels[..., None] == np.arange(25)).astype(np.float32)
     if H % res == 0 and W % res == 0:
-        out = onehot.reshape(res, H // res, res, W // res, 25).mean((1, 3))
-    else:
-        out = cv2.resize(onehot, (res, res), interpolation=cv2.INTER_AREA)
-    return np.ascontiguousarray(out.transpose(2, 0, 1))
+        n = res * res
+        key = labels.reshape(-1).astype(np.intp) * n + _block_index(H, W, res)
+        counts = np.bincount(key, minlength=NUM_LABELS * n)[: NUM_LABELS * n]
+        return (counts * (1.0 / ((H // res) * (W // res)))).astype(np.float32).reshape(NUM_LABELS, res, res)
+    onehot = labels[None] == np.arange(NUM_LABELS, dtype=labels.dtype)[:, None, None]
+    out = np.einsum("ih,phw,jw->pij", _area_weights(H, res), onehot.astype(np.float32), _area_weights(W, res))
+    return np.ascontiguousarray(out, dtype=np.float32)
+
+
+def _area_weights(n: int, res: int) -> np.ndarray:
+    """(res, n) float32: share of pixel [x, x + 1) in block [i n / res, (i + 1) n / res), rows sum to 1."""
+    edges = np.arange(res + 1) * (n / res)
+    x = np.arange(n)
+    overlap = np.minimum(edges[1:, None], x[None] + 1) - np.maximum(edges[:-1, None], x[None])
+    return (overlap.clip(0) * (res / n)).astype(np.float32)
 
 
 class ShardDataset:
@@ -130,10 +158,15 @@ class ShardDataset:
         """Draws of one item: stream 0 picks correspondences, 1 the augmentation."""
         return np.random.default_rng([self.seed, self.epoch, index, stream])
 
-    def raw(self, index: int) -> dict[str, np.ndarray]:
-        """Unaugmented targets in pixels: see :meth:`__getitem__` for the fields."""
-        fields = _FIELDS + (("face_id", "barycentric") if self.has_dense else ())
-        f = self.split.read(index, fields)
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """Shard fields one item reads."""
+        return _FIELDS + (("face_id", "barycentric") if self.has_dense else ())
+
+    def raw(self, index: int, frame: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """Unaugmented targets in pixels: see :meth:`__getitem__` for the fields. ``frame``: the
+        shard fields of ``index`` when already read (:meth:`__getitems__` reads a batch at once)."""
+        f = self.split.read(index, self.fields) if frame is None else frame
         H, W = f["iuv"].shape[:2]
         s = {
             "iuv": f["iuv"], "pose": camera_pose(f["pose"], f["R"]), "beta": f["shape"].astype(np.float64),
@@ -195,9 +228,9 @@ class ShardDataset:
             inside = (p[:, 0] >= x0 - 0.5) & (p[:, 0] < x0 + w - 0.5) & (p[:, 1] >= y0 - 0.5) & (p[:, 1] < y0 + h - 0.5)
             s["corr_w"] = s["corr_w"] * ~inside
 
-    def augmented(self, index: int, flip: bool | None = None) -> dict[str, np.ndarray]:
+    def augmented(self, index: int, flip: bool | None = None, frame: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
         """Raw targets after the augmentations drawn for ``index`` (``flip`` forces the reflection)."""
-        s = self.raw(index)
+        s = self.raw(index, frame)
         rng = self._rng(index, 1)
         cfg = self.augment
         if cfg.enabled:
@@ -237,3 +270,43 @@ class ShardDataset:
         has_smpl, has_3d (); and with face_id shards corr_tri (N, 3) int64, corr_bary (N, 3),
         corr_xy (N, 2) normalised, corr_w (N,)."""
         return self.to_tensors(self.augmented(int(index)))
+
+    def __getitems__(self, indices: list[int]) -> list[dict[str, Any]]:
+        """Items of a batch, the shard fields of all of them read at once (``Split.read_many``: one
+        HDF5 read per field and shard). ``torch.utils.data.DataLoader`` calls it with each batch's
+        indices; the items equal ``[self[i] for i in indices]``."""
+        f = self.split.read_many(indices, self.fields)
+        return [self.to_tensors(self.augmented(int(i), frame={k: v[j] for k, v in f.items()}))
+                for j, i in enumerate(indices)]  # fmt: skip
+
+
+class ChunkRunSampler:
+    """``torch.utils.data.Sampler`` of a :class:`ShardDataset`: every frame once per epoch, as runs of
+    ``run`` consecutive frames of one shard (starting at multiples of ``run``, so with ``run``
+    dividing the shards' chunk frames, 16 by default, a run never spans two HDF5 chunks), the runs
+    in a random order over the whole split, drawn anew each epoch (``dataset.epoch``) from ``seed``.
+
+    A batch of B frames then holds B / run random places of the split, and each chunk it touches
+    is decompressed once for ``run`` frames instead of once per frame. ``run`` = 1 is a plain shuffle.
+    """
+
+    def __init__(self, dataset: ShardDataset, run: int = 4, seed: int = 0) -> None:
+        if run < 1:
+            raise ValueError(f"ChunkRunSampler run: expected a positive frame count, found {run}")
+        self.dataset, self.run, self.seed = dataset, int(run), seed
+        starts, ends, off = [], [], 0
+        for shard in dataset.split.shards:
+            s = np.arange(off, off + shard.num_frames, self.run)
+            starts.append(s)
+            ends.append(np.minimum(s + self.run, off + shard.num_frames))
+            off += shard.num_frames
+        self.starts = np.concatenate(starts) if starts else np.zeros(0, np.int64)
+        self.ends = np.concatenate(ends) if ends else np.zeros(0, np.int64)
+
+    def __len__(self) -> int:
+        return int((self.ends - self.starts).sum())
+
+    def __iter__(self) -> Any:
+        order = np.random.default_rng([self.seed, self.dataset.epoch, 7]).permutation(len(self.starts))
+        for k in order:
+            yield from range(int(self.starts[k]), int(self.ends[k]))
