@@ -50,10 +50,13 @@ class ModelConfig:
 
 @dataclass
 class RenderConfig:
-    """samples: surface samples splatted; sigma: Gaussian radius (render px); radius: footprint
-    half-size (px); gamma: soft z-buffer depth scale (m)."""
+    """samples: surface samples splatted; kernel: ``box`` (the render pixel's square, linear over
+    ``ramp`` px at its border) or ``gaussian``; sigma: Gaussian radius (render px); radius: its
+    footprint half-size (px); gamma: soft z-buffer depth scale (m)."""
 
     samples: int = 8192
+    kernel: str = "box"
+    ramp: float = 0.5
     sigma: float = 0.6
     radius: int = 2
     gamma: float = 0.02

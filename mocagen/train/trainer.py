@@ -73,7 +73,8 @@ def build_parts(cfg: TrainConfig, template: Template, image_size: int) -> Parts:
     disc = Discriminators().to(device)
     body = BodyModel(template).to(device)
     r = cfg.render
-    renderer = SoftRenderer(template, cfg.data.render_res, image_size, r.samples, r.sigma, r.radius, r.gamma).to(device)
+    renderer = SoftRenderer(template, cfg.data.render_res, image_size, r.samples, r.sigma, r.radius, r.gamma,
+                            kernel=r.kernel, ramp=r.ramp).to(device)  # fmt: skip
     opt_g = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr_generator)
     opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.optim.lr_discriminator)
     return Parts(model, disc, body, renderer, opt_g, opt_d, device)

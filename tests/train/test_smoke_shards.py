@@ -113,3 +113,37 @@ def test_training_proof_on_smoke_shards(smoke, tmp_path):
         assert vals[-20:, k].mean() < vals[:10, k].mean(), terms[k]
     m = evaluate(ckpt, split="test")
     assert m["frames"] == 8 and 0 < m["mpjpe_mm"] < 1000 and 0 < m["fg_f1"] <= 1
+
+
+def _ious(soft_parts, hard_labels):
+    """Foreground IoU and mean part IoU (over the parts of the hard render) of argmax(soft) vs hard."""
+    soft = soft_parts.argmax(1)
+    fg = (((soft > 0) & (hard_labels > 0)).sum() / ((soft > 0) | (hard_labels > 0)).sum()).item()
+    parts = []
+    for k in range(len(hard_labels)):
+        for p in hard_labels[k].unique().tolist():
+            if p > 0:
+                a, c = soft[k] == p, hard_labels[k] == p
+                parts.append(((a & c).sum() / (a | c).sum()).item())
+    return fg, float(np.mean(parts))
+
+
+def test_soft_render_of_ground_truth_matches_its_hard_render(smoke, template):
+    """The soft renderer (training settings: 8,192 samples) on real ground-truth bodies against the hard
+    render of the same bodies at render_res: block-majority pixels of a 4x (2x at 112) finer grid."""
+    import torch
+
+    split = open_dataset(smoke)["train"]
+    body = BodyModel(template)
+    for res, bounds in ((56, (0.9, 0.7)), (28, (0.88, 0.6))):
+        ds = ShardDataset(split, template, 64, res, 0, AugmentConfig(enabled=False))
+        b = torch.utils.data.default_collate([ds[i] for i in np.linspace(0, len(ds) - 1, 8).astype(int)])
+        v, _ = posed(body, b["rotmat"], b["beta"])
+        soft = SoftRenderer(template, res=res, image_size=224, samples=8192)
+        out = soft(v, b["cam"])
+        hard = SoftRenderer(template, res=res, image_size=224, samples=131072).hard(v, b["cam"], supersample=224 // res)
+        fg, part = _ious(out["parts"], hard["I"])
+        assert fg >= bounds[0] and part >= bounds[1], (res, fg, part)
+        # like with like: the input's block fractions reduce the same footprint
+        gfg, gpart = _ious(b["gt_parts"], hard["I"])
+        assert gfg > 0.85 and gpart > 0.6, (res, gfg, gpart)  # weak vs full perspective: the rest
