@@ -103,7 +103,8 @@ def build_parts(cfg: TrainConfig, template: Template, image_size: int) -> Parts:
     disc = Discriminators().to(device)
     body = BodyModel(template).to(device)
     r = cfg.render
-    renderer = SoftRenderer(template, cfg.data.render_res, image_size, r.samples, r.sigma, r.radius, r.gamma).to(device)
+    renderer = SoftRenderer(template, cfg.data.render_res, image_size, r.samples, r.sigma, r.radius, r.gamma,
+                            kernel=r.kernel, ramp=r.ramp).to(device)  # fmt: skip
     o = cfg.optim
     adam = torch.optim.AdamW if o.weight_decay > 0 else torch.optim.Adam
     extra = {"weight_decay": o.weight_decay} if o.weight_decay > 0 else {}
