@@ -1,12 +1,14 @@
 """Image encoders: ResNet-50 / ResNet-18 (torchvision's when installed, else an equivalent
 with torchvision-compatible parameter names, so its state dicts load) and a tiny CNN for
-tests and CPU runs. Each maps (B, 3, H, W) -> (B, feature_dim)."""
+tests and CPU runs. Each maps (B, 3, H, W) -> (B, feature_dim). ``load_pretrained`` fills a
+backbone from torchvision's cached ImageNet weights or a local state dict."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
-from mocagen.errors import require
+from mocagen.errors import RecipeError, require
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 nn: Any = torch.nn
@@ -120,3 +122,81 @@ def build_backbone(name: str) -> Any:
         return net
     except ImportError:
         return ResNet(Bottleneck, [3, 4, 6, 3]) if name == "resnet50" else ResNet(BasicBlock, [2, 2, 2, 2])
+
+
+# torchvision's ImageNet weight files (IMAGENET1K_V2 first, then V1), as torch.hub caches them.
+IMAGENET_FILES: dict[str, tuple[str, ...]] = {
+    "resnet50": ("resnet50-11ad3fa6.pth", "resnet50-0676ba61.pth"),
+    "resnet18": ("resnet18-f37072fd.pth",),
+}
+
+
+def imagenet_weights_path(name: str) -> Path:
+    """The cached torchvision ImageNet weights of backbone ``name`` (never downloaded), or RecipeError."""
+    if name not in IMAGENET_FILES:
+        raise RecipeError(f"model.pretrained: imagenet: ImageNet weights exist for {sorted(IMAGENET_FILES)}, "
+                          f"not model.backbone {name!r}; set model.pretrained to none or a local state dict")  # fmt: skip
+    folder = Path(torch.hub.get_dir()) / "checkpoints"
+    for fname in IMAGENET_FILES[name]:
+        if (folder / fname).is_file():
+            return folder / fname
+    raise RecipeError(
+        f"model.pretrained: imagenet: torchvision's {name} weights are not in {folder} (expected "
+        f"{' or '.join(IMAGENET_FILES[name])}); mocagen never downloads them: copy the file there, or set "
+        f"model.pretrained to a local state dict or none"
+    )
+
+
+def _backbone_state(state: Any) -> dict[str, Any]:
+    """A bare state dict from a torchvision file, a {'state_dict': ...} wrapper or a mocagen checkpoint."""
+    if isinstance(state, dict) and isinstance(state.get("state_dict"), dict):
+        state = state["state_dict"]
+    if isinstance(state, dict) and isinstance(state.get("model"), dict):  # a mocagen checkpoint: its backbone
+        state = {k[len("backbone.") :]: v for k, v in state["model"].items() if k.startswith("backbone.")}
+    if not isinstance(state, dict):
+        return {}
+    out = {}
+    for k, v in state.items():
+        k = str(k).removeprefix("module.")
+        if not k.startswith("fc.") and hasattr(v, "shape"):  # the ImageNet classifier has no use here
+            out[k] = v
+    return out
+
+
+def load_pretrained(backbone: Any, name: str, spec: str) -> Path | None:
+    """Load ``model.pretrained`` (``none`` | ``imagenet`` | PATH) into ``backbone``; returns the file used.
+
+    The file is read with ``torch.load(weights_only=True)`` (tensors only, no code runs) and
+    must hold every parameter and buffer of the backbone with torchvision's names and shapes
+    (``num_batches_tracked`` may be absent, as in torchvision's own files; ``fc.*`` is ignored).
+    The first conv takes the 3 IUV channels, so an ImageNet ``conv1`` loads as is.
+    """
+    if spec == "none":
+        return None
+    path = imagenet_weights_path(name) if spec == "imagenet" else Path(spec).expanduser()
+    if not path.is_file():
+        raise RecipeError(f"model.pretrained: {spec!r}: no such file; expected none, imagenet or a state dict file")
+    try:
+        raw = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - pickle/zip errors of a damaged or foreign file
+        raise RecipeError(f"{path}: model.pretrained: expected a torch state dict of tensors, found an unreadable "
+                          f"file ({type(exc).__name__})") from exc  # fmt: skip
+    state = _backbone_state(raw)
+    own = backbone.state_dict()
+    missing = [k for k in own if k not in state and not k.endswith("num_batches_tracked")]
+    unexpected = [k for k in state if k not in own]
+    shaped = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
+    if missing or unexpected or shaped:
+        found = []
+        if missing:
+            found.append(f"{len(missing)} missing (e.g. {missing[0]!r})")
+        if unexpected:
+            found.append(f"{len(unexpected)} unexpected (e.g. {unexpected[0]!r})")
+        if shaped:
+            k = shaped[0]
+            found.append(f"{len(shaped)} of another shape (e.g. {k!r}: file {tuple(state[k].shape)}, "
+                         f"model {tuple(own[k].shape)})")  # fmt: skip
+        raise RecipeError(f"{path}: model.pretrained: expected the {len(own)} tensors of a {name} backbone with "
+                          f"torchvision's names, found {', '.join(found)}")  # fmt: skip
+    backbone.load_state_dict(state, strict=False)
+    return path

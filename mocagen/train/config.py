@@ -11,7 +11,7 @@ import dataclasses
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 
@@ -26,7 +26,8 @@ class DataConfig:
     """dataset: build output directory; split: split trained on; eval_split: split evaluated;
     template: template .npz (None = the cached default); batch_size; workers: DataLoader
     processes; input_res: network input side; render_res: soft-renderer / mask side;
-    correspondences: dense correspondences per sample."""
+    correspondences: dense correspondences per sample; pin_memory: page-locked batches for
+    asynchronous host-to-GPU copies (auto: on when training on CUDA)."""
 
     dataset: str = "out/smoke"
     split: str = "train"
@@ -37,15 +38,21 @@ class DataConfig:
     input_res: int = 224
     render_res: int = 56
     correspondences: int = 256
+    pin_memory: Literal["auto"] | bool = "auto"
 
 
 @dataclass
 class ModelConfig:
-    """backbone: resnet50 | resnet18 | tiny; iterations: regressor updates; hidden: FC width."""
+    """backbone: resnet50 | resnet18 | tiny; iterations: regressor updates; hidden: FC width;
+    pretrained: none | imagenet (torchvision's weights from the local torch hub cache, never
+    downloaded) | PATH (a local backbone state dict with torchvision parameter names);
+    channels_last: NHWC memory layout for the backbone (auto: on CUDA)."""
 
     backbone: str = "resnet50"
     iterations: int = 3
     hidden: int = 1024
+    pretrained: str = "none"
+    channels_last: Literal["auto"] | bool = "auto"
 
 
 @dataclass
@@ -62,13 +69,15 @@ class RenderConfig:
 @dataclass
 class OptimConfig:
     """Adam; lr_generator, lr_discriminator; epochs, or steps when set (takes precedence);
-    seed of initialisation, shuffling and augmentation."""
+    seed of initialisation, shuffling and augmentation; amp: mixed precision of the network's
+    forward (auto: bf16 on CUDA where supported, else fp16 with a gradient scaler; off on CPU)."""
 
     lr_generator: float = 1e-5
     lr_discriminator: float = 1e-4
     epochs: int = 30
     steps: int | None = None
     seed: int = 0
+    amp: Literal["auto", "off", "bf16", "fp16"] = "auto"
 
 
 @dataclass

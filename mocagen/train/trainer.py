@@ -15,18 +15,20 @@ import logging
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mocagen.body.template import Template, load_template
 from mocagen.errors import ShardError, require
 from mocagen.shards.reader import open_dataset
+from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig
 from mocagen.train.data import AugmentConfig, ShardDataset
 from mocagen.train.losses import TERMS, generator_losses, lsgan_discriminator
 from mocagen.train.model import DenseRaC, Discriminators
+from mocagen.train.precision import Precision, precision_for, resolve_flag
 from mocagen.train.render_torch import SoftRenderer
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
@@ -64,6 +66,7 @@ class Parts:
     opt_g: Any
     opt_d: Any
     device: Any
+    precision: Precision = field(default_factory=Precision)  # optim.amp, model.channels_last
 
 
 def build_parts(cfg: TrainConfig, template: Template, image_size: int) -> Parts:
@@ -76,17 +79,17 @@ def build_parts(cfg: TrainConfig, template: Template, image_size: int) -> Parts:
     renderer = SoftRenderer(template, cfg.data.render_res, image_size, r.samples, r.sigma, r.radius, r.gamma).to(device)
     opt_g = torch.optim.Adam(model.parameters(), lr=cfg.optim.lr_generator)
     opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.optim.lr_discriminator)
-    return Parts(model, disc, body, renderer, opt_g, opt_d, device)
+    precision = precision_for(cfg, device)
+    return Parts(precision.prepare(model), disc, body, renderer, opt_g, opt_d, device, precision)
 
 
 def train_step(p: Parts, batch: dict[str, Any], cfg: TrainConfig) -> dict[str, float]:
     """One generator step and (with L_adv on) one discriminator step; returns the loss values."""
     batch = {k: v.to(p.device, non_blocking=True) for k, v in batch.items()}
-    pred = p.model(batch["image"])
+    pred = p.precision.forward(p.model, batch["image"])  # autocast when optim.amp is on; float32 out
     terms = generator_losses(pred, batch, p.body, p.renderer, p.disc, cfg.loss)
     p.opt_g.zero_grad(set_to_none=True)
-    terms["total"].backward()
-    p.opt_g.step()
+    p.precision.step(terms["total"], p.opt_g)
     out = {k: float(v.detach()) for k, v in terms.items()}
     if cfg.loss.enabled("adv"):
         real = p.disc(batch["rotmat"], batch["beta"])
@@ -160,7 +163,8 @@ def make_loader(cfg: TrainConfig, template: Template, split_name: str, augment: 
     gen = torch.Generator().manual_seed(cfg.optim.seed)
     loader = torch.utils.data.DataLoader(ds, batch_size=min(cfg.data.batch_size, len(ds)), shuffle=shuffle,
                                          drop_last=shuffle, num_workers=cfg.data.workers, generator=gen,
-                                         persistent_workers=False)  # fmt: skip
+                                         persistent_workers=False,
+                                         pin_memory=resolve_flag(cfg.data.pin_memory, pick_device(cfg.device)))  # fmt: skip
     return loader, ds
 
 
@@ -180,6 +184,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
             obj.load_state_dict(state[key])
         step, epoch = int(state["step"]), int(state["epoch"])
         log.info("resumed %s at step %d", ckpt, step)
+    elif (weights := load_pretrained(p.model.backbone, cfg.model.backbone, cfg.model.pretrained)) is not None:
+        log.info("backbone initialised from %s", weights)
     (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
     total_steps = cfg.optim.steps if cfg.optim.steps is not None else cfg.optim.epochs * len(loader)
     columns = [t for t in TERMS if cfg.loss.enabled(t)] + ["total"] + (["disc"] if cfg.loss.enabled("adv") else [])
