@@ -183,7 +183,8 @@ def load_pretrained(backbone: Any, name: str, spec: str) -> Path | None:
                           f"file ({type(exc).__name__})") from exc  # fmt: skip
     state = _backbone_state(raw)
     own = backbone.state_dict()
-    missing = [k for k in own if k not in state and not k.endswith("num_batches_tracked")]
+    wanted = [k for k in own if not k.endswith("num_batches_tracked")]
+    missing = [k for k in wanted if k not in state]
     unexpected = [k for k in state if k not in own]
     shaped = [k for k in own if k in state and tuple(state[k].shape) != tuple(own[k].shape)]
     if missing or unexpected or shaped:
@@ -196,7 +197,7 @@ def load_pretrained(backbone: Any, name: str, spec: str) -> Path | None:
             k = shaped[0]
             found.append(f"{len(shaped)} of another shape (e.g. {k!r}: file {tuple(state[k].shape)}, "
                          f"model {tuple(own[k].shape)})")  # fmt: skip
-        raise RecipeError(f"{path}: model.pretrained: expected the {len(own)} tensors of a {name} backbone with "
+        raise RecipeError(f"{path}: model.pretrained: expected the {len(wanted)} tensors of a {name} backbone with "
                           f"torchvision's names, found {', '.join(found)}")  # fmt: skip
     backbone.load_state_dict(state, strict=False)
     return path

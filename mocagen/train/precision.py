@@ -44,12 +44,13 @@ class Precision:
     ``step(loss, optimizer)`` -> backward (scaled for fp16) and the optimizer step.
     """
 
-    def __init__(self, amp: str = "off", device: Any = "cpu", channels_last: bool = False) -> None:
+    def __init__(self, amp: str = "off", device: Any = "cpu", channels_last: bool = False,
+                 init_scale: float = 2.0**16) -> None:  # fmt: skip
         self.device_type = torch.device(device).type
         self.amp = resolve_amp(amp, device)
         self.dtype = {"off": None, "bf16": torch.bfloat16, "fp16": torch.float16}[self.amp]
         self.channels_last = channels_last
-        self.scaler = torch.amp.GradScaler(self.device_type) if self.amp == "fp16" else None
+        self.scaler = torch.amp.GradScaler(self.device_type, init_scale=init_scale) if self.amp == "fp16" else None
 
     def autocast(self) -> Any:
         if self.dtype is None:
