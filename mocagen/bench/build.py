@@ -63,7 +63,8 @@ def _foreground(out: Path, n: int = 32) -> float:
     return sum(fg) / len(fg)
 
 
-def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat: int = 1) -> dict[str, Any]:
+def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat: int = 1,
+               workers: int | None = None) -> dict[str, Any]:  # fmt: skip
     import os
     import statistics
     from dataclasses import replace
@@ -71,7 +72,7 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat
     from mocagen.cli.inspect import dataset_summary
     from mocagen.pipeline import build
 
-    cfg = CONFIGS[name]
+    cfg = {**CONFIGS[name], **({"workers": workers or os.cpu_count() or 1} if workers is not None else {})}
     recipe = _recipe(tmp, name, cfg, template, motions)
     load_before = os.getloadavg()[0]
     # Warm-up: a short build with the same workers starts them, loads the template, makes GL contexts.
@@ -106,8 +107,9 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat
 @click.option("--keep", default=None, type=click.Path(file_okay=False), help="Keep the bench datasets in this directory.")
 @click.option("--repeat", default=1, show_default=True, type=click.IntRange(1, 20),
               help="Measured builds per configuration; frames/s is their median (all runs are in the JSON).")
+@click.option("--workers", default=None, type=click.IntRange(0), help="Workers of every configuration (0: one per CPU).")
 def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | None = None, keep: str | None = None,
-          repeat: int = 1) -> None:  # fmt: skip
+          repeat: int = 1, workers: int | None = None) -> None:  # fmt: skip
     """End-to-end build speed (frames/s) and size (bytes a frame)."""
     from mocagen.motion.synth import write_synth_clips
 
@@ -117,7 +119,7 @@ def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | 
     motions.mkdir(exist_ok=True)
     write_synth_clips(motions)
     try:
-        results = [run_config(name, tmp, template, motions, repeat) for name in (configs or CONFIGS)]
+        results = [run_config(name, tmp, template, motions, repeat, workers) for name in (configs or CONFIGS)]
     finally:
         if not keep:
             shutil.rmtree(tmp, ignore_errors=True)

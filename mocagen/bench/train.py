@@ -104,3 +104,59 @@ def bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, dev
         return
     for k, v in r.items():
         click.echo(f"  {k:28s} {v}")
+
+
+def run_step_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str,
+                   amp: str = "off", channels_last: str | bool = "auto") -> dict[str, Any]:  # fmt: skip
+    """Samples/s of the trainer's whole step with its precision settings (``optim.amp``,
+    ``model.channels_last``): median ms of the forward (no grad), forward + backward of the
+    generator loss, one ``train_step`` (generator + discriminator updates, Adam) and
+    render-and-compare (float32, as in training), on synthetic inputs of the real shapes."""
+    from mocagen.body.template import load_template
+    from mocagen.errors import require
+
+    torch = require("torch", "train", "mocagen bench device")
+    from mocagen.train.config import load_config
+    from mocagen.train.losses import generator_losses, mask_loss, posed, reprojection_loss
+    from mocagen.train.trainer import build_parts, train_step
+
+    template = load_template()
+    cfg = load_config(None, {"model.backbone": backbone, "data.render_res": render_res, "data.input_res": res,
+                             "device": device, "optim.amp": amp, "model.channels_last": channels_last})  # fmt: skip
+    p = build_parts(cfg, template, res)
+    b = {k: v.to(p.device) for k, v in _batch(torch, template, batch, res, render_res, cfg.data.correspondences).items()}
+    cuda = p.device.type == "cuda"
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
+    if cuda:
+        torch.backends.cudnn.benchmark = True
+        torch.cuda.reset_peak_memory_stats(p.device)
+
+    def forward() -> Any:
+        with torch.no_grad():
+            return p.precision.forward(p.model, b["image"])
+
+    def forward_backward() -> None:
+        loss = generator_losses(p.precision.forward(p.model, b["image"]), b, p.body, p.renderer, p.disc, cfg.loss)["total"]
+        (loss if p.precision.scaler is None else p.precision.scaler.scale(loss)).backward()
+        p.model.zero_grad(set_to_none=True)
+
+    pred0 = {k: v.detach().requires_grad_(True) for k, v in forward().items()}
+
+    def render_and_compare() -> None:
+        v, j = posed(p.body, pred0["rotmat"], pred0["beta"])
+        loss = mask_loss(p.renderer(v, pred0["cam"])["parts"], b["gt_parts"]) + reprojection_loss(v, j, pred0["cam"], b)
+        loss.backward()
+
+    t_fwd = _time(forward, repeat, sync)
+    t_fb = _time(forward_backward, repeat, sync)
+    t_step = _time(lambda: train_step(p, b, cfg), repeat, sync)
+    t_rac = _time(render_and_compare, repeat, sync)
+    out = {
+        **p.precision.describe(), "batch": batch, "forward_ms": round(t_fwd, 1),
+        "forward_backward_ms": round(t_fb, 1), "backward_ms_est": round(t_fb - t_fwd, 1),
+        "train_step_ms": round(t_step, 1), "samples_per_s": round(batch * 1000.0 / t_step, 2),
+        "render_and_compare_ms": round(t_rac, 1), "render_and_compare_share": round(t_rac / t_fb, 3),
+    }  # fmt: skip
+    if cuda:
+        out["max_memory_mb"] = round(torch.cuda.max_memory_allocated(p.device) / 2**20)
+    return out

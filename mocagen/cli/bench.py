@@ -13,7 +13,10 @@ STAGES = {
     "render": "mocagen.bench.render",
     "build": "mocagen.bench.build",
     "train": "mocagen.bench.train",
+    "device": "mocagen.bench.device",
 }
+# Run only when named: ``mocagen bench device`` is the one-GPU paper-scale run (minutes).
+ON_DEMAND = {"device"}
 
 
 class _StageGroup(click.Group):
@@ -39,9 +42,9 @@ class _StageGroup(click.Group):
 @click.group(cls=_StageGroup, invoke_without_command=True)
 @click.pass_context
 def bench(ctx: click.Context) -> None:
-    """Run benchmarks (no stage: all of them, --json not available)."""
+    """Run benchmarks (no stage: all but device, --json not available)."""
     if ctx.invoked_subcommand is None:
-        for name in STAGES:
+        for name in (n for n in STAGES if n not in ON_DEMAND):
             click.echo(f"== bench {name}")
             try:
                 cmd = importlib.import_module(STAGES[name]).bench

@@ -227,3 +227,20 @@ def test_pin_memory_follows_config(fake_dataset, template_file, synth_template, 
     assert loader.pin_memory is False  # auto on CPU
     loader, _ = make_loader(load_config(None, {**o, "data.pin_memory": True}), synth_template, "test", None, shuffle=False)
     assert loader.pin_memory is True
+
+
+def test_step_bench_reports_samples_per_s(template):  # noqa: ARG001 - needs the cached real template
+    from mocagen.bench.train import run_step_bench
+
+    r = run_step_bench("tiny", 2, 64, 16, 1, "cpu")
+    assert (r["amp"], r["channels_last"], r["batch"]) == ("off", False, 2)
+    assert r["samples_per_s"] == pytest.approx(2000.0 / r["train_step_ms"], rel=0.01, abs=0.006)
+    assert 0 < r["forward_ms"] < r["forward_backward_ms"] and 0 < r["render_and_compare_share"] < 1.5
+
+
+def test_device_bench_build_part_records_a_failure():
+    from mocagen.bench.device import build_figures
+
+    out = build_figures("99", 1, 60)  # no machine has 100 EGL devices: the GL child fails, the part says why
+    assert out["platform"] == "egl" and out["egl_device"] == "99" and "result" not in out
+    assert "\n" not in out["error"] and ("MOCAGEN_EGL_DEVICE='99'" in out["error"] or "libEGL" in out["error"]), out
