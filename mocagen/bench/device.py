@@ -96,7 +96,7 @@ def run_device_bench(egl_device: str | None = None, force_cpu: bool = False) -> 
         doc["build"] = build_figures(egl_device, 3, 240)
     else:
         doc["trainer"] = trainer_figures("cpu", 4, 2, ["off"])
-        doc["build"] = build_figures(egl_device, 1, 120)
+        doc["build"] = build_figures(egl_device, 1, 180)
     doc["load_average_1min"] = [round(load_before, 2), round(os.getloadavg()[0], 2)]  # other jobs on the machine
     doc["seconds"] = round(time.monotonic() - t0, 1)
     return doc
