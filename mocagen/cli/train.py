@@ -23,12 +23,14 @@ def _overrides(pairs: tuple[str, ...]) -> dict[str, object]:
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a config key, e.g. optim.steps=200.")
 @click.option("--resume", is_flag=True, help="Continue from OUTPUT_DIR/ckpt-last.pt when it exists.")
 @click.option("--ablation", "ablation_dir", type=click.Path(file_okay=False), default=None,
-              help="Train every loss combination (full, then each term dropped) into this directory and compare.")
+              help="Train the loss ablation (full, -msk, -adv, -rpj, supervised, -rec-rgr) into this directory and compare.")
 @click.option("--keep", type=click.IntRange(min=0), default=None, metavar="K",
               help="Keep the newest K ckpt-STEP.pt files besides step 0 (default: output.keep, else all).")
+@click.option("--eval-frames", type=click.IntRange(min=1), default=None,
+              help="With --ablation: evaluate each variant on this many test frames spread over the split.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | None, keep: int | None,
-          no_progress: bool) -> None:  # fmt: skip
+          eval_frames: int | None, no_progress: bool) -> None:  # fmt: skip
     """Train on the shards named in CONFIG (see README, "Reading shards and training")."""
     from mocagen.train.config import load_config
 
@@ -39,7 +41,8 @@ def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | 
     if ablation_dir is not None:
         from mocagen.train.ablation import run_ablation
 
-        _, table = run_ablation(cfg, ablation_dir, progress=lambda n: click.echo(f"== ablation variant {n}", err=True))
+        _, table = run_ablation(cfg, ablation_dir, progress=lambda n: click.echo(f"== ablation variant {n}", err=True),
+                                max_frames=eval_frames)  # fmt: skip
         click.echo(table)
         return
     from mocagen.train.trainer import train as run

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.train.config import TrainConfig
-from mocagen.train.evaluate import evaluate, format_table
+from mocagen.train.evaluate import evaluate, evaluate_mean, format_table
 from mocagen.train.losses import TERMS
 from mocagen.train.trainer import train
 
@@ -49,10 +49,13 @@ def variants(cfg: TrainConfig) -> dict[str, TrainConfig]:
 
 
 def run_ablation(cfg: TrainConfig, out_dir: str | Path, split: str | None = None, only: list[str] | None = None,
-                 progress: Callable[[str], Any] | None = None) -> tuple[dict[str, dict[str, Any]], str]:  # fmt: skip
-    """Train and evaluate every variant; returns (results by variant, side-by-side table)."""
+                 progress: Callable[[str], Any] | None = None,
+                 max_frames: int | None = None) -> tuple[dict[str, dict[str, Any]], str]:  # fmt: skip
+    """Train and evaluate every variant (on ``max_frames`` frames spread evenly over the
+    split, all when None), next to the mean-pose baseline; returns (results by name, table)."""
     out_dir = Path(out_dir)
-    results: dict[str, dict[str, Any]] = {}
+    split = split or cfg.data.eval_split
+    results: dict[str, dict[str, Any]] = {"mean pose": evaluate_mean(cfg, split, max_frames)}
     for name, v in variants(cfg).items():
         if only and name not in only:
             continue
@@ -60,7 +63,7 @@ def run_ablation(cfg: TrainConfig, out_dir: str | Path, split: str | None = None
         if progress:
             progress(name)
         ckpt = train(v)
-        results[name] = evaluate(ckpt, split=split or cfg.data.eval_split)
+        results[name] = evaluate(ckpt, split=split, max_frames=max_frames)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "ablation.json").write_text(json.dumps(results, indent=1))
     return results, format_table(results)

@@ -10,7 +10,8 @@ from __future__ import annotations
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Literal
 
 from mocagen.recipe.load import dataclass_from_mapping, read_yaml_mapping
 from mocagen.train.data import AugmentConfig
@@ -22,7 +23,8 @@ class DataConfig:
     """dataset: build output directory; split: split trained on; eval_split: split evaluated;
     template: template .npz (None = the cached default); batch_size; workers: DataLoader
     processes; input_res: network input side; render_res: soft-renderer / mask side;
-    correspondences: dense correspondences per sample."""
+    correspondences: dense correspondences per sample; pin_memory: page-locked batches for
+    asynchronous host-to-GPU copies (auto: on when training on CUDA)."""
 
     dataset: str = "out/smoke"
     split: str = "train"
@@ -33,18 +35,24 @@ class DataConfig:
     input_res: int = 224
     render_res: int = 56
     correspondences: int = 256
+    pin_memory: Literal["auto"] | bool = "auto"
 
 
 @dataclass
 class ModelConfig:
     """backbone: resnet50 | resnet18 | small | tiny; iterations: regressor updates; hidden: FC
-    width; encoding: iuv (3 channels) | onehot (25 part channels + U, V); dropout: regressor."""
+    width; encoding: iuv (3 channels) | onehot (25 part channels + U, V + x, y); dropout:
+    regressor; pretrained: none | imagenet (torchvision's weights from the local torch hub
+    cache, never downloaded) | PATH (a local backbone state dict with torchvision parameter
+    names); channels_last: NHWC memory layout for the backbone (auto: on CUDA)."""
 
     backbone: str = "resnet50"
     iterations: int = 3
     hidden: int = 1024
     encoding: str = "iuv"
     dropout: float = 0.5
+    pretrained: str = "none"
+    channels_last: Literal["auto"] | bool = "auto"
 
 
 @dataclass
@@ -66,8 +74,10 @@ class OptimConfig:
     """Adam; lr_generator, lr_discriminator; schedule: constant | cosine (both learning rates
     decay to 0 over the run after ``warmup_steps`` of linear warm-up); weight_decay (AdamW
     when > 0); disc_every: discriminator update every n generator steps; disc_r1: weight
-    of the discriminator's R1 gradient penalty on real samples (0 = off); epochs, or steps when set (takes precedence); seed of initialisation,
-    shuffling and augmentation."""
+    of the discriminator's R1 gradient penalty on real samples (0 = off); epochs, or steps
+    when set (takes precedence); seed of initialisation, shuffling and augmentation; amp:
+    mixed precision of the network's forward (auto: bf16 on CUDA where supported, else fp16
+    with a gradient scaler; off on CPU)."""
 
     lr_generator: float = 1e-5
     lr_discriminator: float = 1e-4
@@ -79,6 +89,7 @@ class OptimConfig:
     epochs: int = 30
     steps: int | None = None
     seed: int = 0
+    amp: Literal["auto", "off", "bf16", "fp16"] = "auto"
 
 
 @dataclass
