@@ -6,7 +6,8 @@
 # - backbone small + encoding onehot: a 6.4 M-parameter CNN whose 4 x 4 map is flattened, not
 #   averaged, fed the parts as 25 one-hot channels + U, V + pixel coordinates. ResNet-50 from
 #   scratch costs ~8x more per step on this CPU; the averaged tiny CNN learned only the root.
-# - 128 px input and 32 px render grid: the 128 px shards hold what the network sees.
+# - 128 px input, 64 px render grid (128 / 64 is whole: part masks are 2 x 2 block means; the
+#   soft render of the true body matches its hard render at IoU 0.96, part IoU 0.73).
 # - lr 1e-3 with a cosine decay: the paper's 1e-5 fine-tunes a pretrained ResNet-50 at batch
 #   128; from scratch at batch 32 it moves nothing in 2,000 steps.
 # - rgr_pose 20: L_rgr's rotation part is a mean over 58 joints, 28 of them fingers that
@@ -17,14 +18,14 @@ data:
   batch_size: 32
   workers: 1
   input_res: 128
-  render_res: 32
+  render_res: 64
   correspondences: 256
 model:
   backbone: small
   encoding: onehot
   dropout: 0.1
 render:
-  samples: 2048
+  samples: 8192
 loss:
   rpj: 1.0
   msk: 0.05

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import statistics
 import time
+from collections.abc import Callable
 from typing import Any
 
 import click
@@ -98,6 +99,20 @@ def run_loader_bench(data: str, batch: int, res: int, render_res: int, workers: 
     }  # fmt: skip
 
 
+def _render_and_compare(p: Any, b: dict[str, Any], pred: dict[str, Any]) -> Callable[[], None]:
+    """Body model + soft renderer + L_msk + L_rpj, forward and backward, from a fixed prediction."""
+    from mocagen.train.losses import mask_loss, posed, reprojection_loss
+
+    pred0 = {k: v.detach().requires_grad_(True) for k, v in pred.items()}
+
+    def run() -> None:
+        v, j = posed(p.body, pred0["rotmat"], pred0["beta"])
+        loss = mask_loss(p.renderer(v, pred0["cam"])["parts"], b["gt_parts"]) + reprojection_loss(v, j, pred0["cam"], b)
+        loss.backward()
+
+    return run
+
+
 def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, device: str,
               samples: int | None = None, data: str | None = None, workers: int = 0,
               loader_batches: int = 8, run: int = 1) -> dict[str, Any]:  # fmt: skip
@@ -106,7 +121,7 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
 
     torch = require("torch", "train", "mocagen bench train")
     from mocagen.train.config import load_config
-    from mocagen.train.losses import generator_losses, mask_loss, posed, reprojection_loss
+    from mocagen.train.losses import generator_losses
     from mocagen.train.trainer import build_parts
 
     template = load_template()
@@ -131,12 +146,7 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
         pred = p.model(b["image"])
         generator_losses(pred, b, p.body, p.renderer, p.disc, cfg.loss)["total"].backward()
 
-    pred0 = {k: v.detach().requires_grad_(True) for k, v in forward().items()}
-
-    def render_and_compare() -> None:
-        v, j = posed(p.body, pred0["rotmat"], pred0["beta"])
-        loss = mask_loss(p.renderer(v, pred0["cam"])["parts"], b["gt_parts"]) + reprojection_loss(v, j, pred0["cam"], b)
-        loss.backward()
+    render_and_compare = _render_and_compare(p, b, forward())
 
     t_fwd = _time(forward, repeat, sync)
     t_step = _time(step, repeat, sync)
@@ -194,7 +204,7 @@ def run_step_bench(backbone: str, batch: int, res: int, render_res: int, repeat:
 
     torch = require("torch", "train", "mocagen bench device")
     from mocagen.train.config import load_config
-    from mocagen.train.losses import generator_losses, mask_loss, posed, reprojection_loss
+    from mocagen.train.losses import generator_losses
     from mocagen.train.trainer import build_parts, train_step
 
     template = load_template()
@@ -217,12 +227,7 @@ def run_step_bench(backbone: str, batch: int, res: int, render_res: int, repeat:
         (loss if p.precision.scaler is None else p.precision.scaler.scale(loss)).backward()
         p.model.zero_grad(set_to_none=True)
 
-    pred0 = {k: v.detach().requires_grad_(True) for k, v in forward().items()}
-
-    def render_and_compare() -> None:
-        v, j = posed(p.body, pred0["rotmat"], pred0["beta"])
-        loss = mask_loss(p.renderer(v, pred0["cam"])["parts"], b["gt_parts"]) + reprojection_loss(v, j, pred0["cam"], b)
-        loss.backward()
+    render_and_compare = _render_and_compare(p, b, forward())
 
     t_fwd = _time(forward, repeat, sync)
     t_fb = _time(forward_backward, repeat, sync)

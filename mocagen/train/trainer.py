@@ -29,6 +29,7 @@ from typing import Any
 from mocagen.body.template import Template, load_template
 from mocagen.errors import RecipeError, ShardError, require
 from mocagen.shards.reader import open_dataset
+from mocagen.shards.writer import fsync_dir
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig
@@ -186,16 +187,7 @@ def _atomic_save(state: dict[str, Any], path: Path) -> None:
     finally:
         if tmp.exists():
             tmp.unlink()
-    try:
-        fd = os.open(path.parent, os.O_RDONLY)
-    except OSError:  # a directory that cannot be opened (some platforms): the rename is done
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    fsync_dir(path.parent)
 
 
 def save_checkpoint(path: Path, p: Parts, cfg: TrainConfig, step: int, epoch: int, template_hash: str,
