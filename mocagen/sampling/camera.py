@@ -216,11 +216,11 @@ def sample_camera(
         out_size: side of the square crop, pixels (person_px's default scales with it).
     """
     spec = spec or CameraSpec()
-    px = spec.person_px or person_px_default(out_size)
+    px_range = spec.person_px or person_px_default(out_size)
     # Fixed draw order, so adding a field later never reshuffles the others.
     az, el, dist, fov, roll, px = (
         _draw(rng, spec.azimuth_deg), _draw(rng, spec.elevation_deg), _draw(rng, spec.distance_m),
-        _draw(rng, spec.fov_deg), _draw(rng, spec.roll_deg), _draw(rng, px),
+        _draw(rng, spec.fov_deg), _draw(rng, spec.roll_deg), _draw(rng, px_range),
     )  # fmt: skip
     size = (int(spec.image_size[0]), int(spec.image_size[1]))
     return make_camera(az, el, dist, fov, look_at, roll, px, size, int(out_size), spec.projection)
