@@ -24,6 +24,16 @@ def synth_template():
 
 
 @pytest.fixture(scope="session")
+def template_file(tmp_path_factory, synth_template):
+    """The synthetic template saved as a template file (data.template of the fake runs)."""
+    from mocagen.body.template import save_template
+
+    path = tmp_path_factory.mktemp("tpl") / "synthetic.npz"
+    save_template(synth_template, path)
+    return path
+
+
+@pytest.fixture(scope="session")
 def fake_dataset(tmp_path_factory, synth_template):
     """64 px dataset: 6 train clips, 2 test clips of 8 frames, with face_id channel."""
     from train_fakes import write_fake_dataset

@@ -14,7 +14,6 @@ from click.testing import CliRunner
 
 from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.skeleton import JOINT_INDEX, SMPL24_INDEX
-from mocagen.body.template import save_template
 from mocagen.shards.reader import open_dataset
 from mocagen.train.config import load_config
 
@@ -23,13 +22,6 @@ TINY = {
     "model.backbone": "tiny", "model.hidden": 64, "render.samples": 512, "render.radius": 1, "render.sigma": 0.5,
     "optim.lr_generator": 1e-3, "output.log_every": 1,
 }  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def template_file(tmp_path_factory, synth_template):
-    path = tmp_path_factory.mktemp("tpl") / "synthetic.npz"
-    save_template(synth_template, path)
-    return path
 
 
 def _cfg(ds, tpl, out, steps, every, **extra):

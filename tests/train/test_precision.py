@@ -8,7 +8,6 @@ import copy
 import pytest
 import torch
 
-from mocagen.body.template import save_template
 from mocagen.errors import RecipeError
 from mocagen.train.backbone import IMAGENET_FILES, build_backbone, load_pretrained
 from mocagen.train.config import load_config
@@ -75,13 +74,6 @@ def _overrides(ds, tpl, out, backbone="tiny"):
         "data.render_res": 32, "data.correspondences": 64, "model.backbone": backbone, "model.hidden": 256,
         "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5, "output.dir": str(out), "device": "cpu",
     }  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def template_file(tmp_path_factory, synth_template):
-    path = tmp_path_factory.mktemp("tpl") / "synthetic.npz"
-    save_template(synth_template, path)
-    return path
 
 
 def test_train_starts_from_pretrained_file_not_on_resume(fake_dataset, template_file, synth_template, tmp_path):

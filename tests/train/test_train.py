@@ -12,7 +12,6 @@ import pytest
 import torch
 from click.testing import CliRunner
 
-from mocagen.body.template import save_template
 from mocagen.errors import RecipeError
 from mocagen.train.config import load_config
 
@@ -26,13 +25,6 @@ def _overrides(ds, tpl, out, steps):
         "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5, "optim.lr_generator": 1e-3, "optim.lr_discriminator": 1e-3,
         "optim.steps": steps, "output.dir": str(out), "output.log_every": 1, "output.checkpoint_every": 100,
     }  # fmt: skip
-
-
-@pytest.fixture(scope="module")
-def template_file(tmp_path_factory, synth_template):
-    path = tmp_path_factory.mktemp("tpl") / "synthetic.npz"
-    save_template(synth_template, path)
-    return path
 
 
 @pytest.fixture(scope="module")
