@@ -45,10 +45,10 @@ class ModelConfig:
     cache, never downloaded) | PATH (a local backbone state dict with torchvision parameter
     names); channels_last: NHWC memory layout for the backbone (auto: on CUDA)."""
 
-    backbone: str = "resnet50"
+    backbone: Literal["resnet50", "resnet18", "small", "tiny"] = "resnet50"
     iterations: int = 3
     hidden: int = 1024
-    encoding: str = "iuv"
+    encoding: Literal["iuv", "onehot"] = "iuv"
     dropout: float = 0.5
     pretrained: str = "none"
     channels_last: Literal["auto"] | bool = "auto"
@@ -80,7 +80,7 @@ class OptimConfig:
 
     lr_generator: float = 1e-5
     lr_discriminator: float = 1e-4
-    schedule: str = "constant"
+    schedule: Literal["constant", "cosine"] = "constant"
     warmup_steps: int = 0
     weight_decay: float = 0.0
     disc_every: int = 1
