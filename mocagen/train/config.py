@@ -61,7 +61,7 @@ class RenderConfig:
     footprint half-size (px); gamma: soft z-buffer depth scale (m)."""
 
     samples: int = 8192
-    kernel: str = "box"
+    kernel: Literal["box", "gaussian"] = "box"
     ramp: float = 0.5
     sigma: float = 0.6
     radius: int = 2
