@@ -1,0 +1,168 @@
+"""Every dataset array of a fixed smoke build is pinned by a content hash recorded from
+the code before the channel registry / self-describing-shards refactor (issue 12): a
+refactor that changes one value, dtype or shape of any array of any shard fails here.
+
+The hash is over the decoded array (dtype, shape, bytes; strings as UTF-8), not the
+file bytes, so new file attributes do not change it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from mocagen.errors import RenderError
+
+ROOT = Path(__file__).resolve().parents[2]
+SMOKE = ROOT / "recipes" / "smoke.yaml"
+
+pytestmark = pytest.mark.gl
+
+# shard -> dataset -> first 16 hex digits of content_hash (recorded from unmodified code,
+# commit 85fb90b: recipes/smoke.yaml, sampling.max_frames=4, 1 serial worker).
+PINS: dict[str, dict[str, str]] = {
+    "test-00000.h5": {
+        "K": "e01dbccef05f733c",
+        "R": "8c2ac0a4cc323e5e",
+        "barycentric": "2ed8b4e37cd5ff2a",
+        "clips/frame_start": "b6da5a215c93cca7",
+        "clips/identity_id": "2e73e46b62397a74",
+        "clips/identity_index": "6c4db46e73802e3c",
+        "clips/num_frames": "ee36e7b87ca7d284",
+        "clips/sequence_id": "9d9528c08b830ccc",
+        "clips/sequence_index": "7ed3b749f8595ffb",
+        "coco17_2d": "1181c3d87fef2978",
+        "coco17_3d": "80de8f9da8f0d5d3",
+        "crop_box": "70354dd9a299a4fa",
+        "depth": "e89fbb82b80c5b28",
+        "face_id": "2bdf1df3c8c6e399",
+        "frame_index": "d083256657191674",
+        "identity_index": "cf1b91d784dc662e",
+        "iuv": "afd633ca1cfb343e",
+        "joints2d": "e94410d4bb19f3f8",
+        "joints3d_cam": "b3369edf5c98aa9d",
+        "joints3d_world": "21140ea520009f8d",
+        "joints_vis": "896b42c1d097c1dd",
+        "lsp14_2d": "73041f5d98c368e3",
+        "lsp14_3d": "26428a3ce39ebb52",
+        "pose": "68b03cd5e624307a",
+        "root_translation": "d686ebe80ec13995",
+        "sequence_index": "b924d134669024e0",
+        "shape": "ac7ed24126033020",
+        "source_fps": "3b23b1bc431f8208",
+        "t": "1a42a14d48d60510",
+        "weak_persp": "8d65ea9d3272045d",
+        "weak_persp_residual": "3792e3f3a778c115",
+    },
+    "train-00000.h5": {
+        "K": "65b0032928003cdd",
+        "R": "87896d0dbc9f7c94",
+        "barycentric": "add148a577bdda96",
+        "clips/frame_start": "423d4df764f95f22",
+        "clips/identity_id": "666299361995bbef",
+        "clips/identity_index": "ccd88c9685510ba4",
+        "clips/num_frames": "ff14fd42622adaf3",
+        "clips/sequence_id": "17728fbbe2d59737",
+        "clips/sequence_index": "57eced15c7c393b3",
+        "coco17_2d": "3c5733021917b9ad",
+        "coco17_3d": "024019c9bc63084e",
+        "crop_box": "d56853b6acb81ef6",
+        "depth": "afd887e2934bcf56",
+        "face_id": "22244a158906092e",
+        "frame_index": "40c07253d3937d2e",
+        "identity_index": "87bdda3c80fd2aeb",
+        "iuv": "9c4504ce941652ce",
+        "joints2d": "0bdca7325e9a339b",
+        "joints3d_cam": "1ab90843b6f85b39",
+        "joints3d_world": "5d62bd9c54edc836",
+        "joints_vis": "cfed2b688315f425",
+        "lsp14_2d": "47a6f7010e7c4872",
+        "lsp14_3d": "f920040dae49d78e",
+        "pose": "ada1b94b8b9fd9ad",
+        "root_translation": "ddd6455b7b270e0a",
+        "sequence_index": "761eaff3f1836d8c",
+        "shape": "35d205ab6d8ae052",
+        "source_fps": "f8d95909c8a89f40",
+        "t": "70ab996bffd0bfee",
+        "weak_persp": "cbb070aa4922f1ba",
+        "weak_persp_residual": "7d015b3f70cdca63",
+    },
+}
+
+
+def content_hash(ds: Any) -> str:
+    """sha256 of an h5py dataset's decoded content: dtype, shape, then the bytes."""
+    data = ds[()]
+    h = hashlib.sha256()
+    if ds.dtype.kind == "O":  # variable-length strings
+        items = [v.decode() if isinstance(v, bytes) else str(v) for v in np.asarray(data).reshape(-1)]
+        h.update(f"str{tuple(ds.shape)}".encode())
+        h.update("\0".join(items).encode())
+    else:
+        a = np.ascontiguousarray(data)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:16]
+
+
+def shard_hashes(path: Path) -> dict[str, str]:
+    """dataset path -> content_hash for every dataset in the shard (groups walked)."""
+    import h5py
+    import hdf5plugin  # noqa: F401 - Zstd shards
+
+    out: dict[str, str] = {}
+    with h5py.File(path, "r", locking=False) as f:
+        f.visititems(lambda name, obj: out.__setitem__(name, content_hash(obj)) if isinstance(obj, h5py.Dataset) else None)
+    return dict(sorted(out.items()))
+
+
+def build_smoke(out: Path) -> dict[str, dict[str, str]]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    args = [sys.executable, "-m", "mocagen", "build", str(SMOKE), "--no-progress", "--set", f"output.dir={out}",
+            "--set", "sampling.max_frames=4", "--workers", "1", "--backend", "serial"]
+    proc = subprocess.run(args, capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    return {p.name: shard_hashes(p) for p in sorted((out / "shards").glob("*.h5"))}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory, template: Any) -> dict[str, dict[str, str]]:  # noqa: ARG001
+    from mocagen.render.platforms import get_context
+
+    try:
+        get_context()
+    except RenderError as exc:
+        pytest.skip(f"no off-screen GL: {exc}")
+    return build_smoke(tmp_path_factory.mktemp("pins") / "smoke")
+
+
+def test_every_dataset_array_matches_its_pin(built: dict[str, dict[str, str]]) -> None:
+    assert sorted(built) == sorted(PINS)
+    for shard, want in PINS.items():
+        got = built[shard]
+        assert sorted(got) == sorted(want), shard  # no dataset added or lost
+        changed = {k: (want[k], got[k]) for k in want if got[k] != want[k]}
+        assert not changed, f"{shard}: arrays changed: {changed}"
+    assert [len(v) for v in PINS.values()] == [31, 31]  # 25 per-frame fields + 6 clip fields, each shard
+
+
+def test_content_hash_sees_one_changed_value(tmp_path: Path) -> None:
+    import h5py
+
+    path = tmp_path / "x.h5"
+    with h5py.File(path, "w") as f:
+        f["a"] = np.arange(6, dtype=np.int32).reshape(2, 3)
+    before = shard_hashes(path)
+    with h5py.File(path, "a") as f:
+        f["a"][1, 2] = 7
+    assert shard_hashes(path)["a"] != before["a"]
+    with h5py.File(path, "w") as f:  # same bytes, other shape: another hash
+        f["a"] = np.arange(6, dtype=np.int32).reshape(3, 2)
+    assert shard_hashes(path)["a"] != before["a"]
