@@ -241,5 +241,7 @@ def _write_build_log(out: Path, recipe: Recipe, results: dict[str, dict[str, Any
         "shards_written": sum(1 for r in results.values() if r["status"] == "written"),
         "shards_reused": sum(1 for r in results.values() if r["status"] == "reused"),
         "max_rss_mb_per_worker": per_pid,
+        # GL contexts that rendered this run's shards (shard attributes gl_vendor/renderer/version)
+        "gl": [json.loads(g) for g in sorted({json.dumps(r["gl"], sort_keys=True) for r in results.values() if "gl" in r})],
     }
     (out / "build_log.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import RecipeError, RenderError
+from mocagen.shards.channels import RENDER_OUTPUTS, render_outputs
 
 _RENDERERS: dict[tuple[Any, ...], Any] = {}
 
@@ -26,6 +27,7 @@ class StubRenderer:
         self.width, self.height = width, height
         self.groups = np.asarray(template.skin_indices[:, 0], np.int64)
         self.joint_index = np.arange(58)
+        self.gl_strings = {"gl_vendor": "none", "gl_renderer": "stub (no GL)", "gl_version": "none"}
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]:
         import cv2
@@ -57,7 +59,8 @@ class StubRenderer:
 
 
 class GLRenderer:
-    """Adapter over mocagen.render.iuv.IUVRenderer (depth is always read: visibility)."""
+    """Adapter over mocagen.render.iuv.IUVRenderer: renders what the recipe's channels are
+    made from (mocagen.shards.channels), and depth always (joint visibility)."""
 
     def __init__(self, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> None:
         import os
@@ -66,8 +69,8 @@ class GLRenderer:
 
         if platform != "auto":
             os.environ["MOCAGEN_GL"] = platform
-        gl_channels = ["iuv", "depth"] + (["face_id", "barycentric"] if "face_id" in channels else [])
-        self.impl = IUVRenderer(template, width, height, channels=tuple(gl_channels))
+        self.impl = IUVRenderer(template, width, height, channels=render_outputs(channels, also=("iuv", "depth")))
+        self.gl_strings = self.impl.gl_strings
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray, projection: str = "perspective") -> dict[str, np.ndarray]:
         return _as_dict(self.impl.render(vertices, K, R, t, projection))
@@ -86,7 +89,7 @@ class GLRenderer:
 
 
 def _as_dict(frame: Any) -> dict[str, np.ndarray]:
-    return {k: v for k in ("iuv", "depth", "face_id", "barycentric") if (v := getattr(frame, k)) is not None}
+    return {k: v for k in RENDER_OUTPUTS if (v := getattr(frame, k)) is not None}
 
 
 def get_renderer(engine: str, template: Any, width: int, height: int, channels: tuple[str, ...], platform: str) -> Any:

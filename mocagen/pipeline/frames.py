@@ -20,6 +20,7 @@ from mocagen.body.lbs import ShapedBody, skin_vertices
 from mocagen.errors import RecipeError, RenderError
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import derive_rng
+from mocagen.shards.channels import stored_images
 
 BATCH = 64
 PELVIS = 1
@@ -29,9 +30,11 @@ BODY_RADIUS_M = 0.35
 
 
 class FrameRenderer(Protocol):
-    """Rasterizes one posed body: returns ``iuv`` (H, W, 3) uint8, ``depth`` (H, W)
-    float32 metres (0 = background) and, when asked, ``face_id`` (H, W) int32 (-1 =
-    background), ``barycentric`` (H, W, 3) float32."""
+    """Rasterizes one posed body: returns render outputs (mocagen.shards.channels.
+    RENDER_OUTPUTS) by name: ``iuv`` and ``depth`` always, the others the recipe's channels
+    are made from. ``gl_strings``: the shard attributes gl_vendor / gl_renderer / gl_version."""
+
+    gl_strings: dict[str, str]
 
     def render(self, vertices: np.ndarray, K: np.ndarray, R: np.ndarray, t: np.ndarray) -> dict[str, np.ndarray]: ...
 
@@ -225,7 +228,6 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
             "crop_box": np.stack([fc.box for fc in cams]),
             "weak_persp": np.stack([fc.weak_perspective for fc in cams]),
             "weak_persp_residual": np.array([fc.wp_residual_px for fc in cams]),
-            "iuv": images["iuv"],
             "sequence_index": np.full(n, clip.sequence_index, np.int32),
             "identity_index": np.full(n, clip.identity_index, np.int32),
             "frame_index": state.frames[lo:hi].astype(np.int32),
@@ -233,11 +235,25 @@ def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> It
         }  # fmt: skip
         for name, points in (("lsp14", lsp), ("coco17", coco)):
             b[f"{name}_2d"], b[f"{name}_3d"] = project_frames(points, K, R, t, proj)
-        depth = images["depth"]
-        b["joints_vis"] = joints_visible(b["joints2d"], b["joints3d_cam"][..., 2], depth, tolerance,
-                                         b["iuv"][..., 0], allowed).astype(np.uint8)
-        if "depth" in channels:
-            b["depth"] = np.clip(np.rint(depth * 1000.0), 0, 65535).astype(np.uint16)
-        if "face_id" in channels:
-            b["face_id"], b["barycentric"] = images["face_id"], images["barycentric"].astype(np.float16)
-        yield b
+        b["joints_vis"] = joints_visible(b["joints2d"], b["joints3d_cam"][..., 2], images["depth"], tolerance,
+                                         images["iuv"][..., 0], allowed).astype(np.uint8)
+        yield {**stored_images(images, channels), **b}
+
+
+def skeleton_attrs(template: Any) -> dict[str, Any]:
+    """Shard attributes naming the joints and keypoints (mocagen.shards.schema.SKELETON_ATTRS):
+    ``joint_names`` (58, the template's order), ``smpl24_index`` (24 joint indices, SMPL
+    order), ``lsp14_names``, ``coco17_names`` (keypoint order of the regressors)."""
+    from mocagen.body.regressors import COCO17_NAMES, LSP14_JOINTS
+    from mocagen.body.skeleton import SMPL24_NAMES
+
+    names = [str(n) for n in template.joint_names]
+    missing = [n for n in SMPL24_NAMES if n not in names]
+    if missing:
+        raise RenderError(f"template {template.content_hash[:12]}: joint_names: expected the SMPL-24 joints, missing {missing}")
+    return {
+        "joint_names": tuple(names),
+        "smpl24_index": np.array([names.index(n) for n in SMPL24_NAMES], np.int64),
+        "lsp14_names": tuple(LSP14_JOINTS),
+        "coco17_names": tuple(COCO17_NAMES),
+    }

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
-from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip
+from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip, skeleton_attrs
 from mocagen.pipeline.lock import (
     DriverLink,
     check_driver,
@@ -283,7 +283,7 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     renderer = get_renderer(r.render.engine, template, w, h, tuple(r.render.channels), r.render.platform)
     spec = camera_spec(r)
     attrs = {"template_hash": task.template_hash, "recipe_hash": task.recipe_hash, "split": task.split,
-             "shard_index": task.index}
+             "shard_index": task.index, **skeleton_attrs(template), **renderer.gl_strings}
     writer = ShardWriter(final, h, w, r.render.channels, Compression(**asdict(r.output.compression)), attrs)
     progress = _Progress(final.parent / PROGRESS_DIR / task.name, task.driver)
     skipped: list[dict[str, str]] = []
@@ -299,7 +299,8 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
         progress.done()
         raise
     progress.done()
-    return {**asdict(info), "skipped": skipped, "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
+    return {**asdict(info), "skipped": skipped, "gl": dict(renderer.gl_strings),
+            "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
 
 
 def _write_clip(writer: ShardWriter, name: str, template: Any, renderer: Any, r: Recipe, spec: Any,

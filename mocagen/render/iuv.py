@@ -27,8 +27,11 @@ import numpy as np
 
 from mocagen.errors import RenderError
 from mocagen.render.mesh import RenderMesh, as_render_mesh
+from mocagen.shards.channels import IMAGE_CHANNELS, RENDER_OUTPUTS, depth_to_mm
 
-CHANNELS = ("iuv", "depth", "depth_mm", "face_id", "barycentric")
+# The render outputs (mocagen.shards.channels) plus "depth_mm": depth as stored in shards.
+DEPTH_MM = "depth_mm"
+CHANNELS = (*RENDER_OUTPUTS, DEPTH_MM)
 # The renderer whose GL state is bound in this process (anything else that draws resets it).
 _BOUND: list[object | None] = [None]
 DEFAULT_NEAR_M, DEFAULT_FAR_M = 0.05, 1000.0
@@ -127,6 +130,18 @@ class RenderedFrame:
     barycentric: np.ndarray | None = None
 
 
+def gl_strings() -> dict[str, str]:
+    """GL_VENDOR, GL_RENDERER and GL_VERSION of the current context, as the shard
+    attributes ``gl_vendor``, ``gl_renderer``, ``gl_version`` (mocagen.shards.schema)."""
+    from OpenGL import GL
+
+    def get(name: int) -> str:
+        raw = GL.glGetString(name) or b""
+        return raw.decode("utf-8", "replace") if isinstance(raw, bytes) else str(raw)
+
+    return {"gl_vendor": get(GL.GL_VENDOR), "gl_renderer": get(GL.GL_RENDERER), "gl_version": get(GL.GL_VERSION)}
+
+
 class IUVRenderer:
     """Rasterizes one template at one size in this process's GL context.
 
@@ -137,6 +152,8 @@ class IUVRenderer:
             geometry-shader program; "depth_mm" implies reading depth).
         cull: cull back faces (right for closed meshes; turn off for open ones).
         near, far: clip distances in metres.
+
+    ``gl_strings``: GL vendor / renderer / version of the context it draws in (gl_strings()).
     """
 
     def __init__(
@@ -202,6 +219,7 @@ class IUVRenderer:
         # flight overlap nothing and only spread the working set: one framebuffer is
         # faster (measured 2.75 vs 2.83 ms a frame at 224 px, 4.1 vs 4.7 at 512).
         renderer = GL.glGetString(GL.GL_RENDERER) or b""
+        self.gl_strings = gl_strings()
         self.in_flight = 1 if b"llvmpipe" in renderer and os.environ.get("LP_NUM_THREADS") == "0" else 8
 
     def _bind_state(self) -> None:
@@ -364,9 +382,10 @@ class IUVRenderer:
     def batch_arrays(self, n: int) -> dict[str, np.ndarray]:
         """Empty (n, ...) arrays of this renderer's channels, for render_batch(out=...)."""
         H, W = self.height, self.width
-        shapes = {"iuv": ((H, W, 3), np.uint8), "depth": ((H, W), np.float32), "depth_mm": ((H, W), np.uint16),
-                  "face_id": ((H, W), np.int32), "barycentric": ((H, W, 3), np.float32)}  # fmt: skip
-        return {c: np.empty((n, *shapes[c][0]), shapes[c][1]) for c in self.channels}
+        dims = {"H": H, "W": W}
+        specs = {**{o.name: (o.shape, o.dtype) for o in RENDER_OUTPUTS.values()},
+                 DEPTH_MM: (IMAGE_CHANNELS["depth"].shape, IMAGE_CHANNELS["depth"].dtype)}  # fmt: skip
+        return {c: np.empty((n, *(dims.get(d, d) for d in specs[c][0])), specs[c][1]) for c in self.channels}
 
     def _read(self, fbo: int | None = None, arrays: dict[str, np.ndarray] | None = None, k: int = 0) -> RenderedFrame:
         """Read the frame in ``fbo``, into ``arrays[channel][k]`` when given."""
@@ -390,8 +409,7 @@ class IUVRenderer:
             if "depth" in self.channels:
                 out.depth = depth
             if "depth_mm" in self.channels:
-                out.depth_mm = dest("depth_mm", (H, W), np.uint16)
-                np.copyto(out.depth_mm, np.clip(np.rint(depth * 1000.0), 0, 65535), casting="unsafe")
+                out.depth_mm = depth_to_mm(depth, out=dest(DEPTH_MM, (H, W), np.uint16))
         if self.exact:
             face = read_attachment(2, "r32i", dest("face_id", (H, W), np.int32))
             if "face_id" in self.channels:

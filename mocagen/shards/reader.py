@@ -3,7 +3,9 @@
 A dataset directory holds ``manifest.json`` and ``shards/{split}-{index:05d}.h5``
 (:mod:`mocagen.shards.schema`). The reader lists splits, gives random access to
 frames by global index within a split, and iterates clips. Every shard's
-``schema_version`` is checked when the dataset is opened.
+``schema_version`` is checked when the dataset is opened. Shards name their joints
+and keypoints and the GL renderer that drew them: ``Dataset.joint_names``,
+``smpl24_index``, ``lsp14_names``, ``coco17_names``, ``gl_renderers`` (no template needed).
 
 Integrity: every chunk carries HDF5's fletcher32 checksum (schema), verified by HDF5
 on every read; a damaged chunk raises ShardError naming the file, the dataset and the
@@ -32,6 +34,7 @@ from mocagen.errors import ShardError
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     FRAME_FIELDS,
+    GL_ATTRS,
     INCOMPLETE_SUFFIX,
     MANIFEST_NAME,
     SCHEMA_VERSION,
@@ -84,6 +87,18 @@ class ShardMeta:
     attrs: dict[str, Any] = field(default_factory=dict)
     clips: list[Clip] = field(default_factory=list)
 
+    def described(self, key: str) -> Any:
+        """A self-description attribute (schema SKELETON_ATTRS / GL_ATTRS), or ShardError."""
+        if key not in self.attrs:
+            raise ShardError(f"{self.path}: attribute {key!r}: expected it (written by builds since issue 12), "
+                             "found none; rebuild the dataset with this mocagen to name joints without the template")
+        return self.attrs[key]
+
+    @property
+    def gl(self) -> dict[str, str]:
+        """GL vendor / renderer / version of the context that rendered this shard."""
+        return {k: str(self.described(k)) for k in GL_ATTRS}
+
 
 def damaged(path: Path, what: str, exc: BaseException) -> ShardError:
     """The one-line error of a shard whose stored bytes fail to decode."""
@@ -108,6 +123,10 @@ def _attr(attrs: Any, key: str, path: Path, default: Any = None) -> Any:
             return default
         raise ShardError(f"{path}: attribute {key!r}: expected it (schema v{SCHEMA_VERSION}), found none")
     val = attrs[key]
+    if isinstance(val, np.ndarray) and val.ndim > 0:  # joint_names, smpl24_index, ...
+        if val.dtype.kind in "OSU":
+            return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in val.tolist())
+        return val
     return val.decode() if isinstance(val, bytes) else val.item() if hasattr(val, "item") else val
 
 
@@ -229,6 +248,37 @@ class Split(Sequence[dict[str, np.ndarray]]):
 
     def __repr__(self) -> str:
         return f"Split({self.name!r}, frames={len(self)}, shards={len(self.shards)}, clips={len(self._clips)})"
+
+    def _described(self, key: str) -> Any:
+        if not self.shards:
+            raise ShardError(f"split {self.name!r}: attribute {key!r}: expected a shard to read it from, found none")
+        return self.shards[0].described(key)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The 58 joint names, in the order of ``pose``, ``joints3d_*``, ``joints2d``, ``joints_vis``."""
+        return tuple(self._described("joint_names"))
+
+    @property
+    def smpl24_index(self) -> np.ndarray:
+        """(24,) int64 joint index of each SMPL-24 joint, SMPL order: ``pose[:, smpl24_index]``."""
+        return np.asarray(self._described("smpl24_index"), np.int64)
+
+    @property
+    def lsp14_names(self) -> tuple[str, ...]:
+        """Names of the ``lsp14_2d`` / ``lsp14_3d`` keypoints, in order."""
+        return tuple(self._described("lsp14_names"))
+
+    @property
+    def coco17_names(self) -> tuple[str, ...]:
+        """Names of the ``coco17_2d`` / ``coco17_3d`` keypoints, in order."""
+        return tuple(self._described("coco17_names"))
+
+    @property
+    def gl_renderers(self) -> list[dict[str, str]]:
+        """The distinct GL contexts (vendor, renderer, version) that rendered the split's shards."""
+        seen = {json.dumps(s.gl, sort_keys=True) for s in self.shards}
+        return [json.loads(g) for g in sorted(seen)]
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -371,6 +421,35 @@ class Dataset:
 
     def __contains__(self, split: object) -> bool:
         return split in self._splits
+
+    def _first(self) -> Split:
+        if not self._splits:
+            raise ShardError(f"{self.root}: expected at least one shard to read joint names from, found none")
+        return self._splits[self.splits[0]]
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The 58 joint names (shard attribute ``joint_names``): ``pose[:, joint_names.index("left_knee")]``."""
+        return self._first().joint_names
+
+    @property
+    def smpl24_index(self) -> np.ndarray:
+        """(24,) joint index of each SMPL-24 joint, SMPL order (shard attribute ``smpl24_index``)."""
+        return self._first().smpl24_index
+
+    @property
+    def lsp14_names(self) -> tuple[str, ...]:
+        return self._first().lsp14_names
+
+    @property
+    def coco17_names(self) -> tuple[str, ...]:
+        return self._first().coco17_names
+
+    @property
+    def gl_renderers(self) -> list[dict[str, str]]:
+        """The distinct GL contexts (vendor, renderer, version) that rendered the dataset."""
+        seen = {json.dumps(g, sort_keys=True) for s in self._splits.values() for g in s.gl_renderers}
+        return [json.loads(g) for g in sorted(seen)]
 
     def __repr__(self) -> str:
         return f"Dataset({str(self.root)!r}, " + ", ".join(f"{k}={len(v)}" for k, v in self._splits.items()) + ")"

@@ -9,7 +9,9 @@ Layout of a shard (HDF5, every dataset has N = number of frames as first axis):
 * ``/<field>`` for every entry of :data:`FRAME_FIELDS` present in the shard
   (image fields only when their channel is enabled in the recipe);
 * ``/clips/<name>`` for every entry of :data:`CLIP_FIELDS` (C = number of clips);
-* file attributes :data:`SHARD_ATTRS`.
+* file attributes :data:`SHARD_ATTRS` (joint and keypoint names, the GL renderer).
+
+Image fields come from the channel registry :mod:`mocagen.shards.channels`.
 
 Every dataset is chunked with HDF5's ``fletcher32`` checksum after its codec: a damaged
 chunk fails the read (h5py raises OSError; the reader, a ShardError naming the file and
@@ -43,10 +45,9 @@ from typing import Any
 
 import numpy as np
 
-SCHEMA_VERSION = 1
+from mocagen.shards.channels import IMAGE_CHANNELS, RECIPE_CHANNELS, Dim
 
-# Symbolic dimensions in shapes: H, W = image height, width (pixels).
-Dim = int | str
+SCHEMA_VERSION = 1
 
 
 @dataclass(frozen=True)
@@ -88,11 +89,8 @@ def _f(name: str, dtype: str, shape: tuple[Dim, ...], channel: str | None, units
 FRAME_FIELDS: dict[str, FieldSpec] = {
     f.name: f
     for f in (
-        # -- images
-        _f("iuv", "uint8", ("H", "W", 3), "iuv", "I 0..24, U*255, V*255", "DensePose-style IUV image"),
-        _f("depth", "uint16", ("H", "W"), "depth", "millimetres, 0 = background", "camera-frame z of the visible surface"),
-        _f("face_id", "int32", ("H", "W"), "face_id", "template face index, -1 = background", "visible triangle per pixel"),
-        _f("barycentric", "float16", ("H", "W", 3), "face_id", "barycentric weights (sum 1)", "position inside face_id's triangle"),
+        # -- images (mocagen.shards.channels)
+        *(_f(c.name, c.dtype, c.shape, c.enabled_by, c.units, c.doc) for c in IMAGE_CHANNELS.values()),
         # -- body
         _f("pose", "float32", (58, 3), None, "radians, axis-angle", "local joint rotations theta (mocagen.body.skeleton order)"),
         _f("shape", "float32", (50,), None, "unit-variance PCA coefficients", "body shape beta (constant within a clip)"),
@@ -134,7 +132,7 @@ CLIP_FIELDS: dict[str, FieldSpec] = {
 }
 
 # Image channels a recipe may enable (render.channels); "iuv" is mandatory.
-CHANNELS: tuple[str, ...] = ("iuv", "depth", "face_id")
+CHANNELS: tuple[str, ...] = RECIPE_CHANNELS
 
 # File attributes of every shard: name -> (type, meaning).
 SHARD_ATTRS: dict[str, tuple[str, str]] = {
@@ -152,7 +150,19 @@ SHARD_ATTRS: dict[str, tuple[str, str]] = {
     "compression": ("str", "JSON of the compression settings used"),
     "codec_library": ("str", "library and version that encoded the chunks (same data + same library = same bytes)"),
     "skipped": ("str", "JSON list of the clips planned here but skipped, with reasons"),
+    # Self-description: joint order and the renderer really used (no template needed).
+    "joint_names": ("str[58]", "names of the 58 joints, in the order of pose / joints3d_* / joints2d / joints_vis"),
+    "smpl24_index": ("int64[24]", "joint index of each SMPL-24 joint, SMPL order (pose[:, smpl24_index])"),
+    "lsp14_names": ("str[14]", "names of the lsp14_2d / lsp14_3d keypoints, in order"),
+    "coco17_names": ("str[17]", "names of the coco17_2d / coco17_3d keypoints, in order"),
+    "gl_vendor": ("str", "GL_VENDOR of the GL context that rendered the images ('none' for the stub engine)"),
+    "gl_renderer": ("str", "GL_RENDERER of that context, e.g. 'llvmpipe (LLVM 15.0.6, 256 bits)'"),
+    "gl_version": ("str", "GL_VERSION of that context"),
 }
+
+# The attributes above written by a build (mocagen.pipeline), not by ShardWriter itself.
+SKELETON_ATTRS: tuple[str, ...] = ("joint_names", "smpl24_index", "lsp14_names", "coco17_names")
+GL_ATTRS: tuple[str, ...] = ("gl_vendor", "gl_renderer", "gl_version")
 
 SPLITS: tuple[str, ...] = ("train", "test")
 SHARD_DIR = "shards"

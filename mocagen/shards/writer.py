@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
+from mocagen.shards.channels import RECIPE_CHANNELS
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     DEFAULT_COMPRESSION,
@@ -181,6 +182,15 @@ def fsync_dir(path: str | os.PathLike[str]) -> None:
         os.close(fd)
 
 
+def _attr_value(val: Any) -> Any:
+    """An attribute value h5py stores as is (str sequences as variable-length UTF-8)."""
+    if isinstance(val, (list, tuple)) and val and all(isinstance(v, str) for v in val):
+        import h5py
+
+        return np.array(val, dtype=h5py.string_dtype("utf-8"))
+    return val
+
+
 class ShardWriter:
     """Append clips to a new shard file.
 
@@ -209,6 +219,10 @@ class ShardWriter:
         self.tmp_path = self.path.with_name(self.path.name + INCOMPLETE_SUFFIX)
         self.height, self.width = int(height), int(width)
         self.channels = tuple(channels)
+        unknown = [c for c in self.channels if c not in RECIPE_CHANNELS]
+        if unknown or "iuv" not in self.channels:
+            raise ShardError(f"{self.path}: channels: expected 'iuv' and others among {list(RECIPE_CHANNELS)}, "
+                             f"found {list(self.channels)}")
         self.compression = compression
         self.fields: list[FieldSpec] = fields_for_channels(self.channels)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -224,8 +238,7 @@ class ShardWriter:
             "compression": json.dumps(asdict(compression), sort_keys=True),
             "codec_library": self._encoder.library or f"hdf5 {h5py.version.hdf5_version}",
         }
-        for key, val in {**base, **(attrs or {})}.items():
-            self._h5.attrs[key] = val
+        self.set_attrs(**{**base, **(attrs or {})})
         self._datasets = {f.name: self._create(f) for f in self.fields}
         self._pending: dict[str, list[np.ndarray]] = {f.name: [] for f in self.fields}
         self._pending_frames = 0
@@ -235,9 +248,10 @@ class ShardWriter:
         self._open_clip: dict[str, Any] | None = None
 
     def set_attrs(self, **attrs: Any) -> None:
-        """Set file attributes (before close)."""
+        """Set file attributes (before close). A list or tuple of str is stored as a 1-D
+        array of UTF-8 strings (``joint_names``: ``f.attrs["joint_names"][3]`` is a str)."""
         for key, val in attrs.items():
-            self._h5.attrs[key] = val
+            self._h5.attrs[key] = _attr_value(val)
 
     def _create(self, spec: FieldSpec) -> Any:
         shape = spec.resolved_shape(self.height, self.width)
