@@ -1,4 +1,5 @@
-"""``mocagen inspect OUT``: frames, sequences, identities per split, bytes a frame, schema."""
+"""``mocagen inspect OUT``: frames, sequences, identities per split, bytes a frame, schema,
+the GL renderer that drew the shards."""
 
 from __future__ import annotations
 
@@ -17,17 +18,22 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
     from mocagen.errors import ShardError
     from mocagen.pipeline.checks import REPAIR
     from mocagen.pipeline.manifest import read_manifest
-    from mocagen.shards.schema import SHARD_DIR
+    from mocagen.shards.schema import GL_ATTRS, SHARD_DIR
 
     out = Path(out_dir)
     m = read_manifest(out)
     per_field: dict[str, int] = {}
+    renderers: set[tuple[str, ...]] = set()
+    joints = 0
     for s in m["shards"]:
         path = out / SHARD_DIR / s["name"]
         if not path.is_file():
             raise ShardError(f"{path}: expected the shard the manifest lists, found no file; {REPAIR}")
         try:
             with h5py.File(path, "r", locking=False) as f:
+                if all(k in f.attrs for k in GL_ATTRS):
+                    renderers.add(tuple(str(f.attrs[k]) for k in GL_ATTRS))
+                joints = max(joints, len(f.attrs.get("joint_names", ())))
                 for name, ds in f.items():
                     if hasattr(ds, "id") and not isinstance(ds, h5py.Group):
                         per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
@@ -44,6 +50,8 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
         "bytes_per_frame_by_field": {k: v / frames for k, v in sorted(per_field.items(), key=lambda kv: -kv[1])},
         "splits": {k: {**v, "sequences": len(v["sequences"]), "identities": len(v["identities"])} for k, v in m["splits"].items()},
         "skipped": len(m["skipped"]),
+        "joint_names": joints,  # count of the names the shards carry (0: written before they did)
+        "gl_renderers": [dict(zip(GL_ATTRS, g, strict=True)) for g in sorted(renderers)],
     }
 
 
@@ -66,7 +74,13 @@ def inspect_cmd(out_dir: str, as_json: bool) -> None:
         kb = v["bytes"] / max(v["frames"], 1) / 1e3
         click.echo(f"  {name:<6} {v['frames']:>9} {v['clips']:>7} {v['sequences']:>9} {v['identities']:>10} "
                    f"{v['shards']:>6} {v['bytes'] / 1e6:>9.1f} {kb:>8.2f}")
-    gt = sum(b for k, b in s["bytes_per_frame_by_field"].items() if k not in ("iuv", "depth", "face_id", "barycentric"))
-    parts = ", ".join(f"{k} {b / 1e3:.2f}" for k, b in s["bytes_per_frame_by_field"].items() if k in ("iuv", "depth", "face_id", "barycentric"))
+    from mocagen.shards.channels import IMAGE_CHANNELS
+
+    gt = sum(b for k, b in s["bytes_per_frame_by_field"].items() if k not in IMAGE_CHANNELS)
+    parts = ", ".join(f"{k} {b / 1e3:.2f}" for k, b in s["bytes_per_frame_by_field"].items() if k in IMAGE_CHANNELS)
     click.echo(f"  KB a frame: {s['bytes_per_frame'] / 1e3:.2f} in all; {parts}; ground truth {gt / 1e3:.2f}")
+    for g in s["gl_renderers"]:
+        click.echo(f"  rendered by: {g['gl_renderer']} ({g['gl_vendor']}; GL {g['gl_version']})")
+    if s["joint_names"]:
+        click.echo(f"  joint names in the shards: {s['joint_names']} (mocagen.shards.open_dataset(OUT).joint_names)")
     click.echo(f"  skipped inputs: {s['skipped']}")

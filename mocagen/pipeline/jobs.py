@@ -27,7 +27,13 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
-from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip, skeleton_attrs
+from mocagen.pipeline.frames import (
+    ClipInput,
+    camera_spec,
+    prepare_clip,
+    render_clip,
+    skeleton_attrs,
+)
 from mocagen.pipeline.lock import (
     DriverLink,
     check_driver,

@@ -27,11 +27,13 @@ import numpy as np
 
 from mocagen.errors import RenderError
 from mocagen.render.mesh import RenderMesh, as_render_mesh
-from mocagen.shards.channels import IMAGE_CHANNELS, RENDER_OUTPUTS, depth_to_mm
+from mocagen.shards.channels import IMAGE_CHANNELS, RENDER_OUTPUTS, RenderOutput, depth_to_mm
 
 # The render outputs (mocagen.shards.channels) plus "depth_mm": depth as stored in shards.
 DEPTH_MM = "depth_mm"
 CHANNELS = (*RENDER_OUTPUTS, DEPTH_MM)
+_DEPTH = IMAGE_CHANNELS["depth"]
+_DEPTH_MM_OUTPUT = RenderOutput(DEPTH_MM, _DEPTH.dtype, _DEPTH.shape, _DEPTH.units)
 # The renderer whose GL state is bound in this process (anything else that draws resets it).
 _BOUND: list[object | None] = [None]
 DEFAULT_NEAR_M, DEFAULT_FAR_M = 0.05, 1000.0
@@ -381,11 +383,8 @@ class IUVRenderer:
 
     def batch_arrays(self, n: int) -> dict[str, np.ndarray]:
         """Empty (n, ...) arrays of this renderer's channels, for render_batch(out=...)."""
-        H, W = self.height, self.width
-        dims = {"H": H, "W": W}
-        specs = {**{o.name: (o.shape, o.dtype) for o in RENDER_OUTPUTS.values()},
-                 DEPTH_MM: (IMAGE_CHANNELS["depth"].shape, IMAGE_CHANNELS["depth"].dtype)}  # fmt: skip
-        return {c: np.empty((n, *(dims.get(d, d) for d in specs[c][0])), specs[c][1]) for c in self.channels}
+        outputs = {**RENDER_OUTPUTS, DEPTH_MM: _DEPTH_MM_OUTPUT}
+        return {c: np.empty((n, *outputs[c].resolved_shape(self.height, self.width)), outputs[c].dtype) for c in self.channels}
 
     def _read(self, fbo: int | None = None, arrays: dict[str, np.ndarray] | None = None, k: int = 0) -> RenderedFrame:
         """Read the frame in ``fbo``, into ``arrays[channel][k]`` when given."""

@@ -9,19 +9,11 @@ file bytes, so new file attributes do not change it.
 from __future__ import annotations
 
 import hashlib
-import os
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-
-from mocagen.errors import RenderError
-
-ROOT = Path(__file__).resolve().parents[2]
-SMOKE = ROOT / "recipes" / "smoke.yaml"
 
 pytestmark = pytest.mark.gl
 
@@ -123,24 +115,14 @@ def shard_hashes(path: Path) -> dict[str, str]:
     return dict(sorted(out.items()))
 
 
-def build_smoke(out: Path) -> dict[str, dict[str, str]]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    args = [sys.executable, "-m", "mocagen", "build", str(SMOKE), "--no-progress", "--set", f"output.dir={out}",
-            "--set", "sampling.max_frames=4", "--workers", "1", "--backend", "serial"]
-    proc = subprocess.run(args, capture_output=True, text=True, env=env)
-    assert proc.returncode == 0, proc.stderr
+def build_hashes(out: Path) -> dict[str, dict[str, str]]:
+    """shard name -> shard_hashes of a built dataset directory."""
     return {p.name: shard_hashes(p) for p in sorted((out / "shards").glob("*.h5"))}
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory: pytest.TempPathFactory, template: Any) -> dict[str, dict[str, str]]:  # noqa: ARG001
-    from mocagen.render.platforms import get_context
-
-    try:
-        get_context()
-    except RenderError as exc:
-        pytest.skip(f"no off-screen GL: {exc}")
-    return build_smoke(tmp_path_factory.mktemp("pins") / "smoke")
+def built(smoke_build: Path) -> dict[str, dict[str, str]]:
+    return build_hashes(smoke_build)
 
 
 def test_every_dataset_array_matches_its_pin(built: dict[str, dict[str, str]]) -> None:
