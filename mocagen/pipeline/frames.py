@@ -16,6 +16,7 @@ from typing import Any, Protocol
 import numpy as np
 import scipy.sparse as sp
 
+from mocagen.body.ground import ground_clip, sole_vertices
 from mocagen.body.lbs import ShapedBody, skin_vertices
 from mocagen.errors import RecipeError, RenderError
 from mocagen.recipe.schema import Recipe
@@ -67,6 +68,16 @@ def identity_tolerance(template: Any, beta: np.ndarray) -> np.ndarray:
 
 
 _PART_TABLES: dict[int, np.ndarray] = {}
+_MEAN_BODIES: dict[int, tuple[ShapedBody, np.ndarray]] = {}
+
+
+def _mean_body(template: Any) -> tuple[ShapedBody, np.ndarray]:
+    """The template's mean body and sole vertices (body.ground), once per template."""
+    key = id(template)
+    if key not in _MEAN_BODIES:
+        _MEAN_BODIES.clear()
+        _MEAN_BODIES[key] = (ShapedBody(template, None), sole_vertices(template))
+    return _MEAN_BODIES[key]
 
 
 def part_table(template: Any) -> np.ndarray:
@@ -167,9 +178,13 @@ def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> C
 
     motion = read_clip_npz(clip.cache)
     frames = frame_indices(motion.num_frames, recipe)
-    theta, trans = motion.theta[frames], motion.root_translation[frames]
-    camera = sample_clip_camera(recipe, spec, clip, trans)
+    theta = motion.theta[frames]
+    # the camera comes from the clip as retargeted, so all bodies of a sequence share it
+    camera = sample_clip_camera(recipe, spec, clip, motion.root_translation[frames])
     body = ShapedBody(template, clip.beta)
+    mean, soles = _mean_body(template)
+    # grounded on every frame of the clip, so the kept frames do not depend on the stride
+    trans = ground_clip(body, mean, soles, motion.theta, motion.root_translation, motion.fps)[frames].astype(np.float32)
     if camera.projection == "perspective":
         joints = body.world(theta, trans)[..., :3, 3]
         z = (joints @ camera.R.T + camera.t)[..., 2]

@@ -88,6 +88,38 @@ def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray
         tally.add("visibility", diff <= 1, diff, "joints differ", where)
 
 
+GROUND_TOLERANCE_M = 0.01
+
+
+def check_grounding(dataset: Any, template: Any, clips: int) -> Finding:
+    """The lowest sole vertex of ``clips`` whole clips (spread evenly over the splits),
+    re-posed from their stored pose, shape and root translation, is within
+    GROUND_TOLERANCE_M of y = 0 at every contact frame (body.ground.contact_frames)."""
+    from mocagen.body.ground import contact_frames, sole_points, sole_vertices
+    from mocagen.body.lbs import ShapedBody
+    from mocagen.motion.clip import CLIP_FPS
+
+    soles = sole_vertices(template)
+    worst, checked, contacts, bad = 0.0, 0, 0, []
+    per_split = max(1, clips // max(1, len(dataset.splits)))
+    for split in dataset.splits:
+        sp = dataset[split]
+        all_clips = sp.clips()
+        for k in np.unique(np.linspace(0, len(all_clips) - 1, min(per_split, len(all_clips))).round().astype(int)):
+            c = all_clips[int(k)]
+            fr = sp.read_clip(c, ("pose", "shape", "root_translation", "frame_index"))
+            step = float(np.median(np.diff(fr["frame_index"]))) if c.num_frames > 1 else 1.0
+            p = sole_points(ShapedBody(template, fr["shape"][0]), soles, fr["pose"], fr["root_translation"])
+            on = contact_frames(p, CLIP_FPS / max(step, 1.0))
+            err = float(np.abs(p[on, 1]).max()) if on.any() else 0.0
+            checked, contacts, worst = checked + 1, contacts + int(on.sum()), max(worst, err)
+            if err > GROUND_TOLERANCE_M:
+                bad.append(f"{c.sequence_id} x {c.identity_id} ({err * 100:.1f} cm)")
+    detail = (f"{checked - len(bad)}/{checked} clips keep every contact within {GROUND_TOLERANCE_M * 100:.0f} cm "
+              f"of the floor ({contacts} contact frames), worst {worst * 100:.2f} cm")
+    return Finding("gt.grounding", not bad, detail + (f"; failing: {', '.join(bad[:4])}" if bad else ""))
+
+
 def check_ground_truth(dataset: Any, template: Any, sample: int, pixels: bool = True) -> list[Finding]:
     """Checks on ``sample`` frames spread evenly over the splits."""
     from mocagen.body.lbs import pose_body
@@ -119,4 +151,6 @@ def check_ground_truth(dataset: Any, template: Any, sample: int, pixels: bool = 
             tally.add("forward_kinematics", err < 1e-3, err * 1000, "mm", where)
             if part_sets is not None:
                 _pixel_checks(fr, template, body.vertices[0], part_sets, tally, where)
+    if template is not None:
+        notes.append(check_grounding(dataset, template, max(2, sample // 3)))
     return notes + tally.findings()
