@@ -16,12 +16,16 @@ class ShapeSpace:
     dirs: np.ndarray
     std: np.ndarray
 
-    def project(self, vertices: np.ndarray, n: int | None = None) -> np.ndarray:
-        """(N, V, 3) bodies -> (N, n) betas (least squares in the orthogonal basis)."""
+    def project(self, vertices: np.ndarray, n: int | None = None, chunk: int = 256) -> np.ndarray:
+        """(N, V, 3) bodies -> (N, n) betas (least squares in the orthogonal basis), ``chunk``
+        bodies at a time (the float64 copy of 2,781 bodies would be 0.9 GB)."""
         n = self.dirs.shape[0] if n is None else n
-        X = (vertices - self.mean).reshape(vertices.shape[0], -1).astype(np.float64)
         D = self.dirs[:n].reshape(n, -1).astype(np.float64)
-        return (X @ D.T) / self.std[:n] ** 2
+        out = np.empty((vertices.shape[0], n))
+        for lo in range(0, vertices.shape[0], chunk):
+            X = (vertices[lo : lo + chunk] - self.mean).reshape(-1, D.shape[1]).astype(np.float64)
+            out[lo : lo + chunk] = X @ D.T
+        return out / self.std[:n] ** 2
 
     def reconstruct(self, betas: np.ndarray) -> np.ndarray:
         """(N, n) -> (N, V, 3)."""

@@ -169,9 +169,14 @@ def sample_identity_bank(n: int, seed: int, template: Any, ages: str = "adult", 
     scale = float(template.meta.get("options", {}).get("local_scale", 1.0))
     pop = population.sample_population(a, n, np.random.default_rng(seed), ages=ages, local_scale=scale)
     verts, _ = _aligned(a, pop)
+    pop.vertices = np.empty((0, 0, 3), np.float32)  # only the betas are kept (0.5 GB at 2,781)
     space = ShapeSpace(template.vertices, template.shape_dirs, template.shape_std)
     betas = space.project(verts, NUM_BETAS).astype(np.float32)
-    stature, mass = population.body_measures(space.reconstruct(betas), template.faces)
+    del verts
+    # measured in chunks: 2,781 reconstructed float64 bodies would be 0.9 GB at once
+    parts = [population.body_measures(space.reconstruct(betas[lo : lo + 256]), template.faces)
+             for lo in range(0, n, 256)]  # fmt: skip
+    stature, mass = (np.concatenate([p[k] for p in parts]) for k in (0, 1))
     meta = {
         "sex": pop.sex.astype(str), "age_years": pop.age_years, "stature_m": stature, "mass_kg": mass,
         "bmi": mass / stature**2, "phenotypes": pop.phenotypes, "local_changes": pop.local_changes,
