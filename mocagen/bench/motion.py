@@ -15,6 +15,7 @@ from typing import Any
 import click
 
 import mocagen
+from mocagen.files import write_atomic
 
 DEFAULT_CORPUS = Path(mocagen.__file__).resolve().parents[2] / "shared" / "data" / "motion"
 CMU_FRAMES = 4511
@@ -59,7 +60,7 @@ def _cmu_long(src: Path, out: Path) -> Path:
     rows = [r for r in body.splitlines() if r.strip()]
     rows = [rows[k % len(rows)] for k in range(CMU_FRAMES)]
     head = head.rsplit("Frames:", 1)[0] + f"Frames: {CMU_FRAMES}\n"
-    out.write_text(head + "Frame Time:" + time_line + "\n" + "\n".join(rows) + "\n")
+    write_atomic(out, head + "Frame Time:" + time_line + "\n" + "\n".join(rows) + "\n")
     return out
 
 

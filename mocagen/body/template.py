@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mocagen.errors import TemplateError
+from mocagen.files import atomic_path
 
 FORMAT_VERSION = 1
 TEMPLATE_FILENAME = f"template-v{FORMAT_VERSION}.npz"
@@ -185,12 +186,8 @@ def save_template(t: Template, path: str | os.PathLike[str]) -> str:
     arrays["meta_json"] = np.array(json.dumps(t.meta, sort_keys=True))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".incomplete")
-    with open(tmp, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
     return digest
 
 

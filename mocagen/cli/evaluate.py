@@ -16,6 +16,7 @@ from typing import Any
 import click
 
 from mocagen.cli.train import _overrides
+from mocagen.files import write_atomic
 
 
 @click.command("evaluate")
@@ -64,7 +65,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
         out = Path(json_path) if json_path else path.with_name(f"metrics-{split}.json")
     click.echo(format_table({name: res}))
     if out is not None:
-        out.write_text(json.dumps(res, indent=1))
+        write_atomic(out, json.dumps(res, indent=1))
         click.echo(f"metrics: {out}")
 
 

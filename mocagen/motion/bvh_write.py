@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mocagen.files import write_atomic
+
 
 def matrix_to_zxy_deg(R: np.ndarray) -> np.ndarray:
     """(..., 3, 3) -> (..., 3) intrinsic Z, X, Y angles in degrees with R = Rz Rx Ry."""
@@ -71,7 +73,4 @@ def write_bvh(path: str | os.PathLike[str], names: list[str], parents: np.ndarra
     lines += [" ".join(f"{v:.5f}" for v in row) for row in data]
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".incomplete")
-    tmp.write_text("\n".join(lines) + "\n", encoding="ascii")
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, "\n".join(lines) + "\n", encoding="ascii")

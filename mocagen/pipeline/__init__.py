@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, RecipeError
+from mocagen.files import write_atomic
 from mocagen.pipeline.executors import (
     Progress,
     check_scheduler,
@@ -242,4 +243,4 @@ def _write_build_log(out: Path, recipe: Recipe, results: dict[str, dict[str, Any
         "shards_reused": sum(1 for r in results.values() if r["status"] == "reused"),
         "max_rss_mb_per_worker": per_pid,
     }
-    (out / "build_log.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    write_atomic(out / "build_log.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")

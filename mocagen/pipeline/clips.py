@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError
+from mocagen.files import atomic_path
 
 NUM_JOINTS = 58
 MAX_FRAMES = 1_000_000
@@ -72,13 +73,9 @@ def read_clip_npz(path: str | os.PathLike[str]) -> LoadedClip:
 def write_clip_npz(path: Path, clip: LoadedClip) -> None:
     """Atomic write of a cache file."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".incomplete")
-    with open(tmp, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(fh, theta=clip.theta, root_translation=clip.root_translation,
                  fps=np.float64(clip.fps), source_fps=np.float64(clip.source_fps))
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def retarget_motion(path: str, template: Any, joint_map: str = "auto") -> LoadedClip:

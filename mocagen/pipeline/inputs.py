@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, RecipeError
+from mocagen.files import sha256_file, write_atomic
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import derive_rng
 
@@ -50,14 +51,6 @@ class IdentityInput:
     betas: np.ndarray
     source: str
     meta: dict[str, Any]
-
-
-def sha256_path(path: str | os.PathLike[str]) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(1 << 20):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def synth_motions(out_dir: Path) -> Path:
@@ -173,9 +166,9 @@ def _read_motion_manifest(path: Path, out_dir: Path, origin: str) -> list[Motion
 
 def write_motion_manifest(path: Path, motions: list[MotionInput], root: str, licence: str = "") -> None:
     """Write a motion manifest listing ``motions`` with their current sha256."""
-    files = [{"path": m.id, "sha256": sha256_path(m.path), **({"licence": licence} if licence else {})} for m in motions]
+    files = [{"path": m.id, "sha256": sha256_file(m.path), **({"licence": licence} if licence else {})} for m in motions]
     doc = {"format": MANIFEST_FORMAT, "version": 1, "root": root, "files": files}
-    path.write_text(json.dumps(doc, indent=1) + "\n")
+    write_atomic(path, json.dumps(doc, indent=1) + "\n")
 
 
 def resolve_identities(recipe: Recipe, template: Any = None, out_dir: Path | None = None) -> IdentityInput:

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
+from mocagen.files import publish, sha256_file, write_atomic
 from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip
 from mocagen.pipeline.lock import (
     DriverLink,
@@ -37,7 +38,7 @@ from mocagen.pipeline.lock import (
 )
 from mocagen.recipe.schema import Recipe
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
-from mocagen.shards.writer import ShardWriter, fsync_dir, sha256_file
+from mocagen.shards.writer import ShardWriter
 
 PROGRESS_DIR = ".progress"
 log = logging.getLogger(__name__)
@@ -96,12 +97,7 @@ def read_sidecar(path: Path) -> dict[str, Any] | None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + INCOMPLETE_SUFFIX)
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=1, sort_keys=True)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=1, sort_keys=True))
 
 
 def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
@@ -265,12 +261,11 @@ def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     try:
         info = _write_shard(task, staged)
         ensure_driver(task.driver, final.name)
-        os.replace(staged, final)
+        publish(staged, final)
     except BaseException:
         staged.unlink(missing_ok=True)
         staged.with_name(staged.name + INCOMPLETE_SUFFIX).unlink(missing_ok=True)  # a writer that failed to start
         raise
-    fsync_dir(final.parent)
     return {**info, "name": final.name}
 
 
@@ -366,14 +361,13 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     ``{"ok": False, "reason"}`` for a bad input (never raises for one).
     """
     from mocagen.pipeline.clips import load_or_retarget
-    from mocagen.pipeline.inputs import sha256_path
 
     guard_driver(task.driver)
     digest = ""
     try:
         if not os.path.isfile(task.path):
             raise InputFileError(task.path, None, "an existing motion file", "no such file")
-        digest = sha256_path(task.path)
+        digest = sha256_file(task.path)
         if task.expected_sha256 and digest != task.expected_sha256:
             raise InputFileError(task.path, "sha256", f"{task.expected_sha256[:16]}... (manifest)", f"{digest[:16]}...")
         template = worker_template(task.template_path, task.template_hash)

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.errors import ShardError
+from mocagen.files import write_atomic
 from mocagen.pipeline.plan import Plan
 from mocagen.recipe.load import recipe_to_dict
 from mocagen.shards.schema import MANIFEST_NAME, SCHEMA_VERSION, SPLITS
@@ -62,14 +63,7 @@ def manifest_doc(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, An
 
 def write_manifest(out_dir: Path, doc: dict[str, Any]) -> Path:
     path = out_dir / MANIFEST_NAME
-    tmp = path.with_name(path.name + ".incomplete")
-    with open(tmp, "w") as fh:
-        json.dump(doc, fh, indent=1, sort_keys=True)
-        fh.write("\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    return path
+    return write_atomic(path, json.dumps(doc, indent=1, sort_keys=True) + "\n")
 
 
 def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import os
 from collections.abc import Callable
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, ShardError
+from mocagen.files import atomic_path, write_atomic
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.split import (
@@ -255,13 +257,11 @@ def write_plan(plan: Plan, out_dir: Path) -> None:
     rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path] for s in plan.sequences]
     _atomic_csv(d / "sequences.csv", rows)
     _atomic_csv(d / "identities.csv", [["index", "id", "split"]] + [[i, n, s] for i, (n, s) in enumerate(zip(plan.identity_ids, plan.identity_split, strict=True))])
-    tmp = d / "identities.npz.incomplete"
-    with open(tmp, "wb") as fh:
+    with atomic_path(d / "identities.npz") as tmp, open(tmp, "wb") as fh:
         arrays: dict[str, Any] = {"ids": np.array(plan.identity_ids), "betas": plan.betas, "split": np.array(plan.identity_split)}
         if plan.tolerances is not None:
             arrays["depth_tolerance"] = plan.tolerances.astype(np.float32)
         np.savez(fh, **arrays)
-    tmp.replace(d / "identities.npz")
     shards = [{"name": s.name, "split": s.split, "index": s.index, "num_frames": s.num_frames,
                "clips": [[c.sequence_index, c.identity_index, c.num_frames] for c in s.clips]} for s in plan.shards]
     _atomic_text(d / "shards.json", json.dumps(shards, indent=0))
@@ -295,13 +295,10 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".incomplete")
-    tmp.write_text(text + "\n", encoding="utf-8")
-    tmp.replace(path)
+    write_atomic(path, text + "\n")
 
 
 def _atomic_csv(path: Path, rows: list[list[Any]]) -> None:
-    tmp = path.with_name(path.name + ".incomplete")
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
-        csv.writer(fh).writerows(rows)
-    tmp.replace(path)
+    buf = io.StringIO(newline="")
+    csv.writer(buf).writerows(rows)
+    write_atomic(path, buf.getvalue())

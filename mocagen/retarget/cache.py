@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError
+from mocagen.files import atomic_path, sha256_file
 from mocagen.motion.clip import RetargetedClip
 from mocagen.retarget.maps import BUILTIN_MAPS, JointMap
 
@@ -29,31 +30,23 @@ _MAX_MEMBER_BYTES = 1 << 30
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
-    h = hashlib.sha256()
     try:
-        with open(path, "rb") as fh:
-            while chunk := fh.read(1 << 20):
-                h.update(chunk)
+        return sha256_file(path)
     except OSError as exc:
         raise InputFileError(path, None, "a readable motion file", exc.strerror or str(exc)) from None
-    return h.hexdigest()
 
 
 def save_clip(clip: RetargetedClip, path: str | os.PathLike[str]) -> Path:
     """Write ``clip`` atomically as .npz; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".incomplete")
-    with open(tmp, "wb") as fh:
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.savez(
             fh, theta=clip.theta.astype(np.float32), root_translation=clip.root_translation.astype(np.float32),
             fps=np.float64(clip.fps), coverage=clip.coverage.astype(bool), source_fps=np.float64(clip.source_fps),
             source_sha256=np.array(clip.source_sha256), source_path=np.array(clip.source_path),
             joint_map=np.array(clip.joint_map), meta_json=np.array(json.dumps(clip.meta, sort_keys=True, default=str)),
         )  # fmt: skip
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
     return path
 
 

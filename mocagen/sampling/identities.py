@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError
+from mocagen.files import atomic_path, write_atomic
 
 NUM_BETAS = 50
 MAX_IDENTITIES = 5_000_000  # refuse banks a malformed file could make us allocate beyond
@@ -137,7 +138,6 @@ def save_identity_bank(bank: IdentityBank, path: str | os.PathLike[str]) -> Path
     """Write atomically as .npz or .csv (by suffix)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".incomplete")
     if path.suffix.lower() == ".csv":
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
@@ -145,14 +145,10 @@ def save_identity_bank(bank: IdentityBank, path: str | os.PathLike[str]) -> Path
         w.writerow(["id"] + [f"beta_{k}" for k in range(NUM_BETAS)] + list(flat))
         for i, ident in enumerate(bank.ids):
             w.writerow([ident] + [f"{b:.7g}" for b in bank.betas[i]] + [str(v[i]) for v in flat.values()])
-        tmp.write_text(buf.getvalue(), encoding="utf-8")
-    else:
-        with open(tmp, "wb") as fh:
-            np.savez(fh, ids=bank.ids.astype(str), betas=bank.betas.astype(np.float32),
-                     template_hash=np.array(bank.template_hash), **bank.meta)  # type: ignore[arg-type]  # fmt: skip
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+        return write_atomic(path, buf.getvalue())
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, ids=bank.ids.astype(str), betas=bank.betas.astype(np.float32),
+                 template_hash=np.array(bank.template_hash), **bank.meta)  # type: ignore[arg-type]  # fmt: skip
     return path
 
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, RecipeError
+from mocagen.files import write_atomic
 
 SPLITS = ("train", "test")
 
@@ -175,4 +176,4 @@ def write_split_lists(path: str | Path, sequences: list[tuple[str, str, str]], i
         "sequences": {s: [{"id": i, "sha256": h} for i, sp, h in sequences if sp == s] for s in SPLITS},
         "identities": {s: [i for i, sp in identities if sp == s] for s in SPLITS},
     }  # fmt: skip
-    Path(path).write_text(json.dumps(doc, indent=1) + "\n")
+    write_atomic(path, json.dumps(doc, indent=1) + "\n")

@@ -34,6 +34,7 @@ import numpy as np
 from mocagen.body.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.body.skeleton import PARENTS, SMPL24_INDEX
 from mocagen.errors import ShardError
+from mocagen.files import atomic_path
 from mocagen.shards.reader import open_dataset
 
 SMPL24_PARENTS = np.array([-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21])
@@ -127,7 +128,6 @@ def _write_npz(path: Path, cols: dict[str, list[Any]], n: int) -> Path:
         arrays[k] = np.concatenate(cols[k]).astype(np.int32 if k == "frame_index" else np.float32) if n else np.zeros(0)
     arrays["has_smpl"] = np.zeros(n, np.float32)
     arrays["gender"] = np.array(["n"] * n, dtype=str)
-    tmp = path.with_name(path.name + ".incomplete.npz")
-    np.savez(tmp, **arrays)  # type: ignore[arg-type]
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".npz") as tmp:
+        np.savez(tmp, **arrays)  # type: ignore[arg-type]
     return path

@@ -3,7 +3,8 @@
 ``ShardWriter(path, height=, width=, channels=, compression=, attrs=)`` writes
 ``path + ".incomplete"``; ``close()`` flushes, fsyncs, hashes and renames it to
 ``path``, so a file under its final name is always complete. ``abort()`` removes
-the partial file.
+the partial file. As a context manager: a clean ``with`` block publishes the shard
+(``close()``, its ShardInfo then in ``writer.info``), an exception aborts it.
 
 Byte-identical output. The same frames give the same file bytes, whatever the batching
 of the calls that delivered them and whatever else the writing process loaded:
@@ -23,7 +24,6 @@ wrong frames (the reader names file, dataset and rows).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import asdict, dataclass
@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
+from mocagen.files import publish, sha256_file
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     DEFAULT_COMPRESSION,
@@ -159,28 +160,6 @@ def filter_kwargs(compression: Compression, image: bool) -> dict[str, Any]:
     return kw
 
 
-def sha256_file(path: str | os.PathLike[str], block: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(block):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def fsync_dir(path: str | os.PathLike[str]) -> None:
-    """fsync a directory so a rename inside it survives a crash (no-op where unsupported)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
 class ShardWriter:
     """Append clips to a new shard file.
 
@@ -233,6 +212,7 @@ class ShardWriter:
         self._clips: dict[str, list[Any]] = {name: [] for name in CLIP_FIELDS}
         self._closed = False
         self._open_clip: dict[str, Any] | None = None
+        self.info: ShardInfo | None = None  # set by close()
 
     def set_attrs(self, **attrs: Any) -> None:
         """Set file attributes (before close)."""
@@ -364,13 +344,10 @@ class ShardWriter:
         self._h5.attrs["num_clips"] = len(self._clips["sequence_index"])
         self._h5.close()
         self._closed = True
-        with open(self.tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
         digest = sha256_file(self.tmp_path)
         size = self.tmp_path.stat().st_size
-        os.replace(self.tmp_path, self.path)
-        fsync_dir(self.path.parent)
-        return ShardInfo(
+        publish(self.tmp_path, self.path)
+        self.info = ShardInfo(
             name=self.path.name,
             sha256=digest,
             bytes=size,
@@ -379,6 +356,7 @@ class ShardWriter:
             sequences=sorted({int(s) for s in self._clips["sequence_index"]}),
             identities=sorted({int(s) for s in self._clips["identity_index"]}),
         )
+        return self.info
 
     def abort(self) -> None:
         """Drop the partial file; nothing is left under either name."""
@@ -394,5 +372,13 @@ class ShardWriter:
         return self
 
     def __exit__(self, exc_type: Any, *_: Any) -> None:
+        """An exception in the block aborts (nothing is published); a clean block
+        publishes the shard with ``close()`` unless it was closed inside the block."""
         if exc_type is not None:
             self.abort()
+        elif not self._closed:
+            try:
+                self.close()
+            except BaseException:
+                self.abort()
+                raise

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from mocagen.files import write_atomic
 from mocagen.train.config import TrainConfig
 from mocagen.train.evaluate import evaluate, evaluate_mean, format_table
 from mocagen.train.losses import TERMS
@@ -65,5 +66,5 @@ def run_ablation(cfg: TrainConfig, out_dir: str | Path, split: str | None = None
         ckpt = train(v)
         results[name] = evaluate(ckpt, split=split, max_frames=max_frames)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "ablation.json").write_text(json.dumps(results, indent=1))
+    write_atomic(out_dir / "ablation.json", json.dumps(results, indent=1))
     return results, format_table(results)

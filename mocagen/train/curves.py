@@ -17,6 +17,7 @@ imported only when a plot is drawn.
 from __future__ import annotations
 
 import csv
+import io
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError, require
+from mocagen.files import write_atomic
 from mocagen.train.evaluate import METRICS, config_from_json, evaluate, evaluate_mean
 from mocagen.train.trainer import load_checkpoint, step_checkpoints
 
@@ -60,12 +62,13 @@ def evaluate_curve(run_dir: str | Path, dataset: str | None = None, split: str =
         base = evaluate_mean(cfg, split, max_frames)
     stem = run_dir / f"curve-{split}"
     files = [stem.with_suffix(".csv"), stem.with_suffix(".json"), stem.with_suffix(".png")]
-    with open(files[0], "w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=["step", *METRICS, "frames"], extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
+    buf = io.StringIO(newline="")
+    w = csv.DictWriter(buf, fieldnames=["step", *METRICS, "frames"], extrasaction="ignore")
+    w.writeheader()
+    w.writerows(rows)
+    write_atomic(files[0], buf.getvalue())
     doc = {"run": str(run_dir), "split": split, "max_frames": max_frames, "checkpoints": rows, "baseline": base}
-    files[1].write_text(json.dumps(doc, indent=1))
+    write_atomic(files[1], json.dumps(doc, indent=1))
     plot_curve(rows, base, files[2], f"{run_dir.name}: {split} split, {rows[-1]['frames']} frames")
     if (run_dir / "losses.csv").exists():
         files.append(run_dir / "losses.png")

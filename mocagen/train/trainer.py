@@ -28,8 +28,8 @@ from typing import Any
 
 from mocagen.body.template import Template, load_template
 from mocagen.errors import RecipeError, ShardError, require
+from mocagen.files import atomic_path, write_atomic
 from mocagen.shards.reader import open_dataset
-from mocagen.shards.writer import fsync_dir
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig
@@ -177,17 +177,8 @@ def discriminator_step(p: Parts, batch: dict[str, Any], pred: dict[str, Any], r1
 
 def _atomic_save(state: dict[str, Any], path: Path) -> None:
     """torch.save to a temporary file in the same directory, fsync, rename over ``path``, fsync the directory."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.incomplete")
-    try:
-        with open(tmp, "wb") as fh:
-            torch.save(state, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    fsync_dir(path.parent)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        torch.save(state, fh)
 
 
 def save_checkpoint(path: Path, p: Parts, cfg: TrainConfig, step: int, epoch: int, template_hash: str,
@@ -285,7 +276,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
         log.info("resumed %s at step %d", ckpt, step)
     elif (weights := load_pretrained(p.model.backbone, cfg.model.backbone, cfg.model.pretrained)) is not None:
         log.info("backbone initialised from %s", weights)
-    (run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=1))
+    write_atomic(run_dir / "config.json", json.dumps(cfg.to_dict(), indent=1))
     total_steps = cfg.optim.steps if cfg.optim.steps is not None else cfg.optim.epochs * len(loader)
     columns = [t for t in TERMS if cfg.loss.enabled(t)] + ["total"] + (["disc", "d_real", "d_fake"] if cfg.loss.enabled("adv") else [])
     logger = _Logger(run_dir, columns, resume)

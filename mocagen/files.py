@@ -1,0 +1,103 @@
+"""Publishing files atomically, and hashing them.
+
+Every file mocagen publishes (shards and their sidecars, manifests, plan files, caches,
+templates, checkpoints, reports) goes through this module, so a reader never sees a
+half-written file under its final name, even after a crash or power loss:
+
+1. write to a temporary file in the same directory (``NAME.PID-RANDOM.incomplete``,
+   so two writers of one path never share a temporary file);
+2. flush and fsync it;
+3. ``os.replace`` it over ``NAME`` (atomic within a directory);
+4. fsync the directory, so the rename itself survives a crash.
+
+On an exception nothing is published: the temporary file is removed and a file
+already under ``NAME`` is left as it was.
+
+``write_atomic(path, data)`` writes bytes or text; ``atomic_path(path)`` yields the
+temporary path for writers that need a file name (``torch.save``, ``np.savez``,
+h5py); ``publish(tmp, path)`` is steps 2-4 for a file written elsewhere (the shard
+writer names its own partial files); ``sha256_file(path)`` hashes a file. This module
+imports only the standard library.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import secrets
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+INCOMPLETE_SUFFIX = ".incomplete"
+
+
+def sha256_file(path: str | os.PathLike[str], block: int = 1 << 20) -> str:
+    """Hex sha256 of the file's bytes (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(block):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def fsync_dir(path: str | os.PathLike[str]) -> None:
+    """fsync a directory so a rename inside it survives a crash (no-op where unsupported)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def fsync_file(path: str | os.PathLike[str]) -> None:
+    """fsync a file written (and closed) by someone else: its bytes reach the disk."""
+    fd = os.open(path, os.O_RDWR)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def temp_path(path: str | os.PathLike[str], suffix: str = "") -> Path:
+    """A fresh temporary name next to ``path``: ``NAME.PID-RANDOM.incomplete`` + ``suffix``."""
+    p = Path(path)
+    return p.with_name(f"{p.name}.{os.getpid()}-{secrets.token_hex(3)}{INCOMPLETE_SUFFIX}{suffix}")
+
+
+def publish(tmp: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
+    """Make the finished file ``tmp`` the file ``path``: fsync it, rename it over
+    ``path`` (same directory), fsync the directory."""
+    fsync_file(tmp)
+    os.replace(tmp, path)
+    fsync_dir(Path(path).parent)
+
+
+@contextmanager
+def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; after a clean ``with`` block the file
+    written there is published as ``path`` (see :func:`publish`). On an exception it
+    is removed and ``path`` is untouched. ``suffix`` ends the temporary name, for
+    writers that append an extension otherwise (``np.savez`` and ``.npz``)."""
+    tmp = temp_path(path, suffix)
+    try:
+        yield tmp
+        publish(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_atomic(path: str | os.PathLike[str], data: bytes | str, encoding: str = "utf-8") -> Path:
+    """Write ``data`` (bytes, or text encoded with ``encoding``) to ``path`` atomically;
+    returns ``path``. Text is written as is (no newline translation)."""
+    blob = data.encode(encoding) if isinstance(data, str) else bytes(data)
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(blob)
+    return Path(path)
