@@ -111,6 +111,7 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat
 def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | None = None, keep: str | None = None,
           repeat: int = 1, workers: int | None = None) -> None:  # fmt: skip
     """End-to-end build speed (frames/s) and size (bytes a frame)."""
+    from mocagen.cli.jsonout import JsonOutput
     from mocagen.motion.synth import write_synth_clips
 
     tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="mocagen-bench-build-"))
@@ -119,7 +120,8 @@ def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | 
     motions.mkdir(exist_ok=True)
     write_synth_clips(motions)
     try:
-        results = [run_config(name, tmp, template, motions, repeat, workers) for name in (configs or CONFIGS)]
+        with JsonOutput(as_json):  # library prints go to stderr
+            results = [run_config(name, tmp, template, motions, repeat, workers) for name in (configs or CONFIGS)]
     finally:
         if not keep:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -207,11 +207,14 @@ def _print(res: dict[str, Any]) -> None:
 @click.option("--pyrender-frames", default=100, show_default=True, help="Frames through pyrender (0: skip).")
 def bench(as_json: bool, frames: int, sizes: str, source: str, pyrender_frames: int) -> None:
     """Frames/s of the IUV pass (1 and 2 processes) against pyrender."""
+    from mocagen.cli.jsonout import JsonOutput
+
     if source == "auto":
         from mocagen.body.template import default_template_path
 
         source = "template" if default_template_path().exists() else "synthetic"
-    res = run_bench(tuple(int(s) for s in sizes.split(",") if s.strip()), frames, source, pyrender_frames)
+    with JsonOutput(as_json):  # library prints (GL, pyrender) go to stderr
+        res = run_bench(tuple(int(s) for s in sizes.split(",") if s.strip()), frames, source, pyrender_frames)
     if as_json:
         click.echo(json.dumps(res, indent=1))
     else:

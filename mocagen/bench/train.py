@@ -183,9 +183,12 @@ def bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, dev
     """Trainer forward/backward per batch, the render-and-compare share, and the loader's rate."""
     from pathlib import Path
 
+    from mocagen.cli.jsonout import JsonOutput
+
     if data is None and (Path("out/smoke") / "manifest.json").is_file():
         data = "out/smoke"
-    r = run_bench(backbone, batch, res, render_res, repeat, device, samples, data, workers, loader_batches, run)
+    with JsonOutput(as_json):  # library prints go to stderr
+        r = run_bench(backbone, batch, res, render_res, repeat, device, samples, data, workers, loader_batches, run)
     if as_json:
         click.echo(json.dumps(r))
         return

@@ -49,21 +49,25 @@ def _build_log(out_dir: object) -> dict:
 def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: bool | None, workers: int | None,
           backend: str | None, scheduler: str | None, force: bool, no_progress: bool, as_json: bool) -> None:
     """Build the dataset of RECIPE into its output.dir; rerun the same command to resume."""
+    from mocagen.cli.jsonout import JsonOutput
     from mocagen.pipeline import build as run_build
     from mocagen.recipe import load_recipe
 
-    recipe = load_recipe(recipe_path, overrides)
-    res = run_build(recipe, dry_run=dry_run, scheduler=scheduler, workers=workers, backend=backend,
-                    strict=strict, progress=not no_progress, force=force)
+    with JsonOutput(as_json) as out:
+        recipe = load_recipe(recipe_path, overrides)
+        res = run_build(recipe, dry_run=dry_run, scheduler=scheduler, workers=workers, backend=backend,
+                        strict=strict, progress=not no_progress, force=force)
+        m = res.manifest or {}
+        if as_json:
+            out.emit(res.summary if dry_run else
+                     {"out_dir": str(res.out_dir), "frames": m.get("frames"), "bytes": m.get("bytes"),
+                      "skipped": len(res.skipped), "seconds": round(res.seconds, 2),
+                      "frames_rendered": res.frames_rendered}, indent=1)  # fmt: skip
     if dry_run:
-        click.echo(json.dumps(res.summary, indent=1)) if as_json else _print_plan(res.summary, str(res.out_dir))
+        if not as_json:
+            _print_plan(res.summary, str(res.out_dir))
         return
-    m = res.manifest or {}
-    if as_json:
-        click.echo(json.dumps({"out_dir": str(res.out_dir), "frames": m.get("frames"), "bytes": m.get("bytes"),
-                               "skipped": len(res.skipped), "seconds": round(res.seconds, 2),
-                               "frames_rendered": res.frames_rendered}, indent=1))
-    else:
+    if not as_json:
         log = _build_log(res.out_dir)
         click.echo(f"built {res.out_dir}: {m.get('frames')} frames in {len(m.get('shards', []))} shards, "
                    f"{m.get('bytes', 0) / 1e6:.1f} MB; rendered {res.frames_rendered} frames in {res.seconds:.1f} s "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -52,9 +51,13 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
 def inspect_cmd(out_dir: str, as_json: bool) -> None:
     """Summarize a built dataset."""
-    s = dataset_summary(out_dir)
+    from mocagen.cli.jsonout import JsonOutput
+
+    with JsonOutput(as_json) as out:
+        s = dataset_summary(out_dir)
+        if as_json:
+            out.emit(s, indent=1)
     if as_json:
-        click.echo(json.dumps(s, indent=1))
         return
     c = s["compression"]
     click.echo(f"dataset {s['dir']}: schema v{s['schema_version']}, mocagen {s['mocagen_version']}, "

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
+
+from mocagen.cli.jsonout import JsonOutput
 
 
 @click.command("match")
@@ -17,10 +18,16 @@ import click
               help="Template .npz (default: the cached one).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Write NAME.match.npz per image here.")
-@click.option("--json", "as_json", is_flag=True, help="One JSON object per image instead of a table.")
+@click.option("--json", "as_json", is_flag=True, help="JSON lines: one object per image instead of a table.")
 def match(images: tuple[str, ...], tau: float, min_pairs: int, template_path: str | None, out_dir: str | None,
           as_json: bool) -> None:  # fmt: skip
     """Match every visible pixel to the template (k-D tree over its I, U, V); keep the most salient person."""
+    with JsonOutput(as_json) as out:
+        _match(images, tau, min_pairs, template_path, out_dir, as_json, out)
+
+
+def _match(images: tuple[str, ...], tau: float, min_pairs: int, template_path: str | None, out_dir: str | None,
+           as_json: bool, out: JsonOutput) -> None:  # fmt: skip
     from mocagen.body.template import load_template
     from mocagen.train.match import Matcher, read_iuv_png, save_matches
 
@@ -37,8 +44,8 @@ def match(images: tuple[str, ...], tau: float, min_pairs: int, template_path: st
             save_matches(Path(out_dir) / (Path(name).stem + ".match.npz"), res)
         status = "ok" if res.accepted else f"rejected (< {min_pairs} pairs)"
         if as_json:
-            click.echo(json.dumps({"image": name, "people": res.people, "saliency": s, "pairs": len(res.vertices),
-                                   "accepted": res.accepted}))  # fmt: skip
+            out.emit({"image": name, "people": res.people, "saliency": s, "pairs": len(res.vertices),
+                      "accepted": res.accepted})  # fmt: skip
         else:
             click.echo(f"{name[-40:]:40s} {res.people:6d} {s:9.2f} {len(res.vertices):7d}  {status}")
     if rejected and not as_json:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import click
 
+from mocagen.cli.jsonout import JsonOutput
 from mocagen.errors import MocagenError
 
 _map_option = click.option("--map", "joint_map", default=None, metavar="NAME|FILE.yaml",
@@ -55,27 +55,29 @@ def _inspect_one(path: str, joint_map: str | None, unit_scale: float | None) -> 
 @click.argument("files", nargs=-1, required=True, type=click.Path())
 @_map_option
 @_unit_option
-@click.option("--json", "as_json", is_flag=True, help="One JSON object per file.")
+@click.option("--json", "as_json", is_flag=True, help="JSON lines: one object per file.")
 def inspect_cmd(files: tuple[str, ...], joint_map: str | None, unit_scale: float | None, as_json: bool) -> None:
-    """Joints, fps, frames, duration, units, detected map and coverage of FILES."""
+    """Joints, fps, frames, duration, units, detected map and coverage of FILES
+    (--json: JSON lines, one object per file)."""
     failed = 0
-    for path in files:
-        try:
-            info = _inspect_one(path, joint_map, unit_scale)
-        except MocagenError as exc:
-            click.echo(f"error: {exc}", err=True)
-            failed += 1
-            continue
-        if as_json:
-            click.echo(json.dumps(info))
-            continue
-        click.echo(f"{path}\n  joints {info['joints']}, {info['frames']} frames at {info['fps']:.4g} fps "
-                   f"({info['duration_s']:.2f} s), {info['unit_scale_m']:.6g} m/unit ({info['units']}), "
-                   f"{info['up_axis'].upper()} up")  # fmt: skip
-        if info["joint_map"]:
-            click.echo(f"  map {info['joint_map']}: {info['coverage']}/58 template joints: {', '.join(info['covered'])}")
-        else:
-            click.echo(f"  no joint map: {info.get('error')}")
+    with JsonOutput(as_json) as out:
+        for path in files:
+            try:
+                info = _inspect_one(path, joint_map, unit_scale)
+            except MocagenError as exc:
+                click.echo(f"error: {exc}", err=True)
+                failed += 1
+                continue
+            if as_json:
+                out.emit(info)
+                continue
+            click.echo(f"{path}\n  joints {info['joints']}, {info['frames']} frames at {info['fps']:.4g} fps "
+                       f"({info['duration_s']:.2f} s), {info['unit_scale_m']:.6g} m/unit ({info['units']}), "
+                       f"{info['up_axis'].upper()} up")  # fmt: skip
+            if info["joint_map"]:
+                click.echo(f"  map {info['joint_map']}: {info['coverage']}/58 template joints: {', '.join(info['covered'])}")
+            else:
+                click.echo(f"  no joint map: {info.get('error')}")
     if failed:
         sys.exit(2)
 
@@ -113,34 +115,36 @@ def convert(files: tuple[str, ...], out_dir: str, joint_map: str | None, unit_sc
 @_map_option
 @_unit_option
 @_template_option
-@click.option("--json", "as_json", is_flag=True, help="One JSON object per file.")
+@click.option("--json", "as_json", is_flag=True, help="JSON lines: one object per file.")
 def check(files: tuple[str, ...], joint_map: str | None, unit_scale: float | None, template_path: str | None,
           as_json: bool) -> None:  # fmt: skip
-    """Retarget error table of FILES; exits 1 when a bound is missed (README 'Check table')."""
+    """Retarget error table of FILES; exits 1 when a bound is missed (README 'Check table';
+    --json: JSON lines, one object per file)."""
     from mocagen.motion import load_motion
     from mocagen.retarget.check import BOUNDS, check_transfer
     from mocagen.retarget.transfer import transfer
 
-    template = _template(template_path)
     bad = 0
-    if not as_json:
-        click.echo(f"{'file':40s} {'map':13s} {'frames':>6s} {'bones':>5s} {'med°':>6s} {'p95°':>6s} {'max°':>6s} "
-                   f"{'contacts':>8s} {'foot cm':>7s} {'ground cm':>9s} {'NaN':>4s}  ok")  # fmt: skip
-    for path in files:
-        try:
-            row = check_transfer(transfer(load_motion(path, unit_scale=unit_scale), template, joint_map))
-        except MocagenError as exc:
-            bad += 1
-            click.echo(json.dumps({"file": path, "error": str(exc), "ok": False}) if as_json else f"{path}: error: {exc}")
-            continue
-        bad += not row.ok
-        if as_json:
-            click.echo(json.dumps(row.as_dict()))
-        else:
-            click.echo(f"{Path(path).name[:40]:40s} {row.joint_map[:13]:13s} {row.frames:6d} {row.bones:5d} "
-                       f"{row.angle_median_deg:6.3f} {row.angle_p95_deg:6.3f} {row.angle_max_deg:6.2f} "
-                       f"{row.contact_frames:8d} {row.contact_height_max_cm:7.2f} {row.ground_min_cm:9.2f} "
-                       f"{row.nan_count:4d}  {'yes' if row.ok else 'NO'}")  # fmt: skip
+    with JsonOutput(as_json) as out:
+        template = _template(template_path)
+        if not as_json:
+            click.echo(f"{'file':40s} {'map':13s} {'frames':>6s} {'bones':>5s} {'med°':>6s} {'p95°':>6s} {'max°':>6s} "
+                       f"{'contacts':>8s} {'foot cm':>7s} {'ground cm':>9s} {'NaN':>4s}  ok")  # fmt: skip
+        for path in files:
+            try:
+                row = check_transfer(transfer(load_motion(path, unit_scale=unit_scale), template, joint_map))
+            except MocagenError as exc:
+                bad += 1
+                out.emit({"file": path, "error": str(exc), "ok": False}) if as_json else click.echo(f"{path}: error: {exc}")
+                continue
+            bad += not row.ok
+            if as_json:
+                out.emit(row.as_dict())
+            else:
+                click.echo(f"{Path(path).name[:40]:40s} {row.joint_map[:13]:13s} {row.frames:6d} {row.bones:5d} "
+                           f"{row.angle_median_deg:6.3f} {row.angle_p95_deg:6.3f} {row.angle_max_deg:6.2f} "
+                           f"{row.contact_frames:8d} {row.contact_height_max_cm:7.2f} {row.ground_min_cm:9.2f} "
+                           f"{row.nan_count:4d}  {'yes' if row.ok else 'NO'}")  # fmt: skip
     if not as_json:
         click.echo(f"bounds: median < {BOUNDS['angle_median_deg']} deg, p95 < {BOUNDS['angle_p95_deg']} deg, "
                    f"foot at contacts <= {BOUNDS['contact_height_max_cm']} cm, no NaN")  # fmt: skip

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -45,12 +44,14 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
     """Recompute the template's figures; exit 1 when one misses its bound."""
     from mocagen.body.check import check_template
     from mocagen.body.template import load_template
+    from mocagen.cli.jsonout import JsonOutput
 
-    t = load_template(file, verify=True)
-    report = check_template(t, n_heldout=n_heldout)
-    if as_json:
-        click.echo(json.dumps(report.as_dict(), indent=1, default=float))
-    else:
+    with JsonOutput(as_json) as out:  # anny brings Warp, whose banner goes to stderr
+        t = load_template(file, verify=True)
+        report = check_template(t, n_heldout=n_heldout)
+        if as_json:
+            out.emit(report.as_dict(), indent=1, default=float)
+    if not as_json:
         click.echo(f"template {t.content_hash[:12]} ({report.figures['heldout_source']})")
         for c in report.checks:
             value = c.value if not isinstance(c.value, float) else f"{c.value:.4g}"

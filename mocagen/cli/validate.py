@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import click
 
 
@@ -14,13 +12,15 @@ import click
 @click.option("--json", "as_json", is_flag=True, help="Print the findings as JSON.")
 def validate(out_dir: str, sample: int, template_path: str | None, as_json: bool) -> None:
     """Check a built dataset; exits 1 when any check fails."""
+    from mocagen.cli.jsonout import JsonOutput
     from mocagen.pipeline.checks import validate_dataset
 
-    findings = validate_dataset(out_dir, sample=sample, template_path=template_path)
+    with JsonOutput(as_json) as out:
+        findings = validate_dataset(out_dir, sample=sample, template_path=template_path)
+        if as_json:
+            out.emit([f.__dict__ for f in findings], indent=1)
     failed = [f for f in findings if not f.ok]
-    if as_json:
-        click.echo(json.dumps([f.__dict__ for f in findings], indent=1))
-    else:
+    if not as_json:
         for f in findings:
             click.echo(f.line())
         click.echo(f"{len(findings) - len(failed)}/{len(findings)} checks passed" + (f", {len(failed)} FAILED" if failed else ""))

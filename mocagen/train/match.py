@@ -22,6 +22,7 @@ import numpy as np
 
 from mocagen.body.template import Template
 from mocagen.errors import InputFileError
+from mocagen.files import atomic_path
 
 PART_SPACING = 10.0  # I scaled so that points of different parts are never within tau
 MIN_PAIRS = 200
@@ -107,5 +108,6 @@ def read_iuv_png(path: str | os.PathLike[str]) -> np.ndarray:
 
 
 def save_matches(path: Path, res: MatchResult) -> None:
-    np.savez(path, pixels=res.pixels, vertices=res.vertices, distances=res.distances,
-             saliency=res.saliency, kept=res.kept, accepted=res.accepted)  # fmt: skip
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, pixels=res.pixels, vertices=res.vertices, distances=res.distances,
+                 saliency=res.saliency, kept=res.kept, accepted=res.accepted)  # fmt: skip
