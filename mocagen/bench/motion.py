@@ -15,6 +15,7 @@ from typing import Any
 import click
 
 import mocagen
+from mocagen.files import write_atomic
 
 DEFAULT_CORPUS = Path(mocagen.__file__).resolve().parents[2] / "shared" / "data" / "motion"
 CMU_FRAMES = 4511
@@ -59,7 +60,7 @@ def _cmu_long(src: Path, out: Path) -> Path:
     rows = [r for r in body.splitlines() if r.strip()]
     rows = [rows[k % len(rows)] for k in range(CMU_FRAMES)]
     head = head.rsplit("Frames:", 1)[0] + f"Frames: {CMU_FRAMES}\n"
-    out.write_text(head + "Frame Time:" + time_line + "\n" + "\n".join(rows) + "\n")
+    write_atomic(out, head + "Frame Time:" + time_line + "\n" + "\n".join(rows) + "\n")
     return out
 
 
@@ -87,7 +88,10 @@ def bench(corpus: Path, repeats: int, as_json: bool) -> None:
     """Parse time (whole file and per frame) of the motion readers."""
     if not corpus.is_dir():
         raise click.ClickException(f"{corpus}: motion corpus not found (give --corpus DIR)")
-    rows = run_bench(corpus, repeats)
+    from mocagen.cli.jsonout import JsonOutput
+
+    with JsonOutput(as_json):  # library prints go to stderr
+        rows = run_bench(corpus, repeats)
     if as_json:
         click.echo(json.dumps(rows, indent=2))
         return

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, RecipeError
+from mocagen.files import write_atomic
 from mocagen.pipeline.executors import (
     Progress,
     check_scheduler,
@@ -244,4 +245,4 @@ def _write_build_log(out: Path, recipe: Recipe, results: dict[str, dict[str, Any
         # GL contexts that rendered this run's shards (shard attributes gl_vendor/renderer/version)
         "gl": [json.loads(g) for g in sorted({json.dumps(r["gl"], sort_keys=True) for r in results.values() if "gl" in r})],
     }
-    (out / "build_log.json").write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+    write_atomic(out / "build_log.json", json.dumps(doc, indent=1, sort_keys=True) + "\n")

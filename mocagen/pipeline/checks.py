@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import MocagenError
+from mocagen.files import sha256_file
 from mocagen.pipeline.manifest import read_manifest
 from mocagen.shards.schema import (
     CLIP_FIELDS,
@@ -38,7 +39,6 @@ from mocagen.shards.schema import (
     SHARD_SUFFIX,
     fields_for_channels,
 )
-from mocagen.shards.writer import sha256_file
 
 # How to repair a damaged or incomplete dataset (validate's failures, inspect, the reader).
 REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir=OUT' again with the recipe that built it "

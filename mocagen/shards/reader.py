@@ -490,7 +490,7 @@ def open_dataset(root: str | os.PathLike[str], verify: bool = False) -> Dataset:
             raise ShardError(f"{shard_dir}: manifest lists {len(names)} shards, missing {missing[:5]}")
         paths = [shard_dir / n for n in names]
         if verify:
-            from mocagen.shards.writer import sha256_file
+            from mocagen.files import sha256_file
 
             for p in paths:
                 want = digests.get(p.name)

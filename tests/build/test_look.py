@@ -57,7 +57,7 @@ def test_validate_detects_inconsistent_gt(built: Path) -> None:
     victim = built / "shards" / "test-00000.h5"
     with h5py.File(victim, "r+") as f:
         f["joints2d"][:] = f["joints2d"][:] + 2.0
-    from mocagen.shards.writer import sha256_file
+    from mocagen.files import sha256_file
 
     m = json.loads((built / "manifest.json").read_text())
     for s in m["shards"]:

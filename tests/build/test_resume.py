@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from stand_ins import smoke_recipe, write_motion
 
+from mocagen.files import sha256_file
 from mocagen.pipeline import build
 from mocagen.recipe import load_recipe
-from mocagen.shards.writer import sha256_file
 
 MOCAGEN = str(Path(sys.executable).with_name("mocagen"))
 
