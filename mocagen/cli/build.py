@@ -44,10 +44,14 @@ def _build_log(out_dir: object) -> dict:
 @click.option("--backend", type=click.Choice(["local", "dask", "serial"]), default=None, help="Overrides parallel.backend.")
 @click.option("--scheduler", default=None, metavar="tcp://HOST:PORT", help="Run shard jobs on this dask.distributed scheduler.")
 @click.option("--force", is_flag=True, help="Build into an output.dir that holds files of no mocagen build.")
+@click.option("--shards", "only", multiple=True, metavar="PATTERN",
+              help="Build only the planned shards matching PATTERN (fnmatch, e.g. 'train-0000[0-4]'), repeatable: "
+                   "a slice of the dataset, no manifest. A later run without --shards reuses them.")
 @click.option("--no-progress", is_flag=True, help="No progress line.")
 @click.option("--json", "as_json", is_flag=True, help="Print the plan summary / manifest totals as JSON.")
 def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: bool | None, workers: int | None,
-          backend: str | None, scheduler: str | None, force: bool, no_progress: bool, as_json: bool) -> None:
+          backend: str | None, scheduler: str | None, force: bool, only: tuple[str, ...], no_progress: bool,
+          as_json: bool) -> None:
     """Build the dataset of RECIPE into its output.dir; rerun the same command to resume."""
     from mocagen.cli.jsonout import JsonOutput
     from mocagen.pipeline import build as run_build
@@ -56,18 +60,23 @@ def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: b
     with JsonOutput(as_json) as out:
         recipe = load_recipe(recipe_path, overrides)
         res = run_build(recipe, dry_run=dry_run, scheduler=scheduler, workers=workers, backend=backend,
-                        strict=strict, progress=not no_progress, force=force)
+                        strict=strict, progress=not no_progress, force=force, only=only)
         m = res.manifest or {}
         if as_json:
-            out.emit(res.summary if dry_run else
+            out.emit(res.summary | {"stages": res.stages} if dry_run else
                      {"out_dir": str(res.out_dir), "frames": m.get("frames"), "bytes": m.get("bytes"),
                       "skipped": len(res.skipped), "seconds": round(res.seconds, 2),
-                      "frames_rendered": res.frames_rendered}, indent=1)  # fmt: skip
+                      "frames_rendered": res.frames_rendered, "stages": res.stages}, indent=1)  # fmt: skip
     if dry_run:
         if not as_json:
             _print_plan(res.summary, str(res.out_dir))
+            click.echo("  stages: " + ", ".join(f"{k} {v:.1f} s" for k, v in res.stages.items() if k != "driver_max_rss_mb")
+                       + f"; driver peak memory {res.stages.get('driver_max_rss_mb', 0):.0f} MB")
         return
-    if not as_json:
+    if not as_json and res.manifest is None:
+        click.echo(f"built a slice of {res.out_dir}: rendered {res.frames_rendered} frames in {res.seconds:.1f} s "
+                   f"(--shards {' '.join(only)}); no manifest until every shard is built: rerun without --shards")
+    elif not as_json:
         log = _build_log(res.out_dir)
         click.echo(f"built {res.out_dir}: {m.get('frames')} frames in {len(m.get('shards', []))} shards, "
                    f"{m.get('bytes', 0) / 1e6:.1f} MB; rendered {res.frames_rendered} frames in {res.seconds:.1f} s "

@@ -14,12 +14,17 @@ Only this package knows the stage order. ``build(recipe)`` is what
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import logging
+import os
+import resource
 import socket
 import threading
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -65,10 +70,35 @@ class BuildResult:
     skipped: list[dict[str, Any]]
     seconds: float
     frames_rendered: int
+    stages: dict[str, float] = field(default_factory=dict)
 
     @property
     def summary(self) -> dict[str, Any]:
         return plan_summary(self.plan)
+
+
+TIMELINE_NAME = "build_timeline.csv"
+TIMELINE_EVERY_S = 30.0
+
+
+class StageClock:
+    """Wall seconds of each build stage (``build_log.json`` "stages")."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def stage(self, name: str) -> Iterator[None]:
+        t0 = time.monotonic()
+        try:
+            yield
+        finally:
+            self.seconds[name] = round(self.seconds.get(name, 0.0) + time.monotonic() - t0, 3)
+
+
+def driver_max_rss_mb() -> float:
+    """Peak resident memory of this (driver) process so far, MB."""
+    return round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1)
 
 
 def _template_path(recipe: Recipe) -> str:
@@ -84,43 +114,70 @@ def _template_path(recipe: Recipe) -> str:
     return str(path.resolve())
 
 
-def prepare_plan(recipe: Recipe, driver: DriverLink | None = None) -> Plan:
+def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageClock | None = None) -> Plan:
     """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan. Under
     ``strict`` the first bad input raises InputFileError. ``driver``: the build's lock
-    (probing workers exit when its driver dies)."""
+    (probing workers exit when its driver dies); ``clock`` records each stage's time."""
     from mocagen.body.template import load_template
     from mocagen.pipeline.jobs import worker_template
 
+    clock = clock or StageClock()
     out = Path(recipe.output.dir).resolve()
-    tpath = _template_path(recipe)
-    template = load_template(tpath)
-    worker_template(tpath, template.content_hash)
-    motions = resolve_motions(recipe, out)
-    identities = resolve_identities(recipe, template, out)
+    with clock.stage("template"):
+        tpath = _template_path(recipe)
+        template = load_template(tpath)
+        worker_template(tpath, template.content_hash)
+    with clock.stage("motions"):
+        motions = resolve_motions(recipe, out)
+    with clock.stage("identities"):
+        identities = resolve_identities(recipe, template, out)
     tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map,
                        driver) for m in motions]
-    t0 = time.monotonic()
     workers = effective_workers(recipe.parallel.workers)
     parallel = len(tasks) > 8 and workers > 1
-    probes = list(run_local(probe_motion, tasks, workers, ordered=True) if parallel else run_serial(probe_motion, tasks))
-    log.debug("probed %d motions in %.1f s", len(tasks), time.monotonic() - t0)
-    plan = make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
+    with clock.stage("probe"):
+        probes = list(run_local(probe_motion, tasks, workers, ordered=True) if parallel else run_serial(probe_motion, tasks))
+    with clock.stage("plan"):
+        plan = make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
     if recipe.strict and plan.skipped:
         first = plan.skipped[0]
         raise InputFileError(first["input"], None, None, f"{first['reason']} (strict build)")
-    plan.tolerances = _tolerances(plan, workers)
+    with clock.stage("tolerances"):
+        plan.tolerances = _tolerances(plan, workers)
     return plan
 
 
 def _tolerances(plan: Plan, workers: int) -> np.ndarray:
-    """(N, 58) joint depth tolerances of the identities the plan renders (0 for the others)."""
+    """(N, 58) joint depth tolerances of the identities the plan renders (0 for the others),
+    cached in ``OUT/inputs`` (a resumed MOCA-size build skips ~1 CPU-minute)."""
+    import hashlib
+    import io
+
+    from mocagen.files import write_atomic
+
     used = sorted({c.identity_index for s in plan.shards for c in s.clips})
+    key = hashlib.sha256(plan.template_hash.encode() + np.asarray(used, np.int64).tobytes()
+                         + np.ascontiguousarray(plan.betas, np.float32).tobytes()).hexdigest()[:16]  # fmt: skip
+    cache = Path(plan.recipe.output.dir).resolve() / "inputs" / f"tolerances-{key}.npy"
+    try:
+        cached = np.load(cache, allow_pickle=False)
+        if cached.shape == (len(plan.identity_ids), 58) and np.isfinite(cached).all():
+            return np.asarray(cached, np.float64)
+    except (OSError, ValueError):
+        pass  # absent or damaged: computed again
     chunks = [used[i : i + 32] for i in range(0, len(used), 32)]
     args = [(plan.template_path, plan.template_hash, plan.betas[c]) for c in chunks]
     runner = run_local(identity_tolerances, args, workers, ordered=True) if len(chunks) > 2 and workers > 1 else run_serial(identity_tolerances, args)
     out = np.zeros((len(plan.identity_ids), 58))
     for chunk, tol in zip(chunks, runner, strict=True):
         out[chunk] = tol
+    try:
+        buf = io.BytesIO()
+        np.save(buf, out, allow_pickle=False)
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(cache, buf.getvalue())
+    except OSError:
+        pass  # a read-only or full disk only costs the cache
     return out
 
 
@@ -168,10 +225,11 @@ def _check_output_dir(recipe: Recipe, out: Path, force: bool) -> None:
 
 def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None, workers: int | None = None,
           backend: str | None = None, strict: bool | None = None, progress: bool = True,
-          force: bool = False) -> BuildResult:
+          force: bool = False, only: tuple[str, ...] = ()) -> BuildResult:
     """Build (or resume) the dataset of ``recipe``; see the module docstring. One build
     per output directory at a time (BuildLockedError for the second); a full disk is
-    one ShardError naming the file."""
+    one ShardError naming the file. ``only``: shard-name patterns (fnmatch, ``.h5``
+    optional): build just those shards of the plan (a slice; no manifest is written)."""
     chosen: Any = backend or ("dask" if scheduler else recipe.parallel.backend)
     par = replace(recipe.parallel, workers=recipe.parallel.workers if workers is None else workers, backend=chosen,
                   scheduler=scheduler or recipe.parallel.scheduler)
@@ -183,7 +241,7 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
     lock = BuildLock(out)
     try:
         link = lock.acquire()
-        return _build_locked(recipe, out, link, dry_run, progress)
+        return _build_locked(recipe, out, link, dry_run, progress, only)
     except OSError as exc:
         full = disk_full_error(exc, out)
         if full is None:
@@ -193,45 +251,89 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
         lock.release()
 
 
-def _build_locked(recipe: Recipe, out: Path, link: DriverLink, dry_run: bool, progress: bool) -> BuildResult:
+def _selected(recipe: Recipe, tasks: list[ShardTask], only: tuple[str, ...]) -> list[ShardTask]:
+    if not only:
+        return tasks
+    pats = [p if p.endswith(".h5") or p.endswith("*") else p + ".h5" for p in only]
+    chosen = [t for t in tasks if any(fnmatch.fnmatchcase(t.name, p) for p in pats)]
+    if not chosen:
+        raise RecipeError(f"{recipe.source_path}: --shards: expected patterns matching planned shards "
+                          f"({tasks[0].name if tasks else 'none'} ... {tasks[-1].name if tasks else ''}), "
+                          f"found none matching {', '.join(only)}")
+    return chosen
+
+
+def _build_locked(recipe: Recipe, out: Path, link: DriverLink, dry_run: bool, progress: bool,
+                  only: tuple[str, ...] = ()) -> BuildResult:
     par = recipe.parallel
     t0 = time.monotonic()
-    plan = prepare_plan(recipe, link)
+    clock = StageClock()
+    plan = prepare_plan(recipe, link, clock)
     if dry_run:
-        return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0)
+        stages = clock.seconds | {"driver_max_rss_mb": driver_max_rss_mb()}
+        return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0, stages)
     _check_existing(out, plan)
-    write_plan(plan, out)
-    _clean_partials(out)
-    tasks = shard_tasks(plan, link)
-    planned = {j.name: j.num_frames for j in plan.shards}
-    bar = Progress(plan.frames(), len(tasks), out, enabled=progress)
+    with clock.stage("write_plan"):
+        write_plan(plan, out)
+        _clean_partials(out)
+    tasks = _selected(recipe, shard_tasks(plan, link), only)
+    planned = {t.name: t.planned_frames for t in tasks}
+    bar = Progress(sum(planned.values()), len(tasks), out, enabled=progress)
     stop = threading.Event()
-    ticker = threading.Thread(target=_tick, args=(bar, stop), daemon=True)
+    ticker = threading.Thread(target=_tick, args=(bar, stop, out / TIMELINE_NAME), daemon=True)
     ticker.start()
     results: dict[str, dict[str, Any]] = {}
     t_render = time.monotonic()
     try:
-        for rec in run_tasks(tasks, par.backend, par.workers, par.scheduler):
-            results[rec["name"]] = rec
-            bar.shard_done(rec, planned[rec["name"]])
+        with clock.stage("render"):
+            for rec in run_tasks(tasks, par.backend, par.workers, par.scheduler):
+                results[rec["name"]] = rec
+                bar.shard_done(rec, planned[rec["name"]])
     finally:
         stop.set()
         ticker.join(timeout=2)
         bar.finish()
-    doc = manifest_doc(plan, results)
-    write_manifest(out, doc)
+    render_seconds = time.monotonic() - t_render
+    doc = None
+    if not only or len(results) == len(plan.shards):
+        with clock.stage("manifest"):
+            doc = manifest_doc(plan, results)
+            write_manifest(out, doc)
     rendered = sum(r["num_frames"] for r in results.values() if r["status"] == "written")
-    _write_build_log(out, recipe, results, time.monotonic() - t0, time.monotonic() - t_render, rendered)
-    return BuildResult(out, plan, doc, doc["skipped"], time.monotonic() - t0, rendered)
+    _write_build_log(out, recipe, results, time.monotonic() - t0, render_seconds, rendered, clock.seconds)
+    skipped = doc["skipped"] if doc else list(plan.skipped)
+    return BuildResult(out, plan, doc, skipped, time.monotonic() - t0, rendered, dict(clock.seconds))
 
 
-def _tick(bar: Progress, stop: threading.Event) -> None:
-    while not stop.wait(1.0):
+def _tick(bar: Progress, stop: threading.Event, timeline: Path) -> None:
+    """Refresh the progress line; at the start, every TIMELINE_EVERY_S and at the end append
+    (unix time, driver pid, frames done of this run's shards, frames rendered by this run)
+    to ``timeline`` (a resumed build appends to the same file: frames/s over the whole build)."""
+    last = time.monotonic()
+    _sample(bar, timeline)
+    while True:
+        stopped = stop.wait(1.0)
         bar.show()
+        if stopped or time.monotonic() - last >= TIMELINE_EVERY_S:
+            last = time.monotonic()
+            _sample(bar, timeline)
+        if stopped:
+            return
+
+
+def _sample(bar: Progress, timeline: Path) -> None:
+    done, rendered = bar.counts()
+    try:
+        new = not timeline.exists()
+        with open(timeline, "a") as fh:
+            fh.write(("unix_s,pid,frames_done,frames_rendered\n" if new else "")
+                     + f"{time.time():.1f},{os.getpid()},{done},{rendered}\n")
+    except OSError:
+        pass  # a full disk shows up where the shards are written
 
 
 def _write_build_log(out: Path, recipe: Recipe, results: dict[str, dict[str, Any]], seconds: float,
-                     render_seconds: float, rendered: int) -> None:
+                     render_seconds: float, rendered: int, stages: dict[str, float]) -> None:
     per_pid: dict[str, float] = {}
     for r in results.values():
         per_pid[str(r.get("pid"))] = max(per_pid.get(str(r.get("pid")), 0.0), float(r.get("max_rss_mb", 0.0)))
@@ -242,6 +344,9 @@ def _write_build_log(out: Path, recipe: Recipe, results: dict[str, dict[str, Any
         "shards_written": sum(1 for r in results.values() if r["status"] == "written"),
         "shards_reused": sum(1 for r in results.values() if r["status"] == "reused"),
         "max_rss_mb_per_worker": per_pid,
+        "driver_max_rss_mb": driver_max_rss_mb(),
+        "stages": stages,  # wall seconds: template motions identities probe plan tolerances write_plan render manifest
+        "shard_seconds": {name: round(float(r.get("seconds", 0.0)), 2) for name, r in sorted(results.items())},
         # GL contexts that rendered this run's shards (shard attributes gl_vendor/renderer/version)
         "gl": [json.loads(g) for g in sorted({json.dumps(r["gl"], sort_keys=True) for r in results.values() if "gl" in r})],
     }

@@ -182,6 +182,11 @@ class Progress:
                     pass
         return n
 
+    def counts(self) -> tuple[int, int]:
+        """(frames done, of them rendered by this run rather than reused)."""
+        done = min(self.total, self.done_frames + self._in_flight())
+        return done, max(done - self.reused_frames, 0)
+
     def line(self) -> str:
         done = min(self.total, self.done_frames + self._in_flight())
         elapsed = max(time.monotonic() - self.t0, 1e-6)

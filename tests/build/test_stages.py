@@ -1,0 +1,56 @@
+"""Per-stage timings, driver memory and the frames/s timeline in build_log.json, and
+``--shards`` slices that give the same shard bytes as a whole build."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+from stand_ins import smoke_recipe
+
+from mocagen.errors import RecipeError
+from mocagen.files import sha256_file
+from mocagen.pipeline import TIMELINE_NAME, build
+from mocagen.recipe import load_recipe
+
+STAGES = {"template", "motions", "identities", "probe", "plan", "tolerances", "write_plan", "render", "manifest"}
+
+
+def test_build_log_has_every_stage_and_a_timeline(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    res = build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), progress=False)
+    log = json.loads((tmp_path / "out" / "build_log.json").read_text())
+    assert set(log["stages"]) == STAGES and set(res.stages) == STAGES
+    assert all(v >= 0 for v in log["stages"].values()) and log["stages"]["render"] > 0
+    assert sum(log["stages"].values()) <= log["seconds"] + 0.05  # stages are parts of the wall time
+    assert 20 < log["driver_max_rss_mb"] < 2048
+    assert set(log["shard_seconds"]) == {s["name"] for s in res.manifest["shards"]}
+    rows = list(csv.DictReader(open(tmp_path / "out" / TIMELINE_NAME)))
+    assert len(rows) >= 2 and int(rows[-1]["frames_rendered"]) == res.manifest["frames"] == 2 * (6 + 10 + 5 + 8 + 4)
+    assert [float(r["unix_s"]) for r in rows] == sorted(float(r["unix_s"]) for r in rows)
+
+
+def test_a_slice_builds_only_its_shards_with_the_same_bytes(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    whole = build(load_recipe(smoke_recipe(tmp_path / "a", motion_dir, tiny_template_path)), progress=False)
+    names = [s["name"] for s in whole.manifest["shards"]]
+    assert len(names) >= 4
+    part = load_recipe(smoke_recipe(tmp_path / "b", motion_dir, tiny_template_path))
+    res = build(part, progress=False, only=(names[1].removesuffix(".h5"), "test-*"))
+    out = tmp_path / "b" / "out"
+    built = sorted(p.name for p in (out / "shards").glob("*.h5"))
+    assert built == sorted([names[1]] + [n for n in names if n.startswith("test-")])
+    assert res.manifest is None and not (out / "manifest.json").exists()
+    for n in built:
+        assert sha256_file(out / "shards" / n) == sha256_file(tmp_path / "a" / "out" / "shards" / n), n
+    res = build(part, progress=False)  # the rest, reusing the slice
+    assert res.manifest == whole.manifest
+    assert res.frames_rendered == whole.manifest["frames"] - sum(
+        s["num_frames"] for s in whole.manifest["shards"] if s["name"] in built)
+
+
+def test_a_slice_matching_nothing_is_one_line(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
+    with pytest.raises(RecipeError, match=r"--shards: expected patterns matching planned shards .*found none matching val-\*"):
+        build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), progress=False, only=("val-*",))
