@@ -14,9 +14,11 @@ STAGES = {
     "build": "mocagen.bench.build",
     "train": "mocagen.bench.train",
     "device": "mocagen.bench.device",
+    "timeline": "mocagen.bench.timeline",
 }
 # Run only when named: ``mocagen bench device`` is the one-GPU paper-scale run (minutes).
-ON_DEMAND = {"device"}
+# ``mocagen bench timeline OUT`` reads a finished build's build_timeline.csv.
+ON_DEMAND = {"device", "timeline"}
 
 
 class _StageGroup(click.Group):

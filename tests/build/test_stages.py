@@ -54,3 +54,22 @@ def test_a_slice_builds_only_its_shards_with_the_same_bytes(tmp_path: Path, moti
 def test_a_slice_matching_nothing_is_one_line(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
     with pytest.raises(RecipeError, match=r"--shards: expected patterns matching planned shards .*found none matching val-\*"):
         build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), progress=False, only=("val-*",))
+
+
+def test_timeline_rates_over_a_killed_and_resumed_build(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from mocagen.bench.timeline import bench, rates
+
+    # run 1 renders 100 frames/s for 20 s and dies; run 2 starts at 100 s, 50 frames/s
+    rows = [(0.0, 11, 0), (10.0, 11, 1000), (20.0, 11, 2000), (100.0, 22, 0), (110.0, 22, 500), (125.0, 22, 1250)]
+    bins = rates(rows, 10.0)
+    assert [b["frames_per_s"] for b in bins] == [100.0, 100.0] + [0.0] * 8 + [50.0, 50.0, 25.0]
+    assert bins[0]["runs"] == [11] and bins[10]["runs"] == [22] and bins[5]["runs"] == []
+    (tmp_path / "build_timeline.csv").write_text("unix_s,pid,frames_done,frames_rendered\n"
+                                                 + "".join(f"{t},{p},{f},{f}\n" for t, p, f in rows))
+    res = CliRunner().invoke(bench, [str(tmp_path), "--bin", "10"])
+    assert res.exit_code == 0 and "1 = pid 11, 2 = pid 22" in res.output and "  100.0  ####" in res.output
+    (tmp_path / "build_timeline.csv").write_text("unix_s,pid\n1,2\n")
+    res = CliRunner().invoke(bench, [str(tmp_path)])
+    assert res.exit_code != 0 and "expected the build timeline" in str(res.exception)
