@@ -14,7 +14,8 @@ import click
 from mocagen import __version__
 from mocagen.errors import MocagenError
 
-# name -> (module, attribute, one-line help). Each module defines a click command/group.
+# name -> (module, attribute, one-line help). Each module defines a click command/group,
+# imported on first use (an in-tree module: an ImportError there is a bug, not a missing extra).
 SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "template": ("mocagen.cli.template", "template", "Build, check and show the body template."),
     "shapes": ("mocagen.cli.shapes", "shapes", "Sample and check identity banks (shape coefficients)."),
@@ -40,19 +41,8 @@ class LazyGroup(click.Group):
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name not in SUBCOMMANDS:
             return None
-        module_name, attr, help_text = SUBCOMMANDS[cmd_name]
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-
-            @click.command(cmd_name, help=f"{help_text} (not available in this build)")
-            def missing() -> None:
-                raise MocagenError(f"'mocagen {cmd_name}' is not available in this build")
-
-            return missing
-        cmd: click.Command = getattr(module, attr)
+        module_name, attr, _ = SUBCOMMANDS[cmd_name]
+        cmd: click.Command = getattr(importlib.import_module(module_name), attr)
         return cmd
 
 

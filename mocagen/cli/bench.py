@@ -26,16 +26,8 @@ class _StageGroup(click.Group):
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name not in STAGES:
             return None
-        try:
-            cmd: click.Command = importlib.import_module(STAGES[cmd_name]).bench
-        except ImportError as exc:  # e.g. the train bench without torch
-            reason = str(exc)
-
-            @click.command(cmd_name, help=f"(unavailable: {reason})")
-            def unavailable() -> None:
-                raise click.ClickException(f"bench {cmd_name} is unavailable: {reason}")
-
-            return unavailable
+        # in-tree modules; an optional extra (torch) is required where a bench runs
+        cmd: click.Command = importlib.import_module(STAGES[cmd_name]).bench
         return cmd
 
 
@@ -46,9 +38,4 @@ def bench(ctx: click.Context) -> None:
     if ctx.invoked_subcommand is None:
         for name in (n for n in STAGES if n not in ON_DEMAND):
             click.echo(f"== bench {name}")
-            try:
-                cmd = importlib.import_module(STAGES[name]).bench
-            except ImportError as exc:
-                click.echo(f"  unavailable: {exc}")
-                continue
-            ctx.invoke(cmd)
+            ctx.invoke(importlib.import_module(STAGES[name]).bench)

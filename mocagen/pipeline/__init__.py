@@ -141,7 +141,7 @@ def shard_tasks(plan: Plan, driver: DriverLink | None = None) -> list[ShardTask]
 
 
 def _check_existing(out: Path, plan: Plan) -> None:
-    check_existing_plan(out, plan.plan_hash)
+    check_existing_plan(out, plan.plan_hash, plan.hash_parts())
 
 
 def _clean_partials(out: Path) -> None:

@@ -159,10 +159,10 @@ class ClipState:
 def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> ClipState:
     """Load, sample the camera, check framing. Raises InputFileError / RenderError for a
     clip to skip."""
-    from mocagen.pipeline.clips import read_clip_npz
+    from mocagen.retarget.cache import load_clip
     from mocagen.sampling.camera import MIN_DEPTH_M
 
-    motion = read_clip_npz(clip.cache)
+    motion = load_clip(clip.cache)
     frames = frame_indices(motion.num_frames, recipe)
     theta, trans = motion.theta[frames], motion.root_translation[frames]
     camera = sample_clip_camera(recipe, spec, clip, trans)

@@ -21,8 +21,15 @@ from typing import Any
 
 import numpy as np
 
+from mocagen.body.template import Template, cache_dir
 from mocagen.errors import InputFileError, RecipeError
 from mocagen.recipe.schema import Recipe
+from mocagen.sampling.identities import (
+    IdentityBank,
+    load_identity_bank,
+    sample_identity_bank,
+    save_identity_bank,
+)
 from mocagen.sampling.split import derive_rng
 
 BUILTIN_SYNTH = "builtin:synth"
@@ -62,19 +69,18 @@ def sha256_path(path: str | os.PathLike[str]) -> str:
 
 def synth_motions(out_dir: Path) -> Path:
     """Write the built-in procedural clips (``mocagen motions synth``) into ``out_dir``."""
-    from mocagen.errors import require
+    # imported here: the motion generators load scipy.spatial (0.2 s)
+    from mocagen.motion.synth import write_synth_clips
 
-    synth = require("mocagen.motion.synth", "dev", "built-in synthesized motions")
     out_dir.mkdir(parents=True, exist_ok=True)
     if not any(out_dir.glob("*.bvh")):
-        synth.write_synth_clips(out_dir)
+        write_synth_clips(out_dir)
     return out_dir
 
 
 def generated_motions(spec: str, origin: str) -> list[Path]:
     """``builtin:synth:N[:SEED]``: clips 0 .. N-1 of generated motion set SEED (default 0),
     written on first use into ``$MOCAGEN_CACHE/synth/v<generator version>-seed<SEED>/``."""
-    from mocagen.body.template import cache_dir
     from mocagen.motion import synth_gen
 
     parts = spec.split(":")[2:]
@@ -178,7 +184,7 @@ def write_motion_manifest(path: Path, motions: list[MotionInput], root: str, lic
     path.write_text(json.dumps(doc, indent=1) + "\n")
 
 
-def resolve_identities(recipe: Recipe, template: Any = None, out_dir: Path | None = None) -> IdentityInput:
+def resolve_identities(recipe: Recipe, template: Template | None = None, out_dir: Path | None = None) -> IdentityInput:
     """The identity bank of a recipe: a bank file, sampled with anny (cached in
     ``OUT/inputs/``), or N(0, 1) betas."""
     ident = recipe.sources.identities
@@ -188,36 +194,33 @@ def resolve_identities(recipe: Recipe, template: Any = None, out_dir: Path | Non
         betas = derive_rng(ident.seed, "identities-random").standard_normal((ident.random, NUM_BETAS)).astype(np.float32)
         ids = [f"random{ident.seed}-{i:05d}" for i in range(ident.random)]
         return IdentityInput(ids, betas, f"random:{ident.random}:{ident.seed}", {})
-    from mocagen.errors import require
-
-    bank_mod = require("mocagen.sampling.identities", "template", "identity banks")
     if ident.sample is not None:
         if ident.sample < 1:
             raise RecipeError(f"{recipe.source_path}: sources.identities.sample: expected an int >= 1, found {ident.sample}")
-        bank = _sampled_bank(bank_mod, ident.sample, ident.seed, template, out_dir)
+        bank = _sampled_bank(ident.sample, ident.seed, template, out_dir)
         source = f"sample:{ident.sample}:{ident.seed}"
     elif str(ident.path).lower().endswith(".json"):
-        return _identity_spec(recipe, bank_mod, resolve_input_path(recipe, str(ident.path)), template, out_dir)
+        return _identity_spec(recipe, resolve_input_path(recipe, str(ident.path)), template, out_dir)
     else:
         assert ident.path is not None  # guaranteed by recipe validation
         bank_path = resolve_input_path(recipe, ident.path)
         if not bank_path.is_file():
             raise RecipeError(f"{recipe.source_path}: sources.identities: expected an identity bank file, found no file {ident.path!r}")
-        bank = bank_mod.load_identity_bank(bank_path)
+        bank = load_identity_bank(bank_path)
         source = f"file:{ident.path}"
     betas = np.asarray(bank.betas, np.float32)
     if betas.ndim != 2 or betas.shape[1] > NUM_BETAS:
         raise InputFileError(ident.path or source, "betas", f"(N, <= {NUM_BETAS})", betas.shape)
     if betas.shape[1] < NUM_BETAS:
         betas = np.pad(betas, ((0, 0), (0, NUM_BETAS - betas.shape[1])))
-    meta = dict(getattr(bank, "meta", {}) or {})
+    meta = dict(bank.meta)
     return IdentityInput([str(i) for i in bank.ids], betas, source, meta)
 
 
 IDENTITY_SPEC_FORMAT = "mocagen-identity-spec"
 
 
-def _identity_spec(recipe: Recipe, bank_mod: Any, path: Path, template: Any, out_dir: Path | None) -> IdentityInput:
+def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_dir: Path | None) -> IdentityInput:
     """An identity-bank specification (manifests/*_identities.json): ``{"format":
     "mocagen-identity-spec", "version": 1, "sample": N, "seed": S, "template_hash": H,
     "betas_sha256": X}``. Sampled like ``{sample: N, seed: S}``; with template H the betas'
@@ -232,7 +235,7 @@ def _identity_spec(recipe: Recipe, bank_mod: Any, path: Path, template: Any, out
         raise InputFileError(path, None, "a JSON identity spec", f"unreadable ({exc})") from exc
     if not isinstance(spec, dict) or spec.get("format") != IDENTITY_SPEC_FORMAT or not isinstance(spec.get("sample"), int):
         raise InputFileError(path, "format", f"{IDENTITY_SPEC_FORMAT!r} with an int 'sample'", repr(spec)[:80])
-    bank = _sampled_bank(bank_mod, spec["sample"], int(spec.get("seed", 0)), template, out_dir)
+    bank = _sampled_bank(spec["sample"], int(spec.get("seed", 0)), template, out_dir)
     betas = np.asarray(bank.betas, np.float32)
     betas = np.pad(betas, ((0, 0), (0, max(0, NUM_BETAS - betas.shape[1]))))
     digest = hashlib.sha256(np.ascontiguousarray(betas).tobytes()).hexdigest()
@@ -244,17 +247,17 @@ def _identity_spec(recipe: Recipe, bank_mod: Any, path: Path, template: Any, out
     return IdentityInput([str(i) for i in bank.ids], betas, source, {})
 
 
-def _sampled_bank(bank_mod: Any, n: int, seed: int, template: Any, out_dir: Path | None) -> Any:
+def _sampled_bank(n: int, seed: int, template: Template | None, out_dir: Path | None) -> IdentityBank:
     """sample_identity_bank through a cache file in OUT/inputs (sampling needs anny + torch)."""
     cached = None
     if out_dir is not None and template is not None:
         cached = out_dir / "inputs" / f"identities-n{n}-seed{seed}-{template.content_hash[:12]}.npz"
         if cached.is_file():
-            return bank_mod.load_identity_bank(cached)
-    bank = bank_mod.sample_identity_bank(n, seed=seed, template=template)
+            return load_identity_bank(cached)
+    bank = sample_identity_bank(n, seed=seed, template=template)
     if cached is not None:
         cached.parent.mkdir(parents=True, exist_ok=True)
-        bank_mod.save_identity_bank(bank, cached)
+        save_identity_bank(bank, cached)
     return bank
 
 

@@ -36,6 +36,7 @@ from mocagen.pipeline.lock import (
     release_driver,
 )
 from mocagen.recipe.schema import Recipe
+from mocagen.retarget.cache import cache_path, clip_key, read_or_retarget, used_map
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter, fsync_dir, sha256_file
 
@@ -346,6 +347,9 @@ def check_task_error(exc: BaseException, task: ShardTask) -> MocagenError:
 __all__ = ["ShardTask", "run_shard_task"]
 
 
+CLIP_CACHE_DIR = Path("inputs") / "clips"  # the output's retargeted-clip cache (mocagen.retarget.cache)
+
+
 @dataclass(frozen=True)
 class ProbeTask:
     """One motion input to probe: path, expected sha256 (manifest) and the cache settings."""
@@ -362,14 +366,13 @@ class ProbeTask:
 def probe_motion(task: ProbeTask) -> dict[str, Any]:
     """sha256 and frame count of a motion, retargeted once into the output's clip cache.
 
-    Returns ``{"ok": True, "sha256", "clip_frames", "source_fps", "cache"}`` or
-    ``{"ok": False, "reason"}`` for a bad input (never raises for one).
+    Returns ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache"}``
+    or ``{"ok": False, "reason"}`` for a bad input (never raises for one).
     """
-    from mocagen.pipeline.clips import load_or_retarget
     from mocagen.pipeline.inputs import sha256_path
 
     guard_driver(task.driver)
-    digest = ""
+    target: Path | None = None
     try:
         if not os.path.isfile(task.path):
             raise InputFileError(task.path, None, "an existing motion file", "no such file")
@@ -377,13 +380,13 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
         if task.expected_sha256 and digest != task.expected_sha256:
             raise InputFileError(task.path, "sha256", f"{task.expected_sha256[:16]}... (manifest)", f"{digest[:16]}...")
         template = worker_template(task.template_path, task.template_hash)
-        clip, cached = load_or_retarget(task.path, digest, Path(task.out_dir), template, task.template_hash, task.joint_map)
+        key = clip_key(digest, task.template_hash, task.joint_map)
+        target = cache_path(key, Path(task.out_dir) / CLIP_CACHE_DIR)
+        clip = read_or_retarget(task.path, template, key, target, task.joint_map)
     except MocagenError as exc:
         return {"ok": False, "reason": str(exc)}
     except OSError as exc:
-        from mocagen.pipeline.clips import cache_path
-
-        full = disk_full_error(exc, cache_path(Path(task.out_dir), digest, task.template_hash) if digest else task.out_dir)
+        full = disk_full_error(exc, target or task.out_dir)
         if full is not None:
             raise full from exc
         return {"ok": False, "reason": f"{task.path}: {type(exc).__name__}: {exc}"}
@@ -392,7 +395,7 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     finally:
         release_driver(task.driver)
     return {"ok": True, "sha256": digest, "clip_frames": clip.num_frames, "source_fps": clip.source_fps,
-            "cache": str(cached)}
+            "joint_map": used_map(clip), "cache": str(target)}
 
 
 def identity_tolerances(args: tuple[str, str, np.ndarray]) -> np.ndarray:

@@ -55,6 +55,7 @@ def manifest_doc(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, An
         "frames": sum(s["num_frames"] for s in shards),
         "bytes": sum(s["bytes"] for s in shards),
         "splits": splits,
+        "sequences": [{"index": q.index, "id": q.id, "joint_map": q.joint_map} for q in plan.sequences],
         "shards": shards,
         "skipped": skipped,
     }

@@ -27,6 +27,7 @@ import numpy as np
 from mocagen.errors import InputFileError, ShardError
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
+from mocagen.retarget.cache import transfer_version
 from mocagen.sampling.split import (
     make_split,
     read_split_lists,
@@ -61,7 +62,8 @@ class SequenceEntry:
     num_frames: int
     source_fps: float
     split: str
-    cache: str
+    joint_map: str  # the map the clip was retargeted with, "name:digest" (retarget.cache.used_map)
+    cache: str  # its file in the output's clip cache (OUT/inputs/clips)
 
 
 @dataclass(frozen=True)
@@ -98,6 +100,7 @@ class Plan:
     skipped: list[dict[str, str]] = field(default_factory=list)
     # (N, 58) joint depth tolerance per identity (render.groundtruth), filled by prepare_plan.
     tolerances: np.ndarray | None = None
+    transfer_version: str = field(default_factory=transfer_version)
 
     def frames(self, split: str | None = None) -> int:
         return sum(s.num_frames for s in self.shards if split is None or s.split == split)
@@ -106,14 +109,24 @@ class Plan:
         return estimate_bytes_per_frame(self.recipe)
 
     @property
-    def plan_hash(self) -> str:
-        """sha256 of everything that decides the shards' content."""
-        doc = {"recipe": self.recipe_hash, "template": self.template_hash,
-               "sequences": [asdict(s) | {"path": "", "cache": ""} for s in self.sequences],
+    def inputs_hash(self) -> str:
+        """sha256 of the planned sequences (content, joint map, frames), identities and split."""
+        doc = {"sequences": [asdict(s) | {"path": "", "cache": ""} for s in self.sequences],
                "identities": self.identity_ids, "split": self.identity_split,
                "betas": hashlib.sha256(np.ascontiguousarray(self.betas).tobytes()).hexdigest(),
                "shards": [asdict(s) for s in self.shards]}
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+    def hash_parts(self) -> dict[str, str]:
+        """The parts of ``plan_hash``, as stored in plan.json."""
+        return {"recipe_hash": self.recipe_hash, "template_hash": self.template_hash,
+                "transfer_version": self.transfer_version, "inputs_hash": self.inputs_hash}
+
+    @property
+    def plan_hash(self) -> str:
+        """sha256 of everything that decides the shards' content: recipe, template,
+        retargeting (``TRANSFER_VERSION``) and the planned inputs."""
+        return hashlib.sha256(json.dumps(self.hash_parts(), sort_keys=True).encode()).hexdigest()
 
 
 def estimate_bytes_per_frame(recipe: Recipe) -> float:
@@ -151,7 +164,7 @@ ProbeFn = Callable[[list[Any]], list[dict[str, Any]]]
 def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: str,
               motions: list[Any], identities: Any, probes: list[dict[str, Any]]) -> Plan:
     """Assemble the plan from resolved inputs and their probe results (one per motion:
-    ``{"ok": True, "sha256", "clip_frames", "source_fps", "cache"}`` or ``{"ok": False, "reason"}``)."""
+    ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache"}`` or ``{"ok": False, "reason"}``)."""
     good, skipped = [], []
     for m, p in zip(motions, probes, strict=True):
         if p["ok"]:
@@ -171,7 +184,7 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
     sequences = [
         SequenceEntry(i, m.id, m.path, p["sha256"], int(p["clip_frames"]),
                       frames_kept(int(p["clip_frames"]), recipe.sampling.frame_stride, recipe.sampling.max_frames),
-                      float(p["source_fps"]), split.sequence_split[i], p["cache"])
+                      float(p["source_fps"]), split.sequence_split[i], p["joint_map"], p["cache"])
         for i, (m, p) in enumerate(good)
     ]
     clips: dict[str, list[ClipJob]] = {s: [] for s in SPLITS}
@@ -218,25 +231,29 @@ def _apply_split_lists(recipe: Recipe, good: list[Any], identities: Any,
     return kept, sub, split_from_labels(labels, id_labels, recipe.sampling.shapes_per_sequence, recipe.seed)
 
 
-def check_existing_plan(out_dir: Path, plan_hash: str) -> None:
+def check_existing_plan(out_dir: Path, plan_hash: str, parts: dict[str, str] | None = None) -> None:
     """Before writing a plan into ``out_dir``: refuse a directory whose stored plan differs
-    and has published shards (``shards/*.h5``); a different plan no shard was published
-    from (a build that stopped before its first shard) is replaced, and its manifest.json
-    removed, so a corrected recipe can be rerun into the same directory."""
+    and has published shards (``shards/*.h5``), naming what changed among ``parts``
+    (:meth:`Plan.hash_parts`); a different plan no shard was published from (a build that
+    stopped before its first shard) is replaced, and its manifest.json removed, so a
+    corrected recipe can be rerun into the same directory."""
     existing = out_dir / PLAN_DIR / "plan.json"
     if not existing.is_file():
         return
     try:
-        old = json.loads(existing.read_text()).get("plan_hash")
-    except (OSError, ValueError, AttributeError):
-        old = None
+        stored = json.loads(existing.read_text())
+        stored = stored if isinstance(stored, dict) else {}
+    except (OSError, ValueError):
+        stored = {}
+    old = stored.get("plan_hash")
     if old == plan_hash:
         return
     shards = sorted((out_dir / SHARD_DIR).glob("*" + SHARD_SUFFIX))
     if shards:
         raise ShardError(
-            f"{out_dir}: holds the build of another plan ({str(old)[:12]} != {plan_hash[:12]}: recipe, inputs or "
-            f"template changed; {len(shards)} shards published); build into a new output.dir or delete this one"
+            f"{out_dir}: holds the build of another plan ({str(old)[:12]} != {plan_hash[:12]}: "
+            f"{_changes(stored, parts or {})} changed; {len(shards)} shards published); build into a new "
+            "output.dir or delete this one"
         )
     manifest = out_dir / MANIFEST_NAME
     try:
@@ -246,13 +263,29 @@ def check_existing_plan(out_dir: Path, plan_hash: str) -> None:
         manifest.unlink(missing_ok=True)
 
 
+_PART_NAMES = {"recipe_hash": "recipe", "template_hash": "template", "inputs_hash": "inputs"}
+
+
+def _changes(stored: dict[str, Any], parts: dict[str, str]) -> str:
+    """What differs between a stored plan.json and the new plan's ``parts``, in words."""
+    found = []
+    for key, new in parts.items():
+        old = stored.get(key)
+        if key == "transfer_version" and old != new:
+            found.append(f"retargeting (TRANSFER_VERSION {old or 'unrecorded'} -> {new})")
+        elif old is not None and old != new:
+            found.append(_PART_NAMES.get(key, key))
+    return ", ".join(found) or "recipe, inputs or template"
+
+
 def write_plan(plan: Plan, out_dir: Path) -> None:
     """Write the plan files into ``out_dir/plan`` (atomically each)."""
     d = out_dir / PLAN_DIR
     d.mkdir(parents=True, exist_ok=True)
     _atomic_text(d / "recipe.json", json.dumps({"recipe_hash": plan.recipe_hash, "recipe": recipe_to_dict(plan.recipe)}, indent=1, sort_keys=True))
-    rows: list[list[Any]] = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path"]]
-    rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path] for s in plan.sequences]
+    rows: list[list[Any]] = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path", "joint_map"]]
+    rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path, s.joint_map]
+             for s in plan.sequences]
     _atomic_csv(d / "sequences.csv", rows)
     _atomic_csv(d / "identities.csv", [["index", "id", "split"]] + [[i, n, s] for i, (n, s) in enumerate(zip(plan.identity_ids, plan.identity_split, strict=True))])
     tmp = d / "identities.npz.incomplete"
@@ -286,7 +319,7 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
     frames = plan.frames()
     workers = plan.recipe.parallel.workers or (os.cpu_count() or 1)
     return {
-        "plan_hash": plan.plan_hash, "recipe_hash": plan.recipe_hash, "template_hash": plan.template_hash,
+        "plan_hash": plan.plan_hash, **plan.hash_parts(),
         "identity_source": plan.identity_source, "splits": per, "frames": frames, "skipped": len(plan.skipped),
         "est_bytes_per_frame": round(plan.est_bytes_per_frame()),
         "est_bytes": int(frames * plan.est_bytes_per_frame()),

@@ -43,6 +43,9 @@ def test_build_counts_manifest_and_gt(tmp_path: Path, motion_dir: Path, tiny_tem
         assert sha256_file(res.out_dir / "shards" / s["name"]) == s["sha256"]
     for name in ("recipe.json", "sequences.csv", "identities.csv", "identities.npz", "shards.json", "plan.json"):
         assert (res.out_dir / "plan" / name).is_file()
+    header, *rows = (res.out_dir / "plan" / "sequences.csv").read_text().splitlines()
+    assert header.endswith(",path,joint_map") and all(r.endswith(",pre-retargeted") for r in rows) and len(rows) == 5
+    assert [q["joint_map"] for q in m["sequences"]] == ["pre-retargeted"] * 5
     assert not list((res.out_dir / "shards").glob("*.incomplete"))
     with h5py.File(res.out_dir / "shards" / "train-00000.h5", "r") as f:
         assert f.attrs["split"] == "train" and f.attrs["template_hash"] == m["template_hash"]
