@@ -78,10 +78,8 @@ def worker_template(path: str, expected_hash: str) -> Any:
 def _prepare_worker(task: ShardTask) -> None:
     """Render-worker setup of mocagen.render (malloc tuning; LP_NUM_THREADS=0 when the
     workers fill the machine's cores). Dask workers are assumed to fill their machine."""
-    try:
-        from mocagen.render.platforms import prepare_worker
-    except ImportError:
-        return
+    from mocagen.render.platforms import prepare_worker  # no GL is loaded by this import
+
     r = task.recipe.parallel
     cores = os.cpu_count() or 1
     busy = cores if (r.backend == "dask" or r.scheduler) else (r.workers or cores)

@@ -25,10 +25,12 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, ShardError
+from mocagen.pipeline.inputs import IdentityInput, MotionInput, resolve_input_path
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
 from mocagen.retarget.cache import transfer_version
 from mocagen.sampling.split import (
+    SplitPlan,
     make_split,
     read_split_lists,
     split_from_labels,
@@ -159,13 +161,15 @@ def group_shards(clips_by_split: dict[str, list[ClipJob]], frames_per_shard: int
 
 
 ProbeFn = Callable[[list[Any]], list[dict[str, Any]]]
+Probed = tuple[MotionInput, dict[str, Any]]  # a motion input and its probe result
 
 
 def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: str,
-              motions: list[Any], identities: Any, probes: list[dict[str, Any]]) -> Plan:
+              motions: list[MotionInput], identities: IdentityInput, probes: list[dict[str, Any]]) -> Plan:
     """Assemble the plan from resolved inputs and their probe results (one per motion:
     ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache"}`` or ``{"ok": False, "reason"}``)."""
-    good, skipped = [], []
+    good: list[Probed] = []
+    skipped: list[dict[str, str]] = []
     for m, p in zip(motions, probes, strict=True):
         if p["ok"]:
             good.append((m, p))
@@ -200,14 +204,12 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
     )
 
 
-def _apply_split_lists(recipe: Recipe, good: list[Any], identities: Any,
-                       skipped: list[dict[str, str]]) -> tuple[list[Any], Any, Any]:
+def _apply_split_lists(recipe: Recipe, good: list[Probed], identities: IdentityInput,
+                       skipped: list[dict[str, str]]) -> tuple[list[Probed], IdentityInput, SplitPlan]:
     """Keep the sequences and identities a split-list file names, with its splits."""
-    from mocagen.pipeline.inputs import IdentityInput, resolve_input_path
-
     path = resolve_input_path(recipe, str(recipe.split.lists))
     lists = read_split_lists(path)
-    kept: list[Any] = []
+    kept: list[Probed] = []
     labels: list[str] = []
     for m, p in good:
         label, want = lists["sequences"].get(m.id), lists["sha256"].get(m.id)

@@ -32,6 +32,7 @@ from typing import Protocol
 import numpy as np
 
 from mocagen.errors import InputFileError
+from mocagen.motion import load_motion
 from mocagen.motion.clip import RetargetedClip
 from mocagen.retarget.maps import BUILTIN_MAPS, JointMap, get_map
 from mocagen.retarget.transfer import retarget_clip
@@ -199,10 +200,8 @@ def read_or_retarget(path: str | os.PathLike[str], template: RetargetTarget, key
                      joint_map: JointMap | str | os.PathLike[str] | None = None) -> RetargetedClip:  # fmt: skip
     """The clip of ``path`` from cache file ``target`` (None: no cache), else read
     (``.npz``: pre-retargeted) or retargeted with ``joint_map`` (the one ``key`` was made
-    from) and written to ``target``. A cache file that
-    cannot be read is a miss: it is replaced, never an error."""
-    from mocagen.motion import load_motion
-
+    from) and written to ``target``. A cache file that cannot be read is a miss: it is
+    replaced, never an error."""
     if target is not None and target.exists():
         try:
             return load_clip(target)
