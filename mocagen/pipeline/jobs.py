@@ -27,7 +27,14 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
-from mocagen.pipeline.frames import ClipInput, camera_spec, prepare_clip, render_clip
+from mocagen.files import publish, sha256_file, write_atomic
+from mocagen.pipeline.frames import (
+    ClipInput,
+    camera_spec,
+    prepare_clip,
+    render_clip,
+    skeleton_attrs,
+)
 from mocagen.pipeline.lock import (
     DriverLink,
     check_driver,
@@ -38,7 +45,7 @@ from mocagen.pipeline.lock import (
 from mocagen.recipe.schema import Recipe
 from mocagen.retarget.cache import cache_path, clip_key, read_or_retarget, used_map
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
-from mocagen.shards.writer import ShardWriter, fsync_dir, sha256_file
+from mocagen.shards.writer import ShardWriter
 
 PROGRESS_DIR = ".progress"
 log = logging.getLogger(__name__)
@@ -95,12 +102,7 @@ def read_sidecar(path: Path) -> dict[str, Any] | None:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(path.name + INCOMPLETE_SUFFIX)
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=1, sort_keys=True)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(data, indent=1, sort_keys=True))
 
 
 def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
@@ -264,12 +266,11 @@ def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     try:
         info = _write_shard(task, staged)
         ensure_driver(task.driver, final.name)
-        os.replace(staged, final)
+        publish(staged, final)
     except BaseException:
         staged.unlink(missing_ok=True)
         staged.with_name(staged.name + INCOMPLETE_SUFFIX).unlink(missing_ok=True)  # a writer that failed to start
         raise
-    fsync_dir(final.parent)
     return {**info, "name": final.name}
 
 
@@ -282,7 +283,7 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     renderer = get_renderer(r.render.engine, template, w, h, tuple(r.render.channels), r.render.platform)
     spec = camera_spec(r)
     attrs = {"template_hash": task.template_hash, "recipe_hash": task.recipe_hash, "split": task.split,
-             "shard_index": task.index}
+             "shard_index": task.index, **skeleton_attrs(template), **renderer.gl_strings}
     writer = ShardWriter(final, h, w, r.render.channels, Compression(**asdict(r.output.compression)), attrs)
     progress = _Progress(final.parent / PROGRESS_DIR / task.name, task.driver)
     skipped: list[dict[str, str]] = []
@@ -298,7 +299,8 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
         progress.done()
         raise
     progress.done()
-    return {**asdict(info), "skipped": skipped, "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
+    return {**asdict(info), "skipped": skipped, "gl": dict(renderer.gl_strings),
+            "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
 
 
 def _write_clip(writer: ShardWriter, name: str, template: Any, renderer: Any, r: Recipe, spec: Any,
@@ -367,14 +369,13 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     Returns ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache"}``
     or ``{"ok": False, "reason"}`` for a bad input (never raises for one).
     """
-    from mocagen.pipeline.inputs import sha256_path
 
     guard_driver(task.driver)
     target: Path | None = None
     try:
         if not os.path.isfile(task.path):
             raise InputFileError(task.path, None, "an existing motion file", "no such file")
-        digest = sha256_path(task.path)
+        digest = sha256_file(task.path)
         if task.expected_sha256 and digest != task.expected_sha256:
             raise InputFileError(task.path, "sha256", f"{task.expected_sha256[:16]}... (manifest)", f"{digest[:16]}...")
         template = worker_template(task.template_path, task.template_hash)

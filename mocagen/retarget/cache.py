@@ -22,7 +22,6 @@ import hashlib
 import importlib
 import json
 import os
-import tempfile
 import zipfile
 import zlib
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ from typing import Protocol
 import numpy as np
 
 from mocagen.errors import InputFileError
+from mocagen.files import atomic_path, sha256_file
 from mocagen.motion import load_motion
 from mocagen.motion.clip import RetargetedClip
 from mocagen.retarget.maps import BUILTIN_MAPS, JointMap, get_map
@@ -70,14 +70,10 @@ class ClipKey:
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
-    h = hashlib.sha256()
     try:
-        with open(path, "rb") as fh:
-            while chunk := fh.read(1 << 20):
-                h.update(chunk)
+        return sha256_file(path)
     except OSError as exc:
         raise InputFileError(path, None, "a readable motion file", exc.strerror or str(exc)) from None
-    return h.hexdigest()
 
 
 def save_clip(clip: RetargetedClip, path: str | os.PathLike[str]) -> Path:
@@ -85,21 +81,13 @@ def save_clip(clip: RetargetedClip, path: str | os.PathLike[str]) -> Path:
     rename: concurrent writers of one entry never mix); returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".incomplete")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(
-                fh, theta=clip.theta.astype(np.float32), root_translation=clip.root_translation.astype(np.float32),
-                fps=np.float64(clip.fps), coverage=clip.coverage.astype(bool), source_fps=np.float64(clip.source_fps),
-                source_sha256=np.array(clip.source_sha256), source_path=np.array(clip.source_path),
-                joint_map=np.array(clip.joint_map), meta_json=np.array(json.dumps(clip.meta, sort_keys=True, default=str)),
-            )  # fmt: skip
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(
+            fh, theta=clip.theta.astype(np.float32), root_translation=clip.root_translation.astype(np.float32),
+            fps=np.float64(clip.fps), coverage=clip.coverage.astype(bool), source_fps=np.float64(clip.source_fps),
+            source_sha256=np.array(clip.source_sha256), source_path=np.array(clip.source_path),
+            joint_map=np.array(clip.joint_map), meta_json=np.array(json.dumps(clip.meta, sort_keys=True, default=str)),
+        )  # fmt: skip
     return path
 
 

@@ -3,7 +3,8 @@
 ``ShardWriter(path, height=, width=, channels=, compression=, attrs=)`` writes
 ``path + ".incomplete"``; ``close()`` flushes, fsyncs, hashes and renames it to
 ``path``, so a file under its final name is always complete. ``abort()`` removes
-the partial file.
+the partial file. As a context manager: a clean ``with`` block publishes the shard
+(``close()``, its ShardInfo then in ``writer.info``), an exception aborts it.
 
 Byte-identical output. The same frames give the same file bytes, whatever the batching
 of the calls that delivered them and whatever else the writing process loaded:
@@ -23,7 +24,6 @@ wrong frames (the reader names file, dataset and rows).
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import asdict, dataclass
@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
+from mocagen.files import publish, sha256_file
+from mocagen.shards.channels import RECIPE_CHANNELS
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     DEFAULT_COMPRESSION,
@@ -159,26 +161,13 @@ def filter_kwargs(compression: Compression, image: bool) -> dict[str, Any]:
     return kw
 
 
-def sha256_file(path: str | os.PathLike[str], block: int = 1 << 20) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(block):
-            h.update(chunk)
-    return h.hexdigest()
+def _attr_value(val: Any) -> Any:
+    """An attribute value h5py stores as is (str sequences as variable-length UTF-8)."""
+    if isinstance(val, (list, tuple)) and val and all(isinstance(v, str) for v in val):
+        import h5py
 
-
-def fsync_dir(path: str | os.PathLike[str]) -> None:
-    """fsync a directory so a rename inside it survives a crash (no-op where unsupported)."""
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+        return np.array(val, dtype=h5py.string_dtype("utf-8"))
+    return val
 
 
 class ShardWriter:
@@ -209,6 +198,10 @@ class ShardWriter:
         self.tmp_path = self.path.with_name(self.path.name + INCOMPLETE_SUFFIX)
         self.height, self.width = int(height), int(width)
         self.channels = tuple(channels)
+        unknown = [c for c in self.channels if c not in RECIPE_CHANNELS]
+        if unknown or "iuv" not in self.channels:
+            raise ShardError(f"{self.path}: channels: expected 'iuv' and others among {list(RECIPE_CHANNELS)}, "
+                             f"found {list(self.channels)}")
         self.compression = compression
         self.fields: list[FieldSpec] = fields_for_channels(self.channels)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -224,8 +217,7 @@ class ShardWriter:
             "compression": json.dumps(asdict(compression), sort_keys=True),
             "codec_library": self._encoder.library or f"hdf5 {h5py.version.hdf5_version}",
         }
-        for key, val in {**base, **(attrs or {})}.items():
-            self._h5.attrs[key] = val
+        self.set_attrs(**{**base, **(attrs or {})})
         self._datasets = {f.name: self._create(f) for f in self.fields}
         self._pending: dict[str, list[np.ndarray]] = {f.name: [] for f in self.fields}
         self._pending_frames = 0
@@ -233,11 +225,13 @@ class ShardWriter:
         self._clips: dict[str, list[Any]] = {name: [] for name in CLIP_FIELDS}
         self._closed = False
         self._open_clip: dict[str, Any] | None = None
+        self.info: ShardInfo | None = None  # set by close()
 
     def set_attrs(self, **attrs: Any) -> None:
-        """Set file attributes (before close)."""
+        """Set file attributes (before close). A list or tuple of str is stored as a 1-D
+        array of UTF-8 strings (``joint_names``: ``f.attrs["joint_names"][3]`` is a str)."""
         for key, val in attrs.items():
-            self._h5.attrs[key] = val
+            self._h5.attrs[key] = _attr_value(val)
 
     def _create(self, spec: FieldSpec) -> Any:
         shape = spec.resolved_shape(self.height, self.width)
@@ -364,13 +358,10 @@ class ShardWriter:
         self._h5.attrs["num_clips"] = len(self._clips["sequence_index"])
         self._h5.close()
         self._closed = True
-        with open(self.tmp_path, "rb+") as fh:
-            os.fsync(fh.fileno())
         digest = sha256_file(self.tmp_path)
         size = self.tmp_path.stat().st_size
-        os.replace(self.tmp_path, self.path)
-        fsync_dir(self.path.parent)
-        return ShardInfo(
+        publish(self.tmp_path, self.path)
+        self.info = ShardInfo(
             name=self.path.name,
             sha256=digest,
             bytes=size,
@@ -379,6 +370,7 @@ class ShardWriter:
             sequences=sorted({int(s) for s in self._clips["sequence_index"]}),
             identities=sorted({int(s) for s in self._clips["identity_index"]}),
         )
+        return self.info
 
     def abort(self) -> None:
         """Drop the partial file; nothing is left under either name."""
@@ -394,5 +386,13 @@ class ShardWriter:
         return self
 
     def __exit__(self, exc_type: Any, *_: Any) -> None:
+        """An exception in the block aborts (nothing is published); a clean block
+        publishes the shard with ``close()`` unless it was closed inside the block."""
         if exc_type is not None:
             self.abort()
+        elif not self._closed:
+            try:
+                self.close()
+            except BaseException:
+                self.abort()
+                raise

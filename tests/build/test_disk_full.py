@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from procs import run_build, slow_recipe
 
-from mocagen.shards.writer import sha256_file
+from mocagen.files import sha256_file
 
 
 @pytest.fixture()

@@ -20,7 +20,7 @@ from procs import (
     wait_until,
 )
 
-from mocagen.shards.writer import sha256_file
+from mocagen.files import sha256_file
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs Linux /proc to find the workers")
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from mocagen.errors import RenderError
-from mocagen.shards.writer import sha256_file
+from mocagen.files import sha256_file
 
 MOCAGEN = str(Path(sys.executable).with_name("mocagen"))
 SMOKE = Path(__file__).resolve().parents[2] / "recipes" / "smoke.yaml"
