@@ -21,7 +21,7 @@ from typing import Any
 import click
 import numpy as np
 
-from mocagen.sampling.camera import frame_camera, make_camera
+from mocagen.geometry.projection import frame_camera, make_camera
 
 _SYNTH_COUNT = 117  # capsule segments: 2 * 117^2 ~ 27.4k triangles
 

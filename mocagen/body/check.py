@@ -52,7 +52,7 @@ def _heldout_figures(t: Template, n: int, seed: int) -> dict[str, Any] | None:
     """PCA RMSE and population statistics on n new bodies, or None without anny."""
     try:
         from mocagen.body import anny_source, population
-        from mocagen.body.derive import _aligned, population_stats
+        from mocagen.body.derive import aligned_population, population_stats
         from mocagen.body.shape_space import ShapeSpace, reconstruction_rmse_mm
     except ImportError:
         return None
@@ -63,7 +63,7 @@ def _heldout_figures(t: Template, n: int, seed: int) -> dict[str, Any] | None:
         return None
     scale = float(t.meta.get("options", {}).get("local_scale", 1.0))
     pop = population.sample_population(a, n, np.random.default_rng(seed), local_scale=scale)
-    verts, _ = _aligned(a, pop)
+    verts, _ = aligned_population(a, pop)
     space = ShapeSpace(t.vertices, t.shape_dirs, t.shape_std)
     rmse = {str(k): reconstruction_rmse_mm(space, verts, k) for k in (10, 20, 50)}
     return {"pca_heldout_rmse_mm": rmse, "population": population_stats(pop), "source": f"recomputed on {n} new bodies"}

@@ -61,8 +61,9 @@ def population_stats(pop: population.Population) -> dict[str, Any]:
     return out
 
 
-def _aligned(a: anny_source.AnnyArrays, pop: population.Population) -> tuple[np.ndarray, np.ndarray]:
-    """Aligned rest vertices (N, V, 3) float32 and joints (N, 58, 3) of a population."""
+def aligned_population(a: anny_source.AnnyArrays, pop: population.Population) -> tuple[np.ndarray, np.ndarray]:
+    """Aligned rest vertices (N, V, 3) float32 and joints (N, 58, 3) of a population: the
+    pelvis of every body over the origin (align_bodies), joint 0 on the floor below it."""
     joints = anny_source.joint_positions(a, pop.vertices, pop.bone_heads)
     off = align_bodies(pop.vertices, joints[:, JOINT_INDEX["pelvis"]])
     joints = joints + off[:, None, :]
@@ -96,7 +97,7 @@ def build_template(out: str | Path | None = None, **options: Any) -> Template:
     # 2. Population: fit bodies and held-out bodies sampled the same way.
     log.info("sampling %d + %d bodies from anny", cfg["n_fit"], cfg["n_heldout"])
     pop = population.sample_population(a, cfg["n_fit"] + cfg["n_heldout"], rng, local_scale=cfg["local_scale"])
-    verts, joints = _aligned(a, pop)
+    verts, joints = aligned_population(a, pop)
     fit, held = slice(0, cfg["n_fit"]), slice(cfg["n_fit"], None)
     # 3. PCA shape space, fitted on the bodies and their mirror images: the mean is then
     #    exactly left/right symmetric (the atlas needs it) and a mirrored body stays in the space.

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.template import Template
+from mocagen.geometry.rotations import axis_angle_to_matrix
 
 
 @dataclass

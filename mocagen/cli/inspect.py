@@ -15,8 +15,8 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
     import hdf5plugin  # noqa: F401 - Zstd shards
 
     from mocagen.errors import ShardError
-    from mocagen.pipeline.checks import REPAIR
-    from mocagen.pipeline.manifest import read_manifest
+    from mocagen.qa.checks import REPAIR
+    from mocagen.shards.reader import read_manifest
     from mocagen.shards.schema import GL_ATTRS, SHARD_DIR
 
     out = Path(out_dir)

@@ -11,9 +11,8 @@ import numpy as np
 
 def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[dict, str]], Any, Any]:
     from mocagen.errors import ShardError
-    from mocagen.pipeline.checks import find_template
-    from mocagen.pipeline.manifest import read_manifest
-    from mocagen.shards.reader import open_dataset
+    from mocagen.qa.checks import find_template
+    from mocagen.shards.reader import open_dataset, read_manifest
 
     manifest = read_manifest(out)
     ds = open_dataset(out)
@@ -57,7 +56,7 @@ def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[
 def preview(target: str, n: int, clip_id: str | None, gif: bool, out_path: str | None, cols: int,
             no_shaded: bool, overrides: tuple[str, ...]) -> None:
     """Contact sheet of a built dataset (OUT) or of a few frames of a recipe, rendered now."""
-    from mocagen.pipeline import preview as pv
+    from mocagen.qa import preview as pv
 
     path = Path(target)
     ctx = None
@@ -65,10 +64,11 @@ def preview(target: str, n: int, clip_id: str | None, gif: bool, out_path: str |
         frames, template, ctx = _dataset_frames(path, n, clip_id)
         default = path / "preview.png"
     else:
+        from mocagen.pipeline import recipe_frames
         from mocagen.recipe import load_recipe
 
         recipe = load_recipe(path, overrides)
-        frames, template = pv.recipe_frames(recipe, n)
+        frames, template = recipe_frames(recipe, n)
         default = Path(recipe.output.dir) / "preview.png"
     tiles = [pv.frame_tile(fr, cap, None if no_shaded else template, None if no_shaded else pv.posed_vertices(template, fr))
              for fr, cap in frames]

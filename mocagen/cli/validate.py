@@ -13,7 +13,7 @@ import click
 def validate(out_dir: str, sample: int, template_path: str | None, as_json: bool) -> None:
     """Check a built dataset; exits 1 when any check fails."""
     from mocagen.cli.jsonout import JsonOutput
-    from mocagen.pipeline.checks import validate_dataset
+    from mocagen.qa.checks import validate_dataset
 
     with JsonOutput(as_json) as out:
         findings = validate_dataset(out_dir, sample=sample, template_path=template_path)

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mocagen.body.rotations import euler_to_matrix
 from mocagen.errors import InputFileError
+from mocagen.geometry.rotations import euler_to_matrix
 from mocagen.motion.clip import SourceClip, check_clip_length
 from mocagen.motion.kinematics import end_site_positions, forward_kinematics
 from mocagen.motion.units import (

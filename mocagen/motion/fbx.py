@@ -28,8 +28,8 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.body.rotations import quaternion_to_matrix
 from mocagen.errors import InputFileError
+from mocagen.geometry.rotations import quaternion_to_matrix
 from mocagen.motion.clip import SourceClip
 from mocagen.motion.units import check_unit_scale
 

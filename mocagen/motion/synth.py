@@ -55,7 +55,7 @@ END_SITES = {NAMES.index(n): np.array(v) for n, v in (("LeftToeBase", (0, 0, 0.0
 
 def _rot(x: np.ndarray | float = 0.0, y: np.ndarray | float = 0.0, z: np.ndarray | float = 0.0) -> np.ndarray:
     """Ry(y) @ Rx(x) @ Rz(z) from degrees (broadcast over frames) -> (T, 3, 3)."""
-    from mocagen.body.rotations import axis_angle_to_matrix
+    from mocagen.geometry.rotations import axis_angle_to_matrix
 
     x, y, z = np.broadcast_arrays(*(np.deg2rad(np.atleast_1d(np.asarray(a, np.float64))) for a in (x, y, z)))
     zeros = np.zeros_like(x)

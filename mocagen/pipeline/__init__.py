@@ -40,7 +40,6 @@ from mocagen.pipeline.executors import (
     run_serial,
     run_tasks,
 )
-from mocagen.pipeline.frames import ClipInput
 from mocagen.pipeline.inputs import resolve_identities, resolve_motions
 from mocagen.pipeline.jobs import (
     ProbeTask,
@@ -53,11 +52,12 @@ from mocagen.pipeline.lock import BuildLock, DriverLink, foreign_entries
 from mocagen.pipeline.manifest import manifest_doc, write_manifest
 from mocagen.pipeline.plan import Plan, check_existing_plan, make_plan, plan_summary, write_plan
 from mocagen.recipe.schema import Recipe
+from mocagen.render.frames import ClipInput
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR
 
 log = logging.getLogger(__name__)
 
-__all__ = ["BuildResult", "build", "prepare_plan", "shard_tasks"]
+__all__ = ["BuildResult", "build", "prepare_plan", "recipe_frames", "shard_tasks"]
 
 
 @dataclass(frozen=True)
@@ -196,6 +196,37 @@ def shard_tasks(plan: Plan, driver: DriverLink | None = None) -> list[ShardTask]
         tasks.append(ShardTask(out, job.name, job.split, job.index, clips, plan.recipe, plan.recipe_hash,
                                plan.template_path, plan.template_hash, job.num_frames, driver))
     return tasks
+
+
+def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray], str]], Any]:
+    """Render ``n`` frames of a recipe's plan without building (``mocagen preview RECIPE``):
+    frames spread over the first clips of each split. Returns (frame dict, caption) pairs
+    and the template."""
+    from mocagen.pipeline.clips import read_clip_npz
+    from mocagen.pipeline.jobs import worker_template
+    from mocagen.render.engines import get_renderer
+    from mocagen.render.frames import camera_spec, prepare_clip, render_clip
+
+    plan = prepare_plan(recipe)
+    clips = [c for task in shard_tasks(plan) for c in task.clips]
+    if not clips:
+        raise ValueError("the recipe plans no clips")
+    template = worker_template(plan.template_path, plan.template_hash)
+    w, h = recipe.render.resolution
+    renderer = get_renderer(recipe.render.engine, template, w, h, tuple(recipe.render.channels), recipe.render.platform)
+    spec = camera_spec(recipe)
+    picked = [clips[i] for i in np.unique(np.linspace(0, len(clips) - 1, min(n, len(clips))).round().astype(int))]
+    per_clip = max(1, -(-n // len(picked)))
+    out: list[tuple[dict[str, np.ndarray], str]] = []
+    for clip in picked:
+        state = prepare_clip(template, recipe, spec, clip, read_clip_npz(clip.cache))
+        keep = np.unique(np.linspace(0, len(state.frames) - 1, min(per_clip, len(state.frames))).round().astype(int))
+        state.theta, state.trans, state.frames = state.theta[keep], state.trans[keep], state.frames[keep]
+        for batch in render_clip(state, renderer, recipe):
+            for j in range(len(batch["iuv"])):
+                fr = {k: v[j] for k, v in batch.items()}
+                out.append((fr, f"{clip.sequence_id[:22]} {clip.identity_id[:14]} f{int(fr['frame_index'])}"))
+    return out[:n], template
 
 
 def _check_existing(out: Path, plan: Plan) -> None:

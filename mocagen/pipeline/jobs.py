@@ -28,13 +28,7 @@ import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
 from mocagen.files import publish, sha256_file, write_atomic
-from mocagen.pipeline.frames import (
-    ClipInput,
-    camera_spec,
-    prepare_clip,
-    render_clip,
-    skeleton_attrs,
-)
+from mocagen.pipeline.clips import read_clip_npz
 from mocagen.pipeline.lock import (
     DriverLink,
     check_driver,
@@ -43,6 +37,13 @@ from mocagen.pipeline.lock import (
     release_driver,
 )
 from mocagen.recipe.schema import Recipe
+from mocagen.render.frames import (
+    ClipInput,
+    camera_spec,
+    prepare_clip,
+    render_clip,
+    skeleton_attrs,
+)
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter
 
@@ -276,7 +277,7 @@ def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
 
 
 def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
-    from mocagen.pipeline.engines import get_renderer
+    from mocagen.render.engines import get_renderer
 
     r = task.recipe
     template = worker_template(task.template_path, task.template_hash)
@@ -308,7 +309,7 @@ def _write_clip(writer: ShardWriter, name: str, template: Any, renderer: Any, r:
                 clip: ClipInput, progress: _Progress) -> str | None:
     """Write one clip; returns None, or the reason it was skipped (non-strict builds)."""
     try:
-        state = prepare_clip(template, r, spec, clip)
+        state = prepare_clip(template, r, spec, clip, read_clip_npz(clip.cache))
     except (InputFileError, RenderError) as exc:
         if r.strict:
             raise InputFileError(clip.sequence_id, None, None, f"{exc} (identity {clip.identity_id}; strict build)") from exc
@@ -398,7 +399,7 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
 
 def identity_tolerances(args: tuple[str, str, np.ndarray]) -> np.ndarray:
     """(n, 58) joint depth tolerances of (template path, hash, betas (n, 50))."""
-    from mocagen.pipeline.frames import identity_tolerance
+    from mocagen.render.frames import identity_tolerance
 
     path, digest, betas = args
     template = worker_template(path, digest)

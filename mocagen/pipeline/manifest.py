@@ -6,17 +6,14 @@ memory: everything that may differ between runs).
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
-from mocagen.errors import ShardError
 from mocagen.files import write_atomic
 from mocagen.pipeline.plan import Plan
 from mocagen.recipe.load import recipe_to_dict
-from mocagen.shards.schema import MANIFEST_NAME, SCHEMA_VERSION, SPLITS
+from mocagen.shards.schema import DATASET_FORMAT, MANIFEST_NAME, SCHEMA_VERSION, SPLITS
 
-DATASET_FORMAT = "mocagen-dataset"
 _SHARD_KEYS = ("name", "split", "sha256", "bytes", "num_frames", "num_clips", "sequences", "identities")
 
 
@@ -64,17 +61,3 @@ def manifest_doc(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, An
 def write_manifest(out_dir: Path, doc: dict[str, Any]) -> Path:
     path = out_dir / MANIFEST_NAME
     return write_atomic(path, json.dumps(doc, indent=1, sort_keys=True) + "\n")
-
-
-def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``OUT/manifest.json``; ShardError when absent or not a mocagen dataset."""
-    path = Path(out_dir) / MANIFEST_NAME
-    if not path.is_file():
-        raise ShardError(f"{path}: no manifest; is {out_dir} a finished 'mocagen build' output?")
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ShardError(f"{path}: unreadable manifest ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != DATASET_FORMAT:
-        raise ShardError(f"{path}: format: expected {DATASET_FORMAT!r}, found {doc.get('format') if isinstance(doc, dict) else doc!r}")
-    return doc

@@ -20,7 +20,6 @@ Checks (each yields Findings; any failed one makes validate exit non-zero):
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,9 @@ import numpy as np
 
 from mocagen.errors import MocagenError
 from mocagen.files import sha256_file
-from mocagen.pipeline.manifest import read_manifest
+from mocagen.qa.findings import Finding
+from mocagen.qa.gtchecks import check_ground_truth
+from mocagen.shards.reader import read_manifest
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     FRAME_FIELDS,
@@ -44,18 +45,6 @@ from mocagen.shards.schema import (
 REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir=OUT' again with the recipe that built it "
           "(OUT/plan/recipe.json is its resolved form): shards missing or differing from their record "
           "are rendered again, byte-identical; the others are kept")
-
-
-@dataclass(frozen=True)
-class Finding:
-    check: str
-    ok: bool
-    detail: str
-    skipped: bool = False
-
-    def line(self) -> str:
-        tag = "skip" if self.skipped else ("ok  " if self.ok else "FAIL")
-        return f"{tag} {self.check}: {self.detail}"
 
 
 def check_files(out: Path, manifest: dict[str, Any]) -> list[Finding]:
@@ -176,7 +165,6 @@ def find_template(out: Path, manifest: dict[str, Any], path: str | None = None) 
 
 def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str | None = None) -> list[Finding]:
     """Run every check; see the module docstring."""
-    from mocagen.pipeline.gtchecks import check_ground_truth
     from mocagen.shards.reader import open_dataset
 
     out = Path(out_dir)

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.pipeline.checks import Finding
+from mocagen.qa.findings import Finding
 
 PELVIS = 1
 
@@ -69,8 +69,8 @@ def _iuv_checks(fr: dict[str, np.ndarray], tally: _Tally, where: str) -> None:
 
 def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray, part_sets: Any,
                   tally: _Tally, where: str) -> None:
-    from mocagen.pipeline.frames import joints_visible, part_table
     from mocagen.render import groundtruth as g
+    from mocagen.render.frames import joints_visible, part_table
 
     vis = fr["joints_vis"].astype(bool)
     r = g.check_joints_on_parts(fr["iuv"], fr["joints2d"], vis, part_sets)

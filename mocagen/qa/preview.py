@@ -162,33 +162,3 @@ def posed_vertices(template: Any, fr: dict[str, np.ndarray]) -> np.ndarray | Non
     if template is None:
         return None
     return pose_body(template, fr["pose"][None], fr["shape"], fr["root_translation"][None]).vertices[0]
-
-
-def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray], str]], Any]:
-    """Render ``n`` frames of a recipe's plan without building: frames spread over the
-    first clips of each split. Returns (frame dict, caption) pairs and the template."""
-    from mocagen.pipeline import prepare_plan, shard_tasks
-    from mocagen.pipeline.engines import get_renderer
-    from mocagen.pipeline.frames import camera_spec, prepare_clip, render_clip
-    from mocagen.pipeline.jobs import worker_template
-
-    plan = prepare_plan(recipe)
-    clips = [c for task in shard_tasks(plan) for c in task.clips]
-    if not clips:
-        raise ValueError("the recipe plans no clips")
-    template = worker_template(plan.template_path, plan.template_hash)
-    w, h = recipe.render.resolution
-    renderer = get_renderer(recipe.render.engine, template, w, h, tuple(recipe.render.channels), recipe.render.platform)
-    spec = camera_spec(recipe)
-    picked = [clips[i] for i in np.unique(np.linspace(0, len(clips) - 1, min(n, len(clips))).round().astype(int))]
-    per_clip = max(1, -(-n // len(picked)))
-    out: list[tuple[dict[str, np.ndarray], str]] = []
-    for clip in picked:
-        state = prepare_clip(template, recipe, spec, clip)
-        keep = np.unique(np.linspace(0, len(state.frames) - 1, min(per_clip, len(state.frames))).round().astype(int))
-        state.theta, state.trans, state.frames = state.theta[keep], state.trans[keep], state.frames[keep]
-        for batch in render_clip(state, renderer, recipe):
-            for j in range(len(batch["iuv"])):
-                fr = {k: v[j] for k, v in batch.items()}
-                out.append((fr, f"{clip.sequence_id[:22]} {clip.identity_id[:14]} f{int(fr['frame_index'])}"))
-    return out[:n], template

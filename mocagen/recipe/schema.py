@@ -10,8 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from mocagen.geometry.projection import MIN_DEPTH_M
 from mocagen.motion.clip import MAX_CLIP_FRAMES
-from mocagen.sampling.camera import MIN_DEPTH_M, CameraSpec
+from mocagen.sampling.camera import CameraSpec
 from mocagen.sampling.identities import MAX_RECIPE_IDENTITIES
 from mocagen.shards.schema import CHANNELS, CODECS
 

@@ -9,5 +9,6 @@ Modules (none imports OpenGL at import time; the context is created on first use
 * ``groundtruth``: joint visibility from depth and the consistency checks.
 * ``shaded``: shaded previews (``render_shaded``).
 
-Cameras and framing live in ``mocagen.sampling.camera``.
+Camera model and framing: ``mocagen.geometry.projection``; camera distributions:
+``mocagen.sampling.camera``.
 """

@@ -1,6 +1,6 @@
 """One (sequence, identity) clip -> per-frame images and ground truth.
 
-``prepare_clip`` loads the clip, samples its camera and checks, from the joints of
+``prepare_clip`` takes the retargeted clip, samples its camera and checks, from the joints of
 every frame (FK only, cheap), that the camera can frame the whole clip; a clip it
 rejects raises before anything is written. ``render_clip`` then poses, frames,
 rasterizes and annotates the frames in batches of ``BATCH`` (memory bounded) and
@@ -142,7 +142,8 @@ def sample_clip_camera(recipe: Recipe, spec: Any, clip: ClipInput, root_translat
     sampled distance holds from the nearest point of the path and the camera is never
     inside it. The tracking crop keeps the person's size in the frame either way.
     """
-    from mocagen.sampling.camera import make_camera, sample_camera
+    from mocagen.geometry.projection import make_camera
+    from mocagen.sampling.camera import sample_camera
 
     keys = (clip.sequence_id,) if recipe.sampling.camera.per == "sequence" else (clip.sequence_id, clip.identity_id)
     root = np.asarray(root_translation, np.float64)
@@ -170,13 +171,23 @@ class ClipState:
     body: ShapedBody
 
 
-def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput) -> ClipState:
-    """Load, sample the camera, check framing. Raises InputFileError / RenderError for a
-    clip to skip."""
-    from mocagen.pipeline.clips import read_clip_npz
-    from mocagen.sampling.camera import MIN_DEPTH_M
+class ClipMotion(Protocol):
+    """The retargeted motion of a clip as the pipeline read it from ``ClipInput.cache``:
+    theta (T, 58, 3), root_translation (T, 3), fps (30), num_frames (T)."""
 
-    motion = read_clip_npz(clip.cache)
+    theta: np.ndarray
+    root_translation: np.ndarray
+    fps: float
+
+    @property
+    def num_frames(self) -> int: ...
+
+
+def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput, motion: ClipMotion) -> ClipState:
+    """Sample the camera of ``clip`` (its retargeted ``motion``), ground it, check framing.
+    Raises RenderError for a clip to skip."""
+    from mocagen.geometry.projection import MIN_DEPTH_M
+
     frames = frame_indices(motion.num_frames, recipe)
     theta = motion.theta[frames]
     # the camera comes from the clip as retargeted, so all bodies of a sequence share it
@@ -207,7 +218,7 @@ def keypoint_operator(body: ShapedBody) -> sp.csr_matrix:
 
 def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> Iterator[dict[str, np.ndarray]]:
     """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
-    from mocagen.sampling.camera import frame_cameras, project_frames
+    from mocagen.geometry.projection import frame_cameras, project_frames
 
     body, clip = state.body, state.clip
     template = body.template

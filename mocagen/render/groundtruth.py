@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from mocagen.sampling.camera import project
+from mocagen.geometry.projection import project
 
 
 @dataclass(frozen=True)

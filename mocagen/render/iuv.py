@@ -366,7 +366,7 @@ class IUVRenderer:
         GL.glDrawElements(GL.GL_TRIANGLES, self.mesh.faces.size, GL.GL_UNSIGNED_INT, None)
 
     def render_frame(self, vertices: np.ndarray, camera: Any, timings: dict[str, float] | None = None) -> RenderedFrame:
-        """Render with a mocagen.sampling.camera.FrameCamera (its K, R, t, projection)."""
+        """Render with a mocagen.geometry.projection.FrameCamera (its K, R, t, projection)."""
         return self.render(vertices, camera.K, camera.R, camera.t, camera.projection, timings)
 
     def _clear(self) -> None:

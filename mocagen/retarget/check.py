@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from mocagen.body.lbs import forward_kinematics
-from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.skeleton import JOINT_INDEX, PARENTS
+from mocagen.geometry.rotations import axis_angle_to_matrix
 from mocagen.retarget.transfer import Transfer
 
 BOUNDS = {"angle_median_deg": 1.0, "angle_p95_deg": 3.0, "contact_height_max_cm": 2.0, "nan_count": 0}

@@ -1,6 +1,6 @@
 """Small batched rotation solvers used by the transfer (numpy, float64).
 
-Conventions as mocagen.body.rotations: matrices act on column vectors.
+Conventions as mocagen.geometry.rotations: matrices act on column vectors.
 """
 
 from __future__ import annotations

@@ -25,15 +25,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mocagen.body.rotations import (
+from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
+from mocagen.errors import InputFileError
+from mocagen.geometry.rotations import (
     axis_angle_to_matrix,
     matrix_to_axis_angle,
     matrix_to_quaternion,
     quaternion_to_matrix,
     slerp,
 )
-from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, NUM_JOINTS, PARENTS
-from mocagen.errors import InputFileError
 from mocagen.motion.clip import RetargetedClip, SourceClip, check_clip_length, resampled_frames
 from mocagen.motion.kinematics import forward_kinematics as source_fk
 from mocagen.retarget.contact import local_from_world, plant_feet

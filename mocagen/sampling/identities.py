@@ -158,13 +158,13 @@ def sample_identity_bank(n: int, seed: int, template: Any, ages: str = "adult", 
     (the one that is rendered); sex, age, phenotypes and local changes are where it came from.
     Needs the 'template' extra (anny)."""
     from mocagen.body import anny_source, population
-    from mocagen.body.derive import _aligned
+    from mocagen.body.derive import aligned_population
     from mocagen.body.shape_space import ShapeSpace
 
     a = anny_source.load_anny()
     scale = float(template.meta.get("options", {}).get("local_scale", 1.0))
     pop = population.sample_population(a, n, np.random.default_rng(seed), ages=ages, local_scale=scale)
-    verts, _ = _aligned(a, pop)
+    verts, _ = aligned_population(a, pop)
     pop.vertices = np.empty((0, 0, 3), np.float32)  # only the betas are kept (0.5 GB at 2,781)
     space = ShapeSpace(template.vertices, template.shape_dirs, template.shape_std)
     betas = space.project(verts, NUM_BETAS).astype(np.float32)

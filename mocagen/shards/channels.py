@@ -4,8 +4,8 @@ Each stored image dataset of a shard is one :class:`Channel`: its name, stored d
 per-frame shape, the recipe channel (``render.channels``) that enables it, the render
 output it is made from and the conversion from that output to what is stored. The
 renderer (``mocagen.render.iuv``: what it can produce, its arrays), the frame renderers
-(``mocagen.pipeline.engines``: what to ask for), the frame annotation
-(``mocagen.pipeline.frames``: the conversion), the shard schema, writer and reader
+(``mocagen.render.engines``: what to ask for), the frame annotation
+(``mocagen.render.frames``: the conversion), the shard schema, writer and reader
 (``FRAME_FIELDS``), ``mocagen inspect`` and the README's channel table all read it.
 
 Adding a channel: one ``Channel`` here (and its ``RenderOutput`` when the renderer learns

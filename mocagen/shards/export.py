@@ -31,10 +31,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from mocagen.body.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.body.skeleton import PARENTS, SMPL24_INDEX
 from mocagen.errors import ShardError
 from mocagen.files import atomic_path
+from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 
 SMPL24_PARENTS = np.array([-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21])

@@ -33,6 +33,7 @@ import numpy as np
 from mocagen.errors import ShardError
 from mocagen.shards.schema import (
     CLIP_FIELDS,
+    DATASET_FORMAT,
     FRAME_FIELDS,
     GL_ATTRS,
     INCOMPLETE_SUFFIX,
@@ -457,6 +458,20 @@ class Dataset:
     def close(self) -> None:
         for s in self._splits.values():
             s.close()
+
+
+def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``OUT/manifest.json``; ShardError when absent or not a mocagen dataset."""
+    path = Path(out_dir) / MANIFEST_NAME
+    if not path.is_file():
+        raise ShardError(f"{path}: no manifest; is {out_dir} a finished 'mocagen build' output?")
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ShardError(f"{path}: unreadable manifest ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("format") != DATASET_FORMAT:
+        raise ShardError(f"{path}: format: expected {DATASET_FORMAT!r}, found {doc.get('format') if isinstance(doc, dict) else doc!r}")
+    return doc
 
 
 def open_dataset(root: str | os.PathLike[str], verify: bool = False) -> Dataset:

@@ -169,6 +169,7 @@ SHARD_DIR = "shards"
 SHARD_SUFFIX = ".h5"
 INCOMPLETE_SUFFIX = ".incomplete"
 MANIFEST_NAME = "manifest.json"
+DATASET_FORMAT = "mocagen-dataset"  # manifest.json "format"
 PLAN_DIR = "plan"
 
 

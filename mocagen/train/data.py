@@ -28,9 +28,9 @@ import cv2
 import numpy as np
 
 from mocagen.body.atlas import flip_iuv
-from mocagen.body.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.body.template import Template
 from mocagen.errors import require
+from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import Split
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")

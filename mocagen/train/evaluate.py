@@ -45,9 +45,9 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.body.rotations import matrix_to_axis_angle
 from mocagen.body.skeleton import SMPL24_NAMES
 from mocagen.errors import RecipeError, ShardError, require
+from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig, load_config

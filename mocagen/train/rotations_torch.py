@@ -1,6 +1,6 @@
 """Rotation conversions in torch (vectorized over leading axes).
 
-Same conventions as :mod:`mocagen.body.rotations`: matrices act on column vectors,
+Same conventions as :mod:`mocagen.geometry.rotations`: matrices act on column vectors,
 axis-angle is ``axis * angle``. The 6-D form is the first two columns of the matrix
 (Zhou et al. 2019), continuous and so suited to regression.
 """

@@ -24,7 +24,7 @@ def test_skinning_matches_anny_within_1mm():
     from mocagen.body import anny_source as S
     from mocagen.body.derive import top_k_weights
     from mocagen.body.lbs import forward_kinematics, skin_vertices, skinning_operator
-    from mocagen.body.rotations import axis_angle_to_matrix
+    from mocagen.geometry.rotations import axis_angle_to_matrix
 
     a = S.load_anny()
     c = S.blend_coefficients(a, np.array([[0.3, 0.8, 0.6, 0.7, 0.4, 0.5]]), np.zeros((1, 254)))

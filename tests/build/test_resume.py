@@ -183,7 +183,7 @@ def test_flipped_shard_fails_validate_with_the_repair_and_the_rerun_repairs_it(
     import h5py
 
     from mocagen.errors import ShardError
-    from mocagen.pipeline.checks import validate_dataset
+    from mocagen.qa.checks import validate_dataset
     from mocagen.shards.reader import open_dataset
 
     path = smoke_recipe(tmp_path, motion_dir, tiny_template_path)

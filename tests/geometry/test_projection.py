@@ -1,4 +1,4 @@
-"""Camera sampling and per-frame framing (pure numpy)."""
+"""Camera model, projection and per-frame framing (pure numpy)."""
 
 from __future__ import annotations
 
@@ -6,17 +6,16 @@ import numpy as np
 import pytest
 
 from mocagen.errors import RenderError
-from mocagen.sampling.camera import (
-    CameraSpec,
+from mocagen.geometry.projection import (
     crop_intrinsics,
     fit_weak_perspective,
     frame_camera,
     frame_cameras,
     make_camera,
     project,
-    sample_camera,
     weak_perspective_project,
 )
+from mocagen.sampling.camera import sample_camera
 
 
 def _body(rng: np.random.Generator, n: int = 400) -> np.ndarray:
@@ -41,20 +40,6 @@ def test_azimuth_90_sees_left_side() -> None:
     # from the person's left, their front (+Z) is on the image right... (camera looks along -X)
     uv, _ = project(np.array([[0, 1, 0.2], [0, 1, -0.2]]), cam.K, cam.R, cam.t)
     assert uv[0, 0] < uv[1, 0]  # the body's front is image-left when seen from its left side
-
-
-def test_sample_camera_ranges_and_determinism() -> None:
-    spec = CameraSpec(elevation_deg=(5.0, 20.0), distance_m=(3.0, 4.0), person_px=(150.0, 180.0))
-    cams = [sample_camera(np.random.default_rng(s), spec) for s in range(50)]
-    d = np.array([np.linalg.norm(c.center - [0, 1, 0]) for c in cams])
-    assert d.min() >= 3 - 1e-9 and d.max() <= 4 + 1e-9
-    el = np.array([c.elevation_deg for c in cams])
-    assert el.min() >= 5 and el.max() <= 20
-    assert all(c.center[1] > 1.0 for c in cams)  # positive elevation: above the look-at point
-    a = sample_camera(np.random.default_rng(7), spec)
-    b = sample_camera(np.random.default_rng(7), spec)
-    np.testing.assert_array_equal(a.R, b.R)
-    assert a.person_px == b.person_px
 
 
 def test_frame_camera_person_height_and_crop_mapping() -> None:
@@ -101,12 +86,6 @@ def test_crop_intrinsics_maps_edges() -> None:
 
 
 def test_errors() -> None:
-    # bad distributions (fov, ranges, unknown keys) are refused where the recipe is loaded:
-    # tests/recipe/test_limits.py; a constant range draws nothing from the generator
-    spec = CameraSpec(fov_deg=(40.0, 50.0), distance_m=(5.0, 5.0), projection="orthographic")
-    cam = sample_camera(np.random.default_rng(3), spec, out_size=112)
-    assert cam.distance_m == 5.0 and cam.projection == "orthographic" and cam.out_size == 112
-    assert 150 * 112 / 224 <= cam.person_px <= 180 * 112 / 224  # person_px None: scaled to the crop
     V = _body(np.random.default_rng(2))
     with pytest.raises(RenderError, match="from the camera"):
         frame_camera(make_camera(0, 0, 0.3, 45), V[:5], V)

@@ -1,6 +1,6 @@
 import numpy as np
 
-from mocagen.body.rotations import (
+from mocagen.geometry.rotations import (
     axis_angle_to_matrix,
     euler_to_matrix,
     matrix_to_axis_angle,

@@ -7,8 +7,8 @@ import logging
 import numpy as np
 import pytest
 
-from mocagen.body.rotations import euler_to_matrix
 from mocagen.errors import InputFileError
+from mocagen.geometry.rotations import euler_to_matrix
 from mocagen.motion import clip_world_positions, load_motion
 from mocagen.motion.bvh import parse_bvh
 from mocagen.motion.kinematics import end_site_positions, forward_kinematics

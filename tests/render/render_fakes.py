@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import trimesh
 
-from mocagen.sampling.camera import project
+from mocagen.geometry.projection import project
 
 # joint name -> world position (T-pose, Y up, facing +Z, person's left = +X)
 JOINTS = {

@@ -6,7 +6,7 @@ import numpy as np
 
 from mocagen.body.lbs import ShapedBody, skin_vertices
 from mocagen.body.template import load_template
-from mocagen.pipeline.frames import joints_visible, keypoint_operator
+from mocagen.render.frames import joints_visible, keypoint_operator
 
 
 def _reference_lbs(t, body: ShapedBody, world: np.ndarray) -> np.ndarray:

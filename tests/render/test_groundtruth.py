@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mocagen.geometry.projection import frame_camera, make_camera
 from mocagen.render.groundtruth import (
     check_frame,
     check_joints_on_parts,
@@ -14,7 +15,6 @@ from mocagen.render.groundtruth import (
     joint_part_sets,
     joint_visibility,
 )
-from mocagen.sampling.camera import frame_camera, make_camera
 
 pytestmark = pytest.mark.gl
 

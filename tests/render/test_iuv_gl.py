@@ -7,8 +7,8 @@ import pytest
 from render_fakes import boundary_band, rasterize_reference
 
 from mocagen.errors import RenderError
+from mocagen.geometry.projection import frame_camera, make_camera
 from mocagen.render.groundtruth import check_surface_reprojection
-from mocagen.sampling.camera import frame_camera, make_camera
 
 pytestmark = pytest.mark.gl
 

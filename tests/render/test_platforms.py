@@ -27,7 +27,7 @@ f = IUVRenderer(tri, 32, 32, cull=False).render(V, K, np.eye(3), np.zeros(3))
 import hashlib, sys
 sys.path.insert(0, {here!r})
 from render_fakes import make_fake_body
-from mocagen.sampling.camera import frame_camera, make_camera
+from mocagen.geometry.projection import frame_camera, make_camera
 b = make_fake_body()
 fc = frame_camera(make_camera(30, 15, 3.0, 50), b.joints, b.vertices)
 body = IUVRenderer(b, 128, 128).render_frame(b.vertices, fc)

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mocagen.sampling.camera import frame_camera, make_camera
+from mocagen.geometry.projection import frame_camera, make_camera
 
 pytestmark = pytest.mark.gl
 

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from render_fakes import boundary_band, rasterize_reference
 
+from mocagen.geometry.projection import frame_camera, make_camera
 from mocagen.render.groundtruth import (
     check_joints_on_parts,
     check_surface_reprojection,
@@ -13,7 +14,6 @@ from mocagen.render.groundtruth import (
     joint_part_sets,
     joint_visibility,
 )
-from mocagen.sampling.camera import frame_camera, make_camera
 
 pytestmark = pytest.mark.gl
 

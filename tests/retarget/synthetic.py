@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS
+from mocagen.geometry.rotations import axis_angle_to_matrix
 from mocagen.motion.clip import SourceClip
 from mocagen.motion.kinematics import forward_kinematics
 from mocagen.retarget.maps import BUILTIN_MAPS

@@ -9,8 +9,8 @@ from scipy.spatial.transform import Rotation
 from synthetic import known_motion, make_source, world_rotations
 
 from mocagen.body.lbs import forward_kinematics
-from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.skeleton import JOINT_INDEX
+from mocagen.geometry.rotations import axis_angle_to_matrix
 from mocagen.retarget.solve import yaw_matrix
 from mocagen.retarget.transfer import transfer
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mocagen.body.lbs import forward_kinematics
-from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.skeleton import JOINT_INDEX
+from mocagen.geometry.rotations import axis_angle_to_matrix
 from mocagen.motion import load_motion
 from mocagen.motion.synth import CLIPS, write_synth_clips
 from mocagen.retarget.check import check_transfer

@@ -13,8 +13,8 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "train"))
 from train_fakes import synthetic_template, write_fake_dataset  # noqa: E402
 
-from mocagen.body.rotations import axis_angle_to_matrix  # noqa: E402
 from mocagen.body.skeleton import SMPL24_INDEX  # noqa: E402
+from mocagen.geometry.rotations import axis_angle_to_matrix  # noqa: E402
 from mocagen.shards import open_dataset  # noqa: E402
 from mocagen.shards.export import SMPL24_PARENTS, export_spin, global_rotations  # noqa: E402
 

@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from mocagen.body.lbs import pose_body
-from mocagen.body.rotations import axis_angle_to_matrix as aa2m_np
+from mocagen.geometry.rotations import axis_angle_to_matrix as aa2m_np
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.rotations_torch import axis_angle_to_matrix, matrix_to_rot6d, rot6d_to_matrix
 

@@ -12,8 +12,8 @@ import pytest
 import torch
 from click.testing import CliRunner
 
-from mocagen.body.rotations import axis_angle_to_matrix
 from mocagen.body.skeleton import JOINT_INDEX, SMPL24_INDEX
+from mocagen.geometry.rotations import axis_angle_to_matrix
 from mocagen.shards.reader import open_dataset
 from mocagen.train.config import load_config
 
@@ -57,7 +57,7 @@ def _rot(axis, deg):
 
 def _frames(template, rotmats, betas):
     """A batch of given local rotations (B, 58, 3, 3) and betas: targets from the same body model."""
-    from mocagen.body.rotations import matrix_to_axis_angle
+    from mocagen.geometry.rotations import matrix_to_axis_angle
     from mocagen.train.body_torch import BodyModel
     from mocagen.train.losses import posed
 
