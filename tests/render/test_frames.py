@@ -1,4 +1,5 @@
-"""The pipeline's skinning and fused keypoint operator against direct references."""
+"""Frame annotation (render.frames): skinning, the fused keypoint operator and joint
+visibility against direct references."""
 
 from __future__ import annotations
 

@@ -1,0 +1,154 @@
+"""The stage order of ../shared/STYLE.md ("Layout"), checked on every module's imports.
+
+Every ``import mocagen.x`` / ``from mocagen.x import y`` (also the lazy ones inside
+functions, and ``import_module("mocagen.x")`` / ``require("mocagen.x")`` calls with a
+literal name) is parsed with ``ast`` and must be allowed by ``ALLOWED``: a stage imports
+geometry/, the base modules (errors, files, the package root) and the stages whose output
+it consumes; only cli/ and bench/ import pipeline/ or cli/; train/ is a leaf only cli/ and
+bench/ import. No module imports a ``_private`` name (or module) of another package.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "mocagen"
+
+BASE = "base"  # mocagen/__init__.py, errors.py, files.py: below every stage
+TOP = {"cli", "bench"}  # entry points: may import any stage
+# stage -> the stages it may import (besides itself and BASE)
+ALLOWED: dict[str, set[str]] = {
+    BASE: set(),
+    "geometry": set(),
+    "motion": {"geometry"},
+    "body": {"geometry"},
+    "retarget": {"geometry", "motion", "body"},
+    "sampling": {"geometry", "body"},
+    "shards": {"geometry", "body"},
+    "recipe": {"geometry", "motion", "retarget", "sampling", "shards"},
+    "render": {"geometry", "body", "sampling", "shards", "recipe"},
+    "qa": {"geometry", "body", "motion", "render", "shards"},
+    "train": {"geometry", "body", "shards", "recipe"},
+    "pipeline": {"geometry", "motion", "retarget", "body", "sampling", "render", "shards", "recipe"},
+}
+
+
+def module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def stage_of(module: str) -> str:
+    """'mocagen.render.frames' -> 'render'; the root, errors and files -> BASE; __main__ -> cli."""
+    parts = module.split(".")
+    if len(parts) == 1 or parts[1] in ("errors", "files"):
+        return BASE
+    return "cli" if parts[1] == "__main__" else parts[1]
+
+
+def imports_of(path: Path, root: Path) -> list[tuple[int, str, tuple[str, ...]]]:
+    """(line, imported mocagen module, names taken from it) of every import in a file."""
+    module = module_name(path, root)
+    package = module.split(".") if path.name == "__init__.py" else module.split(".")[:-1]
+    found: list[tuple[int, str, tuple[str, ...]]] = []
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom):
+            base = package[: len(package) - node.level + 1] if node.level else []
+            target = ".".join(base + ([node.module] if node.module else []))
+            names = tuple(a.name for a in node.names)
+            found.append((node.lineno, target, names))
+        elif isinstance(node, ast.Import):
+            found += [(node.lineno, a.name, ()) for a in node.names]
+        elif (isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant)
+              and isinstance(node.args[0].value, str)
+              and getattr(node.func, "attr", getattr(node.func, "id", None)) in ("import_module", "require")):
+            found.append((node.lineno, node.args[0].value, ()))
+    return [(line, t, n) for line, t, n in found if t == "mocagen" or t.startswith("mocagen.")]
+
+
+def layout_violations(root: Path = ROOT) -> list[str]:
+    """One line per import against the stage order: 'FILE:LINE: A imports B (...)'."""
+    out: list[str] = []
+    for path in sorted(root.rglob("*.py")):
+        module = module_name(path, root)
+        mine = stage_of(module)
+        where = f"{path.relative_to(root.parent)}"
+        for line, target, names in imports_of(path, root):
+            theirs = stage_of(target)
+            if theirs != mine and mine not in TOP:
+                if mine not in ALLOWED:
+                    out.append(f"{where}:{line}: {mine} imports {target} (unknown stage {mine})")
+                elif theirs != BASE and theirs not in ALLOWED[mine]:
+                    out.append(f"{where}:{line}: {mine} imports {target}; {mine} may import {sorted(ALLOWED[mine]) or 'no stage'}")
+            if theirs != mine:
+                private = [p for p in target.split(".")[1:] if p.startswith("_") and not p.startswith("__")]
+                private += [n for n in names if n.startswith("_") and not n.startswith("__")]
+                if private:
+                    out.append(f"{where}:{line}: {mine} imports private {', '.join(private)} of {target}")
+    return out
+
+
+def test_mocagen_follows_the_stage_order() -> None:
+    found = layout_violations()
+    assert found == [], "\n".join(found)
+    assert sum(1 for _ in ROOT.rglob("*.py")) > 100  # the walk really saw the package
+
+
+def test_the_rules_of_style_md() -> None:
+    never_import = {"pipeline", "cli", "bench", "train"}
+    for stage, allowed in ALLOWED.items():
+        assert not allowed & never_import, stage
+    assert ALLOWED["geometry"] == set()
+    assert not ALLOWED["motion"] & {"body", "retarget", "sampling", "render", "shards", "recipe", "qa"}
+    assert "sampling" not in ALLOWED["qa"] and "qa" not in ALLOWED["pipeline"]
+
+
+def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
+    root = tmp_path / "mocagen"
+    for rel, text in {"__init__.py": "", "errors.py": "", **files}.items():
+        p = root / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        (p.parent / "__init__.py").touch()
+        p.write_text(text)
+    return root
+
+
+@pytest.mark.parametrize(
+    ("files", "want"),
+    [
+        ({"geometry/projection.py": "from mocagen.body.skeleton import PARENTS\n"},
+         ["mocagen/geometry/projection.py:1: geometry imports mocagen.body.skeleton; geometry may import no stage"]),
+        ({"motion/bvh.py": "import numpy\n\ndef f():\n    from mocagen.body import rotations\n"},
+         ["mocagen/motion/bvh.py:4: motion imports mocagen.body; motion may import ['geometry']"]),
+        ({"render/frames.py": "from ..pipeline.clips import read_clip_npz\n"},
+         ["mocagen/render/frames.py:1: render imports mocagen.pipeline.clips; render may import "
+          "['body', 'geometry', 'recipe', 'sampling', 'shards']"]),
+        ({"shards/reader.py": "import mocagen.train.data\n"},
+         ["mocagen/shards/reader.py:1: shards imports mocagen.train.data; shards may import ['body', 'geometry']"]),
+        ({"recipe/load.py": "import importlib\nm = importlib.import_module('mocagen.cli.jsonout')\n"},
+         ["mocagen/recipe/load.py:2: recipe imports mocagen.cli.jsonout; recipe may import "
+          "['geometry', 'motion', 'retarget', 'sampling', 'shards']"]),
+        ({"sampling/identities.py": "from mocagen.body.derive import _aligned, build_template\n"},
+         ["mocagen/sampling/identities.py:1: sampling imports private _aligned of mocagen.body.derive"]),
+        ({"cli/fbx.py": "from mocagen.motion import _ufbx_child\n"},
+         ["mocagen/cli/fbx.py:1: cli imports private _ufbx_child of mocagen.motion"]),
+        ({"extras/x.py": "from mocagen.geometry import rotations\n"},
+         ["mocagen/extras/x.py:1: extras imports mocagen.geometry (unknown stage extras)"]),
+    ],
+)
+def test_checker_catches_planted_violations(tmp_path: Path, files: dict[str, str], want: list[str]) -> None:
+    assert layout_violations(_plant(tmp_path, files)) == want
+
+
+def test_checker_accepts_allowed_imports(tmp_path: Path) -> None:
+    root = _plant(tmp_path, {
+        "motion/bvh.py": "from mocagen.geometry.rotations import euler_to_matrix\nfrom mocagen.errors import X\n",
+        "render/frames.py": "from .groundtruth import joint_visibility\nfrom ._private import y\n",
+        "cli/build.py": "from mocagen.pipeline import build\nfrom mocagen.cli.train import _overrides\n",
+        "pipeline/jobs.py": "from mocagen.render.frames import prepare_clip\n",
+        "__main__.py": "from mocagen.cli import main\n",
+    })  # fmt: skip
+    assert layout_violations(root) == []
