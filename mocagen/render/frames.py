@@ -175,10 +175,12 @@ class ClipMotion(Protocol):
     """The retargeted motion of a clip as the pipeline read it from ``ClipInput.cache``:
     theta (T, 58, 3), root_translation (T, 3), fps (30), num_frames (T)."""
 
-    theta: np.ndarray
-    root_translation: np.ndarray
-    fps: float
-
+    @property
+    def theta(self) -> np.ndarray: ...
+    @property
+    def root_translation(self) -> np.ndarray: ...
+    @property
+    def fps(self) -> float: ...
     @property
     def num_frames(self) -> int: ...
 
