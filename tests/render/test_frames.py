@@ -1,4 +1,5 @@
-"""The pipeline's skinning and fused keypoint operator against direct references."""
+"""Frame annotation (render.frames): skinning, the fused keypoint operator and joint
+visibility against direct references."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 
 from mocagen.body.lbs import ShapedBody, skin_vertices
 from mocagen.body.template import load_template
-from mocagen.pipeline.frames import joints_visible, keypoint_operator
+from mocagen.render.frames import joints_visible, keypoint_operator
 
 
 def _reference_lbs(t, body: ShapedBody, world: np.ndarray) -> np.ndarray:
