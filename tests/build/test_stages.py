@@ -70,6 +70,8 @@ def test_timeline_rates_over_a_killed_and_resumed_build(tmp_path: Path) -> None:
                                                  + "".join(f"{t},{p},{f},{f}\n" for t, p, f in rows))
     res = CliRunner().invoke(bench, [str(tmp_path), "--bin", "10"])
     assert res.exit_code == 0 and "1 = pid 11, 2 = pid 22" in res.output and "  100.0  ####" in res.output
+    res = CliRunner().invoke(bench, [str(tmp_path), "--bin", "10", "--json"])
+    assert json.loads(res.output)["bins"][11] == {"start_min": 1.83, "frames_per_s": 50.0, "runs": [22]}
     (tmp_path / "build_timeline.csv").write_text("unix_s,pid\n1,2\n")
     res = CliRunner().invoke(bench, [str(tmp_path)])
     assert res.exit_code != 0 and "expected the build timeline" in str(res.exception)

@@ -33,6 +33,7 @@ JSON_COMMANDS = {
     "bench render": "tests/cli/test_json.py",
     "bench train": "tests/cli/test_json.py",
     "bench build": "tests/cli/test_json.py",
+    "bench timeline": "tests/build/test_stages.py",
     "build": "tests/build/test_json_output.py",
     "inspect": "tests/build/test_json_output.py",
     "validate": "tests/build/test_json_output.py",
