@@ -39,7 +39,7 @@ def test_smoke_builds_and_validates(tmp_path: Path, template, gl) -> None:  # no
     assert proc.returncode == 0, proc.stderr
     val = subprocess.run([MOCAGEN, "validate", str(out), "--sample", "16"], capture_output=True, text=True)
     assert val.returncode == 0, val.stdout
-    for check in ("hashes", "schema", "split", "gt.forward_kinematics", "gt.joints_on_parts", "gt.surface_reprojection", "gt.visibility"):
+    for check in ("hashes", "schema", "split", "gt.forward_kinematics", "gt.joints_on_parts", "gt.surface_reprojection", "gt.visibility", "gt.grounding"):
         assert f"ok   {check}" in val.stdout, val.stdout
     import json
 
