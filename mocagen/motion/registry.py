@@ -13,6 +13,10 @@ from mocagen.motion.clip import SourceClip
 
 Loader = Callable[..., SourceClip]
 
+# Bump when any reader gives another SourceClip for the same file (a parser fix, a unit or
+# axis rule): retargeted-clip caches and plans keyed on it are then rebuilt, not reused.
+READER_VERSION = 1
+
 # suffix (lower case) -> loader(path, unit_scale=None) -> SourceClip
 LOADERS: dict[str, Loader] = {
     ".bvh": bvh.load_bvh,

@@ -30,7 +30,7 @@ from mocagen.files import atomic_path, write_atomic
 from mocagen.pipeline.inputs import IdentityInput, MotionInput, resolve_input_path
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
-from mocagen.retarget.cache import transfer_version
+from mocagen.retarget.cache import reader_version, transfer_version
 from mocagen.sampling.split import (
     SplitPlan,
     make_split,
@@ -105,6 +105,7 @@ class Plan:
     # (N, 58) joint depth tolerance per identity (render.groundtruth), filled by prepare_plan.
     tolerances: np.ndarray | None = None
     transfer_version: str = field(default_factory=transfer_version)
+    reader_version: str = field(default_factory=reader_version)
 
     def frames(self, split: str | None = None) -> int:
         return sum(s.num_frames for s in self.shards if split is None or s.split == split)
@@ -124,12 +125,14 @@ class Plan:
     def hash_parts(self) -> dict[str, str]:
         """The parts of ``plan_hash``, as stored in plan.json."""
         return {"recipe_hash": self.recipe_hash, "template_hash": self.template_hash,
-                "transfer_version": self.transfer_version, "inputs_hash": self.inputs_hash}
+                "transfer_version": self.transfer_version, "reader_version": self.reader_version,
+                "inputs_hash": self.inputs_hash}
 
     @property
     def plan_hash(self) -> str:
         """sha256 of everything that decides the shards' content: recipe, template,
-        retargeting (``TRANSFER_VERSION``) and the planned inputs."""
+        retargeting (``TRANSFER_VERSION``), the motion readers (``READER_VERSION``) and the
+        planned inputs."""
         return hashlib.sha256(json.dumps(self.hash_parts(), sort_keys=True).encode()).hexdigest()
 
 
@@ -277,6 +280,8 @@ def _changes(stored: dict[str, Any], parts: dict[str, str]) -> str:
         old = stored.get(key)
         if key == "transfer_version" and old != new:
             found.append(f"retargeting (TRANSFER_VERSION {old or 'unrecorded'} -> {new})")
+        elif key == "reader_version" and old != new:
+            found.append(f"motion readers (READER_VERSION {old or 'unrecorded'} -> {new})")
         elif old is not None and old != new:
             found.append(_PART_NAMES.get(key, key))
     return ", ".join(found) or "recipe, inputs or template"

@@ -11,8 +11,8 @@ Cache file: ``ROOT/<source sha256[:20]>-<key digest[:16]>.npz``, ROOT being
 ``$MOCAGEN_CACHE/clips`` (``retarget_file``) or a build's ``OUT/inputs/clips``. The key
 (:class:`ClipKey`) covers everything that changes the clip: the source's sha256, the
 joint map (``auto`` + every built-in table's digest, a built-in name + its digest, or a
-YAML map's name + content digest), the unit override, ``TRANSFER_VERSION`` and the
-template's content hash. Written to a unique ``*.incomplete`` file, fsynced and renamed,
+YAML map's name + content digest), the unit override, ``TRANSFER_VERSION``, the
+template's content hash and the motion readers' ``READER_VERSION``. Written to a unique ``*.incomplete`` file, fsynced and renamed,
 so a reader never sees half a file; a cache file that cannot be read is a miss.
 """
 
@@ -62,10 +62,12 @@ class ClipKey:
     unit_scale: float | None
     transfer_version: str
     template_hash: str
+    reader_version: str
 
     @property
     def digest(self) -> str:
-        doc = [self.source_sha256, self.joint_map, self.unit_scale, self.transfer_version, self.template_hash]
+        doc = [self.source_sha256, self.joint_map, self.unit_scale, self.transfer_version, self.template_hash,
+               self.reader_version]
         return hashlib.sha256(json.dumps(doc).encode()).hexdigest()
 
 
@@ -156,10 +158,15 @@ def transfer_version() -> str:
     return str(importlib.import_module("mocagen.retarget.transfer").TRANSFER_VERSION)
 
 
+def reader_version() -> str:
+    """``mocagen.motion.registry.READER_VERSION``, read when called (a test may bump it)."""
+    return str(importlib.import_module("mocagen.motion.registry").READER_VERSION)
+
+
 def clip_key(source_sha256: str, template_hash: str, joint_map: JointMap | str | os.PathLike[str] | None = None,
              unit_scale: float | None = None) -> ClipKey:  # fmt: skip
-    """The cache key of (source file, joint map, unit override, transfer, template)."""
-    return ClipKey(source_sha256, map_key(joint_map), unit_scale, transfer_version(), template_hash)
+    """The cache key of (source file, joint map, unit override, transfer, template, readers)."""
+    return ClipKey(source_sha256, map_key(joint_map), unit_scale, transfer_version(), template_hash, reader_version())
 
 
 def default_cache_root() -> Path:

@@ -113,3 +113,11 @@ def test_transfer_version_bump_re_retargets_and_refuses_the_old_dir(
     assert len(caches) == 6 and sorted(load_clip(p).meta["transfer_version"] for p in caches) == ["1"] * 3 + ["2"] * 3
     # the transfer itself did not change, so neither did a single shard byte
     assert {p.name: sha256_file(p) for p in (out / "shards").glob("*.h5")} == shards
+
+
+def test_a_reader_version_change_is_named() -> None:
+    from mocagen.pipeline.plan import _changes
+
+    parts = {"recipe_hash": "r", "template_hash": "t", "transfer_version": "1", "reader_version": "2", "inputs_hash": "i"}
+    assert _changes(dict(parts, reader_version="1"), parts) == "motion readers (READER_VERSION 1 -> 2)"
+    assert _changes({k: v for k, v in parts.items() if k != "reader_version"}, parts) == "motion readers (READER_VERSION unrecorded -> 2)"

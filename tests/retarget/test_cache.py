@@ -146,3 +146,18 @@ def test_load_clip_errors(tmp_path: Path) -> None:
     bad.write_bytes(b"\x89PNG\r\n")
     with pytest.raises(InputFileError, match="bad.npz"):
         load_clip(bad)
+
+
+def test_reader_version_bump_re_retargets(monkeypatch: pytest.MonkeyPatch, body, walk: Path,  # type: ignore[no-untyped-def]
+                                          calls: list[str]) -> None:  # fmt: skip
+    """A reader change (READER_VERSION) is a different clip: a new cache file, read again."""
+    from mocagen.motion import registry
+
+    old = cache_path(clip_key(file_sha256(walk), body.content_hash))
+    retarget_file(walk, body)
+    retarget_file(walk, body)  # a hit
+    monkeypatch.setattr(registry, "READER_VERSION", registry.READER_VERSION + 1)
+    key = clip_key(file_sha256(walk), body.content_hash)
+    assert key.reader_version == str(registry.READER_VERSION) and cache_path(key) != old
+    retarget_file(walk, body)
+    assert cache_path(key).exists() and calls == [str(walk), str(walk)]
