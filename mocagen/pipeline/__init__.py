@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import fnmatch
 import json
-import logging
 import os
 import resource
 import socket
@@ -54,8 +53,6 @@ from mocagen.pipeline.plan import Plan, check_existing_plan, make_plan, plan_sum
 from mocagen.recipe.schema import Recipe
 from mocagen.render.frames import ClipInput
 from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR
-
-log = logging.getLogger(__name__)
 
 __all__ = ["BuildResult", "build", "prepare_plan", "recipe_frames", "shard_tasks"]
 

@@ -91,6 +91,11 @@ def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray
 GROUND_TOLERANCE_M = 0.01
 
 
+def _spread(n: int, k: int) -> list[int]:
+    """Up to ``k`` of the indices 0..n-1, evenly spread, first and last included."""
+    return [int(i) for i in np.unique(np.linspace(0, n - 1, min(k, n)).round().astype(int))]
+
+
 def check_grounding(dataset: Any, template: Any, clips: int) -> Finding:
     """The lowest sole vertex of ``clips`` whole clips (spread evenly over the splits),
     re-posed from their stored pose, shape and root translation, is within
@@ -105,8 +110,8 @@ def check_grounding(dataset: Any, template: Any, clips: int) -> Finding:
     for split in dataset.splits:
         sp = dataset[split]
         all_clips = sp.clips()
-        for k in np.unique(np.linspace(0, len(all_clips) - 1, min(per_split, len(all_clips))).round().astype(int)):
-            c = all_clips[int(k)]
+        for k in _spread(len(all_clips), per_split):
+            c = all_clips[k]
             fr = sp.read_clip(c, ("pose", "shape", "root_translation", "frame_index"))
             step = float(np.median(np.diff(fr["frame_index"]))) if c.num_frames > 1 else 1.0
             p = sole_points(ShapedBody(template, fr["shape"][0]), soles, fr["pose"], fr["root_translation"])
@@ -138,7 +143,7 @@ def check_ground_truth(dataset: Any, template: Any, sample: int, pixels: bool = 
     per_split = max(1, sample // max(1, len(dataset.splits)))
     for split in dataset.splits:
         sp = dataset[split]
-        for idx in np.unique(np.linspace(0, len(sp) - 1, min(per_split, len(sp))).round().astype(int)):
+        for idx in _spread(len(sp), per_split):
             fr = sp.read(int(idx))
             where = f"{split}[{idx}]"
             _camera_checks(fr, tally, where)
