@@ -301,10 +301,10 @@ def _build_locked(recipe: Recipe, out: Path, link: DriverLink, dry_run: bool, pr
         stages = clock.seconds | {"driver_max_rss_mb": driver_max_rss_mb()}
         return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0, stages)
     _check_existing(out, plan)
+    tasks = _selected(recipe, shard_tasks(plan, link), only)  # a bad --shards before anything is written
     with clock.stage("write_plan"):
         write_plan(plan, out)
         _clean_partials(out)
-    tasks = _selected(recipe, shard_tasks(plan, link), only)
     planned = {t.name: t.planned_frames for t in tasks}
     bar = Progress(sum(planned.values()), len(tasks), out, enabled=progress)
     stop = threading.Event()

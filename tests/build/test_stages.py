@@ -54,6 +54,7 @@ def test_a_slice_builds_only_its_shards_with_the_same_bytes(tmp_path: Path, moti
 def test_a_slice_matching_nothing_is_one_line(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
     with pytest.raises(RecipeError, match=r"--shards: expected patterns matching planned shards .*found none matching val-\*"):
         build(load_recipe(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), progress=False, only=("val-*",))
+    assert not (tmp_path / "out" / "plan").exists()  # refused before the plan is written
 
 
 def test_timeline_rates_over_a_killed_and_resumed_build(tmp_path: Path) -> None:
