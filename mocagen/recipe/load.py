@@ -11,7 +11,9 @@ import dataclasses
 import difflib
 import hashlib
 import json
+import math
 import os
+import re
 import types
 import typing
 from pathlib import Path
@@ -200,6 +202,9 @@ def _describe(tp: Any) -> str:
     return {int: "an int", float: "a number", bool: "true/false", str: "a string"}.get(tp, str(tp))
 
 
+_EXPONENT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+")
+
+
 def _fail(origin: str, key: str, tp: Any, value: Any, hint: str = "") -> RecipeError:
     found = f"{value!r}" if not isinstance(value, (dict, list)) else json.dumps(value)
     if len(found) > 80:
@@ -249,6 +254,10 @@ def _convert(tp: Any, value: Any, key: str, origin: str) -> Any:
                 return float(value)
             except OverflowError:  # an int beyond float range
                 raise _fail(origin, key, tp, value, "it is too large") from None
+        # YAML 1.1 (PyYAML) reads 1e-3 as a string: it wants 1.0e-3. Take the exponent form
+        # a user writes anyway; anything else that is not finite decimal notation still fails.
+        if isinstance(value, str) and _EXPONENT.fullmatch(value.strip()) and math.isfinite(float(value)):
+            return float(value)
         raise _fail(origin, key, tp, value)
     if tp is str:
         if isinstance(value, str):

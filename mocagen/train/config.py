@@ -43,7 +43,9 @@ class ModelConfig:
     width; encoding: iuv (3 channels) | onehot (25 part channels + U, V + x, y); dropout:
     regressor; pretrained: none | imagenet (torchvision's weights from the local torch hub
     cache, never downloaded) | PATH (a local backbone state dict with torchvision parameter
-    names); channels_last: NHWC memory layout for the backbone (auto: on CUDA)."""
+    names); channels_last: NHWC memory layout for the backbone (auto: on CUDA); part_stats:
+    also feed the regressor each part's (U, V) -> image affine fit, area, centroid and spread
+    (model.part_stats; what makes body shape learnable at 128 px, README "Does it learn?")."""
 
     backbone: Literal["resnet50", "resnet18", "small", "tiny"] = "resnet50"
     iterations: int = 3
@@ -52,6 +54,7 @@ class ModelConfig:
     dropout: float = 0.5
     pretrained: str = "none"
     channels_last: Literal["auto"] | bool = "auto"
+    part_stats: bool = False
 
 
 @dataclass

@@ -78,40 +78,121 @@ def encoded_channels(encoding: str) -> int:
     return 3 if encoding == "iuv" else 29
 
 
+PART_STATS = 12  # per part: present, area, mean x, y, mean U, V, Jacobian d(x, y)/d(U, V) (4), spread of x, y (2)
+
+
+def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
+    """(B, 3, H, W) network input (I/24, U, V) -> (B, 24 * PART_STATS) per-part statistics.
+
+    For each DensePose part, the least-squares affine map from its pixels' surface coordinates
+    (U, V) to their image position (x, y in [-1, 1]): its 2 x 2 Jacobian is how many image units
+    one unit of the part's surface chart spans, along and across the part. Body shape is the
+    ratio of a part's girth to its length and to other parts' sizes; at 128 px a shape
+    component moves the silhouette by a fraction of a pixel, and each Jacobian entry is fitted
+    over all of the part's pixels, so it resolves that where a convolution over a few
+    pixels does not (measured, README "Does it learn?"). Plus the part's visible area, centroid,
+    mean (U, V) (which side of it is seen) and the spread of x and y. Parts with fewer than
+    ``min_pixels`` pixels give zeros and present = 0. Differentiable in nothing: a fixed
+    function of the input, computed in the model so evaluation, ``match`` and real DensePose
+    output get it the same way.
+    """
+    B, _, H, W = image.shape
+    x = image.float()
+    parts = torch.round(x[:, 0] * 24.0).long().clamp(0, 24).reshape(B, -1)  # (B, H W)
+    ys = torch.linspace(-1.0, 1.0, H, device=image.device).view(H, 1).expand(H, W).reshape(-1)
+    xs = torch.linspace(-1.0, 1.0, W, device=image.device).view(1, W).expand(H, W).reshape(-1)
+    u, v = x[:, 1].reshape(B, -1), x[:, 2].reshape(B, -1)
+    xs, ys = xs.expand(B, -1), ys.expand(B, -1)
+    per_pixel = torch.stack([torch.ones_like(u), xs, ys, u, v, u * u, v * v, u * v,
+                             xs * u, xs * v, ys * u, ys * v, xs * xs, ys * ys], 1)  # fmt: skip
+    # one scatter of the 14 per-pixel moments into 25 label bins (no (B, 25, H, W) one-hot)
+    sums = torch.zeros(B, 14, 25, device=image.device).scatter_add_(2, parts[:, None].expand(-1, 14, -1), per_pixel)
+    n = sums[:, 0, 1:]
+    mom = sums[:, 1:, 1:] / n.clamp(min=1.0)[:, None]
+    mx, my, mu, mv, muu, mvv, muv, mxu, mxv, myu, myv, mxx, myy = mom.unbind(1)
+    cuu = muu - mu * mu + ridge
+    cvv = mvv - mv * mv + ridge
+    cuv = muv - mu * mv
+    cxu, cxv, cyu, cyv = mxu - mx * mu, mxv - mx * mv, myu - my * mu, myv - my * mv
+    sxx = (mxx - mx * mx).clamp(min=0.0).sqrt()
+    syy = (myy - my * my).clamp(min=0.0).sqrt()
+    det = cuu * cvv - cuv * cuv
+    # J = C_(x,y),(u,v) @ C_(u,v),(u,v)^-1, the 2 x 2 inverse written out
+    j = torch.stack([(cxu * cvv - cxv * cuv) / det, (cxv * cuu - cxu * cuv) / det,
+                     (cyu * cvv - cyv * cuv) / det, (cyv * cuu - cyu * cuv) / det], -1).clamp(-4.0, 4.0)  # fmt: skip
+    present = (n >= min_pixels).float()
+    area = n / float(H * W) * 24.0
+    feats = torch.cat([torch.stack([present, area, mx, my, mu, mv], -1), j, torch.stack([sxx, syy], -1)], -1)
+    return (feats * present[..., None]).reshape(B, 24 * PART_STATS).to(image.dtype)
+
+
 class DenseRaC(nn.Module):
     """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3)."""
 
     def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024,
-                 encoding: str = "iuv", dropout: float = 0.5) -> None:  # fmt: skip
+                 encoding: str = "iuv", dropout: float = 0.5, part_stats: bool = False) -> None:  # fmt: skip
         super().__init__()
         if encoding not in ENCODINGS:
             raise ValueError(f"model.encoding: expected one of {ENCODINGS}, found {encoding!r}")
         self.backbone_name = backbone
         self.encoding = encoding
         self.backbone = build_backbone(backbone, encoded_channels(encoding))
-        self.regressor = Regressor(self.backbone.feature_dim, iterations, hidden, dropout)
+        dim = self.backbone.feature_dim
+        # part_stats: the per-part statistics of :func:`part_stats`, standardised and through
+        # 2 FC of 512, joined to the backbone's feature and read by a linear shape head of their
+        # own whose output is added to the regressor's beta (zero at the start): a path from the
+        # statistics to beta that the pose's share of the regressor's gradient does not dilute
+        self.stats: Any = None
+        self.shape_head: Any = None
+        if part_stats:
+            n = 24 * PART_STATS
+            self.stats = nn.Sequential(nn.BatchNorm1d(n, affine=False), nn.Linear(n, 512), nn.ReLU(),
+                                       nn.Linear(512, 512), nn.ReLU())  # fmt: skip
+            self.shape_head = nn.Linear(512, NUM_BETAS)
+            nn.init.zeros_(self.shape_head.weight)
+            nn.init.zeros_(self.shape_head.bias)
+            dim += 512
+        self.regressor = Regressor(dim, iterations, hidden, dropout)
 
     def forward(self, image: Any) -> dict[str, Any]:
-        p = self.regressor(self.backbone(encode_iuv(image, self.encoding)))
+        feat = self.backbone(encode_iuv(image, self.encoding))
+        stats = None
+        if self.stats is not None:
+            stats = self.stats(part_stats(image).to(feat.dtype))
+            feat = torch.cat([feat, stats], 1)
+        p = self.regressor(feat)
         B = p.shape[0]
         rot = rot6d_to_matrix(p[:, : NUM_JOINTS * 6].reshape(B, NUM_JOINTS, 6))
         beta = p[:, NUM_JOINTS * 6 : NUM_JOINTS * 6 + NUM_BETAS]
+        if stats is not None:
+            beta = beta + self.shape_head(stats)
         return {"rotmat": rot, "beta": beta, "cam": p[:, -3:]}
 
 
 class Discriminators(nn.Module):
-    """Pose prior on the 57 non-root local rotations (2 FC of 512) and shape prior (2 FC of 64).
+    """The adversarial prior, HMR's (Kanazawa et al. 2018): each of the 57 non-root local
+    rotations through a shared embedding (9 -> 32 -> 32, 1 x 1 convolutions in HMR) and one
+    linear score per joint; the whole pose from those embeddings (2 FC of 512); the shape
+    (2 FC of 64). A per-joint score holds every joint to the rotations it takes in the data,
+    fingers and twists included, which the whole-pose score alone leaves loose.
 
-    ``forward(rotmat (B, 58, 3, 3), beta (B, 50))`` -> (pose score (B,), shape score (B,)).
+    ``forward(rotmat (B, 58, 3, 3), beta (B, 50))`` -> (per-joint scores (B, 57), pose score
+    (B,), shape score (B,)); the LSGAN losses average each.
     """
 
-    def __init__(self, pose_hidden: int = 512, shape_hidden: int = 64) -> None:
+    def __init__(self, pose_hidden: int = 512, shape_hidden: int = 64, embed: int = 32) -> None:
         super().__init__()
-        self.pose = nn.Sequential(nn.Linear((NUM_JOINTS - 1) * 9, pose_hidden), nn.LeakyReLU(0.2),
+        J = NUM_JOINTS - 1
+        self.embed = nn.Sequential(nn.Linear(9, embed), nn.LeakyReLU(0.2), nn.Linear(embed, embed), nn.LeakyReLU(0.2))
+        self.joint_w = nn.Parameter(torch.randn(J, embed) / embed**0.5)
+        self.joint_b = nn.Parameter(torch.zeros(J))
+        self.pose = nn.Sequential(nn.Linear(J * embed, pose_hidden), nn.LeakyReLU(0.2),
                                   nn.Linear(pose_hidden, pose_hidden), nn.LeakyReLU(0.2), nn.Linear(pose_hidden, 1))
         self.shape = nn.Sequential(nn.Linear(NUM_BETAS, shape_hidden), nn.LeakyReLU(0.2),
                                    nn.Linear(shape_hidden, shape_hidden), nn.LeakyReLU(0.2), nn.Linear(shape_hidden, 1))  # fmt: skip
 
-    def forward(self, rotmat: Any, beta: Any) -> tuple[Any, Any]:
+    def forward(self, rotmat: Any, beta: Any) -> tuple[Any, Any, Any]:
         B = rotmat.shape[0]
-        return self.pose(rotmat[:, 1:].reshape(B, -1))[:, 0], self.shape(beta)[:, 0]
+        e = self.embed(rotmat[:, 1:].reshape(B, NUM_JOINTS - 1, 9))  # (B, 57, embed)
+        joints = (e * self.joint_w).sum(-1) + self.joint_b
+        return joints, self.pose(e.reshape(B, -1))[:, 0], self.shape(beta)[:, 0]

@@ -110,10 +110,10 @@ def test_config_keys_and_auto_on_cpu(tmp_path):
     assert moca.data.dataset == "out/moca"  # recipes/full.yaml's output.dir
 
 
-def _fixed_batch_parts(fake_dataset, template_file, synth_template, tmp_path, backbone):
+def _fixed_batch_parts(fake_dataset, template_file, synth_template, tmp_path, backbone, **extra):
     from mocagen.train.trainer import build_parts, make_loader
 
-    cfg = load_config(None, _overrides(fake_dataset, template_file, tmp_path, backbone))
+    cfg = load_config(None, {**_overrides(fake_dataset, template_file, tmp_path, backbone), **extra})
     loader, _ = make_loader(cfg, synth_template, "train", None, shuffle=False)
     batch = next(iter(loader))
     p = build_parts(cfg, synth_template, 64)
@@ -159,6 +159,19 @@ def test_bf16_forward_losses_match_float32(fake_dataset, template_file, synth_te
     rel = {k: abs(bf[k] - ref[k]) / abs(ref[k]) for k in ref}
     # Measured (64 px, batch 8): total 3e-4 (tiny), 1e-3 (resnet18), 6e-3 (resnet50); each term <= 2.3e-2.
     assert 1e-7 < rel["total"] < 2e-2, rel  # > 0: bf16 really ran
+    assert max(rel.values()) < 5e-2, rel
+
+
+def test_bf16_forward_with_part_stats_matches_float32(fake_dataset, template_file, synth_template, tmp_path):
+    """model.part_stats under autocast: the statistics are computed in float32 whatever the
+    autocast dtype, only their 2 FC run in bf16."""
+    torch.manual_seed(0)
+    cfg, batch, p = _fixed_batch_parts(fake_dataset, template_file, synth_template, tmp_path, "tiny",
+                                       **{"model.part_stats": True, "model.encoding": "onehot"})  # fmt: skip
+    torch.nn.init.normal_(p.model.shape_head.weight, std=0.05)  # zero at the start: make it count
+    ref, bf = _loss(p, batch, cfg, Precision("off")), _loss(p, batch, cfg, Precision("bf16"))
+    rel = {k: abs(bf[k] - ref[k]) / abs(ref[k]) for k in ref}
+    assert 1e-7 < rel["total"] < 2e-2, rel
     assert max(rel.values()) < 5e-2, rel
 
 

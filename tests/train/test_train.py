@@ -137,3 +137,18 @@ def test_bench_train_reports_shares(template):  # noqa: ARG001 - needs the cache
     r = run_bench("tiny", batch=2, res=64, render_res=16, repeat=1, device="cpu")
     assert r["forward_ms"] > 0 and r["forward_backward_ms"] > r["forward_ms"] * 0.5
     assert 0.0 < r["render_and_compare_share"] < 5.0 and r["batch"] == 2
+
+
+def test_exponent_numbers_yaml_reads_as_strings_are_numbers(tmp_path):
+    """PyYAML reads 1e-3 as the string '1e-3'; a float key takes it, a non-number still fails."""
+    import yaml
+
+    assert yaml.safe_load("lr: 1e-3")["lr"] == "1e-3"
+    cfg = load_config(None, {"optim.lr_generator": "1e-3", "optim.lr_discriminator": "2.5E-4"})
+    assert cfg.optim.lr_generator == 0.001 and cfg.optim.lr_discriminator == 0.00025
+    p = tmp_path / "t.yaml"
+    p.write_text("optim:\n  lr_generator: 3e-5\n")
+    assert load_config(p).optim.lr_generator == 3e-5
+    for bad in ("1e999", "fast", "1e-3x"):
+        with pytest.raises(RecipeError, match=rf"optim.lr_generator: expected a number, found '{bad}'"):
+            load_config(None, {"optim.lr_generator": bad})
