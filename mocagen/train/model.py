@@ -1,5 +1,6 @@
-"""The DenseRaC network: backbone -> feature -> iterative regressor, plus the two
-discriminators of the adversarial prior.
+"""The DenseRaC network: backbone -> feature (+ the per-part statistics of
+:func:`part_stats` when ``model.part_stats``) -> iterative regressor, plus the
+discriminators of the adversarial prior (HMR's: per joint, whole pose, shape).
 
 Regressor (HMR-style): the concatenation [feature, current parameters] goes through
 FC(1024) - ReLU - dropout - FC(1024) - ReLU - dropout - FC(P); the output is added to the
@@ -92,9 +93,9 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
     over all of the part's pixels, so it resolves that where a convolution over a few
     pixels does not (measured, README "Does it learn?"). Plus the part's visible area, centroid,
     mean (U, V) (which side of it is seen) and the spread of x and y. Parts with fewer than
-    ``min_pixels`` pixels give zeros and present = 0. Differentiable in nothing: a fixed
-    function of the input, computed in the model so evaluation, ``match`` and real DensePose
-    output get it the same way.
+    ``min_pixels`` pixels give zeros and present = 0. No weights: a fixed function of the
+    input, computed in the model so evaluation, ``match`` and real DensePose output get it
+    the same way.
     """
     B, _, H, W = image.shape
     x = image.float()

@@ -271,7 +271,12 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
     if resume and ckpt.exists():
         state = load_checkpoint(ckpt, p.device)
         for key, obj in (("model", p.model), ("disc", p.disc), ("opt_g", p.opt_g), ("opt_d", p.opt_d)):
-            obj.load_state_dict(state[key])
+            try:
+                obj.load_state_dict(state[key])
+            except (RuntimeError, ValueError, KeyError) as e:  # another model config or trainer version
+                first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+                raise RecipeError(f"{ckpt}: its {key} state does not fit this config ({first[:160]}); "
+                                  "resume with the config it was trained with, or train into a new output.dir") from None  # fmt: skip
         step, epoch = int(state["step"]), int(state["epoch"])
         log.info("resumed %s at step %d", ckpt, step)
     elif (weights := load_pretrained(p.model.backbone, cfg.model.backbone, cfg.model.pretrained)) is not None:

@@ -91,6 +91,13 @@ def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path)
     from mocagen.train.trainer import step_checkpoints
 
     assert [s for s, _ in step_checkpoints(tmp_path)] == [0, 3, 6, 9]  # the resumed run keeps the first's
+    # resuming with another model (part_stats adds layers): one line naming the checkpoint, nothing written
+    before = (tmp_path / "losses.csv").read_bytes()
+    o["model.part_stats"] = True
+    o["optim.steps"] = 12
+    with pytest.raises(RecipeError, match=r"ckpt-last.pt: its model state does not fit this config \(.*\); resume with"):
+        train(load_config(None, o), resume=True)
+    assert (tmp_path / "losses.csv").read_bytes() == before
 
 
 def test_config_errors_name_key_and_near_miss(tmp_path):
