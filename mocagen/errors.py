@@ -77,6 +77,13 @@ class DependencyError(MocagenError):
     """An optional dependency needed for this feature is not installed."""
 
 
+def first_line(exc: BaseException) -> str:
+    """An exception's message cut to its first line (its class name when it has none), for
+    one-line errors that quote a library's multi-line text."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
 def require(module: str, extra: str, what: str) -> Any:
     """Import ``module`` lazily, raising a DependencyError with an install hint."""
     import importlib

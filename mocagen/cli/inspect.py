@@ -14,7 +14,7 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
     import h5py
     import hdf5plugin  # noqa: F401 - Zstd shards
 
-    from mocagen.errors import ShardError
+    from mocagen.errors import ShardError, first_line
     from mocagen.qa.checks import REPAIR
     from mocagen.shards.reader import read_manifest
     from mocagen.shards.schema import GL_ATTRS, SHARD_DIR
@@ -37,9 +37,8 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
                     if hasattr(ds, "id") and not isinstance(ds, h5py.Group):
                         per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
         except (OSError, KeyError) as exc:  # truncated or damaged file
-            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise ShardError(f"{path}: expected a readable HDF5 shard of {s['bytes']} bytes, found "
-                             f"{path.stat().st_size} bytes that do not open ({reason}); {REPAIR}") from exc
+                             f"{path.stat().st_size} bytes that do not open ({first_line(exc)}); {REPAIR}") from exc
     frames = max(int(m["frames"]), 1)
     return {
         "dir": str(out), "schema_version": m["schema_version"], "mocagen_version": m["mocagen_version"],

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import ShardError
+from mocagen.errors import ShardError, first_line
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     DATASET_FORMAT,
@@ -103,9 +103,8 @@ class ShardMeta:
 
 def damaged(path: Path, what: str, exc: BaseException) -> ShardError:
     """The one-line error of a shard whose stored bytes fail to decode."""
-    reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     return ShardError(f"{path}: {what}: expected intact data, found a chunk that fails its fletcher32 checksum "
-                      f"or does not decode (HDF5: {reason}); "
+                      f"or does not decode (HDF5: {first_line(exc)}); "
                       f"rebuild it: run 'mocagen build' again with the recipe and output.dir of this dataset "
                       f"(shards that differ from their record are rendered again)")
 

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.body.template import Template, load_template
-from mocagen.errors import RecipeError, ShardError, require
+from mocagen.errors import RecipeError, ShardError, first_line, require
 from mocagen.files import atomic_path, write_atomic
 from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
@@ -274,8 +274,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
             try:
                 obj.load_state_dict(state[key])
             except (RuntimeError, ValueError, KeyError) as e:  # another model config or trainer version
-                first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-                raise RecipeError(f"{ckpt}: its {key} state does not fit this config ({first[:160]}); "
+                raise RecipeError(f"{ckpt}: its {key} state does not fit this config ({first_line(e)[:160]}); "
                                   "resume with the config it was trained with, or train into a new output.dir") from None  # fmt: skip
         step, epoch = int(state["step"]), int(state["epoch"])
         log.info("resumed %s at step %d", ckpt, step)
