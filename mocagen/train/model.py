@@ -55,6 +55,11 @@ class Regressor(nn.Module):
 ENCODINGS = ("iuv", "onehot")
 
 
+def part_labels(image: Any) -> Any:
+    """(B, 3, H, W) network input (I/24, U, V) -> (B, H, W) int64 part labels 0..24."""
+    return torch.round(image[:, 0] * 24.0).long().clamp(0, 24)
+
+
 def encode_iuv(image: Any, encoding: str) -> Any:
     """(B, 3, H, W) network input (I/24, U, V) -> the backbone's input.
 
@@ -67,7 +72,7 @@ def encode_iuv(image: Any, encoding: str) -> Any:
     if encoding == "iuv":
         return image
     B, _, H, W = image.shape
-    parts = torch.round(image[:, 0] * 24.0).long().clamp(0, 24)
+    parts = part_labels(image)
     onehot = torch.nn.functional.one_hot(parts, 25).permute(0, 3, 1, 2).to(image.dtype)
     ys = torch.linspace(-1.0, 1.0, H, device=image.device, dtype=image.dtype)
     xs = torch.linspace(-1.0, 1.0, W, device=image.device, dtype=image.dtype)
@@ -99,7 +104,7 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
     """
     B, _, H, W = image.shape
     x = image.float()
-    parts = torch.round(x[:, 0] * 24.0).long().clamp(0, 24).reshape(B, -1)  # (B, H W)
+    parts = part_labels(x).reshape(B, -1)  # (B, H W)
     ys = torch.linspace(-1.0, 1.0, H, device=image.device).view(H, 1).expand(H, W).reshape(-1)
     xs = torch.linspace(-1.0, 1.0, W, device=image.device).view(1, W).expand(H, W).reshape(-1)
     u, v = x[:, 1].reshape(B, -1), x[:, 2].reshape(B, -1)
