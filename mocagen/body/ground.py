@@ -8,7 +8,11 @@ fixes the root height of one (clip, body) pair:
    (the vertical difference of the two, frame by frame: the same foot clearance);
 2. contact frames (``contact_frames``: the lowest sole point near the floor and
    nearly still) are then snapped to y = 0, and the correction is interpolated
-   linearly between contacts, so a jump or a swing keeps its smooth path.
+   linearly between contacts, so a jump or a swing keeps its smooth path;
+3. the interpolation can bring a frame between two contacts near enough to the floor
+   to count as a contact itself (a body whose step lay just above CONTACT_HEIGHT_M):
+   contacts are detected again on the corrected clip and step 2 repeats with them,
+   until every frame that is a contact of the result is one that was snapped.
 
 ``sole_heights`` and ``contact_frames`` are also what ``mocagen validate`` uses to
 check grounding from a shard's stored pose, shape and root translation.
@@ -63,8 +67,21 @@ def ground_clip(body: ShapedBody, mean: ShapedBody, soles: np.ndarray, theta: np
         return trans
     h_mean = sole_points(mean, soles, theta, trans)[:, 1]
     trans[:, 1] -= sole_points(body, soles, theta, trans)[:, 1] - h_mean
-    p = sole_points(body, soles, theta, trans)
-    contact = np.flatnonzero(contact_frames(p, fps))
-    if contact.size:
-        trans[:, 1] -= np.interp(np.arange(len(trans)), contact, p[contact, 1])
+    # The lowest sole point moves with the root height one for one, so the corrected
+    # heights are h - correction and the posing need not be repeated per round.
+    h = sole_points(body, soles, theta, trans)
+    frames = np.arange(len(trans))
+    snapped = contact_frames(h, fps)
+    correction = np.zeros(len(trans))
+    for _ in range(len(trans)):  # the snapped set only grows: at most T rounds
+        if not snapped.any():
+            break
+        idx = np.flatnonzero(snapped)
+        correction = np.interp(frames, idx, h[idx, 1])
+        grounded = h - np.stack([np.zeros_like(correction), correction, np.zeros_like(correction)], axis=1)
+        new = contact_frames(grounded, fps) & ~snapped
+        if not new.any():
+            break
+        snapped |= new
+    trans[:, 1] -= correction
     return trans

@@ -82,10 +82,21 @@ def _pixel_checks(fr: dict[str, np.ndarray], template: Any, vertices: np.ndarray
     if "depth" in fr:
         depth = fr["depth"].astype(np.float32) / 1000.0
         tol = g.joint_depth_tolerance(template.shaped_vertices(fr["shape"]), template.rest_joints(fr["shape"]))
-        want = joints_visible(fr["joints2d"], fr["joints3d_cam"][:, 2], depth, tol, fr["iuv"][..., 0], part_table(template))
-        # stored flags came from float depth; mm rounding may flip a joint right at the tolerance
-        diff = int((want != vis).sum())
-        tally.add("visibility", diff <= 1, diff, "joints differ", where)
+        args = (fr["joints2d"], fr["joints3d_cam"][:, 2], depth)
+        index, allowed = fr["iuv"][..., 0], part_table(template)
+        # The flags were decided on float depth, the check sees depth rounded to mm: a joint
+        # whose depth gap lies within VISIBILITY_BAND_M of its tolerance may go either way;
+        # every other joint must carry exactly the flag the stored depth gives it.
+        surely = joints_visible(*args, tol - VISIBILITY_BAND_M, index, allowed)
+        maybe = joints_visible(*args, tol + VISIBILITY_BAND_M, index, allowed)
+        wrong = int(((surely & ~vis) | (vis & ~maybe)).sum())
+        tally.add("visibility", wrong == 0, wrong, f"joints differ outside the +-{VISIBILITY_BAND_M * 1000:.0f} mm band", where)
+
+
+# Half-width of the band around a joint's depth tolerance where validate accepts either
+# visibility flag: depth is stored in whole millimetres (0.5 mm rounding) and joints in
+# float32; 2 mm covers both with room, and still flags any joint decided against depth.
+VISIBILITY_BAND_M = 0.002
 
 
 GROUND_TOLERANCE_M = 0.01

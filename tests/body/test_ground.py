@@ -76,3 +76,48 @@ def test_horizontal_path_and_mean_body_unchanged(template, clips) -> None:
         assert np.array_equal(g[:, [0, 2]], np.asarray(clip.root_translation, np.float64)[:, [0, 2]])
     g = ground_clip(mean, mean, soles, clip.theta, clip.root_translation, 30.0)
     assert np.abs(g[:, 1] - clip.root_translation[:, 1]).max() < 0.02  # the mean body moves < 2 cm
+
+
+def _many_bodies(template) -> list[ShapedBody]:  # type: ignore[no-untyped-def]
+    """The +-2.5 extremes of the first 5 components and 12 bodies from N(0, 1.5)."""
+    rng = np.random.default_rng(20191027)
+    betas = [np.eye(50, dtype=np.float32)[k] * s for k in range(5) for s in (-2.5, 2.5)]
+    betas += [rng.normal(0, 1.5, 50).astype(np.float32) for _ in range(12)]
+    return [ShapedBody(template, b) for b in betas]
+
+
+def _worst_contact(template, clips) -> tuple[float, int, str]:  # type: ignore[no-untyped-def]
+    """Largest |sole height| over every contact frame of every (clip, body), counted by
+    each grounded body's own soles as `validate` counts them; the contact count; where."""
+    soles, mean = sole_vertices(template), ShapedBody(template, None)
+    worst, n, where = 0.0, 0, ""
+    for name, clip in clips.items():
+        th, tr = clip.theta, clip.root_translation
+        for k, body in enumerate(_many_bodies(template)):
+            p = sole_points(body, soles, th, ground_clip(body, mean, soles, th, tr, 30.0))
+            on = contact_frames(p, 30.0)
+            n += int(on.sum())
+            if on.any() and np.abs(p[on, 1]).max() > worst:
+                worst, where = float(np.abs(p[on, 1]).max()), f"{name} body {k} frame {int(np.argmax(np.abs(p[:, 1]) * on))}"
+    return worst, n, where
+
+
+def test_grounded_at_every_contact_builtin_and_generated(template, clips, tmp_path: Path) -> None:
+    from mocagen.motion.synth_gen import write_generated
+    from mocagen.retarget.cache import retarget_file
+
+    generated = {p.stem: retarget_file(p, template, use_cache=False) for p in write_generated(tmp_path, 40, 3)}
+    worst, n, where = _worst_contact(template, {**clips, **generated})
+    assert len(generated) == 40 and n > 10_000, n
+    assert worst < 0.002, (worst, where)  # README bound: 1 cm
+
+
+def test_grounded_at_every_contact_shared_files(template, shared_motion: Path) -> None:
+    from mocagen.retarget.cache import retarget_file
+
+    files = [p for p in sorted(shared_motion.glob("*/*/*")) if p.suffix.lower() in (".bvh", ".fbx")
+             and "expected_failure" not in p.parts and p.name != "sinusoidal.bvh"]  # fmt: skip
+    clips = {p.relative_to(shared_motion).as_posix(): retarget_file(p, template, use_cache=False) for p in files}
+    worst, n, where = _worst_contact(template, clips)
+    assert len(clips) >= 20 and n > 1_000, (len(clips), n)
+    assert worst < 0.002, (worst, where)
