@@ -5,7 +5,7 @@ name: demo
 seed: 2019
 sources:
   motion_manifest: manifests/demo_motions.json   # the 8 built-in clips, each with its sha256
-  identities: manifests/demo_identities.json    # spec: 16 anny bodies, seed 1 (sampled once, cached in out/demo/inputs)
+  identities: manifests/demo_identities.json    # spec: 16 bodies of the shipped population, seed 1
 sampling:
   shapes_per_sequence: 4
   frame_stride: 1

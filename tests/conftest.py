@@ -1,5 +1,4 @@
-"""Shared fixtures. The body template is derived once per machine (cached in
-MOCAGEN_CACHE) and reused by every test that needs it."""
+"""Shared fixtures. Every test that needs the body template uses the shipped one."""
 
 from __future__ import annotations
 
@@ -21,14 +20,7 @@ def shared_motion() -> Path:
 
 @pytest.fixture(scope="session")
 def template():
-    """The cached body template, built on first use (needs the 'template' extra)."""
-    from mocagen.body.template import default_template_path, load_template
+    """The shipped body template (mocagen/data/template-v1.npz)."""
+    from mocagen.body.template import load_template, shipped_template_path
 
-    path = default_template_path()
-    if not path.exists():
-        try:
-            from mocagen.body.derive import build_template
-        except ImportError as exc:  # pragma: no cover
-            pytest.skip(f"no template at {path} and cannot derive one: {exc}")
-        build_template(path)
-    return load_template(path)
+    return load_template(shipped_template_path())

@@ -113,3 +113,38 @@ def check_template(t: Template, n_heldout: int = 200, seed: int = 7) -> CheckRep
     r.add("BMI range", [bmin, bmax], f"reaches < {BMI_SPAN[0]} and > {BMI_SPAN[1]}", bmin < BMI_SPAN[0] and bmax > BMI_SPAN[1])
     r.figures["joint_regressor_heldout_error_mm"] = t.meta.get("joint_regressor_heldout_error_mm")
     return r
+
+
+# How far a template derived on another machine may lie from the shipped one. The
+# derivation runs float32 torch/warp kernels whose rounding depends on the CPU; the
+# differences they leave are far below a millimetre, while any change of the derivation
+# itself (options, anny version) moves the body by millimetres.
+MATCH_TOLERANCE_UM = {"vertices": 20.0, "joints": 20.0, "shape_dirs": 50.0}
+
+
+def compare_templates(t: Template, ref: Template) -> CheckReport:
+    """How ``t`` (e.g. a re-derivation) differs from ``ref`` (the shipped template): the
+    largest vertex, rest-joint and shape-direction differences in micrometres (a shape
+    direction compared up to its sign, per unit beta), and whether topology, skeleton,
+    parts and charts are the same. Checks against MATCH_TOLERANCE_UM."""
+    r = CheckReport()
+    same_topology = t.faces.shape == ref.faces.shape and np.array_equal(t.faces, ref.faces)
+    r.add("same faces", bool(same_topology), "identical", same_topology)
+    if not same_topology or t.vertices.shape != ref.vertices.shape or t.shape_dirs.shape != ref.shape_dirs.shape:
+        return r
+    um = 1e6
+    dv = float(np.abs(t.vertices.astype(np.float64) - ref.vertices).max() * um)
+    dj = float(np.abs(t.joint_template - ref.joint_template).max() * um)
+    a, b = t.shape_dirs.astype(np.float64), ref.shape_dirs.astype(np.float64)
+    ds = np.minimum(np.abs(a - b).reshape(len(a), -1).max(1), np.abs(a + b).reshape(len(a), -1).max(1)) * um
+    tol = MATCH_TOLERANCE_UM
+    r.add("max vertex difference (um)", dv, f"<= {tol['vertices']}", dv <= tol["vertices"])
+    r.add("max rest-joint difference (um)", dj, f"<= {tol['joints']}", dj <= tol["joints"])
+    r.add("max shape-direction difference (um)", float(ds.max()), f"<= {tol['shape_dirs']}", ds.max() <= tol["shape_dirs"])
+    parts = int((t.face_parts != ref.face_parts).sum())
+    r.add("faces with another part", parts, "== 0", parts == 0)
+    duv = float(np.abs(t.corner_uv - ref.corner_uv).max())
+    r.add("max chart (U, V) difference", duv, "<= 1e-3", duv <= 1e-3)
+    r.figures["shape_direction_difference_um"] = [round(float(x), 3) for x in ds]
+    r.figures["content_hashes"] = {"checked": t.content_hash, "reference": ref.content_hash}
+    return r

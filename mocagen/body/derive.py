@@ -22,7 +22,7 @@ from mocagen.body.atlas import build_atlas
 from mocagen.body.atlas_parts import vertex_mirror
 from mocagen.body.shape_space import align_bodies, fit_shape_space, reconstruction_rmse_mm
 from mocagen.body.skeleton import FLIP_PERMUTATION, JOINT_INDEX, JOINT_NAMES, PARENTS, SMPL24_INDEX
-from mocagen.body.template import Template, default_template_path, save_template
+from mocagen.body.template import Template, derived_template_path, save_template
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +141,7 @@ def build_template(out: str | Path | None = None, **options: Any) -> Template:
         vertex_flip=atlas.vertex_flip, smpl24_index=SMPL24_INDEX, meta=meta,
     )  # fmt: skip
     meta["build_seconds"] = round(time.perf_counter() - t0, 1)
-    path = Path(out) if out is not None else default_template_path()
+    path = Path(out) if out is not None else derived_template_path()
     digest = save_template(template, path)
     log.info("template written to %s (sha256 %s..., %.0f s)", path, digest[:12], meta["build_seconds"])
     from mocagen.body.template import load_template

@@ -48,12 +48,30 @@ _MAX_VERTICES = 200_000
 _MAX_MEMBER_BYTES = 2 << 30
 
 
+# The template that ships with mocagen (mocagen/data/), derived once by ``mocagen template
+# build``: the derivation runs anny's torch/warp float kernels, whose low bits differ between
+# CPUs, so every machine uses these bytes rather than its own derivation.
+SHIPPED_TEMPLATE_HASH = "3fb196ec480f921a052cbcfc3949420e71f867fb5a73abc475c99ea2a71cfeb8"
+SHIPPED_TEMPLATE_SHA256 = "2ee61b12f8cd5c27bbc55ed923a5cb44adf7d1668ee8d24acd9e780b4109bc53"
+
+
 def cache_dir() -> Path:
     """``$MOCAGEN_CACHE`` or ``~/.cache/mocagen``."""
     return Path(os.environ.get("MOCAGEN_CACHE") or Path.home() / ".cache" / "mocagen")
 
 
+def shipped_template_path() -> Path:
+    """The template file inside the installed package."""
+    return Path(__file__).resolve().parent.parent / "data" / TEMPLATE_FILENAME
+
+
 def default_template_path() -> Path:
+    """The template every stage uses unless a recipe names its own: the shipped one."""
+    return shipped_template_path()
+
+
+def derived_template_path() -> Path:
+    """Where ``mocagen template build`` writes a re-derived template: the cache."""
     return cache_dir() / TEMPLATE_FILENAME
 
 
@@ -199,8 +217,8 @@ def load_template(path: str | os.PathLike[str] | None = None, verify: bool = Fal
     path = Path(path) if path is not None else default_template_path()
     if not path.exists():
         raise TemplateError(
-            f"{path}: no body template here; build it with 'mocagen template build' "
-            "(needs: pip install 'mocagen[template]') or set MOCAGEN_CACHE"
+            f"{path}: no body template here; reinstall mocagen (it ships one), or derive one with "
+            "'mocagen template build' (needs: pip install 'mocagen[template]')"
         )
     try:
         with zipfile.ZipFile(path) as zf:

@@ -16,19 +16,37 @@ def shapes() -> None:
 @shapes.command("sample")
 @click.option("--n", "n", type=click.IntRange(1, 1_000_000), default=2781, show_default=True, help="Identities.")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--ages", type=click.Choice(["adult", "child", "elder"]), default="adult", show_default=True)
+@click.option("--anny", "from_anny", is_flag=True,
+              help="Sample new bodies from anny (extra 'template') instead of drawing from the shipped population.")
+@click.option("--ages", type=click.Choice(["adult", "child", "elder"]), default="adult", show_default=True,
+              help="Age range of --anny bodies (the shipped population is adult).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Bank file (.npz or .csv).")
 @click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None)
-def sample_cmd(n: int, seed: int, ages: str, out: Path, template_path: Path | None) -> None:
-    """Sample identities from anny and project them onto the template (needs the 'template' extra)."""
+def sample_cmd(n: int, seed: int, from_anny: bool, ages: str, out: Path, template_path: Path | None) -> None:
+    """Draw identities from the shipped population (the same on every machine), or sample
+    new ones from anny with --anny, projected onto the template."""
     from mocagen.body.template import load_template
-    from mocagen.sampling.identities import sample_identity_bank, save_identity_bank
+    from mocagen.sampling.identities import draw_identities, sample_identity_bank, save_identity_bank
 
     t = load_template(template_path)
-    bank = sample_identity_bank(n, seed, t, ages=ages)
+    bank = sample_identity_bank(n, seed, t, ages=ages) if from_anny else draw_identities(n, seed, t)
     save_identity_bank(bank, out)
-    click.echo(f"wrote {out}: {len(bank)} identities")
+    click.echo(f"wrote {out}: {len(bank)} identities ({bank.source})")
     click.echo(_summary(bank))
+
+
+@shapes.command("population")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Population .npz to write.")
+@click.option("--n", "n", type=click.IntRange(1, 200_000), default=20_000, show_default=True, help="Bodies.")
+@click.option("--seed", type=int, default=20191027, show_default=True)
+@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None)
+def population_cmd(out: Path, n: int, seed: int, template_path: Path | None) -> None:
+    """Sample a body population from anny for a template (extra 'template'; ~90 s per 1,000 bodies)."""
+    from mocagen.body.template import load_template
+    from mocagen.sampling.population import derive_population
+
+    t = load_template(template_path)
+    click.echo(f"wrote {derive_population(t, out, n, seed)}: {n} bodies for template {t.content_hash[:12]}")
 
 
 @shapes.command("show")

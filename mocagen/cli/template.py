@@ -13,16 +13,20 @@ def template() -> None:
 
 
 @template.command("build")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Output .npz (default: the cache).")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
+              help="Output .npz (default: $MOCAGEN_CACHE/template-v1.npz; the shipped template is never overwritten).")
 @click.option("--seed", type=int, default=None, help="Population seed (default: the fixed built-in one).")
 @click.option("--n-fit", type=int, default=None, help="Bodies the PCA is fitted on (default 1500).")
 @click.option("--force", is_flag=True, help="Rebuild even if the file exists.")
 def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool) -> None:
-    """Derive the template from anny (needs the 'template' extra; a few minutes)."""
-    from mocagen.body.derive import build_template
-    from mocagen.body.template import default_template_path, load_template
+    """Re-derive the template from anny (needs the 'template' extra; a few minutes).
 
-    path = out or default_template_path()
+    Builds use the template that ships with mocagen; a derived one is used where a recipe
+    names it (sources.template). 'mocagen template check FILE' compares it with the shipped one."""
+    from mocagen.body.derive import build_template
+    from mocagen.body.template import derived_template_path, load_template
+
+    path = out or derived_template_path()
     if path.exists() and not force:
         t = load_template(path)
         click.echo(f"{path}: template exists ({t.content_hash[:12]}); use --force to rebuild")
@@ -41,18 +45,25 @@ def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--n-heldout", type=int, default=200, show_default=True, help="New bodies to measure (0: use the build record).")
 def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
-    """Recompute the template's figures; exit 1 when one misses its bound."""
-    from mocagen.body.check import check_template
-    from mocagen.body.template import load_template
+    """Recompute the template's figures; exit 1 when one misses its bound. A FILE other
+    than the shipped template is also compared with the shipped one (micrometres)."""
+    from mocagen.body.check import Check, check_template, compare_templates
+    from mocagen.body.template import load_template, shipped_template_path
     from mocagen.cli.jsonout import JsonOutput
 
     with JsonOutput(as_json) as out:  # anny brings Warp, whose banner goes to stderr
         t = load_template(file, verify=True)
         report = check_template(t, n_heldout=n_heldout)
+        shipped = load_template(shipped_template_path())
+        versus = compare_templates(t, shipped) if file is not None and t.content_hash != shipped.content_hash else None
+        if versus is not None:
+            report.checks += [Check(f"vs shipped: {c.name}", c.value, c.bound, c.ok) for c in versus.checks]
+            report.figures["vs_shipped"] = versus.figures
         if as_json:
             out.emit(report.as_dict(), indent=1, default=float)
     if not as_json:
-        click.echo(f"template {t.content_hash[:12]} ({report.figures['heldout_source']})")
+        same = "the shipped template" if t.content_hash == shipped.content_hash else f"shipped: {shipped.content_hash[:12]}"
+        click.echo(f"template {t.content_hash[:12]} ({same}; {report.figures['heldout_source']})")
         for c in report.checks:
             value = c.value if not isinstance(c.value, float) else f"{c.value:.4g}"
             click.echo(f"  {'ok ' if c.ok else 'BAD'} {c.name}: {value}  [{c.bound}]")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import itertools
 import json
 import logging
 import os
@@ -21,16 +22,18 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.body.template import Template, cache_dir
+from mocagen.body.template import Template, cache_dir, load_template
 from mocagen.errors import InputFileError, RecipeError
 from mocagen.files import sha256_file, write_atomic
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.identities import (
     IdentityBank,
+    draw_identities,
     load_identity_bank,
     sample_identity_bank,
     save_identity_bank,
 )
+from mocagen.sampling.population import fits_population
 from mocagen.sampling.split import derive_rng
 
 BUILTIN_SYNTH = "builtin:synth"
@@ -42,7 +45,7 @@ _MAX_MANIFEST_BYTES = 64 << 20
 
 @dataclass(frozen=True)
 class MotionInput:
-    """One motion file: ``id`` (path relative to the motion root, posix), ``path``
+    """One motion file: ``id`` (resolve_motions: what the recipe names it, posix), ``path``
     (absolute), ``expected_sha256`` (from a manifest, or None)."""
 
     id: str
@@ -71,9 +74,9 @@ def synth_motions(out_dir: Path) -> Path:
     return out_dir
 
 
-def generated_motions(spec: str, origin: str) -> list[Path]:
-    """``builtin:synth:N[:SEED]``: clips 0 .. N-1 of generated motion set SEED (default 0),
-    written on first use into ``$MOCAGEN_CACHE/synth/v<generator version>-seed<SEED>/``."""
+def generated_motions(spec: str, origin: str) -> tuple[int, list[Path]]:
+    """``builtin:synth:N[:SEED]``: SEED (default 0) and clips 0 .. N-1 of generated motion
+    set SEED, written on first use into ``$MOCAGEN_CACHE/synth/v<generator version>-seed<SEED>/``."""
     from mocagen.motion import synth_gen
 
     parts = spec.split(":")[2:]
@@ -85,7 +88,7 @@ def generated_motions(spec: str, origin: str) -> list[Path]:
         raise RecipeError(f"{origin}: sources.motions: expected 'builtin:synth:N' or 'builtin:synth:N:SEED' "
                           f"with N >= 1, found {spec!r}")  # fmt: skip
     folder = cache_dir() / "synth" / f"v{synth_gen.GENERATOR_VERSION}-seed{seed}"
-    return synth_gen.write_generated(folder, count, seed, workers=os.cpu_count() or 1, skip_existing=True)
+    return seed, synth_gen.write_generated(folder, count, seed, workers=os.cpu_count() or 1, skip_existing=True)
 
 
 def resolve_input_path(recipe: Recipe, path: str) -> Path:
@@ -102,48 +105,76 @@ def resolve_input_path(recipe: Recipe, path: str) -> Path:
 
 
 def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
-    """All motion inputs of a recipe, sorted by id. Raises RecipeError when nothing matches."""
+    """All motion inputs of a recipe, sorted by id. Raises RecipeError when nothing matches.
+
+    Sequence ids come from what the recipe names, never from where files live: a glob's
+    files are named by their path relative to the glob's fixed folder (or to
+    ``sources.motion_root``), built-in clips as ``builtin:synth/NAME`` and generated ones as
+    ``builtin:synth:SEED/NAME``. Where two files get one id, both ids carry the file's
+    sha256 (``ID@sha256:0123456789ab``). Ids, and so the split, stay the same when the
+    cache, the working directory or the data folder moves."""
     src = recipe.sources
     origin = recipe.source_path
     if src.motion_manifest:
         return _read_motion_manifest(resolve_input_path(recipe, src.motion_manifest), out_dir, origin)
-    files: list[Path] = []
+    root = Path(os.path.expanduser(src.motion_root)).resolve() if src.motion_root else None
+    named: list[tuple[str, Path]] = []
     for pattern in src.optional_motions:
         matched = _glob_motions(pattern)
         if not matched:
             logging.getLogger(__name__).info("%s: sources.optional_motions: nothing matches %r", origin, pattern)
-        files += matched
+        named += _named_by_glob(matched, root or _glob_root(pattern), origin)
     for pattern in src.motions:
         if pattern == BUILTIN_SYNTH:
-            files += sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))
+            named += [(f"{BUILTIN_SYNTH}/{p.name}", p) for p in sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))]
             continue
         if pattern.startswith(BUILTIN_SYNTH + ":"):
-            files += generated_motions(pattern, origin)
+            seed, files = generated_motions(pattern, origin)
+            named += [(f"{BUILTIN_SYNTH}:{seed}/{p.name}", p) for p in files]
             continue
         matched = _glob_motions(pattern)
         if not matched:
             raise RecipeError(f"{origin}: sources.motions: expected files matching {pattern!r} "
                               f"(suffix {', '.join(MOTION_SUFFIXES)}), found none; point it at your files with "
                               "--set sources.motions='/data/mixamo/**/*.fbx'")
-        files += matched
-    files = sorted({p.resolve() for p in files})
-    root = Path(os.path.expanduser(src.motion_root)).resolve() if src.motion_root else _common_root(files)
-    if not all(p.is_relative_to(root) for p in files):
-        raise RecipeError(f"{origin}: sources.motion_root: expected a folder holding every motion file, "
-                          f"found {str(root)!r} (leave it out to use their common parent)")
-    out = [MotionInput(id=p.relative_to(root).as_posix(), path=str(p)) for p in files]
+        named += _named_by_glob(matched, root or _glob_root(pattern), origin)
+    return _unique_ids(named)
+
+
+def _named_by_glob(files: list[Path], root: Path, origin: str) -> list[tuple[str, Path]]:
+    out = []
+    for p in sorted({f.resolve() for f in files}):
+        if not p.is_relative_to(root):
+            raise RecipeError(f"{origin}: sources.motion_root: expected a folder holding every motion file, "
+                              f"found {str(root)!r}, which does not hold {str(p)!r} (leave it out to name files by their glob)")
+        out.append((p.relative_to(root).as_posix(), p))
+    return out
+
+
+def _glob_root(pattern: str) -> Path:
+    """The fixed folder of a glob: its leading components without a wildcard
+    (``../data/mixamo/**/*.fbx`` -> ``../data/mixamo``), resolved."""
+    parts = Path(os.path.expanduser(pattern)).parts
+    fixed = list(itertools.takewhile(lambda c: not glob.has_magic(c), parts[:-1]))
+    return Path(*fixed).resolve() if fixed else Path.cwd().resolve()
+
+
+def _unique_ids(named: list[tuple[str, Path]]) -> list[MotionInput]:
+    """One input per file (the first name a file got), ids made unique by sha256; sorted by id."""
+    by_path: dict[Path, str] = {}
+    for ident, p in named:
+        by_path.setdefault(p.resolve(), ident)
+    count: dict[str, int] = {}
+    for ident in by_path.values():
+        count[ident] = count.get(ident, 0) + 1
+    out = [MotionInput(id=ident if count[ident] == 1 else f"{ident}@sha256:{sha256_file(p)[:12]}", path=str(p))
+           for p, ident in by_path.items()]  # fmt: skip
     return sorted(out, key=lambda m: m.id)
 
 
 def _glob_motions(pattern: str) -> list[Path]:
     matched = [Path(p) for p in glob.glob(os.path.expanduser(pattern), recursive=True)]
     return [p for p in matched if p.is_file() and p.suffix.lower() in MOTION_SUFFIXES]
-
-
-def _common_root(files: list[Path]) -> Path:
-    if not files:
-        return Path.cwd()
-    return Path(os.path.commonpath([str(p.parent) for p in files]))
 
 
 def _read_motion_manifest(path: Path, out_dir: Path, origin: str) -> list[MotionInput]:
@@ -241,9 +272,16 @@ def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_di
 
 
 def _sampled_bank(n: int, seed: int, template: Template | None, out_dir: Path | None) -> IdentityBank:
-    """sample_identity_bank through a cache file in OUT/inputs (sampling needs anny + torch)."""
+    """``{sample: N, seed: S}``: N bodies of the shipped population (draw_identities), the
+    same on every machine. A template of one's own has no shipped population: its bodies
+    are sampled from anny (needs the 'template' extra), cached in OUT/inputs."""
+    template = template if template is not None else load_template()
+    if fits_population(template):
+        return draw_identities(n, seed, template)
+    logging.getLogger(__name__).info("template %s has no shipped population: sampling %d bodies from anny",
+                                     template.content_hash[:12], n)
     cached = None
-    if out_dir is not None and template is not None:
+    if out_dir is not None:
         cached = out_dir / "inputs" / f"identities-n{n}-seed{seed}-{template.content_hash[:12]}.npz"
         if cached.is_file():
             return load_identity_bank(cached)

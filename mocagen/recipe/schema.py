@@ -226,5 +226,11 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "output.compression.codec": CODECS,
 }
 CHANNEL_CHOICES = CHANNELS
-# Keys that do not change the dataset's content and are left out of the recipe hash.
-NON_CONTENT_KEYS: tuple[str, ...] = ("parallel", "output.dir", "strict", "name", "source_path")
+# Keys that do not change the dataset's content and are left out of the recipe hash. Where
+# inputs live is one of them: what they hold enters the plan hash through the inputs
+# (sequence ids, sha256s, split, betas) and the template's content hash.
+NON_CONTENT_KEYS: tuple[str, ...] = (
+    "parallel", "output.dir", "strict", "name", "source_path",
+    "sources.motions", "sources.optional_motions", "sources.motion_root", "sources.motion_manifest",
+    "sources.template", "sources.identities.path", "split.lists",
+)

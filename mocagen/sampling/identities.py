@@ -152,6 +152,15 @@ def save_identity_bank(bank: IdentityBank, path: str | os.PathLike[str]) -> Path
     return path
 
 
+def draw_identities(n: int, seed: int, template: Any, id_prefix: str = "id") -> IdentityBank:
+    """``n`` identities drawn from the shipped population with ``np.random.default_rng(seed)``:
+    numpy only, the same betas on every machine (mocagen.sampling.population)."""
+    from mocagen.sampling.population import draw_population
+
+    ids, betas, meta = draw_population(n, seed, template, id_prefix)
+    return IdentityBank(ids, betas, meta, template.content_hash, f"population draw n={n} seed={seed}")
+
+
 def sample_identity_bank(n: int, seed: int, template: Any, ages: str = "adult", id_prefix: str = "id") -> IdentityBank:
     """Sample ``n`` bodies from anny (population.sample_population) and project them onto
     the template's shape space. Stature, mass and BMI are measured on the projected body

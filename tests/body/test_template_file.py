@@ -65,3 +65,37 @@ def test_missing_damaged_and_wrong_version(tmp_path, template):
     with pytest.raises(TemplateError, match="hash mismatch"):
         load_template(p, verify=True)
     assert zipfile.is_zipfile(p)
+
+
+def test_shipped_template_is_the_pinned_file(template) -> None:  # type: ignore[no-untyped-def]
+    from mocagen.body.template import SHIPPED_TEMPLATE_HASH, SHIPPED_TEMPLATE_SHA256, load_template, shipped_template_path
+    from mocagen.files import sha256_file
+
+    path = shipped_template_path()
+    assert path.parent.name == "data" and path.parent.parent.name == "mocagen"
+    assert sha256_file(path) == SHIPPED_TEMPLATE_SHA256
+    assert load_template(path, verify=True).content_hash == SHIPPED_TEMPLATE_HASH == template.content_hash
+
+
+def test_compare_templates_reports_micrometres(template) -> None:  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    import numpy as np
+
+    from mocagen.body.check import compare_templates
+
+    same = compare_templates(template, template)
+    assert same.ok and [c.value for c in same.checks[1:4]] == [0.0, 0.0, 0.0]
+    dirs = template.shape_dirs.copy()
+    dirs[7] *= -1  # a PCA component's sign is arbitrary: not a difference
+    dirs[3, 100, 1] += 40e-6
+    verts = template.vertices.copy()
+    verts[5, 0] += 30e-6
+    moved = dataclasses.replace(template, vertices=verts, shape_dirs=dirs)
+    r = compare_templates(moved, template)
+    by_name = {c.name: c for c in r.checks}
+    assert by_name["max vertex difference (um)"].value == pytest.approx(30.0, abs=0.5)
+    assert not by_name["max vertex difference (um)"].ok  # 20 um tolerance
+    assert by_name["max shape-direction difference (um)"].value == pytest.approx(40.0, abs=0.5)
+    assert by_name["max shape-direction difference (um)"].ok  # 50 um tolerance
+    assert not r.ok and np.argmax(r.figures["shape_direction_difference_um"]) == 3

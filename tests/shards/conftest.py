@@ -14,9 +14,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "recipes" / "smoke.yaml"
 
 
-def build_smoke(out: Path) -> subprocess.CompletedProcess:
-    """recipes/smoke.yaml, 4 frames a clip, 1 serial worker, this checkout's mocagen."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+def build_smoke(out: Path, env_extra: dict[str, str] | None = None) -> subprocess.CompletedProcess:
+    """recipes/smoke.yaml, 4 frames a clip, 1 serial worker, this checkout's mocagen
+    (``env_extra``: environment variables to set for the build)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env_extra or {})}
     args = [sys.executable, "-m", "mocagen", "build", str(SMOKE), "--no-progress", "--set", f"output.dir={out}",
             "--set", "sampling.max_frames=4", "--workers", "1", "--backend", "serial"]
     proc = subprocess.run(args, capture_output=True, text=True, env=env)
@@ -37,3 +38,9 @@ def smoke_build(tmp_path_factory: pytest.TempPathFactory, template: Any) -> Path
     out = tmp_path_factory.mktemp("smoke") / "smoke"
     build_smoke(out)
     return out
+
+
+@pytest.fixture(scope="session")
+def smoke_builder() -> Any:
+    """build_smoke itself, for tests that build under other settings."""
+    return build_smoke

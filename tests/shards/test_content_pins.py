@@ -1,6 +1,7 @@
-"""Every dataset array of a fixed smoke build is pinned by a content hash recorded from
-the code before the channel registry / self-describing-shards refactor (issue 12): a
-refactor that changes one value, dtype or shape of any array of any shard fails here.
+"""Every dataset array of a fixed smoke build is pinned by a content hash: a change of one
+value, dtype or shape of any array of any shard fails here, on any machine, and under
+each setting of the knobs that take other code paths on other CPUs (OpenBLAS kernels,
+llvmpipe's vector width, thread counts, EGL or OSMesa).
 
 The hash is over the decoded array (dtype, shape, bytes; strings as UTF-8), not the
 file bytes, so new file attributes do not change it.
@@ -18,10 +19,7 @@ import pytest
 pytestmark = pytest.mark.gl
 
 # shard -> dataset -> first 16 hex digits of content_hash (recipes/smoke.yaml,
-# sampling.max_frames=4, 1 serial worker). Recorded at 85fb90b before the issue-12
-# refactor; re-recorded once for per-body grounding (issue 13, body/ground.py), which
-# moves root_translation and so every array derived from it (pose, shape, R, t, the
-# clip tables and indices stayed as they were).
+# sampling.max_frames=4, 1 serial worker, the shipped template).
 PINS: dict[str, dict[str, str]] = {
     "test-00000.h5": {
         "K": "7767a228eff5026b",
@@ -136,6 +134,27 @@ def test_every_dataset_array_matches_its_pin(built: dict[str, dict[str, str]]) -
         changed = {k: (want[k], got[k]) for k in want if got[k] != want[k]}
         assert not changed, f"{shard}: arrays changed: {changed}"
     assert [len(v) for v in PINS.values()] == [31, 31]  # 25 per-frame fields + 6 clip fields, each shard
+
+
+# Settings that take other code paths, as another CPU or machine would. The shipped template
+# and population take the derivation (torch/warp kernels) out of the build.
+KNOBS: dict[str, dict[str, str]] = {
+    "openblas-skylakex-1-thread": {"OPENBLAS_CORETYPE": "SkylakeX", "OMP_NUM_THREADS": "1"},
+    "openblas-zen": {"OPENBLAS_CORETYPE": "Zen"},
+    "llvmpipe-128-bit": {"LP_NATIVE_VECTOR_WIDTH": "128"},
+    "osmesa-128-bit": {"MOCAGEN_GL": "osmesa", "LP_NATIVE_VECTOR_WIDTH": "128", "OMP_NUM_THREADS": "2"},
+    "numpy-without-avx512-avx2": {"NPY_DISABLE_CPU_FEATURES": "AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR AVX2 FMA3"},
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("knob", sorted(KNOBS))
+def test_pins_hold_under_every_knob(knob: str, smoke_build: Path, smoke_builder: Any, tmp_path: Path) -> None:  # noqa: ARG001
+    out = tmp_path / "smoke"
+    smoke_builder(out, KNOBS[knob])
+    got = build_hashes(out)
+    changed = {f"{s}:{k}" for s, want in PINS.items() for k in want if got.get(s, {}).get(k) != want[k]}
+    assert not changed, f"{knob}: arrays changed: {sorted(changed)}"
 
 
 def test_content_hash_sees_one_changed_value(tmp_path: Path) -> None:
