@@ -151,7 +151,7 @@ def test_recipe_source_builds_the_set_once_into_the_cache(tmp_path: Path, monkey
     monkeypatch.setenv("MOCAGEN_CACHE", str(tmp_path / "cache"))
     raw = {"sources": {"motions": "builtin:synth:5:7", "identities": {"random": 4}}, "sampling": {"shapes_per_sequence": 2}}
     motions = resolve_motions(recipe_from_dict(raw), tmp_path / "out")
-    assert [m.id for m in motions] == [f"synth-7-{i:05d}.bvh" for i in range(5)]
+    assert [m.id for m in motions] == [f"builtin:synth:7/synth-7-{i:05d}.bvh" for i in range(5)]
     folder = tmp_path / "cache" / "synth" / "v1-seed7"
     assert all(Path(m.path).parent == folder for m in motions)
     mtimes = [Path(m.path).stat().st_mtime_ns for m in motions]
