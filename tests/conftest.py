@@ -25,6 +25,12 @@ def template():
     from mocagen.body.template import default_template_path, load_template
 
     path = default_template_path()
+    v1 = path.with_name("template-v1.npz")
+    if not path.exists() and v1.exists():  # same body, charts rebuilt in DensePose's layout
+        from mocagen.body.atlas import rechart
+        from mocagen.body.template import save_template
+
+        save_template(rechart(load_template(v1)), path)
     if not path.exists():
         try:
             from mocagen.body.derive import build_template

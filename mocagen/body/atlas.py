@@ -40,6 +40,7 @@ part and the (U, V) of the nearest skin vertex; they are not charts of their own
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -47,6 +48,15 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from mocagen.body import uv as uvlib
+from mocagen.body.atlas_layout import (
+    ATLAS_VERSION,
+    HAND_PARTS,
+    apply_uv_flip,
+    glove_chart,
+    orient_chart,
+    uv_flip_table,
+    v1_uv_flip,
+)
 from mocagen.body.atlas_parts import (
     JOINT_INDEX,
     NUM_PARTS,
@@ -62,10 +72,11 @@ from mocagen.body.atlas_parts import (
     vertex_mirror,
 )  # fmt: skip
 from mocagen.body.atlas_report import atlas_failures, atlas_report
+from mocagen.body.template import Template, template_hash
 from mocagen.errors import TemplateError
 
-__all__ = ["Atlas", "PART_FLIP", "PART_NAMES", "TORSO_PARTS", "NUM_PARTS", "SEGMENTS", "atlas_failures", "atlas_report",
-           "build_atlas", "build_corner_uv", "flip_iuv"]  # fmt: skip
+__all__ = ["ATLAS_VERSION", "Atlas", "PART_FLIP", "PART_NAMES", "TORSO_PARTS", "NUM_PARTS", "SEGMENTS", "atlas_failures", "atlas_report",
+           "build_atlas", "build_corner_uv", "flip_iuv", "rechart", "v1_uv_flip"]  # fmt: skip
 
 
 @dataclass
@@ -73,14 +84,18 @@ class Atlas:
     """The IUV atlas of a template.
 
     face_parts: (F,) uint8 part 1..24; corner_uv: (F, 3, 2) float32 (U, V) in [0, 1] per face
-    corner; vertex_flip: (V,) int64 mirror vertex; part_flip: (25,) int64 label permutation
-    of a mirror (PART_FLIP); report: atlas_report() of the result.
+    corner; vertex_flip: (V,) int64 mirror vertex; uv_flip: (25, 2, 3) float32 per-part
+    affine (U, V) map of a mirror (atlas_layout.uv_flip_table); part_flip: (25,) int64 label
+    permutation of a mirror (PART_FLIP); version: the chart layout (ATLAS_VERSION);
+    report: atlas_report() of the result.
     """
 
     face_parts: np.ndarray
     corner_uv: np.ndarray
     vertex_flip: np.ndarray
+    uv_flip: np.ndarray
     part_flip: np.ndarray = field(default_factory=lambda: PART_FLIP.copy())
+    version: int = ATLAS_VERSION
     report: dict[str, Any] = field(default_factory=dict)
 
 
@@ -144,26 +159,17 @@ def _normalize(corner_uv: np.ndarray, centre_u: float | None, margin: float = 0.
     return 0.5 + (corner_uv - centre) * scale
 
 
-def build_corner_uv(
-    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, joints: np.ndarray, vertex_flip: np.ndarray
+def _conformal_uv(
+    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, joints: np.ndarray, vertex_flip: np.ndarray,
+    skin: np.ndarray, mirror: np.ndarray, corner: np.ndarray,
 ) -> np.ndarray:
-    """(F, 3, 2) float32 corner uv: a conformal chart per torso/left part, copied to the right
-    parts through the mirror faces. Faces of closed extra shells (eyeballs, teeth) take the
-    uv of the nearest skin vertex of their part."""
-    skin = skin_faces(faces)
-    mirror, corner = mirror_corners(faces, vertex_flip)
+    """(F, 3, 2) float64 conformal charts of the skin faces, V along each part: computed on
+    the torso and left parts, copied to the right parts through the mirror faces."""
     out = np.zeros((len(faces), 3, 2), dtype=np.float64)
     primary = _primary_parts()
     for part in primary:
         mask = (face_parts == part) & skin
         out[mask] = _chart(vertices, faces[mask], part, joints, vertex_flip)
-        extra = (face_parts == part) & ~skin
-        if extra.any():
-            vertex_uv = np.zeros((len(vertices), 2))
-            vertex_uv[faces[mask].ravel()] = out[mask].reshape(-1, 2)
-            own = np.unique(faces[mask])
-            near = own[cKDTree(vertices[own]).query(vertices[faces[extra]].reshape(-1, 3))[1]]
-            out[extra] = vertex_uv[near].reshape(-1, 3, 2)
     rest = ~np.isin(face_parts, primary)
     if (mirror[rest] < 0).any():
         raise TemplateError(
@@ -171,7 +177,54 @@ def build_corner_uv(
             "the atlas needs a left/right symmetric mesh"
         )
     out[rest] = out[mirror[rest][:, None], corner[rest]]
-    return np.clip(out, 0.0, 1.0).astype(np.float32)
+    return out
+
+
+def _extra_shell_uv(vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, skin: np.ndarray,
+                    uv: np.ndarray, parts: list[int]) -> None:
+    """Faces of closed extra shells (eyeballs, teeth) of ``parts`` take, in place, the uv
+    of the nearest skin vertex of their part."""
+    for part in parts:
+        mask = (face_parts == part) & skin
+        extra = (face_parts == part) & ~skin
+        if extra.any():
+            vertex_uv = np.zeros((len(vertices), 2))
+            vertex_uv[faces[mask].ravel()] = uv[mask].reshape(-1, 2)
+            own = np.unique(faces[mask])
+            near = own[cKDTree(vertices[own]).query(vertices[faces[extra]].reshape(-1, 3))[1]]
+            uv[extra] = vertex_uv[near].reshape(-1, 3, 2)
+
+
+def build_corner_uv(
+    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, joints: np.ndarray, vertex_flip: np.ndarray,
+    version: int = ATLAS_VERSION,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(F, 3, 2) float32 corner uv and the (25, 2, 3) uv flip table (``uv_flip_table``).
+
+    version 2 (DensePose's layout, atlas_layout): each skin chart is the part's conformal
+    chart oriented and spanned as LAYOUT says, hands opened as gloves. version 1: the
+    conformal charts as they are, V along every part, right charts mirror copies of the
+    left. Closed extra shells take the uv of the nearest skin vertex of their part (torso
+    and left parts; the right parts' through the mirror)."""
+    skin = skin_faces(faces)
+    mirror, corner = mirror_corners(faces, vertex_flip)
+    out = _conformal_uv(vertices, faces, face_parts, joints, vertex_flip, skin, mirror, corner)
+    if version == 2:
+        for part in range(1, NUM_PARTS + 1):
+            m = (face_parts == part) & skin
+            if part in HAND_PARTS:
+                out[m] = glove_chart(part, vertices, faces[m], joints)
+            else:
+                out[m] = orient_chart(part, out[m], vertices[faces[m]], joints, symmetric=part in TORSO_PARTS)
+    elif version != 1:
+        raise ValueError(f"atlas version: expected 1 or 2, found {version}")
+    table = uv_flip_table(faces, face_parts, out, vertex_flip, use=skin)
+    primary = _primary_parts()
+    _extra_shell_uv(vertices, faces, face_parts, skin, out, primary)
+    rest = ~np.isin(face_parts, primary) & ~skin
+    src = out[mirror[rest][:, None], corner[rest]]
+    out[rest] = apply_uv_flip(src, face_parts[rest], table)
+    return np.clip(out, 0.0, 1.0).astype(np.float32), table
 
 
 def _checked_flip(vertices: np.ndarray, faces: np.ndarray, vertex_flip: np.ndarray | None) -> np.ndarray:
@@ -195,6 +248,7 @@ def build_atlas(
     skin_weights: np.ndarray,
     joints: np.ndarray,
     vertex_flip: np.ndarray | None = None,
+    version: int = ATLAS_VERSION,
 ) -> Atlas:
     """The DensePose-style atlas of a left/right symmetric template.
 
@@ -205,6 +259,8 @@ def build_atlas(
         vertex_flip: (V,) mirror vertex of each vertex; default: the nearest vertex of the
         x-mirrored mesh. The mesh is symmetrized through it first (v + mirror(v[flip])) / 2,
         so a body that is symmetric only up to a fraction of a millimetre gets exact tables.
+        version: 2, DensePose's chart layout (atlas_layout); 1, the conformal charts with V
+        along every part (what templates of format 1 hold).
     Returns:
         Atlas; deterministic (no randomness).
     Raises:
@@ -217,27 +273,48 @@ def build_atlas(
     sym = 0.5 * (vertices + vertices[vertex_flip] * np.array([-1.0, 1.0, 1.0]))
     weights = np.asarray(skin_weights, np.float64)
     parts = assign_parts(sym, faces, weights, joints, vertex_flip)
-    corner_uv = build_corner_uv(sym, faces, parts, joints, vertex_flip)
+    corner_uv, uv_flip = build_corner_uv(sym, faces, parts, joints, vertex_flip, version)
     face_parts = parts.astype(np.uint8)
-    report = atlas_report(vertices, faces, face_parts, corner_uv, vertex_flip)
-    return Atlas(face_parts, corner_uv, vertex_flip, PART_FLIP.copy(), report)
+    report = atlas_report(vertices, faces, face_parts, corner_uv, vertex_flip, uv_flip)
+    return Atlas(face_parts, corner_uv, vertex_flip, uv_flip.astype(np.float32), PART_FLIP.copy(), version, report)
 
 
-def flip_iuv(iuv: np.ndarray) -> np.ndarray:
+def rechart(template: Template, version: int = ATLAS_VERSION) -> Template:
+    """The template with its atlas rebuilt (parts, charts, flip tables) from its own geometry
+    (rest vertices, faces, skin weights, rest joints, vertex_flip): same body, new
+    face_parts / corner_uv / uv_flip / atlas_version, meta["atlas"] the new report, and
+    its content hash. numpy + scipy only; deterministic. ``mocagen template build``
+    makes its atlas this way, so rechart of a format-1 template gives the same file."""
+    atlas = build_atlas(template.vertices, template.faces, template.skin_matrix.toarray(),
+                        template.joint_template, template.vertex_flip, version)  # fmt: skip
+    out = dataclasses.replace(
+        template, face_parts=atlas.face_parts, corner_uv=atlas.corner_uv, uv_flip=atlas.uv_flip,
+        part_flip=atlas.part_flip, vertex_flip=atlas.vertex_flip, atlas_version=version,
+        meta={**template.meta, "atlas": atlas.report}, content_hash="",
+    )  # fmt: skip
+    return dataclasses.replace(out, content_hash=template_hash(out))
+
+
+def flip_iuv(iuv: np.ndarray, uv_flip: np.ndarray) -> np.ndarray:
     """Horizontal mirror of 8-bit IUV images (..., H, W, 3) uint8 (channels I, U*255, V*255),
-    one image or a batch.
+    one image or a batch, through a template's ``uv_flip`` (25, 2, 3) table.
 
-    x -> W - 1 - x; I -> PART_FLIP[I]; on the torso (I in 1, 2) U -> 255 - U; V unchanged.
-    Exact for images whose U, V were rounded (not truncated) to 8 bits.
+    x -> W - 1 - x; I -> PART_FLIP[I]; (U, V) -> uv_flip[I'] @ (U, V, 1) on the new label I'
+    (axis swaps and reflections: U -> 255 - U and the like, exact in 8 bits).
     """
     iuv = np.asarray(iuv)
     if iuv.ndim < 3 or iuv.shape[-1] != 3 or iuv.dtype != np.uint8:
         raise ValueError(f"flip_iuv: expected (..., H, W, 3) uint8 IUV, found {iuv.shape} {iuv.dtype}")
     if iuv[..., 0].max(initial=0) > NUM_PARTS:
         raise ValueError(f"flip_iuv: part labels above {NUM_PARTS} (found {int(iuv[..., 0].max())})")
+    table = np.rint(np.asarray(uv_flip, np.float64) * np.array([1.0, 1.0, 255.0])).astype(np.int64)
+    if table.shape != (NUM_PARTS + 1, 2, 3):
+        raise ValueError(f"flip_iuv: uv_flip: expected a (25, 2, 3) table, found {table.shape}")
     out = iuv[..., ::-1, :].copy()
-    labels = out[..., 0]
-    torso = np.isin(labels, TORSO_PARTS)
-    out[..., 1][torso] = 255 - out[..., 1][torso]
-    out[..., 0] = PART_FLIP[labels].astype(np.uint8)
+    labels = PART_FLIP[out[..., 0]]
+    m = table[labels]  # (..., 2, 3) on the 0..255 scale
+    uv = out[..., 1:].astype(np.int64)
+    new = (m[..., :2] * uv[..., None, :]).sum(-1) + m[..., 2]  # (..., 2)
+    out[..., 0] = labels.astype(np.uint8)
+    out[..., 1:] = np.clip(new, 0, 255).astype(np.uint8)
     return out

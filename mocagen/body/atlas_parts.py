@@ -314,11 +314,3 @@ def mirror_corners(faces: np.ndarray, vertex_flip: np.ndarray) -> tuple[np.ndarr
     other = faces[np.maximum(mirror, 0)]  # (F, 3)
     corner = np.argmax(other[:, None, :] == target[:, :, None], axis=2)
     return mirror, corner
-
-
-def mirrored_uv(corner_uv: np.ndarray, face_parts: np.ndarray) -> np.ndarray:
-    """The uv a mirror image must show: U -> 1 - U on the torso, unchanged elsewhere."""
-    out = corner_uv.astype(np.float64).copy()
-    torso = np.isin(face_parts, TORSO_PARTS)
-    out[torso, :, 0] = 1.0 - out[torso, :, 0]
-    return out

@@ -9,12 +9,12 @@ from typing import Any
 import numpy as np
 
 from mocagen.body import uv as uvlib
+from mocagen.body.atlas_layout import apply_uv_flip
 from mocagen.body.atlas_parts import (
     NUM_PARTS,
     PART_FLIP,
     PART_NAMES,
     mirror_corners,
-    mirrored_uv,
     skin_faces,
 )
 
@@ -41,9 +41,11 @@ def _part_figures(part: int, faces: np.ndarray, corner_uv: np.ndarray, distortio
 
 
 def atlas_report(
-    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, vertex_flip: np.ndarray
+    vertices: np.ndarray, faces: np.ndarray, face_parts: np.ndarray, corner_uv: np.ndarray, vertex_flip: np.ndarray,
+    uv_flip: np.ndarray,
 ) -> dict[str, Any]:
-    """Figures of an atlas, JSON-able. Topology, orientation and distortion are measured
+    """Figures of an atlas, JSON-able; ``uv_flip`` (25, 2, 3) its mirror table (the mirror
+    error is how far a corner's uv is from its mirror corner's mapped through it). Topology, orientation and distortion are measured
     on the skin (largest shell); ``extra_shell_faces`` counts the faces left out.
 
     Keys: parts {I: {name, faces, components, euler, boundary_loops, pinches, disc,
@@ -67,8 +69,8 @@ def atlas_report(
     }
     mirror, corner = mirror_corners(faces, vertex_flip)
     has = mirror >= 0
-    want = mirrored_uv(corner_uv, face_parts)[has]
-    got = corner_uv[mirror[has][:, None], corner[has]]
+    want = corner_uv[has]
+    got = apply_uv_flip(corner_uv[mirror[has][:, None], corner[has]], face_parts[has], np.asarray(uv_flip, np.float64))
     return {
         "parts": parts,
         "empty_parts": [p for p, r in parts.items() if r["faces"] == 0],

@@ -80,7 +80,7 @@ def check_template(t: Template, n_heldout: int = 200, seed: int = 7) -> CheckRep
     wsum = t.skin_weights.sum(axis=1)
     r.add("skin weight row sums", float(np.abs(wsum - 1).max()), "|sum - 1| <= 1e-5", np.abs(wsum - 1).max() <= 1e-5)
     # 2. Atlas.
-    at = atlas_report(t.vertices, t.faces, t.face_parts, t.corner_uv, t.vertex_flip)
+    at = atlas_report(t.vertices, t.faces, t.face_parts, t.corner_uv, t.vertex_flip, t.uv_flip)
     r.figures["atlas"] = at
     parts_present = sorted(int(p) for p in np.unique(t.face_parts))
     r.add("parts", len(parts_present), "== 24 (1..24)", parts_present == list(range(1, 25)))

@@ -3,7 +3,7 @@
 Steps: load anny (anny_source) -> merge its 104 bones' skin weights onto our 58 joints ->
 sample a body population (population) -> align and fit the 50-component PCA shape space
 (shape_space) -> fit the joint and keypoint regressors (regressors) -> build the IUV
-atlas on the mean body (atlas) -> measure everything on held-out bodies -> write the
+atlas from the template's own arrays (atlas.rechart) -> measure everything on held-out bodies -> write the
 template file (template).
 """
 
@@ -18,8 +18,8 @@ import numpy as np
 
 from mocagen import __version__
 from mocagen.body import anny_source, population, regressors
-from mocagen.body.atlas import build_atlas
-from mocagen.body.atlas_parts import vertex_mirror
+from mocagen.body.atlas import rechart
+from mocagen.body.atlas_parts import PART_FLIP, vertex_mirror
 from mocagen.body.shape_space import align_bodies, fit_shape_space, reconstruction_rmse_mm
 from mocagen.body.skeleton import FLIP_PERMUTATION, JOINT_INDEX, JOINT_NAMES, PARENTS, SMPL24_INDEX
 from mocagen.body.template import Template, default_template_path, save_template
@@ -119,9 +119,6 @@ def build_template(out: str | Path | None = None, **options: Any) -> Template:
     mean_heads = pop.bone_heads[fit].mean(0)
     mean_heads += np.asarray(joint_reg @ space.mean.astype(np.float64))[JOINT_INDEX["pelvis"]] - mean_heads[0]
     lsp, coco = _keypoints(a, space.mean, W, mean_heads, joint_reg)
-    # 5. Atlas on the mean body.
-    mean_joints = np.asarray(joint_reg @ space.mean.astype(np.float64))
-    atlas = build_atlas(space.mean, a.faces, W, mean_joints)
     skin_idx, skin_w = top_k_weights(W, cfg["skin_k"])
     meta: dict[str, Any] = {
         "mocagen_version": __version__,
@@ -130,20 +127,23 @@ def build_template(out: str | Path | None = None, **options: Any) -> Template:
         "pca_heldout_rmse_mm": rmse,
         "joint_regressor_heldout_error_mm": {"mean": reg_err[0], "max": reg_err[1]},
         "population": population_stats(pop),
-        "atlas": atlas.report,
         "build_seconds": None,
     }
     template = Template(
         vertices=space.mean, faces=a.faces.astype(np.int32), joint_names=JOINT_NAMES, parents=PARENTS,
         skin_indices=skin_idx, skin_weights=skin_w, joint_regressor=joint_reg,
-        shape_dirs=space.dirs, shape_std=space.std, face_parts=atlas.face_parts, corner_uv=atlas.corner_uv,
-        lsp14_regressor=lsp, coco17_regressor=coco, joint_flip=FLIP_PERMUTATION, part_flip=atlas.part_flip,
-        vertex_flip=atlas.vertex_flip, smpl24_index=SMPL24_INDEX, meta=meta,
+        shape_dirs=space.dirs, shape_std=space.std, face_parts=np.ones(len(a.faces), np.uint8),
+        corner_uv=np.zeros((len(a.faces), 3, 2), np.float32), lsp14_regressor=lsp, coco17_regressor=coco,
+        joint_flip=FLIP_PERMUTATION, part_flip=PART_FLIP, vertex_flip=vertex_mirror(space.mean), smpl24_index=SMPL24_INDEX, meta=meta,
     )  # fmt: skip
-    meta["build_seconds"] = round(time.perf_counter() - t0, 1)
-    path = Path(out) if out is not None else default_template_path()
-    digest = save_template(template, path)
-    log.info("template written to %s (sha256 %s..., %.0f s)", path, digest[:12], meta["build_seconds"])
+    # 5. Atlas from the template's arrays as stored (float32), as ``rechart`` makes it for any
+    #    template file: a template rechart-ed from its geometry is this file, bit for bit.
     from mocagen.body.template import load_template
 
+    path = Path(out) if out is not None else default_template_path()
+    save_template(template, path)
+    template = rechart(load_template(path))
+    template.meta["build_seconds"] = round(time.perf_counter() - t0, 1)
+    digest = save_template(template, path)
+    log.info("template written to %s (sha256 %s..., %.0f s)", path, digest[:12], template.meta["build_seconds"])
     return load_template(path)

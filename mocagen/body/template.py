@@ -22,7 +22,8 @@ import scipy.sparse as sp
 from mocagen.errors import TemplateError
 from mocagen.files import atomic_path
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: DensePose's chart layout (atlas version 2) and its uv_flip table
+READABLE_VERSIONS = (1, 2)  # format 1 holds the atlas of version 1 (V along every part)
 TEMPLATE_FILENAME = f"template-v{FORMAT_VERSION}.npz"
 
 # name -> (dtype, shape with symbolic dims) of every dense array in the file.
@@ -41,6 +42,8 @@ _ARRAYS: dict[str, tuple[str, tuple[str | int, ...]]] = {
     "vertex_flip": ("int64", ("V",)),
     "smpl24_index": ("int64", (24,)),
 }
+# Format 2 adds these (format 1 files get the version-1 flip table and atlas version 1).
+_ARRAYS_V2: dict[str, tuple[str, tuple[str | int, ...]]] = {"uv_flip": ("float32", (25, 2, 3)), "atlas_version": ("int64", ())}
 # name -> number of rows of every sparse (rows x V) regressor, stored as CSR triplets.
 _REGRESSORS: dict[str, int] = {"joint_regressor": 58, "lsp14_regressor": 14, "coco17_regressor": 17}
 # Files a hostile or damaged template could use to make us allocate: refuse beyond these.
@@ -82,6 +85,10 @@ class Template:
         part_flip: (25,) part label permutation for a horizontal mirror (index 0 = background).
         vertex_flip: (V,) the mirror image vertex of each vertex.
         smpl24_index: (24,) our joint index of each SMPL-24 joint.
+        uv_flip: (25, 2, 3) float32 per-part affine (U, V) map of a horizontal mirror
+            (mocagen.body.atlas_layout.uv_flip_table; None: the version-1 table).
+        atlas_version: chart layout of face_parts / corner_uv: 2 DensePose's, 1 the older
+            one (V along every part); shards record it.
         meta: provenance and the figures measured when it was built (JSON-able dict).
         content_hash: sha256 over every array, identifies the template in shards and caches.
     """
@@ -105,6 +112,14 @@ class Template:
     smpl24_index: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     content_hash: str = ""
+    uv_flip: np.ndarray | None = None
+    atlas_version: int = 2
+
+    def __post_init__(self) -> None:
+        if self.uv_flip is None:
+            from mocagen.body.atlas_layout import v1_uv_flip
+
+            object.__setattr__(self, "uv_flip", v1_uv_flip().astype(np.float32))
 
     @property
     def num_vertices(self) -> int:
@@ -168,6 +183,9 @@ def _hash_arrays(arrays: dict[str, np.ndarray]) -> str:
 
 def _to_arrays(t: Template) -> dict[str, np.ndarray]:
     arrays: dict[str, np.ndarray] = {name: np.asarray(getattr(t, name)).astype(dt) for name, (dt, _) in _ARRAYS.items()}
+    if t.atlas_version >= 2:  # format 1 files hash without them, as they were written
+        arrays["uv_flip"] = np.asarray(t.uv_flip, np.float32)
+        arrays["atlas_version"] = np.array(t.atlas_version, np.int64)
     arrays["joint_names"] = np.array(t.joint_names)
     for name in _REGRESSORS:
         m = sp.csr_matrix(getattr(t, name))
@@ -177,11 +195,17 @@ def _to_arrays(t: Template) -> dict[str, np.ndarray]:
     return arrays
 
 
+def template_hash(t: Template) -> str:
+    """The content hash ``save_template`` records for ``t`` (sha256 over every array)."""
+    return _hash_arrays(_to_arrays(t))
+
+
 def save_template(t: Template, path: str | os.PathLike[str]) -> str:
-    """Write ``t`` atomically to ``path`` (.npz); returns its content hash."""
+    """Write ``t`` atomically to ``path`` (.npz, format 2; a template of atlas version 1 is
+    written as format 1); returns its content hash."""
     arrays = _to_arrays(t)
     digest = _hash_arrays(arrays)
-    arrays["format_version"] = np.array(FORMAT_VERSION)
+    arrays["format_version"] = np.array(FORMAT_VERSION if t.atlas_version >= 2 else 1)
     arrays["content_hash"] = np.array(digest)
     arrays["meta_json"] = np.array(json.dumps(t.meta, sort_keys=True))
     path = Path(path)
@@ -214,15 +238,17 @@ def load_template(path: str | os.PathLike[str] | None = None, verify: bool = Fal
     except Exception as exc:  # zipfile.BadZipFile, ValueError, OSError, ...
         raise TemplateError(f"{path}: not a readable template .npz ({exc})") from exc
     version = int(raw.get("format_version", -1))
-    if version != FORMAT_VERSION:
-        raise TemplateError(f"{path}: format_version {version}, this mocagen reads {FORMAT_VERSION}; rebuild it")
-    missing = [k for k in _ARRAYS if k not in raw] + [f"{k}.data" for k in _REGRESSORS if f"{k}.data" not in raw]
+    if version not in READABLE_VERSIONS:
+        raise TemplateError(f"{path}: format_version {version}, this mocagen reads {list(READABLE_VERSIONS)}; rebuild it")
+    fields = {**_ARRAYS, **(_ARRAYS_V2 if version >= 2 else {})}
+    missing = [k for k in fields if k not in raw] + [f"{k}.data" for k in _REGRESSORS if f"{k}.data" not in raw]
     if missing:
         raise TemplateError(f"{path}: missing fields {missing}")
     n_vert = int(raw["vertices"].shape[0])
     if not 0 < n_vert <= _MAX_VERTICES:
         raise TemplateError(f"{path}: vertices: expected 1..{_MAX_VERTICES} rows, found {n_vert}")
-    kw: dict[str, Any] = {k: raw[k] for k in _ARRAYS}
+    kw: dict[str, Any] = {k: raw[k] for k in fields}
+    kw["atlas_version"] = int(raw["atlas_version"]) if version >= 2 else 1
     kw["joint_names"] = tuple(str(s) for s in raw["joint_names"])
     for name, rows in _REGRESSORS.items():
         kw[name] = sp.csr_matrix(
@@ -239,7 +265,7 @@ def load_template(path: str | os.PathLike[str] | None = None, verify: bool = Fal
 
 def _check_shapes(t: Template, path: Path) -> None:
     dims = {"V": t.vertices.shape[0], "F": t.faces.shape[0], "K": t.skin_indices.shape[1], "B": t.shape_dirs.shape[0]}
-    for name, (_, shape) in _ARRAYS.items():
+    for name, (_, shape) in {**_ARRAYS, **_ARRAYS_V2}.items():
         want = tuple(dims[d] if isinstance(d, str) else d for d in shape)
         got = np.asarray(getattr(t, name)).shape
         if got != want:

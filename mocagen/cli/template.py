@@ -36,6 +36,23 @@ def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool
     click.echo(f"held-out PCA RMSE: {rm['10']:.2f} mm @10, {rm['50']:.2f} mm @50")
 
 
+@template.command("rechart")
+@click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Output .npz (default: the cache's template-v2.npz).")
+def rechart_cmd(file: Path | None, out: Path | None) -> None:
+    """Rebuild the atlas of a template file (e.g. a format-1 template-v1.npz) in DensePose's
+    chart layout from its own geometry; numpy + scipy only, a few seconds."""
+    from mocagen.body.atlas import rechart
+    from mocagen.body.template import cache_dir, default_template_path, load_template, save_template
+
+    src = file or cache_dir() / "template-v1.npz"
+    t = load_template(src, verify=True)
+    new = rechart(t)
+    dest = out or default_template_path()
+    digest = save_template(new, dest)
+    click.echo(f"{dest}: atlas version {new.atlas_version} from {src} (atlas version {t.atlas_version}), hash {digest[:12]}")
+
+
 @template.command("check")
 @click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")

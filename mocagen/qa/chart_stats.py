@@ -196,13 +196,36 @@ def along_sign(row: dict[str, Any]) -> int:
 
 
 MIN_ALONG_CORR = 0.5  # built frames: |corr| of the along coordinate at least this
+MIN_ACROSS = 0.5  # the side a coordinate starts on is compared where the reference's |across| >= this
 RANGE_TOL = 0.25  # built ranges: each end within this of the reference's
 
 
+def consensus(reference: dict[str, dict[int, dict[str, Any]]]) -> dict[int, dict[str, Any]]:
+    """One reference row per part: along coordinate, direction and across sign from the
+    real estimate (several people); ranges from the exact synthetic example where it shows
+    the part with the same along coordinate (its ranges carry no estimation noise), else
+    from the real estimate; ``around_range`` the real estimate's range around the part."""
+    real, synth = reference["real"], reference.get("synth", {})
+    out = {}
+    for p, r in real.items():
+        row = dict(r)
+        row["around_range"] = r["v_range" if r["along"] == "U" else "u_range"]
+        s = synth.get(p)
+        if s is not None and s["along"] == r["along"] and along_sign(s) == along_sign(r):
+            row["u_range"], row["v_range"], row["range_source"] = s["u_range"], s["v_range"], "synth"
+        else:
+            row["range_source"] = "real"
+        out[p] = row
+    return out
+
+
 def compare_to_reference(built: dict[int, dict[str, Any]], reference: dict[int, dict[str, Any]]) -> list[str]:
-    """One line per part that disagrees with the reference: along coordinate, direction,
-    |corr| at least MIN_ALONG_CORR, and ranges whose ends lie within RANGE_TOL of it.
-    Parts absent from either side are not compared."""
+    """One line per part that disagrees with the reference (``consensus``): the along
+    coordinate, its direction, |corr| at least MIN_ALONG_CORR, the side the other
+    coordinate starts on (where the reference's |across| >= MIN_ACROSS), the along range
+    (both ends within RANGE_TOL) and the around range (it holds the middle of the real
+    estimate's, which depends less on one view than the synthetic example's). Parts
+    absent from either side are not compared."""
     bad = []
     for p in sorted(set(built) & set(reference)):
         b, r = built[p], reference[p]
@@ -211,11 +234,18 @@ def compare_to_reference(built: dict[int, dict[str, Any]], reference: dict[int, 
             bad.append(f"part {p}: {r['along']} along with corr {r[key]:+.2f} in the reference, "
                        f"built frames have {b['along']} along (corr U {b['corr_u']:+.2f}, V {b['corr_v']:+.2f})")  # fmt: skip
             continue
-        for c in ("u_range", "v_range"):
-            gap = max(abs(b[c][0] - r[c][0]), abs(b[c][1] - r[c][1]))
-            if gap > RANGE_TOL:
-                bad.append(f"part {p}: {c[0].upper()} covers {b[c][0]:.2f}..{b[c][1]:.2f}, "
-                           f"reference {r[c][0]:.2f}..{r[c][1]:.2f} (tolerance {RANGE_TOL})")  # fmt: skip
+        if abs(r["across"]) >= MIN_ACROSS and np.sign(b["across"]) != np.sign(r["across"]):
+            bad.append(f"part {p}: {'V' if r['along'] == 'U' else 'U'} across the part: corr {b['across']:+.2f} "
+                       f"with the image axis across it, reference {r['across']:+.2f}")  # fmt: skip
+        own, other = ("u_range", "v_range") if r["along"] == "U" else ("v_range", "u_range")
+        gap = max(abs(b[own][0] - r[own][0]), abs(b[own][1] - r[own][1]))
+        if gap > RANGE_TOL:
+            bad.append(f"part {p}: {r['along']} covers {b[own][0]:.2f}..{b[own][1]:.2f} along the part, "
+                       f"reference {r[own][0]:.2f}..{r[own][1]:.2f} (tolerance {RANGE_TOL})")  # fmt: skip
+        mid = 0.5 * (r["around_range"][0] + r["around_range"][1])
+        if not b[other][0] <= mid <= b[other][1]:
+            bad.append(f"part {p}: around the part {b[other][0]:.2f}..{b[other][1]:.2f} misses the middle "
+                       f"{mid:.2f} of the real estimate's {r['around_range'][0]:.2f}..{r['around_range'][1]:.2f}")  # fmt: skip
     return bad
 
 

@@ -68,10 +68,10 @@ def silhouette(index: np.ndarray) -> np.ndarray:
     return (index[..., 0] if index.ndim == 3 else index) > 0
 
 
-def flip_iuv(iuv: np.ndarray) -> np.ndarray:
-    """Mirror (..., H, W, 3) uint8 IUV images (x -> W - 1 - x) with the template atlas's
-    rules: parts swapped (PART_SYMMETRY), U mirrored on the torso charts. Delegates to
-    mocagen.body.atlas.flip_iuv, which owns the atlas layout."""
+def flip_iuv(iuv: np.ndarray, uv_flip: np.ndarray) -> np.ndarray:
+    """Mirror (..., H, W, 3) uint8 IUV images (x -> W - 1 - x) with a template atlas's
+    rules: parts swapped (PART_SYMMETRY), U, V through its ``uv_flip`` (25, 2, 3) table.
+    Delegates to mocagen.body.atlas.flip_iuv, which owns the atlas layout."""
     from mocagen.body.atlas import flip_iuv as atlas_flip
 
-    return atlas_flip(iuv)
+    return atlas_flip(iuv, uv_flip)

@@ -10,7 +10,7 @@ Augmentations (all applied consistently to the image and every target):
 * scale ``a`` and translation ``d`` in normalised coordinates: ``x' = a x + d``
   (image warped with nearest-neighbour sampling; ``s' = a s``, ``t' = a t + d``);
 * horizontal reflection ``u -> W - 1 - u``: part labels through ``template.part_flip``,
-  U, V through mocagen.body.atlas.flip_iuv (right charts mirror the left ones; torso U -> 1 - U), 2-D/3-D joints through
+  U, V through mocagen.body.atlas.flip_iuv and ``template.uv_flip`` (per-part axis flips), 2-D/3-D joints through
   ``template.joint_flip`` (3-D x negated), pose permuted with y, z axis-angle components
   negated, dense correspondences through ``template.vertex_flip``, ``tx' = -tx - 2 / W``;
   beta through :func:`shape_flip_signs` (each principal component of a mirror-symmetric
@@ -141,6 +141,7 @@ class ShardDataset:
         self.split = split
         self.faces = np.asarray(template.faces, dtype=np.int64)
         self.part_flip = np.asarray(template.part_flip, dtype=np.uint8)
+        self.uv_flip = np.asarray(template.uv_flip, dtype=np.float64)
         self.joint_flip = np.asarray(template.joint_flip, dtype=np.int64)
         self.vertex_flip = np.asarray(template.vertex_flip, dtype=np.int64)
         self.beta_flip = shape_flip_signs(template)
@@ -205,7 +206,7 @@ class ShardDataset:
     def apply_flip(self, s: dict[str, np.ndarray]) -> None:
         """Horizontal reflection u -> W - 1 - u of image and targets, in place."""
         W = s["size"][0]
-        s["iuv"] = flip_iuv(s["iuv"])  # parts through part_flip, torso U -> 255 - U
+        s["iuv"] = flip_iuv(s["iuv"], self.uv_flip)  # parts through part_flip, U, V through the template's table
         jf = self.joint_flip
         s["pose"] = flip_pose(s["pose"], jf)
         s["beta"] = s["beta"] * self.beta_flip[: len(s["beta"])]

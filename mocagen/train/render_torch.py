@@ -61,18 +61,16 @@ def sample_surface(template: Template, count: int, seed: int = 0, symmetric: boo
     """Area-weighted surface samples: ``tri`` (M, 3) vertex ids, ``bary`` (M, 3), ``part`` (M,), ``uv`` (M, 2).
 
     ``symmetric``: draw half and add their mirror images (vertices through ``vertex_flip``,
-    parts through ``part_flip``, U, V as the atlas mirrors them: unchanged, except U -> 1 - U
-    on the self-symmetric torso charts), so the rendering of a mirrored body is the mirror
-    of the rendering: flip augmentation sees no sampling asymmetry.
+    parts through ``part_flip``, U, V through the template's ``uv_flip`` table), so the
+    rendering of a mirrored body is the mirror of the rendering: flip augmentation sees no
+    sampling asymmetry.
     """
     if symmetric:
         half = sample_surface(template, (count + 1) // 2, seed, symmetric=False)
-        from mocagen.body.atlas import TORSO_PARTS
+        from mocagen.body.atlas_layout import apply_uv_flip
 
         vf, pf = np.asarray(template.vertex_flip), np.asarray(template.part_flip)
-        uv = half["uv"].copy()
-        torso = np.isin(half["part"], TORSO_PARTS)
-        uv[torso, 0] = 1.0 - uv[torso, 0]
+        uv = apply_uv_flip(half["uv"], pf[half["part"]], np.asarray(template.uv_flip, np.float64)).astype(np.float32)
         mirror = {"tri": vf[half["tri"]], "bary": half["bary"], "part": pf[half["part"]], "uv": uv,
                   "face": np.full_like(half["face"], -1)}  # fmt: skip
         return {k: np.concatenate([half[k], mirror[k]])[:count] for k in half}

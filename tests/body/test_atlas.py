@@ -8,28 +8,29 @@ import pytest
 from mocagen.body import atlas, uv
 from mocagen.body.atlas import (
     PART_FLIP,
-    TORSO_PARTS,
     atlas_failures,
     atlas_report,
     build_atlas,
     flip_iuv,
+    v1_uv_flip,
 )
+from mocagen.body.atlas_layout import LAYOUT, MARGIN, part_direction
 
 # Angle distortion |3D corner angle - UV corner angle| over all skin corners, measured on the
-# shipped template (mean body, 27,420 faces): mean 2.4 deg, p95 8.6 deg; anny's default body
-# gives the same to 0.1 deg. Limbs and torso flatten almost isometrically (p95 1.0 to 2.3
-# deg per part); the dense, strongly curved parts carry the rest: hands 7.9, feet 11.7 (cut
-# open towards each finger and toe), head halves 9.8 (ears, nostrils, lips). The bounds leave
-# about 25 % for a re-derived template; a chart that is not cut open, or that folds,
-# measures 14 deg mean and 70 deg p95 (the first version of this atlas).
-DISTORTION_MEAN_BOUND_DEG = 3.0
-DISTORTION_P95_BOUND_DEG = 10.5
-LIMB_TORSO_P95_BOUND_DEG = 3.0
-CURVED_PART_P95_BOUND_DEG = 14.0
-# Share of a chart's area covered twice. Limbs and torso: none. Measured on the shipped
-# template / on anny's default body: hands 0.06 % / 2.9 % (unrolled finger strips touching
-# their neighbours), head halves 0.14 % / 0.31 % (eyelid and lip corners), feet 0.04 % /
-# 0.03 % (toe webs). The bounds cover both bodies.
+# template (mean body, 27,420 faces): mean 9.9 deg, p95 33.0 deg. DensePose's charts fill
+# their square in both coordinates, so each conformal chart (p95 1.0 to 2.3 deg on limbs and
+# torso) is stretched around the part: p95 10 to 28 deg on limbs and torso (the thin lower
+# arms and legs most). Feet (cut open towards each toe) 12.7, head halves 11.4 (ears,
+# nostrils, lips); hands, laid out as an opened glove by projection onto the hand's plane,
+# 67 deg (the sides of the fingers, seen edge-on). The bounds leave about 20 %.
+DISTORTION_MEAN_BOUND_DEG = 12.0
+DISTORTION_P95_BOUND_DEG = 40.0
+LIMB_TORSO_P95_BOUND_DEG = 33.0
+CURVED_PART_P95_BOUND_DEG = 15.5
+HAND_P95_BOUND_DEG = 80.0
+# Share of a chart's area covered twice. Limbs and torso: none. Measured on the template:
+# hands 0.14 % (fingers over one another in the projection), head halves 0.14 % (eyelid
+# and lip corners), feet 0.04 % (toe webs).
 HAND_OVERLAP_BOUND = 0.04
 CURVED_OVERLAP_BOUND = 0.006
 
@@ -106,20 +107,27 @@ def test_untangle_unfolds_a_pushed_vertex():
     assert np.array_equal(np.delete(out, 12, 0), np.delete(flat, 12, 0))  # only the culprit moved
 
 
-def test_flip_iuv_permutes_labels_and_mirrors_torso_u():
+def test_flip_iuv_permutes_labels_and_maps_uv_through_the_table():
     iuv = np.zeros((2, 3, 3), np.uint8)
     iuv[0, 0] = (4, 10, 20)  # left hand at the left edge
     iuv[1, 2] = (2, 200, 30)  # torso front at the right edge
-    out = flip_iuv(iuv)
+    out = flip_iuv(iuv, v1_uv_flip())
     assert tuple(out[0, 2]) == (3, 10, 20)  # right hand, uv kept
-    assert tuple(out[1, 0]) == (2, 55, 30)  # torso: U -> 255 - U
-    assert (out[0, 0] == 0).all() and (flip_iuv(out) == iuv).all()
+    assert tuple(out[1, 0]) == (2, 55, 30)  # version 1 torso: U -> 255 - U
+    assert (out[0, 0] == 0).all() and (flip_iuv(out, v1_uv_flip()) == iuv).all()
     batch = np.stack([iuv, out])
-    assert (flip_iuv(batch) == np.stack([out, iuv])).all()
+    assert (flip_iuv(batch, v1_uv_flip()) == np.stack([out, iuv])).all()
+    table = v1_uv_flip()
+    table[3] = [[0.0, 1.0, 0.0], [-1.0, 0.0, 1.0]]  # onto the right hand: U' = V, V' = 1 - U
+    table[2] = [[1.0, 0.0, 0.0], [0.0, -1.0, 1.0]]  # torso front: V -> 1 - V
+    out = flip_iuv(iuv, table)
+    assert tuple(out[0, 2]) == (3, 20, 245) and tuple(out[1, 0]) == (2, 200, 225)
     with pytest.raises(ValueError, match="uint8"):
-        flip_iuv(iuv.astype(np.float32))
+        flip_iuv(iuv.astype(np.float32), table)
     with pytest.raises(ValueError, match="labels above 24"):
-        flip_iuv(np.full((1, 1, 3), 25, np.uint8))
+        flip_iuv(np.full((1, 1, 3), 25, np.uint8), table)
+    with pytest.raises(ValueError, match=r"\(25, 2, 3\) table"):
+        flip_iuv(iuv, table[:24])
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +148,7 @@ def _assert_atlas_figures(report: dict) -> None:
     assert report["distortion_mean_deg"] < DISTORTION_MEAN_BOUND_DEG
     assert report["distortion_p95_deg"] < DISTORTION_P95_BOUND_DEG
     for p, r in report["parts"].items():
-        bound = CURVED_PART_P95_BOUND_DEG if p in (3, 4, 5, 6, 23, 24) else LIMB_TORSO_P95_BOUND_DEG
+        bound = HAND_P95_BOUND_DEG if p in (3, 4) else CURVED_PART_P95_BOUND_DEG if p in (5, 6, 23, 24) else LIMB_TORSO_P95_BOUND_DEG
         assert r["distortion_p95_deg"] < bound, (p, r["name"], r["distortion_p95_deg"])
         overlap_bound = HAND_OVERLAP_BOUND if p in (3, 4) else CURVED_OVERLAP_BOUND if p in (5, 6, 23, 24) else 0.0
         assert r["overlap"] <= overlap_bound, (p, r["name"], r["overlap"])
@@ -164,9 +172,9 @@ def test_template_build_atlas_figures(template, built):
 
 def test_template_stored_atlas_figures(template):
     report = atlas_report(template.vertices, template.faces, template.face_parts, template.corner_uv,
-                          template.vertex_flip)  # fmt: skip
+                          template.vertex_flip, template.uv_flip)  # fmt: skip
     _assert_atlas_figures(report)
-    assert (template.part_flip == PART_FLIP).all()
+    assert (template.part_flip == PART_FLIP).all() and template.atlas_version == 2
 
 
 def test_template_stores_what_build_atlas_gives(template, built):
@@ -175,6 +183,7 @@ def test_template_stores_what_build_atlas_gives(template, built):
     assert (template.face_parts == built.face_parts).all()
     assert np.abs(template.corner_uv - built.corner_uv).max() < 1e-5
     assert (template.vertex_flip == built.vertex_flip).all()
+    assert (template.uv_flip == built.uv_flip).all()
 
 
 def test_template_parts_sit_where_densepose_puts_them(template, built):
@@ -216,11 +225,10 @@ def test_template_flip_iuv_matches_the_mirror_mesh(template, built):
     img = np.zeros((1, 2 * n, 3), np.uint8)
     img[0, :n, 0], img[0, :n, 1:] = i8, uv8
     img[0, n:][::-1] = np.concatenate([i8[j, None], uv8[j]], axis=1)
-    torso = np.isin(img[..., 0], TORSO_PARTS)
-    diff = np.abs(flip_iuv(img).astype(int) - img.astype(int))
-    assert diff[..., 0].max() == 0 and diff[..., 2].max() == 0
-    # torso U -> 255 - U: rounding of 255 U and 255 (1 - U) may differ by one step at a tie
-    assert diff[..., 1][~torso].max() == 0 and diff[..., 1][torso].max() <= 1
+    diff = np.abs(flip_iuv(img, built.uv_flip).astype(int) - img.astype(int))
+    assert diff[..., 0].max() == 0
+    # U -> 255 - U (V likewise): rounding of 255 U and 255 (1 - U) may differ by one step at a tie
+    assert diff[..., 1:].max() <= 1 and (diff[..., 1:] > 0).mean() < 0.01
 
 
 def test_template_atlas_png(template, built, tmp_path):
@@ -247,17 +255,43 @@ def test_template_asymmetric_mesh_is_refused_unless_its_mirror_map_is_given(temp
     assert np.abs(again.corner_uv - built.corner_uv).max() < 1e-5
 
 
-def test_template_charts_follow_the_documented_orientation(template, built):
-    """V grows along each part's axis (README); torso and left charts are seen from outside
-    (counter-clockwise in UV), right charts are their mirror copies (clockwise)."""
+def test_template_charts_follow_the_documented_layout(template, built):
+    """The along coordinate (LAYOUT) grows with the 3D position along each part as LAYOUT
+    says; both coordinates span [MARGIN, 1 - MARGIN]; the flip table of a left/right pair
+    is one axis reflection or none, and of the torso V -> 1 - V."""
     faces = np.asarray(template.faces, np.int64)
     skin = atlas.skin_faces(faces)
     joints = np.asarray(template.joint_template)
     for p in range(1, 25):
         m = (built.face_parts == p) & skin
-        a, b = (joints[atlas.JOINT_INDEX[j]] for j in atlas.part_axis(p))
-        along = (np.asarray(template.vertices)[faces[m]] @ ((b - a) / np.linalg.norm(b - a))).ravel()
-        assert np.corrcoef(along, built.corner_uv[m][..., 1].ravel())[0, 1] > 0.85, atlas.PART_NAMES[p]
-        area = uv.signed_uv_area(built.corner_uv[m].astype(np.float64))
-        want_ccw = PART_FLIP[p] == p or "left" in atlas.PART_NAMES[p]
-        assert ((area > 0) if want_ccw else (area < 0)).all(), atlas.PART_NAMES[p]
+        along = (np.asarray(template.vertices)[faces[m]] @ part_direction(p, joints)).ravel()
+        lay = LAYOUT[p]
+        coord = built.corner_uv[m][..., 0 if lay.along == "U" else 1].ravel()
+        assert lay.along_sign * np.corrcoef(along, coord)[0, 1] > 0.85, atlas.PART_NAMES[p]
+        lo, hi = built.corner_uv[m].reshape(-1, 2).min(0), built.corner_uv[m].reshape(-1, 2).max(0)
+        np.testing.assert_allclose(lo, MARGIN, atol=1e-5)
+        np.testing.assert_allclose(hi, 1 - MARGIN, atol=1e-5)
+    t = built.uv_flip
+    assert (t[1] == t[2]).all() and t[2].tolist() == [[1, 0, 0], [0, -1, 1]]
+    for p in range(3, 25):
+        assert (np.abs(t[p, :, :2]) == np.eye(2)).all(), p  # no axis swap: along stays along
+        assert (t[p] == t[PART_FLIP[p]]).all()
+
+
+def test_rechart_turns_a_format_1_template_into_this_one(template, tmp_path):
+    """A format-1 file (atlas version 1, V along every part) stays readable, names its
+    version, and rechart gives back the current template bit for bit."""
+    from mocagen.body.atlas import rechart
+    from mocagen.body.template import load_template, save_template
+
+    old = rechart(template, version=1)
+    save_template(old, tmp_path / "template-v1.npz")
+    with np.load(tmp_path / "template-v1.npz") as raw:
+        assert int(raw["format_version"]) == 1 and "uv_flip" not in raw.files
+    v1 = load_template(tmp_path / "template-v1.npz", verify=True)
+    assert v1.atlas_version == 1 and (v1.uv_flip == v1_uv_flip()).all()
+    assert (v1.face_parts == template.face_parts).all()  # the same parts, other charts
+    assert np.abs(v1.corner_uv - template.corner_uv).max() > 0.5
+    again = rechart(v1)
+    assert again.atlas_version == 2 and again.content_hash == template.content_hash
+    assert (again.corner_uv == template.corner_uv).all() and (again.uv_flip == template.uv_flip).all()
