@@ -24,6 +24,7 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
     per_field: dict[str, int] = {}
     renderers: set[tuple[str, ...]] = set()
     joints = 0
+    atlas_versions: set[int] = set()
     for s in m["shards"]:
         path = out / SHARD_DIR / s["name"]
         if not path.is_file():
@@ -33,6 +34,7 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
                 if all(k in f.attrs for k in GL_ATTRS):
                     renderers.add(tuple(str(f.attrs[k]) for k in GL_ATTRS))
                 joints = max(joints, len(f.attrs.get("joint_names", ())))
+                atlas_versions.add(int(f.attrs.get("atlas_version", 1)))
                 for name, ds in f.items():
                     if hasattr(ds, "id") and not isinstance(ds, h5py.Group):
                         per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
@@ -48,6 +50,7 @@ def dataset_summary(out_dir: str | Path) -> dict[str, Any]:
         "bytes_per_frame_by_field": {k: v / frames for k, v in sorted(per_field.items(), key=lambda kv: -kv[1])},
         "splits": {k: {**v, "sequences": len(v["sequences"]), "identities": len(v["identities"])} for k, v in m["splits"].items()},
         "skipped": len(m["skipped"]),
+        "atlas_versions": sorted(atlas_versions),  # chart layouts of U, V (1 where shards do not say)
         "joint_names": joints,  # count of the names the shards carry (0: written before they did)
         "gl_renderers": [dict(zip(GL_ATTRS, g, strict=True)) for g in sorted(renderers)],
     }
@@ -68,7 +71,8 @@ def inspect_cmd(out_dir: str, as_json: bool) -> None:
         return
     c = s["compression"]
     click.echo(f"dataset {s['dir']}: schema v{s['schema_version']}, mocagen {s['mocagen_version']}, "
-               f"recipe {s['recipe_hash'][:12]}, template {s['template_hash'][:12]}")
+               f"recipe {s['recipe_hash'][:12]}, template {s['template_hash'][:12]}, "
+               f"atlas version {'/'.join(str(v) for v in s['atlas_versions']) or '-'}")
     click.echo(f"  {s['resolution'][0]}x{s['resolution'][1]} px, channels {', '.join(s['channels'])}, "
                f"{c['codec']} level {c['level']}, {c['chunk_frames']}-frame chunks")
     click.echo(f"  {'split':<6} {'frames':>9} {'clips':>7} {'sequences':>9} {'identities':>10} {'shards':>6} {'MB':>9} {'KB/frame':>8}")

@@ -282,7 +282,8 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
     w, h = r.render.resolution
     renderer = get_renderer(r.render.engine, template, w, h, tuple(r.render.channels), r.render.platform)
     spec = camera_spec(r)
-    attrs = {"template_hash": task.template_hash, "recipe_hash": task.recipe_hash, "split": task.split,
+    attrs = {"template_hash": task.template_hash, "atlas_version": int(template.atlas_version),
+             "recipe_hash": task.recipe_hash, "split": task.split,
              "shard_index": task.index, **skeleton_attrs(template), **renderer.gl_strings}
     writer = ShardWriter(final, h, w, r.render.channels, Compression(**asdict(r.output.compression)), attrs)
     progress = _Progress(final.parent / PROGRESS_DIR / task.name, task.driver)

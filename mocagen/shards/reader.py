@@ -96,9 +96,27 @@ class ShardMeta:
         return self.attrs[key]
 
     @property
+    def atlas_version(self) -> int:
+        """Chart layout of the shard's U, V (schema ``atlas_version``; 1 where it is absent)."""
+        return int(self.attrs.get("atlas_version", 1))
+
+    @property
     def gl(self) -> dict[str, str]:
         """GL vendor / renderer / version of the context that rendered this shard."""
         return {k: str(self.described(k)) for k in GL_ATTRS}
+
+
+def single_atlas_version(what: str, shards: list[ShardMeta]) -> int:
+    """The atlas version all ``shards`` share, or ShardError in one line naming one shard
+    of each version found."""
+    first: dict[int, Path] = {}
+    for s in shards:
+        first.setdefault(s.atlas_version, s.path)
+    if len(first) > 1:
+        found = ", ".join(f"{v} ({p})" for v, p in sorted(first.items()))
+        raise ShardError(f"{what}: expected shards of one atlas version (chart layout of U, V), found {found}; "
+                         "rebuild the older shards with this mocagen")
+    return next(iter(first), 1)
 
 
 def damaged(path: Path, what: str, exc: BaseException) -> ShardError:
@@ -275,6 +293,16 @@ class Split(Sequence[dict[str, np.ndarray]]):
         return tuple(self._described("coco17_names"))
 
     @property
+    def atlas_versions(self) -> list[int]:
+        """The distinct atlas versions (chart layouts of U, V) of the split's shards."""
+        return sorted({s.atlas_version for s in self.shards})
+
+    @property
+    def atlas_version(self) -> int:
+        """The one atlas version of the split; ShardError naming a shard of each when they differ."""
+        return single_atlas_version(f"split {self.name!r}", self.shards)
+
+    @property
     def gl_renderers(self) -> list[dict[str, str]]:
         """The distinct GL contexts (vendor, renderer, version) that rendered the split's shards."""
         seen = {json.dumps(s.gl, sort_keys=True) for s in self.shards}
@@ -444,6 +472,11 @@ class Dataset:
     @property
     def coco17_names(self) -> tuple[str, ...]:
         return self._first().coco17_names
+
+    @property
+    def atlas_version(self) -> int:
+        """The dataset's one atlas version (shard attribute ``atlas_version``, 1 where absent)."""
+        return single_atlas_version(str(self.root), [s for sp in self._splits.values() for s in sp.shards])
 
     @property
     def gl_renderers(self) -> list[dict[str, str]]:

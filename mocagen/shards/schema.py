@@ -138,6 +138,8 @@ CHANNELS: tuple[str, ...] = RECIPE_CHANNELS
 SHARD_ATTRS: dict[str, tuple[str, str]] = {
     "schema_version": ("int", "SCHEMA_VERSION of this file"),
     "template_hash": ("str", "Template.content_hash of the body template used"),
+    "atlas_version": ("int", "chart layout of the iuv U, V (Template.atlas_version): 2 DensePose's; "
+                      "absent in datasets of atlas version 1 (V along every part)"),
     "recipe_hash": ("str", "sha256 of the content keys of the resolved recipe (plan/recipe.json)"),
     "mocagen_version": ("str", "mocagen.__version__ that wrote it"),
     "split": ("str", "'train' or 'test'"),

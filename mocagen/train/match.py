@@ -1,6 +1,7 @@
 """Dense correspondences for real images (DenseRaC's offline step for DensePose output).
 
-A k-D tree holds the template's (I, U, V) points: every face corner gives its vertex the
+A k-D tree holds the template's (I, U, V) points (its atlas, which must be of version 2,
+DensePose's chart layout): every face corner gives its vertex the
 face's part I and the corner's (U, V) (a vertex on a chart seam appears once per distinct
 chart point). Each visible pixel of a DensePose IUV image is matched to its nearest
 template point of the same part, within ``tau`` in (U, V) units; samples with fewer than
@@ -21,7 +22,7 @@ import cv2
 import numpy as np
 
 from mocagen.body.template import Template
-from mocagen.errors import InputFileError
+from mocagen.errors import InputFileError, TemplateError
 from mocagen.files import atomic_path
 
 PART_SPACING = 10.0  # I scaled so that points of different parts are never within tau
@@ -68,6 +69,10 @@ class Matcher:
 
         if not TAU_RANGE[0] <= tau <= TAU_RANGE[1]:
             raise ValueError(f"tau: expected {TAU_RANGE[0]}..{TAU_RANGE[1]}, found {tau}")
+        if template.atlas_version < 2:
+            raise TemplateError(f"template {template.content_hash[:12]}: atlas version {template.atlas_version}, "
+                                "expected 2 (DensePose's chart layout, which DensePose output follows); "
+                                "run 'mocagen template rechart'")
         pts, self.point_vertex = template_iuv_points(template)
         self.tree = cKDTree(pts * [PART_SPACING, 1.0, 1.0])
         self.tau, self.min_pairs = tau, min_pairs

@@ -73,9 +73,17 @@ def pick_device(name: str) -> Any:
 
 
 def load_run_template(cfg: TrainConfig, split_meta: Any = None) -> Template:
-    """The template of ``data.template`` (or the cached default), checked against the shards' hash."""
+    """The template of ``data.template`` (or the cached default), checked against the shards'
+    hash and atlas version (one layout of U, V in the shards, the template's)."""
     t = load_template(cfg.data.template)
     if split_meta is not None and split_meta.shards:
+        version = split_meta.atlas_version  # ShardError when the shards mix versions
+        if version != t.atlas_version:
+            raise ShardError(
+                f"{split_meta.shards[0].path}: atlas_version {version}, the template loaded "
+                f"({cfg.data.template or 'default'}) has atlas version {t.atlas_version}; "
+                "set data.template to the one used or rebuild the dataset"
+            )
         want = str(split_meta.shards[0].attrs.get("template_hash", ""))
         if want and t.content_hash and want != t.content_hash:
             raise ShardError(
