@@ -52,12 +52,16 @@ def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[
 @click.option("--out", "out_path", default=None, type=click.Path(dir_okay=False), help="PNG path (default OUT/preview.png).")
 @click.option("--cols", default=4, show_default=True, help="Tiles per row.")
 @click.option("--no-shaded", is_flag=True, help="Leave out the shaded view beside each IUV tile.")
+@click.option("--texture", "texture_path", default=None, type=click.Path(dir_okay=False),
+              help="Also paint each frame with this DensePose-layout atlas image (6 x 4 charts).")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Recipe override (RECIPE only).")
 def preview(target: str, n: int, clip_id: str | None, gif: bool, out_path: str | None, cols: int,
-            no_shaded: bool, overrides: tuple[str, ...]) -> None:
+            no_shaded: bool, texture_path: str | None, overrides: tuple[str, ...]) -> None:
     """Contact sheet of a built dataset (OUT) or of a few frames of a recipe, rendered now."""
     from mocagen.qa import preview as pv
+    from mocagen.qa.texture import load_texture_atlas
 
+    texture = load_texture_atlas(texture_path) if texture_path else None
     path = Path(target)
     ctx = None
     if path.is_dir():
@@ -70,8 +74,8 @@ def preview(target: str, n: int, clip_id: str | None, gif: bool, out_path: str |
         recipe = load_recipe(path, overrides)
         frames, template = recipe_frames(recipe, n)
         default = Path(recipe.output.dir) / "preview.png"
-    tiles = [pv.frame_tile(fr, cap, None if no_shaded else template, None if no_shaded else pv.posed_vertices(template, fr))
-             for fr, cap in frames]
+    tiles = [pv.frame_tile(fr, cap, None if no_shaded else template, None if no_shaded else pv.posed_vertices(template, fr),
+                           texture) for fr, cap in frames]  # fmt: skip
     png = pv.write_png(Path(out_path) if out_path else default, pv.contact_sheet(tiles, cols))
     click.echo(f"wrote {png} ({len(tiles)} frames)")
     if gif and ctx is not None and ctx[1] is not None:

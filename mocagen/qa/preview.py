@@ -106,13 +106,19 @@ def camera_caption(fr: dict[str, np.ndarray]) -> str:
     return f"az {az:.0f} el {el:.0f} d {np.linalg.norm(d):.1f}m f {fr['K'][0, 0]:.0f}px"
 
 
-def frame_tile(fr: dict[str, np.ndarray], caption: str, template: Any = None, vertices: np.ndarray | None = None) -> np.ndarray:
-    """One tile: IUV with skeleton, optionally a shaded view beside it, captions below."""
+def frame_tile(fr: dict[str, np.ndarray], caption: str, template: Any = None, vertices: np.ndarray | None = None,
+               texture: np.ndarray | None = None) -> np.ndarray:
+    """One tile: IUV with skeleton, optionally the frame painted with a DensePose-layout
+    texture atlas (qa.texture) and a shaded view beside it, captions below."""
     import cv2
 
     iuv = draw_skeleton(colorize_iuv(fr["iuv"]), fr["joints2d"], fr["joints_vis"])
     H, W = iuv.shape[:2]
     panels = [iuv]
+    if texture is not None:
+        from mocagen.qa.texture import paint_iuv
+
+        panels.append(paint_iuv(fr["iuv"], texture))
     if template is not None and vertices is not None:
         panels.append(shaded_panel(vertices, template.faces, fr, W, H))
     top = np.concatenate(panels, axis=1)

@@ -86,3 +86,32 @@ def test_preview_recipe_renders_without_building(tmp_path: Path, motion_dir: Pat
     img = cv2.imread(str(png))
     assert img.shape == (2 * (48 + 30 + 2), 2 * (2 * 48 + 2), 3)
     assert not (tmp_path / "out" / "shards").exists() and not (tmp_path / "out" / "manifest.json").exists()
+
+
+def test_preview_paints_frames_with_a_texture_atlas(built: Path, tmp_path: Path) -> None:
+    """--texture: a panel per tile painted from a 6 x 4 chart atlas (here one flat colour a
+    part, so every body pixel shows its part's colour); a wrong atlas is one line."""
+    import numpy as np
+
+    atlas = np.zeros((6 * 20, 4 * 20, 3), np.uint8)
+    for p in range(1, 25):
+        r, c = (p - 1) % 6, (p - 1) // 6
+        atlas[20 * r:20 * r + 20, 20 * c:20 * c + 20] = (10 * p, 255 - 10 * p, 7 * p)
+    cv2.imwrite(str(tmp_path / "atlas.png"), atlas)
+    png = tmp_path / "painted.png"
+    proc = _run("preview", str(built), "--n", "3", "--cols", "3", "--no-shaded", "--texture", str(tmp_path / "atlas.png"),
+                "--out", str(png))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    img = cv2.imread(str(png))
+    assert img.shape == (48 + 30 + 2, 2 * (2 * 48 + 2), 3)  # one frame a split; IUV + painted panel
+    from mocagen.shards.reader import open_dataset
+
+    iuv = open_dataset(built)["test"].read(0, ["iuv"])["iuv"]  # the first tile
+    painted = img[:48, 48:96].astype(int)
+    body = iuv[..., 0] > 0
+    want = np.array([(10 * p, 255 - 10 * p, 7 * p) for p in range(25)])[iuv[..., 0]]
+    assert body.sum() > 20 and (painted[body] == want[body]).all() and (painted[~body] == 0).all()
+    cv2.imwrite(str(tmp_path / "bad.png"), atlas[:, :70])
+    proc = _run("preview", str(built), "--texture", str(tmp_path / "bad.png"), "--out", str(png))
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "6 x 4 grid of square charts" in proc.stderr
