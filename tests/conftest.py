@@ -38,3 +38,16 @@ def template():
             pytest.skip(f"no template at {path} and cannot derive one: {exc}")
         build_template(path)
     return load_template(path)
+
+
+@pytest.fixture(scope="session")
+def gl_context():
+    """This process's GL context (mocagen.render.platforms.get_context); skips with the
+    reason when no platform works here."""
+    from mocagen.errors import RenderError
+    from mocagen.render.platforms import get_context
+
+    try:
+        return get_context()
+    except RenderError as exc:
+        pytest.skip(f"no off-screen GL platform here: {exc}")

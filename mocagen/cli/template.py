@@ -57,7 +57,9 @@ def rechart_cmd(file: Path | None, out: Path | None) -> None:
 @click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--n-heldout", type=int, default=200, show_default=True, help="New bodies to measure (0: use the build record).")
-def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
+@click.option("--charts", is_flag=True, help="Also render the template (GL) and compare its charts' along-axis "
+              "statistics with the figures measured on DensePose's images, part by part.")
+def check_cmd(file: Path | None, as_json: bool, n_heldout: int, charts: bool) -> None:
     """Recompute the template's figures; exit 1 when one misses its bound."""
     from mocagen.body.check import check_template
     from mocagen.body.template import load_template
@@ -66,6 +68,12 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
     with JsonOutput(as_json) as out:  # anny brings Warp, whose banner goes to stderr
         t = load_template(file, verify=True)
         report = check_template(t, n_heldout=n_heldout)
+        if charts:
+            from mocagen.qa.chart_frames import chart_check
+
+            columns, failures = chart_check(t)
+            report.figures["charts"] = columns
+            report.add("parts whose charts differ from DensePose's", [f.split(":")[0] for f in failures], "none", not failures)
         if as_json:
             out.emit(report.as_dict(), indent=1, default=float)
     if not as_json:
@@ -75,6 +83,11 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
             click.echo(f"  {'ok ' if c.ok else 'BAD'} {c.name}: {value}  [{c.bound}]")
         d = report.figures["distortion_deg"]
         click.echo(f"  --- UV angle distortion: mean {d['mean']:.2f} deg, p95 {d['p95']:.2f} deg")
+        if charts:
+            from mocagen.qa.chart_stats import format_table
+
+            cols = report.figures["charts"]
+            click.echo(format_table({"DensePose real": cols["real"], "DensePose synth": cols["synth"], "built": cols["built"]}))
         jr = report.figures.get("joint_regressor_heldout_error_mm") or {}
         if jr:
             click.echo(f"  --- joint regressor vs anny joints: mean {jr['mean']:.1f} mm, max {jr['max']:.1f} mm")

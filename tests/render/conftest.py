@@ -1,6 +1,6 @@
-"""Fixtures of the render tests: a GL context (skips with the reason when no platform
-works here), a synthetic capsule body (render_fakes) and the build tests' cube-per-joint
-stand-in template (tests/build/stand_ins.py)."""
+"""Fixtures of the render tests (the GL context is tests/conftest.py's): a synthetic
+capsule body (render_fakes) and the build tests' cube-per-joint stand-in template
+(tests/build/stand_ins.py)."""
 
 from __future__ import annotations
 
@@ -13,18 +13,6 @@ sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(1, str(Path(__file__).parents[1] / "build"))
 
 from render_fakes import FakeBody, make_fake_body  # noqa: E402
-
-
-@pytest.fixture(scope="session")
-def gl_context():
-    """This process's GL context (mocagen.render.platforms.get_context)."""
-    from mocagen.errors import RenderError
-    from mocagen.render.platforms import get_context
-
-    try:
-        return get_context()
-    except RenderError as exc:
-        pytest.skip(f"no off-screen GL platform here: {exc}")
 
 
 @pytest.fixture(scope="session")
