@@ -112,7 +112,7 @@ class Template:
     smpl24_index: np.ndarray
     meta: dict[str, Any] = field(default_factory=dict)
     content_hash: str = ""
-    uv_flip: np.ndarray | None = None
+    uv_flip: np.ndarray = None  # type: ignore[assignment]  # None -> the version-1 table (__post_init__)
     atlas_version: int = 2
 
     def __post_init__(self) -> None:

@@ -34,6 +34,7 @@ def chart_poses(template: Any) -> np.ndarray:
 def render_chart_frames(template: Any, size: int = IMAGE_PX) -> list[np.ndarray]:
     """IUV frames (H, W, 3) uint8 of the mean body in chart_poses from AZIMUTHS_DEG."""
     from mocagen.body.lbs import pose_body
+    from mocagen.errors import RenderError
     from mocagen.geometry.projection import frame_camera, make_camera
     from mocagen.render.iuv import IUVRenderer
 
@@ -44,7 +45,10 @@ def render_chart_frames(template: Any, size: int = IMAGE_PX) -> list[np.ndarray]
             for az in AZIMUTHS_DEG:
                 cam = make_camera(az, 5.0, 4.0, 40.0, out_size=size, person_px=0.9 * size)
                 fc = frame_camera(cam, posed.joints[k], posed.vertices[k], out_size=size, person_px=0.9 * size)
-                frames.append(renderer.render_frame(posed.vertices[k], fc).iuv.copy())
+                iuv = renderer.render_frame(posed.vertices[k], fc).iuv
+                if iuv is None:
+                    raise RenderError("chart frames: the renderer returned no iuv channel")
+                frames.append(iuv.copy())
     return frames
 
 

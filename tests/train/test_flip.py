@@ -39,18 +39,18 @@ def _flip_checks(template, root, index):
     pf = np.asarray(template.part_flip)
     I0, uv0, v0, j0 = _render(body, rend, plain)
     I1, uv1, v1, j1 = _render(body, rend, flipped)
-    # 1. render(flip(gt)) == flip(render(gt)): labels through part_flip, U, V unchanged
-    #    except on the self-symmetric torso charts, where U -> 1 - U (mocagen.body.atlas.flip_iuv).
+    # 1. render(flip(gt)) == flip(render(gt)): labels through part_flip, U, V through the
+    #    template's per-part uv_flip table (mocagen.body.atlas.flip_iuv).
+    from mocagen.body.atlas_layout import apply_uv_flip
+
     I0f, uv0f = pf[I0[:, ::-1]], uv0[:, ::-1].copy()
     assert _agree(I1, I0f) >= 0.99  # a wrong pose rule gives 0.57-0.71, no part flip 0.2-0.3
     both = (I1 == I0f) & (I1 > 0)
-    torso = both & np.isin(I1, (1, 2))
-    kept_u = np.abs(uv1[torso, 0] - uv0f[torso, 0]).mean()
-    uv0f[..., 0] = np.where(np.isin(I0f, (1, 2)), 1.0 - uv0f[..., 0], uv0f[..., 0])
-    assert np.abs(uv1[both] - uv0f[both]).mean() < 0.02
-    assert np.abs(uv1[torso] - uv0f[torso]).mean() < 0.02
-    if torso.sum() > 20:
-        assert kept_u > 2 * max(np.abs(uv1[torso, 0] - uv0f[torso, 0]).mean(), 0.01)  # the torso rule matters
+    kept = np.abs(uv1[both] - uv0f[both]).mean()
+    uv0f = apply_uv_flip(uv0f, I0f, np.asarray(template.uv_flip, np.float64))
+    err = np.abs(uv1[both] - uv0f[both]).mean()
+    assert err < 0.02
+    assert kept > 2 * max(err, 0.01)  # the table matters
     # 2. The flipped stored image matches the render of the flipped ground truth as well as unflipped ones do.
     img0 = (plain["image"][0].numpy() * 24).round().astype(int)
     img1 = (flipped["image"][0].numpy() * 24).round().astype(int)

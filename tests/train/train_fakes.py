@@ -297,7 +297,8 @@ def write_fake_dataset(root: Path, template: Template, clips: dict[str, int], fr
     seq = 0
     for split, count in clips.items():
         for sh in range((count + clips_per_shard - 1) // clips_per_shard):
-            attrs = {"split": split, "shard_index": sh, "template_hash": template.content_hash, "recipe_hash": "fake"}
+            attrs = {"split": split, "shard_index": sh, "template_hash": template.content_hash, "recipe_hash": "fake",
+                     "atlas_version": int(template.atlas_version)}
             w = ShardWriter(root / SHARD_DIR / shard_name(split, sh), size, size, channels, attrs=attrs)
             for _ in range(min(clips_per_shard, count - sh * clips_per_shard)):
                 data = fake_clip(template, rng, frames, size, points)
