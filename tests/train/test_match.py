@@ -85,3 +85,15 @@ def test_cli_match(fake_dataset, synth_template, tmp_path):
     cv2.imwrite(str(bad), np.full((8, 8, 3), 200, np.uint8))
     res = CliRunner().invoke(match, [str(bad), "--template", str(tpl)])
     assert res.exit_code != 0 and "part labels 0..24" in str(res.exception)
+
+
+def test_a_template_of_atlas_version_1_is_refused(synth_template):
+    """DensePose output follows DensePose's chart layout; charts of version 1 would pair its
+    pixels with the wrong vertices."""
+    import dataclasses
+
+    from mocagen.errors import TemplateError
+
+    old = dataclasses.replace(synth_template, atlas_version=1)
+    with pytest.raises(TemplateError, match="atlas version 1, expected 2"):
+        Matcher(old, tau=0.05)

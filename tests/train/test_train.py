@@ -159,3 +159,28 @@ def test_exponent_numbers_yaml_reads_as_strings_are_numbers(tmp_path):
     for bad in ("1e999", "fast", "1e-3x"):
         with pytest.raises(RecipeError, match=rf"optim.lr_generator: expected a number, found '{bad}'"):
             load_config(None, {"optim.lr_generator": bad})
+
+
+def test_train_refuses_shards_of_another_or_mixed_atlas_versions(fake_dataset, template_file, tmp_path):
+    """U, V of two chart layouts never meet in one run: one line naming a shard of each."""
+    import shutil
+
+    import h5py
+
+    from mocagen.errors import ShardError
+    from mocagen.train.trainer import train
+
+    ds = tmp_path / "ds"
+    shutil.copytree(fake_dataset, ds)
+    shards = sorted((ds / "shards").glob("train-*.h5"))
+    with h5py.File(shards[0], "r+") as f:
+        del f.attrs["atlas_version"]  # a shard of atlas version 1
+    o = _overrides(ds, template_file, tmp_path / "run", 2)
+    with pytest.raises(ShardError, match=r"expected shards of one atlas version .* found 1 \(.*train-00000.h5\), 2 \("):
+        train(load_config(None, o))
+    for s in shards[1:]:
+        with h5py.File(s, "r+") as f:
+            del f.attrs["atlas_version"]
+    with pytest.raises(ShardError, match=r"train-00000.h5: atlas_version 1, the template loaded .* has atlas version 2"):
+        train(load_config(None, o))
+    assert not (tmp_path / "run" / "losses.csv").exists()
