@@ -28,12 +28,14 @@ Front/back is the side of the limb's coronal plane (the plane through the segmen
 centroid containing the bone and the direction orthogonal to both the bone and +Z) in
 the rest pose; the torso's front/back cut follows the torso's mid-depth per height.
 
-Charts: (U, V) in [0, 1] per part from a least-squares conformal map (``uv.lscm``), hands
-and feet first cut open towards each finger and toe tip. V runs along the body (up for
-torso and head, towards the distal end for limbs, hands and feet). Right
-charts are exact copies of the left ones through ``vertex_flip``, so mirroring an IUV
-image needs only the label permutation; torso charts are symmetric about U = 0.5 and a
-mirror maps U -> 1 - U there (``flip_iuv``). Closed extra shells (eyeballs, teeth) get the
+Charts: (U, V) in [0, 1] per part in DensePose's layout (atlas version 2,
+``atlas_layout``): a least-squares conformal map (``uv.lscm``; hands and feet first cut
+open towards each finger and toe tip), then oriented and spanned as DensePose's chart of
+that part (U along torso, limbs and feet, V along hands and head); hands laid out as an
+opened glove. Right charts are not mirror copies of the left ones: ``uv_flip`` (25, 2, 3),
+derived from the mirror faces, maps (U, V) under a horizontal mirror (``flip_iuv``).
+Version 1 (V along every part, right charts mirror copies) is ``build_atlas(..., version=1)``.
+Closed extra shells (eyeballs, teeth) get the
 part and the (U, V) of the nearest skin vertex; they are not charts of their own.
 """
 

@@ -42,13 +42,18 @@ def test_coarse_and_up6_tables() -> None:
 
 
 def test_flip_iuv() -> None:
+    from mocagen.body.atlas_layout import v1_uv_flip
+
+    table = v1_uv_flip()
+    table[1] = [[1.0, 0.0, 0.0], [0.0, -1.0, 1.0]]  # torso back: V -> 1 - V
+    table[3] = table[4] = [[-1.0, 0.0, 1.0], [0.0, 1.0, 0.0]]  # hands: U -> 1 - U
     iuv = np.zeros((4, 6, 3), np.uint8)
     iuv[1, 0] = (3, 10, 20)  # right hand on the left edge
-    iuv[2, 1] = (1, 30, 40)  # torso: its chart is mirrored by the flip
-    out = flip_iuv(iuv)
-    assert tuple(out[1, 5]) == (4, 10, 20) and out[1, 0, 0] == 0
-    assert tuple(out[2, 4]) == (1, 225, 40)
-    np.testing.assert_array_equal(flip_iuv(out), iuv)
+    iuv[2, 1] = (1, 30, 40)  # torso
+    out = flip_iuv(iuv, table)
+    assert tuple(out[1, 5]) == (4, 245, 20) and out[1, 0, 0] == 0
+    assert tuple(out[2, 4]) == (1, 30, 215)
+    np.testing.assert_array_equal(flip_iuv(out, table), iuv)
     assert (PART_SYMMETRY[PART_SYMMETRY] == np.arange(25)).all()
 
 
