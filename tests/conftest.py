@@ -20,7 +20,20 @@ def shared_motion() -> Path:
 
 @pytest.fixture(scope="session")
 def template():
-    """The shipped body template (mocagen/data/template-v1.npz)."""
+    """The shipped body template (mocagen/data/template-v2.npz)."""
     from mocagen.body.template import load_template, shipped_template_path
 
     return load_template(shipped_template_path())
+
+
+@pytest.fixture(scope="session")
+def gl_context():
+    """This process's GL context (mocagen.render.platforms.get_context); skips with the
+    reason when no platform works here."""
+    from mocagen.errors import RenderError
+    from mocagen.render.platforms import get_context
+
+    try:
+        return get_context()
+    except RenderError as exc:
+        pytest.skip(f"no off-screen GL platform here: {exc}")

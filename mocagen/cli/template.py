@@ -14,7 +14,7 @@ def template() -> None:
 
 @template.command("build")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
-              help="Output .npz (default: $MOCAGEN_CACHE/template-v1.npz; the shipped template is never overwritten).")
+              help="Output .npz (default: $MOCAGEN_CACHE/template-v2.npz; the shipped template is never overwritten).")
 @click.option("--seed", type=int, default=None, help="Population seed (default: the fixed built-in one).")
 @click.option("--n-fit", type=int, default=None, help="Bodies the PCA is fitted on (default 1500).")
 @click.option("--force", is_flag=True, help="Rebuild even if the file exists.")
@@ -40,11 +40,30 @@ def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool
     click.echo(f"held-out PCA RMSE: {rm['10']:.2f} mm @10, {rm['50']:.2f} mm @50")
 
 
+@template.command("rechart")
+@click.argument("file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Output .npz (default: $MOCAGEN_CACHE/template-v2.npz).")
+def rechart_cmd(file: Path, out: Path | None) -> None:
+    """Rebuild the atlas of a template file (e.g. a format-1 template-v1.npz) in DensePose's
+    chart layout from its own geometry; numpy + scipy only, a few seconds."""
+    from mocagen.body.atlas import rechart
+    from mocagen.body.template import derived_template_path, load_template, save_template
+
+    src = file
+    t = load_template(src, verify=True)
+    new = rechart(t)
+    dest = out or derived_template_path()
+    digest = save_template(new, dest)
+    click.echo(f"{dest}: atlas version {new.atlas_version} from {src} (atlas version {t.atlas_version}), hash {digest[:12]}")
+
+
 @template.command("check")
 @click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--n-heldout", type=int, default=200, show_default=True, help="New bodies to measure (0: use the build record).")
-def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
+@click.option("--charts", is_flag=True, help="Also render the template (GL) and compare its charts' along-axis "
+              "statistics with the figures measured on DensePose's images, part by part.")
+def check_cmd(file: Path | None, as_json: bool, n_heldout: int, charts: bool) -> None:
     """Recompute the template's figures; exit 1 when one misses its bound. A FILE other
     than the shipped template is also compared with the shipped one (micrometres)."""
     from mocagen.body.check import Check, check_template, compare_templates
@@ -59,6 +78,12 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
         if versus is not None:
             report.checks += [Check(f"vs shipped: {c.name}", c.value, c.bound, c.ok) for c in versus.checks]
             report.figures["vs_shipped"] = versus.figures
+        if charts:
+            from mocagen.qa.chart_frames import chart_check
+
+            columns, failures = chart_check(t)
+            report.figures["charts"] = columns
+            report.add("parts whose charts differ from DensePose's", [f.split(":")[0] for f in failures], "none", not failures)
         if as_json:
             out.emit(report.as_dict(), indent=1, default=float)
     if not as_json:
@@ -69,6 +94,11 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int) -> None:
             click.echo(f"  {'ok ' if c.ok else 'BAD'} {c.name}: {value}  [{c.bound}]")
         d = report.figures["distortion_deg"]
         click.echo(f"  --- UV angle distortion: mean {d['mean']:.2f} deg, p95 {d['p95']:.2f} deg")
+        if charts:
+            from mocagen.qa.chart_stats import format_table
+
+            cols = report.figures["charts"]
+            click.echo(format_table({"DensePose real": cols["real"], "DensePose synth": cols["synth"], "built": cols["built"]}))
         jr = report.figures.get("joint_regressor_heldout_error_mm") or {}
         if jr:
             click.echo(f"  --- joint regressor vs anny joints: mean {jr['mean']:.1f} mm, max {jr['max']:.1f} mm")
