@@ -130,14 +130,16 @@ def _ious(soft_parts, hard_labels):
 
 def test_soft_render_of_ground_truth_matches_its_hard_render(smoke, template):
     """The soft renderer (training settings: 8,192 samples) on real ground-truth bodies against the hard
-    render of the same bodies at render_res: block-majority pixels of a 4x (2x at 112) finer grid."""
+    render of the same bodies at render_res: block-majority pixels of a 4x (2x at 112) finer grid,
+    over the 56 frames of the split."""
     import torch
 
     split = open_dataset(smoke)["train"]
     body = BodyModel(template)
     for res, bounds in ((56, (0.9, 0.7)), (28, (0.88, 0.6))):
         ds = ShardDataset(split, template, 64, res, 0, AugmentConfig(enabled=False))
-        b = torch.utils.data.default_collate([ds[i] for i in np.linspace(0, len(ds) - 1, 8).astype(int)])
+        # every frame of the split: on 8 frames the mean part IoU at 28 px spreads over 0.60-0.66
+        b = torch.utils.data.default_collate([ds[i] for i in range(len(ds))])
         v, _ = posed(body, b["rotmat"], b["beta"])
         soft = SoftRenderer(template, res=res, image_size=224, samples=8192)
         out = soft(v, b["cam"])
