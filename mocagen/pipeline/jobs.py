@@ -1,7 +1,7 @@
 """Shard jobs: what a worker (joblib process or Dask worker) runs.
 
 ``run_shard_task(task)`` renders the clips of one planned shard into a file of its
-own (``shards/NAME.PID-RANDOM.incomplete``), checks that the build driver is still
+own (``shards/NAME.h5.PID-RANDOM.incomplete``), checks that the build driver is still
 alive and publishes it as ``shards/NAME`` with a sidecar ``shards/NAME.json``
 (sha256, counts, skipped clips). A worker whose driver is gone stops (see
 ``mocagen.pipeline.lock``) and publishes nothing. A shard already published is
@@ -17,9 +17,9 @@ import json
 import logging
 import os
 import resource
-import secrets
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
-from mocagen.files import publish, sha256_file, write_atomic
+from mocagen.files import sha256_file, write_atomic
 from mocagen.pipeline.lock import (
     DriverLink,
     check_driver,
@@ -44,7 +44,7 @@ from mocagen.render.frames import (
     skeleton_attrs,
 )
 from mocagen.retarget.cache import cache_path, clip_key, load_clip, read_or_retarget, used_map
-from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
+from mocagen.shards.schema import SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter
 
 PROGRESS_DIR = ".progress"
@@ -260,21 +260,14 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
 
 
 def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
-    """Write the shard under a name no other writer uses, then rename it to ``final``
-    if the driver is still alive (a file of a dead build is deleted, never published)."""
-    staged = final.with_name(f"{final.name}.{os.getpid()}-{secrets.token_hex(3)}{INCOMPLETE_SUFFIX}")
-    try:
-        info = _write_shard(task, staged)
-        ensure_driver(task.driver, final.name)
-        publish(staged, final)
-    except BaseException:
-        staged.unlink(missing_ok=True)
-        staged.with_name(staged.name + INCOMPLETE_SUFFIX).unlink(missing_ok=True)  # a writer that failed to start
-        raise
+    """Write the shard under a name no other writer uses (``NAME.h5.PID-RANDOM.incomplete``),
+    then rename it to ``final`` if the driver is still alive (a file of a dead build is
+    deleted, never published)."""
+    info = _write_shard(task, final, lambda: ensure_driver(task.driver, final.name))
     return {**info, "name": final.name}
 
 
-def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
+def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None]) -> dict[str, Any]:
     from mocagen.render.engines import get_renderer
 
     r = task.recipe
@@ -293,7 +286,7 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
             if reason:
                 skipped.append({"input": clip.sequence_id, "identity": clip.identity_id, "stage": "render", "reason": reason})
         writer.set_attrs(skipped=json.dumps(skipped, sort_keys=True))
-        info = writer.close()
+        info = writer.close(before_publish)
     except BaseException:
         writer.abort()
         progress.done()

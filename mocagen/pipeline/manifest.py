@@ -14,14 +14,14 @@ from mocagen.pipeline.plan import Plan
 from mocagen.recipe.load import recipe_to_dict
 from mocagen.shards.schema import DATASET_FORMAT, MANIFEST_NAME, SCHEMA_VERSION, SPLITS
 
-_SHARD_KEYS = ("name", "split", "sha256", "bytes", "num_frames", "num_clips", "sequences", "identities")
+_SHARD_KEYS = ("name", "split", "sha256", "meta_sha256", "bytes", "num_frames", "num_clips", "sequences", "identities")
 
 
 def manifest_doc(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """The manifest of a finished build; ``results`` maps shard name -> job record."""
     from mocagen import __version__
 
-    shards = []
+    shards: list[dict[str, Any]] = []
     skipped = list(plan.skipped)
     for job in plan.shards:
         rec = results[job.name]

@@ -5,9 +5,10 @@ Checks (each yields Findings; any failed one makes validate exit non-zero):
 
 1. files: every shard the manifest lists exists with its sha256 and size; no
    ``*.incomplete`` left; no unlisted shard.
-2. schema: shard attributes (schema version, template / recipe hash = manifest's, split),
-   every dataset of the schema with its dtype and shape, frame counts, clip table
-   contiguous and agreeing with the per-frame ids.
+2. schema: what the reader checks when it opens a shard (``mocagen.shards.header``: metadata
+   digest, schema version, every dataset of the schema with its dtype and shape, clip table
+   contiguous, frame-reading attributes against the manifest), template / recipe hash =
+   manifest's, per-frame ids agreeing with the clip table.
 3. split: sequences and identities of train and test are disjoint (from the frames).
 4. ground truth, on ``sample`` frames: camera algebra (R orthonormal, joints3d_cam = R
    joints3d_world + t, joints2d = K projection, weak-perspective residual), FK (the
@@ -25,26 +26,27 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import MocagenError
+from mocagen.errors import MocagenError, ShardError
 from mocagen.files import sha256_file
 from mocagen.qa.findings import Finding
 from mocagen.qa.gtchecks import check_ground_truth
+from mocagen.shards.integrity import REPAIR, damaged, read_rows, repair_hint
 from mocagen.shards.reader import read_manifest
 from mocagen.shards.schema import (
-    CLIP_FIELDS,
     FRAME_FIELDS,
     INCOMPLETE_SUFFIX,
     PLAN_DIR,
     SCHEMA_VERSION,
     SHARD_DIR,
     SHARD_SUFFIX,
-    fields_for_channels,
 )
 
-# How to repair a damaged or incomplete dataset (validate's failures, inspect, the reader).
-REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir=OUT' again with the recipe that built it "
-          "(OUT/plan/recipe.json is its resolved form): shards missing or differing from their record "
-          "are rendered again, byte-identical; the others are kept")
+
+def _joined(bad: list[str], out: Path) -> str:
+    """Up to 5 problems in one line, the repair text once at the end."""
+    hint = repair_hint(out)
+    shown = [b.replace(f"; {hint}", "") for b in bad[:5]]
+    return "; ".join(shown) + (f" (and {len(bad) - 5} more)" if len(bad) > 5 else "") + f"; {hint}"
 
 
 def check_files(out: Path, manifest: dict[str, Any]) -> list[Finding]:
@@ -54,56 +56,37 @@ def check_files(out: Path, manifest: dict[str, Any]) -> list[Finding]:
     for s in manifest["shards"]:
         p = shard_dir / s["name"]
         if not p.is_file():
-            bad.append(f"{s['name']} missing")
-        elif p.stat().st_size != s["bytes"] or sha256_file(p) != s["sha256"]:
+            bad.append(f"{s['name']} {'is a directory' if p.is_dir() else 'missing'}")
+        elif p.stat().st_size != s.get("bytes") or sha256_file(p) != s.get("sha256"):
             bad.append(f"{s['name']} sha256/size differs from the manifest")
-    detail = "; ".join(bad[:5]) + (f" (and {len(bad) - 5} more)" if len(bad) > 5 else "") + f"; {REPAIR}" if bad else ""
+    detail = _joined(bad, out) if bad else ""
     found.append(Finding("hashes", not bad, detail or f"{len(manifest['shards'])} shards match manifest sha256"))
     listed = {s["name"] for s in manifest["shards"]}
     extra = sorted(p.name for p in shard_dir.glob("*" + SHARD_SUFFIX) if p.name not in listed)
     partial = sorted(p.name for p in shard_dir.glob("*" + INCOMPLETE_SUFFIX))
     found.append(Finding("leftovers", not extra and not partial,
-                         f"unlisted {extra[:5]}, partial {partial[:5]} (a build into this dir was interrupted: {REPAIR})"
+                         f"unlisted {extra[:5]}, partial {partial[:5]} (a build into this dir was interrupted: "
+                         f"{repair_hint(out)})"
                          if extra or partial else "no unlisted or partial shard files"))
     return found
 
 
 def _shard_schema(path: Path, entry: dict[str, Any], manifest: dict[str, Any]) -> list[str]:
-    import h5py
-    import hdf5plugin  # noqa: F401 - Zstd shards
+    """What the reader checks when it opens the shard (metadata digest, schema, attributes
+    against the manifest), then hashes against the manifest and per-frame ids against the clip table."""
+    from mocagen.shards.header import read_shard_meta
+    from mocagen.shards.integrity import h5py_module
 
-    errs: list[str] = []
-    with h5py.File(path, "r", locking=False) as f:
-        a = f.attrs
-        if int(a.get("schema_version", -1)) != SCHEMA_VERSION:
-            errs.append(f"schema_version {a.get('schema_version')} != {SCHEMA_VERSION}")
-        for key in ("template_hash", "recipe_hash"):
-            if str(a.get(key)) != manifest[key]:
-                errs.append(f"{key} differs from the manifest")
-        if str(a.get("split")) != entry["split"]:
-            errs.append(f"split attribute {a.get('split')!r} != manifest {entry['split']!r}")
-        H, W = int(a["height"]), int(a["width"])
-        n = int(a["num_frames"])
-        for spec in fields_for_channels(json.loads(a["channels"])):
-            if spec.name not in f:
-                errs.append(f"{spec.name} missing")
-                continue
-            ds = f[spec.name]
-            want = (n, *spec.resolved_shape(H, W))
-            if ds.shape != want or ds.dtype != np.dtype(spec.dtype):
-                errs.append(f"{spec.name}: expected {want} {spec.dtype}, found {ds.shape} {ds.dtype}")
-        clips = {k: f[f"clips/{k}"][:] for k in CLIP_FIELDS if f"clips/{k}" in f}
-        if len(clips) != len(CLIP_FIELDS):
-            errs.append("clip table incomplete")
-            return errs
-        starts, counts = clips["frame_start"], clips["num_frames"]
-        if n != entry["num_frames"] or counts.sum() != n or (len(starts) and (starts[0] != 0 or
-                                                                              np.any(starts[1:] != np.cumsum(counts)[:-1]))):
-            errs.append("clip table not contiguous or frame count differs from the manifest")
-        seq = np.repeat(clips["sequence_index"], counts)
-        ids = np.repeat(clips["identity_index"], counts)
-        if not (np.array_equal(seq, f["sequence_index"][:]) and np.array_equal(ids, f["identity_index"][:])):
-            errs.append("per-frame sequence/identity ids disagree with the clip table")
+    meta = read_shard_meta(path, str(entry.get("split", "")), entry, manifest)
+    errs = [f"{key} differs from the manifest" for key in ("template_hash", "recipe_hash")
+            if str(meta.attrs.get(key)) != manifest.get(key)]
+    seq = np.repeat([c.sequence_index for c in meta.clips], [c.num_frames for c in meta.clips])
+    ids = np.repeat([c.identity_index for c in meta.clips], [c.num_frames for c in meta.clips])
+    with h5py_module().File(path, "r", locking=False) as f:
+        same = [np.array_equal(want, read_rows(f, path, name, ())) for name, want in
+                (("sequence_index", seq), ("identity_index", ids))]
+    if not all(same):
+        errs.append("per-frame sequence/identity ids disagree with the clip table")
     return errs
 
 
@@ -114,11 +97,12 @@ def check_schema(out: Path, manifest: dict[str, Any]) -> list[Finding]:
         if not p.is_file():
             continue
         try:
-            errs = _shard_schema(p, s, manifest)
-        except (OSError, KeyError, ValueError) as exc:
-            errs = [f"unreadable ({exc})"]
-        bad += [f"{s['name']}: {e}" for e in errs]
-    detail = "; ".join(bad[:5]) + f"; {REPAIR}" if bad else f"{len(manifest['shards'])} shards follow schema v{SCHEMA_VERSION}"
+            bad += [f"{s['name']}: {e}" for e in _shard_schema(p, s, manifest)]
+        except ShardError as exc:
+            bad.append(str(exc))
+        except Exception as exc:  # noqa: BLE001 - changed since the header was read
+            bad.append(str(damaged(p, "HDF5 header", exc)))
+    detail = _joined(bad, out) if bad else f"{len(manifest['shards'])} shards follow schema v{SCHEMA_VERSION}"
     return [Finding("schema", not bad, detail)]
 
 
@@ -183,4 +167,4 @@ def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str |
     return findings
 
 
-__all__ = ["FRAME_FIELDS", "Finding", "validate_dataset"]
+__all__ = ["FRAME_FIELDS", "REPAIR", "Finding", "validate_dataset"]

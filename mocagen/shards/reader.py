@@ -7,10 +7,14 @@ frames by global index within a split, and iterates clips. Every shard's
 and keypoints and the GL renderer that drew them: ``Dataset.joint_names``,
 ``smpl24_index``, ``lsp14_names``, ``coco17_names``, ``gl_renderers`` (no template needed).
 
-Integrity: every chunk carries HDF5's fletcher32 checksum (schema), verified by HDF5
-on every read; a damaged chunk raises ShardError naming the file, the dataset and the
-rows, never wrong frames. ``open_dataset(root, verify=True)`` also checks each shard's
-sha256 against the manifest before anything is read (it reads every byte once).
+Integrity (:mod:`mocagen.shards.header`, :mod:`mocagen.shards.integrity`): when the dataset
+is opened, every shard's metadata digest is compared with the manifest and the attributes
+that decide how frames are read (frame and clip counts, split, channels, schema version,
+image size) are checked against the manifest; every chunk carries HDF5's fletcher32
+checksum, verified by HDF5 on every read. A damaged shard raises one ShardError naming the
+file, what could not be read and how to repair it, never wrong frames.
+``open_dataset(root, verify=True)`` also checks each shard's sha256 against the manifest
+before anything is read (it reads every byte once).
 
 Multi-process data loaders: a :class:`Dataset` holds no open HDF5 handle until a
 frame is read, and reopens its handles in every new process (it remembers the pid
@@ -24,18 +28,17 @@ import bisect
 import json
 import os
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mocagen.errors import ShardError, first_line
+from mocagen.errors import ShardError
+from mocagen.shards.header import Clip, ShardMeta, read_shard_meta
+from mocagen.shards.integrity import chunk_damaged, damaged, h5py_module, read_rows, repair_hint
 from mocagen.shards.schema import (
-    CLIP_FIELDS,
     DATASET_FORMAT,
     FRAME_FIELDS,
-    GL_ATTRS,
     INCOMPLETE_SUFFIX,
     MANIFEST_NAME,
     SCHEMA_VERSION,
@@ -43,170 +46,21 @@ from mocagen.shards.schema import (
     SHARD_SUFFIX,
 )
 
+__all__ = ["Clip", "Dataset", "ShardMeta", "Split", "damaged", "open_dataset", "read_manifest", "read_shard_meta"]
+
 # Chunk cache per open dataset: one chunk of 16 frames of 512x512 IUV is 12 MiB.
 _RDCC_NBYTES = 16 << 20
-_MAX_CLIPS = 10_000_000  # refuse clip tables a damaged header could make huge
 
 
-def _h5py() -> Any:
-    import h5py
-
-    try:  # Zstd (and other) filters; plain gzip/lzf shards read without it
-        import hdf5plugin  # noqa: F401
-    except ImportError:  # pragma: no cover - hdf5plugin is a core dependency
-        pass
-    return h5py
-
-
-@dataclass(frozen=True)
-class Clip:
-    """One (sequence, identity) clip: frames ``start .. start + num_frames - 1`` of its split."""
-
-    split: str
-    shard: str
-    row: int  # first row in the shard
-    start: int  # first global index in the split
-    num_frames: int
-    sequence_index: int
-    identity_index: int
-    sequence_id: str
-    identity_id: str
-
-
-@dataclass
-class ShardMeta:
-    """Header of one shard (read once when the dataset is opened)."""
-
-    path: Path
-    split: str
-    index: int
-    num_frames: int
-    height: int
-    width: int
-    channels: tuple[str, ...]
-    fields: tuple[str, ...]
-    attrs: dict[str, Any] = field(default_factory=dict)
-    clips: list[Clip] = field(default_factory=list)
-
-    def described(self, key: str) -> Any:
-        """A self-description attribute (schema SKELETON_ATTRS / GL_ATTRS), or ShardError."""
-        if key not in self.attrs:
-            raise ShardError(f"{self.path}: attribute {key!r}: expected it (written by builds since issue 12), "
-                             "found none; rebuild the dataset with this mocagen to name joints without the template")
-        return self.attrs[key]
-
-    @property
-    def gl(self) -> dict[str, str]:
-        """GL vendor / renderer / version of the context that rendered this shard."""
-        return {k: str(self.described(k)) for k in GL_ATTRS}
-
-
-def damaged(path: Path, what: str, exc: BaseException) -> ShardError:
-    """The one-line error of a shard whose stored bytes fail to decode."""
-    return ShardError(f"{path}: {what}: expected intact data, found a chunk that fails its fletcher32 checksum "
-                      f"or does not decode (HDF5: {first_line(exc)}); "
-                      f"rebuild it: run 'mocagen build' again with the recipe and output.dir of this dataset "
-                      f"(shards that differ from their record are rendered again)")
-
-
-def _read_rows(fh: Any, path: Path, name: str, rows: Any) -> np.ndarray:
-    try:
-        return np.asarray(fh[name][rows])
-    except OSError as exc:
-        where = "" if rows == () else f" rows {rows.start}..{rows.stop - 1}" if isinstance(rows, slice) else f" row {rows}"
-        raise damaged(path, f"dataset {name!r}{where}", exc) from exc
-
-
-def _attr(attrs: Any, key: str, path: Path, default: Any = None) -> Any:
-    if key not in attrs:
-        if default is not None:
-            return default
-        raise ShardError(f"{path}: attribute {key!r}: expected it (schema v{SCHEMA_VERSION}), found none")
-    val = attrs[key]
-    if isinstance(val, np.ndarray) and val.ndim > 0:  # joint_names, smpl24_index, ...
-        if val.dtype.kind in "OSU":
-            return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in val.tolist())
-        return val
-    return val.decode() if isinstance(val, bytes) else val.item() if hasattr(val, "item") else val
-
-
-def read_shard_meta(path: Path, split_hint: str | None = None) -> ShardMeta:
-    """Open ``path``, check its schema version and read its header and clip table."""
-    h5py = _h5py()
-    try:
-        fh = h5py.File(path, "r", locking=False)
-    except OSError as exc:
-        raise ShardError(f"{path}: not a readable HDF5 shard ({exc})") from exc
-    with fh:
-        try:
-            return _shard_meta(fh, path, split_hint)
-        except (OSError, KeyError) as exc:  # a damaged header, clip table or link
-            raise damaged(path, "header", exc) from exc
-
-
-def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
-    version = int(_attr(fh.attrs, "schema_version", path))
-    if version != SCHEMA_VERSION:
-        raise ShardError(
-            f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
-            "rebuild the dataset with this mocagen or read it with the version that wrote it"
-        )
-    split = str(_attr(fh.attrs, "split", path, split_hint or ""))
-    n = int(fh["iuv"].shape[0]) if "iuv" in fh else 0
-    meta = ShardMeta(
-        path=path, split=split, index=int(_attr(fh.attrs, "shard_index", path, -1)), num_frames=n,
-        height=int(_attr(fh.attrs, "height", path)), width=int(_attr(fh.attrs, "width", path)),
-        channels=tuple(json.loads(_attr(fh.attrs, "channels", path, '["iuv"]'))),
-        fields=tuple(k for k in FRAME_FIELDS if k in fh),
-        attrs={k: _attr(fh.attrs, k, path) for k in fh.attrs},
-    )  # fmt: skip
-    if "iuv" not in fh:
-        raise ShardError(f"{path}: dataset 'iuv': expected (N, H, W, 3) uint8, found none")
-    for name in meta.fields:
-        if fh[name].shape[0] != n:
-            raise ShardError(f"{path}: dataset {name!r}: expected {n} rows like 'iuv', found {fh[name].shape[0]}")
-    meta.clips = _read_clips(fh, meta)
-    return meta
-
-
-def _read_clips(fh: Any, meta: ShardMeta) -> list[Clip]:
-    if "clips" not in fh:
-        raise ShardError(f"{meta.path}: group 'clips': expected it, found none")
-    g = fh["clips"]
-    missing = [k for k in CLIP_FIELDS if k not in g]
-    if missing:
-        raise ShardError(f"{meta.path}: clips: expected fields {list(CLIP_FIELDS)}, missing {missing}")
-    count = int(g["frame_start"].shape[0])
-    if count > _MAX_CLIPS:
-        raise ShardError(f"{meta.path}: clips: expected at most {_MAX_CLIPS}, found {count}")
-    cols = {k: _read_rows(fh, meta.path, f"clips/{k}", ()) for k in CLIP_FIELDS}
-    clips = []
-    for i in range(count):
-        row, num = int(cols["frame_start"][i]), int(cols["num_frames"][i])
-        if row < 0 or num < 0 or row + num > meta.num_frames:
-            raise ShardError(f"{meta.path}: clips[{i}]: frames {row}..{row + num} outside 0..{meta.num_frames}")
-        sid, iid = cols["sequence_id"][i], cols["identity_id"][i]
-        clips.append(Clip(
-            split=meta.split, shard=meta.path.name, row=row, start=row, num_frames=num,
-            sequence_index=int(cols["sequence_index"][i]), identity_index=int(cols["identity_index"][i]),
-            sequence_id=sid.decode() if isinstance(sid, bytes) else str(sid),
-            identity_id=iid.decode() if isinstance(iid, bytes) else str(iid),
-        ))  # fmt: skip
-    return clips
-
-
-def _manifest_shard_names(manifest: Any, digests: dict[str, str] | None = None) -> list[str]:
-    """Every shard file name the manifest lists (any dict with a ``name`` ending .h5);
-    fills ``digests`` with name -> sha256 where the manifest gives one."""
-    found: list[str] = []
+def manifest_records(manifest: Any) -> dict[str, dict[str, Any]]:
+    """Shard file name -> its manifest entry (every dict under ``shards`` whose ``name`` ends .h5)."""
+    found: dict[str, dict[str, Any]] = {}
 
     def walk(node: Any) -> None:
         if isinstance(node, dict):
             name = node.get("name") or node.get("file")
             if isinstance(name, str) and name.endswith(SHARD_SUFFIX):
-                found.append(Path(name).name)
-                if digests is not None and isinstance(node.get("sha256"), str):
-                    digests[Path(name).name] = node["sha256"]
+                found[Path(name).name] = node
             for v in node.values():
                 walk(v)
         elif isinstance(node, list):
@@ -214,7 +68,7 @@ def _manifest_shard_names(manifest: Any, digests: dict[str, str] | None = None) 
                 walk(v)
 
     walk(manifest.get("shards", manifest) if isinstance(manifest, dict) else manifest)
-    return sorted(set(found))
+    return dict(sorted(found.items()))
 
 
 class Split(Sequence[dict[str, np.ndarray]]):
@@ -300,7 +154,11 @@ class Split(Sequence[dict[str, np.ndarray]]):
             self._handles, self._pid = {}, os.getpid()
         fh = self._handles.get(k)
         if fh is None:
-            fh = _h5py().File(self.shards[k].path, "r", rdcc_nbytes=_RDCC_NBYTES, locking=False)
+            path = self.shards[k].path
+            try:
+                fh = h5py_module().File(path, "r", rdcc_nbytes=_RDCC_NBYTES, locking=False)
+            except Exception as exc:  # noqa: BLE001 - replaced, truncated or removed since the dataset was opened
+                raise damaged(path, "file", exc) from None
             self._handles[k] = fh
         return fh
 
@@ -312,7 +170,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
         if absent:
             raise ShardError(f"{self.shards[k].path}: fields {absent}: not in this split (has {list(self.fields)})")
         fh = self._file(k)
-        out = {name: _read_rows(fh, self.shards[k].path, name, row) for name in names}
+        out = {name: read_rows(fh, self.shards[k].path, name, row) for name in names}
         out["index"] = np.asarray(int(index) % max(len(self), 1))
         return out
 
@@ -325,7 +183,10 @@ class Split(Sequence[dict[str, np.ndarray]]):
             cache["pid"] = self._pid
         ds = cache.get((k, name))
         if ds is None:
-            ds = cache[(k, name)] = fh[name]
+            try:
+                ds = cache[(k, name)] = fh[name]
+            except Exception as exc:  # noqa: BLE001 - a dataset header that no longer reads
+                raise damaged(self.shards[k].path, f"dataset {name!r}", exc) from None
         return ds
 
     def read_many(self, indices: Sequence[int] | np.ndarray, fields: Sequence[str] | None = None) -> dict[str, np.ndarray]:
@@ -356,10 +217,13 @@ class Split(Sequence[dict[str, np.ndarray]]):
                 picked = np.empty((len(rows), *ds.shape[1:]), ds.dtype)
                 for a, b in zip(starts, ends, strict=True):
                     lo, hi = int(rows[a]), int(rows[b - 1]) + 1
-                    if hi - lo == b - a:  # consecutive rows: no intermediate copy
-                        ds.read_direct(picked, np.s_[lo:hi], np.s_[a:b])
-                    else:
-                        picked[a:b] = ds[lo:hi][rows[a:b] - lo]
+                    try:
+                        if hi - lo == b - a:  # consecutive rows: no intermediate copy
+                            ds.read_direct(picked, np.s_[lo:hi], np.s_[a:b])
+                        else:
+                            picked[a:b] = ds[lo:hi][rows[a:b] - lo]
+                    except Exception as exc:  # noqa: BLE001 - fletcher32 / codec failure of a chunk
+                        raise chunk_damaged(self.shards[int(k)].path, f"dataset {name!r} rows {lo}..{hi - 1}", exc) from None
                 out[name][sel] = picked[inverse]
         for name in names:  # an empty request still returns typed, empty arrays
             if name not in out:
@@ -382,7 +246,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
         k, row = self.locate(clip.start)
         names = self.fields if fields is None else tuple(fields)
         fh = self._file(k)
-        return {name: _read_rows(fh, self.shards[k].path, name, slice(row, row + clip.num_frames)) for name in names}
+        return {name: read_rows(fh, self.shards[k].path, name, slice(row, row + clip.num_frames)) for name in names}
 
     def iter_clips(self, fields: Sequence[str] | None = None) -> Iterator[tuple[Clip, dict[str, np.ndarray]]]:
         for clip in self._clips:
@@ -459,60 +323,76 @@ class Dataset:
             s.close()
 
 
-def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``OUT/manifest.json``; ShardError when absent or not a mocagen dataset."""
-    path = Path(out_dir) / MANIFEST_NAME
+def _load_manifest(root: Path) -> dict[str, Any]:
+    """``root/manifest.json`` as a dict; one ShardError when it is absent, not a file, not JSON."""
+    path = root / MANIFEST_NAME
     if not path.is_file():
-        raise ShardError(f"{path}: no manifest; is {out_dir} a finished 'mocagen build' output?")
+        found = "a directory" if path.is_dir() else "none"
+        raise ShardError(f"{path}: expected a dataset manifest, found {found}; is {root} a finished 'mocagen build' "
+                         f"output? {repair_hint(root)}")
     try:
-        doc = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ShardError(f"{path}: unreadable manifest ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != DATASET_FORMAT:
-        raise ShardError(f"{path}: format: expected {DATASET_FORMAT!r}, found {doc.get('format') if isinstance(doc, dict) else doc!r}")
+        doc = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise ShardError(f"{path}: expected the build's JSON manifest, found unreadable bytes ({exc}); "
+                         f"{repair_hint(root)}") from None
+    if not isinstance(doc, dict):
+        raise ShardError(f"{path}: expected a JSON object, found {type(doc).__name__}; {repair_hint(root)}")
+    version = doc.get("schema_version")
+    if version is not None and version != SCHEMA_VERSION:
+        raise ShardError(f"{path}: schema_version {version!r}, this mocagen reads schema_version {SCHEMA_VERSION}; "
+                         "rebuild the dataset with this mocagen")
+    return doc
+
+
+def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``OUT/manifest.json``; ShardError when absent, unreadable or not a mocagen dataset."""
+    root = Path(out_dir)
+    doc = _load_manifest(root)
+    if doc.get("format") != DATASET_FORMAT:
+        raise ShardError(f"{root / MANIFEST_NAME}: format: expected {DATASET_FORMAT!r}, found {doc.get('format')!r}; "
+                         f"{repair_hint(root)}")
+    if not isinstance(doc.get("shards"), list) or not all(isinstance(s, dict) and isinstance(s.get("name"), str)
+                                                          for s in doc["shards"]):
+        raise ShardError(f"{root / MANIFEST_NAME}: shards: expected a list of shard entries with a 'name', "
+                         f"found {str(doc.get('shards'))[:80]!r}; {repair_hint(root)}")
     return doc
 
 
 def open_dataset(root: str | os.PathLike[str], verify: bool = False) -> Dataset:
     """Open a ``mocagen build`` output directory (``manifest.json`` + ``shards/``).
 
-    Raises ShardError naming the file when the manifest is missing or unreadable, a
-    shard it lists is missing or damaged, or a shard is of another schema version.
-    Damaged chunks are detected by their fletcher32 checksum when read; ``verify=True``
-    also compares every shard's sha256 with the manifest first (reads every byte once).
+    Every shard the manifest lists is checked before anything is read from it
+    (:mod:`mocagen.shards.header`): its metadata digest against the manifest, its schema
+    version, its attributes that decide how frames are read against the manifest. Damaged
+    chunks are detected by their fletcher32 checksum when read. ``verify=True`` also
+    compares every shard's sha256 with the manifest first (reads every byte once).
+    Any failure is one ShardError naming the file and how to repair it.
     """
     root = Path(root)
-    mpath = root / MANIFEST_NAME
-    if not mpath.is_file():
-        raise ShardError(f"{mpath}: expected a dataset manifest, found none; is {root} a 'mocagen build' output?")
-    try:
-        manifest = json.loads(mpath.read_text())
-    except (OSError, ValueError) as exc:
-        raise ShardError(f"{mpath}: not readable JSON ({exc})") from exc
-    version = manifest.get("schema_version") if isinstance(manifest, dict) else None
-    if version is not None and int(version) != SCHEMA_VERSION:
-        raise ShardError(
-            f"{mpath}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
-            "rebuild the dataset with this mocagen"
-        )
+    manifest = _load_manifest(root)
     shard_dir = root / SHARD_DIR
-    digests: dict[str, str] = {}
-    names = _manifest_shard_names(manifest, digests)
-    if names:
-        missing = [n for n in names if not (shard_dir / n).is_file()]
-        if missing:
-            raise ShardError(f"{shard_dir}: manifest lists {len(names)} shards, missing {missing[:5]}")
-        paths = [shard_dir / n for n in names]
+    records = manifest_records(manifest)
+    if records:
+        absent = [n for n in records if not (shard_dir / n).is_file()]
+        if absent:
+            raise ShardError(f"{shard_dir / absent[0]}: expected the shard file manifest.json lists "
+                             f"({len(absent)} of {len(records)} absent: {absent[:3]}), found "
+                             f"{'a directory' if (shard_dir / absent[0]).is_dir() else 'no file'}; {repair_hint(root)}")
+        paths = [shard_dir / n for n in records]
         if verify:
-            from mocagen.files import sha256_file
-
-            for p in paths:
-                want = digests.get(p.name)
-                if want is not None and sha256_file(p) != want:
-                    raise ShardError(f"{p}: sha256: expected {want[:16]}... (manifest), found {sha256_file(p)[:16]}...; "
-                                     "the shard is damaged: run 'mocagen build' again with the recipe and output.dir "
-                                     "of this dataset (it renders such shards again)")
+            _verify_sha256(paths, records)
     else:
         paths = sorted(p for p in shard_dir.glob(f"*{SHARD_SUFFIX}") if not p.name.endswith(INCOMPLETE_SUFFIX))
-    shards = [read_shard_meta(p, split_hint=p.name.split("-")[0]) for p in paths]
-    return Dataset(root, manifest if isinstance(manifest, dict) else {}, shards)
+    shards = [read_shard_meta(p, p.name.split("-")[0], records.get(p.name), manifest) for p in paths]
+    return Dataset(root, manifest, shards)
+
+
+def _verify_sha256(paths: list[Path], records: dict[str, dict[str, Any]]) -> None:
+    from mocagen.files import sha256_file
+
+    for p in paths:
+        want = records[p.name].get("sha256")
+        if isinstance(want, str):
+            got = sha256_file(p)
+            if got != want:
+                raise damaged(p, "sha256", f"{got[:16]}..., manifest.json records {want[:16]}...")

@@ -1,8 +1,9 @@
 """Write one shard: whole clips appended frame-contiguously, atomically published.
 
 ``ShardWriter(path, height=, width=, channels=, compression=, attrs=)`` writes
-``path + ".incomplete"``; ``close()`` flushes, fsyncs, hashes and renames it to
-``path``, so a file under its final name is always complete. ``abort()`` removes
+``NAME.h5.PID-RANDOM.incomplete`` beside ``path`` (:func:`mocagen.files.temp_path`, a name
+no other writer uses); ``close()`` flushes, fsyncs, hashes and renames it to ``path``, so a
+file under its final name is always complete. ``abort()`` removes
 the partial file. As a context manager: a clean ``with`` block publishes the shard
 (``close()``, its ShardInfo then in ``writer.info``), an exception aborts it.
 
@@ -19,13 +20,15 @@ of the calls that delivered them and whatever else the writing process loaded:
 
 Integrity: every dataset carries HDF5's ``fletcher32`` checksum, one per chunk; HDF5
 verifies it on every read, so a flipped byte fails the read instead of decoding to
-wrong frames (the reader names file, dataset and rows).
+wrong frames (the reader names file, dataset and rows). The rest of the file, the HDF5
+metadata, is covered by ``ShardInfo.meta_sha256`` (:mod:`mocagen.shards.integrity`).
 """
 
 from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -33,12 +36,12 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
-from mocagen.files import publish, sha256_file
+from mocagen.files import publish, sha256_file, temp_path
 from mocagen.shards.channels import RECIPE_CHANNELS
+from mocagen.shards.integrity import metadata_digest
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     DEFAULT_COMPRESSION,
-    INCOMPLETE_SUFFIX,
     SCHEMA_VERSION,
     Compression,
     FieldSpec,
@@ -65,6 +68,7 @@ class ShardInfo:
     num_clips: int
     sequences: list[int]
     identities: list[int]
+    meta_sha256: str = ""  # mocagen.shards.integrity.metadata_digest
 
 
 # Fletcher-32 as HDF5 computes it (H5_checksum_fletcher32): 16-bit big-endian words, an odd
@@ -174,7 +178,7 @@ class ShardWriter:
     """Append clips to a new shard file.
 
     Args:
-        path: final path (``.../train-00000.h5``); writing goes to ``path.incomplete``.
+        path: final path (``.../train-00000.h5``); writing goes to ``tmp_path``, ``NAME.h5.PID-RANDOM.incomplete``.
         height, width: image size H, W.
         channels: enabled image channels (``iuv`` plus optional ``depth``, ``face_id``).
         compression: codec settings.
@@ -195,7 +199,7 @@ class ShardWriter:
         from mocagen import __version__
 
         self.path = Path(path)
-        self.tmp_path = self.path.with_name(self.path.name + INCOMPLETE_SUFFIX)
+        self.tmp_path = temp_path(self.path)
         self.height, self.width = int(height), int(width)
         self.channels = tuple(channels)
         unknown = [c for c in self.channels if c not in RECIPE_CHANNELS]
@@ -205,7 +209,6 @@ class ShardWriter:
         self.compression = compression
         self.fields: list[FieldSpec] = fields_for_channels(self.channels)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp_path.unlink(missing_ok=True)
         self._encoder = ChunkEncoder(compression)
         self._h5 = h5py.File(self.tmp_path, "w", rdcc_nbytes=_RDCC_NBYTES, locking=False, libver=_LIBVER)
         base = {
@@ -340,8 +343,10 @@ class ShardWriter:
         shuffle = bool(ds.shuffle)
         ds.id.write_direct_chunk((lo,) + (0,) * (ds.ndim - 1), self._encoder.encode(rows, shuffle), 0)
 
-    def close(self) -> ShardInfo:
-        """Finish the file, fsync, hash and rename to the final name."""
+    def close(self, before_publish: Callable[[], None] | None = None) -> ShardInfo:
+        """Finish the file, fsync, hash and rename to the final name. ``before_publish`` is
+        called just before the rename (a build checks its driver is alive); when it raises,
+        the file is removed and nothing is published."""
         if self._open_clip is not None:
             raise ShardError(f"{self.path}: close with a clip still open")
         self._flush(final=True)
@@ -359,8 +364,15 @@ class ShardWriter:
         self._h5.close()
         self._closed = True
         digest = sha256_file(self.tmp_path)
+        meta = metadata_digest(self.tmp_path)
         size = self.tmp_path.stat().st_size
-        publish(self.tmp_path, self.path)
+        try:
+            if before_publish is not None:
+                before_publish()
+            publish(self.tmp_path, self.path)
+        except BaseException:
+            self.tmp_path.unlink(missing_ok=True)
+            raise
         self.info = ShardInfo(
             name=self.path.name,
             sha256=digest,
@@ -369,6 +381,7 @@ class ShardWriter:
             num_clips=len(self._clips["sequence_index"]),
             sequences=sorted({int(s) for s in self._clips["sequence_index"]}),
             identities=sorted({int(s) for s in self._clips["identity_index"]}),
+            meta_sha256=meta,
         )
         return self.info
 

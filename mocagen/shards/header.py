@@ -1,0 +1,255 @@
+"""The header of one shard, read once when a dataset is opened, and checked before it is trusted.
+
+``read_shard_meta(path, record, manifest)``:
+
+1. the file is a regular, non-empty file;
+2. its metadata digest equals the build's record (``record["meta_sha256"]``, when the
+   manifest gives one; :mod:`mocagen.shards.integrity`), so nothing below reads damaged
+   metadata;
+3. schema version, attributes, every dataset of the schema with its dtype and per-frame
+   shape, row counts, the clip table (contiguous, inside the frames);
+4. the attributes that decide how frames are read, against the manifest, the authority:
+   ``split``, ``num_frames`` (and the rows really stored), ``num_clips``, ``height`` and
+   ``width`` (manifest ``resolution``), ``channels``, ``schema_version``.
+
+Any failure is one ShardError naming the file, the attribute or dataset, and both values or
+what could not be read, ending with the repair text; never an h5py exception.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mocagen.errors import ShardError
+from mocagen.shards.integrity import damaged, h5py_module, metadata_digest, read_rows, repair_hint
+from mocagen.shards.schema import (
+    CHANNELS,
+    CLIP_FIELDS,
+    FRAME_FIELDS,
+    GL_ATTRS,
+    SCHEMA_VERSION,
+    fields_for_channels,
+)
+
+_MAX_CLIPS = 10_000_000  # refuse clip tables a damaged header could make huge
+
+
+@dataclass(frozen=True)
+class Clip:
+    """One (sequence, identity) clip: frames ``start .. start + num_frames - 1`` of its split."""
+
+    split: str
+    shard: str
+    row: int  # first row in the shard
+    start: int  # first global index in the split
+    num_frames: int
+    sequence_index: int
+    identity_index: int
+    sequence_id: str
+    identity_id: str
+
+
+@dataclass
+class ShardMeta:
+    """Header of one shard (read once when the dataset is opened)."""
+
+    path: Path
+    split: str
+    index: int
+    num_frames: int
+    height: int
+    width: int
+    channels: tuple[str, ...]
+    fields: tuple[str, ...]
+    attrs: dict[str, Any] = field(default_factory=dict)
+    clips: list[Clip] = field(default_factory=list)
+
+    def described(self, key: str) -> Any:
+        """A self-description attribute (schema SKELETON_ATTRS / GL_ATTRS), or ShardError."""
+        if key not in self.attrs:
+            raise ShardError(f"{self.path}: attribute {key!r}: expected it (joint names and GL strings are written by "
+                             "every build of this mocagen), found none; rebuild the dataset with this mocagen to name "
+                             "joints without the template")
+        return self.attrs[key]
+
+    @property
+    def gl(self) -> dict[str, str]:
+        """GL vendor / renderer / version of the context that rendered this shard."""
+        return {k: str(self.described(k)) for k in GL_ATTRS}
+
+
+def _value(val: Any) -> Any:
+    if isinstance(val, np.ndarray) and val.ndim > 0:  # joint_names, smpl24_index, ...
+        if val.dtype.kind in "OSU":
+            return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in val.tolist())
+        return val
+    return val.decode() if isinstance(val, bytes) else val.item() if hasattr(val, "item") else val
+
+
+def _attr(attrs: dict[str, Any], key: str, path: Path, kind: type) -> Any:
+    if key not in attrs:
+        raise ShardError(f"{path}: attribute {key!r}: expected it (schema v{SCHEMA_VERSION}), found none; "
+                         f"{repair_hint(path)}")
+    val = attrs[key]
+    try:
+        return kind(val)
+    except (TypeError, ValueError):
+        raise ShardError(f"{path}: attribute {key!r}: expected {kind.__name__}, found {val!r}; "
+                         f"{repair_hint(path)}") from None
+
+
+def read_shard_meta(path: Path, split_hint: str | None = None, record: dict[str, Any] | None = None,
+                    manifest: dict[str, Any] | None = None) -> ShardMeta:
+    """Open ``path`` and read its header and clip table, checked as the module docstring says.
+    ``record``: the manifest's entry of this shard; ``manifest``: the whole manifest."""
+    if path.is_dir() or not path.is_file():
+        raise ShardError(f"{path}: expected a shard file, found {'a directory' if path.is_dir() else 'no file'}; "
+                         f"{repair_hint(path)}")
+    size, recorded = path.stat().st_size, (record or {}).get("bytes")
+    if size == 0 or (isinstance(recorded, int) and size != recorded):
+        found = f"{size} bytes" + (f", manifest.json records {recorded}" if isinstance(recorded, int) else "")
+        raise damaged(path, "file", f"{found} (truncated, or replaced)" if size < (recorded or 1) else found)
+    want = (record or {}).get("meta_sha256")
+    if isinstance(want, str):
+        try:
+            got = metadata_digest(path)
+        except Exception as exc:  # noqa: BLE001 - any h5py failure on damaged metadata is the same fault
+            raise damaged(path, "HDF5 metadata", exc) from None
+        if got != want:
+            _read_checked(path, split_hint, record, manifest)  # an edited attribute is named with both values
+            raise damaged(path, "HDF5 metadata (attributes, dataset headers, chunk index)",
+                          f"bytes that differ from the build's record (metadata sha256 {got[:12]}..., "
+                          f"manifest.json {want[:12]}...)")
+    return _read_checked(path, split_hint, record, manifest)
+
+
+def _read_checked(path: Path, split_hint: str | None, record: dict[str, Any] | None,
+                  manifest: dict[str, Any] | None) -> ShardMeta:
+    h5py = h5py_module()
+    try:
+        with h5py.File(path, "r", locking=False) as fh:
+            meta = _shard_meta(fh, path, split_hint)
+    except ShardError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - OSError, KeyError, RuntimeError, ... of a damaged header
+        raise damaged(path, "HDF5 header", exc) from None
+    check_against_manifest(meta, record, manifest)
+    return meta
+
+
+def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
+    attrs = {k: _value(fh.attrs[k]) for k in fh.attrs}
+    version = _attr(attrs, "schema_version", path, int)
+    if version != SCHEMA_VERSION:
+        raise ShardError(
+            f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
+            "rebuild the dataset with this mocagen or read it with the version that wrote it"
+        )
+    height, width = _attr(attrs, "height", path, int), _attr(attrs, "width", path, int)
+    channels = _channels(attrs, path)
+    if "iuv" not in fh:
+        raise ShardError(f"{path}: dataset 'iuv': expected (N, H, W, 3) uint8, found none; {repair_hint(path)}")
+    n = int(fh["iuv"].shape[0])
+    fields = tuple(f.name for f in fields_for_channels(channels))
+    for name in fields:
+        _check_dataset(fh, path, name, n, height, width)
+    meta = ShardMeta(
+        path=path, split=str(attrs.get("split", split_hint or "")), index=int(attrs.get("shard_index", -1)),
+        num_frames=n, height=height, width=width, channels=channels, fields=fields, attrs=attrs,
+    )  # fmt: skip
+    meta.clips = _read_clips(fh, meta)
+    return meta
+
+
+def _channels(attrs: dict[str, Any], path: Path) -> tuple[str, ...]:
+    raw = attrs.get("channels", '["iuv"]')
+    try:
+        channels = json.loads(raw)
+    except (TypeError, ValueError):
+        channels = None
+    if not isinstance(channels, list) or "iuv" not in channels or any(c not in CHANNELS for c in channels):
+        raise ShardError(f"{path}: attribute 'channels': expected a JSON list of {list(CHANNELS)} with 'iuv', "
+                         f"found {raw!r}; {repair_hint(path)}")
+    return tuple(channels)
+
+
+def _check_dataset(fh: Any, path: Path, name: str, n: int, height: int, width: int) -> None:
+    spec = FRAME_FIELDS[name]
+    want = (n, *spec.resolved_shape(height, width))
+    if name not in fh:
+        raise ShardError(f"{path}: dataset {name!r}: expected {want} {spec.dtype} (its channel is in the shard's "
+                         f"'channels'), found none; {repair_hint(path)}")
+    ds = fh[name]
+    if tuple(ds.shape) != want or ds.dtype != np.dtype(spec.dtype):
+        raise ShardError(f"{path}: dataset {name!r}: expected {want} {spec.dtype} (rows of 'iuv', 'height', "
+                         f"'width'), found {tuple(ds.shape)} {ds.dtype}; {repair_hint(path)}")
+
+
+def _read_clips(fh: Any, meta: ShardMeta) -> list[Clip]:
+    path = meta.path
+    if "clips" not in fh:
+        raise ShardError(f"{path}: group 'clips': expected it, found none; {repair_hint(path)}")
+    g = fh["clips"]
+    missing = [k for k in CLIP_FIELDS if k not in g]
+    if missing:
+        raise ShardError(f"{path}: clips: expected fields {list(CLIP_FIELDS)}, missing {missing}; {repair_hint(path)}")
+    count = int(g["frame_start"].shape[0])
+    if count > _MAX_CLIPS or any(g[k].shape != (count,) for k in CLIP_FIELDS):
+        raise ShardError(f"{path}: clips: expected {count} rows in each of {list(CLIP_FIELDS)} (at most {_MAX_CLIPS}), "
+                         f"found {[g[k].shape for k in CLIP_FIELDS]}; {repair_hint(path)}")
+    cols = {k: read_rows(fh, path, f"clips/{k}", ()) for k in CLIP_FIELDS}
+    clips, expect = [], 0
+    for i in range(count):
+        row, num = int(cols["frame_start"][i]), int(cols["num_frames"][i])
+        if row != expect or num < 0 or row + num > meta.num_frames:
+            raise ShardError(f"{path}: clips[{i}]: expected frames from row {expect} within 0..{meta.num_frames}, "
+                             f"found rows {row}..{row + num}; {repair_hint(path)}")
+        expect = row + num
+        sid, iid = cols["sequence_id"][i], cols["identity_id"][i]
+        clips.append(Clip(
+            split=meta.split, shard=path.name, row=row, start=row, num_frames=num,
+            sequence_index=int(cols["sequence_index"][i]), identity_index=int(cols["identity_index"][i]),
+            sequence_id=sid.decode() if isinstance(sid, bytes) else str(sid),
+            identity_id=iid.decode() if isinstance(iid, bytes) else str(iid),
+        ))  # fmt: skip
+    if expect != meta.num_frames:
+        raise ShardError(f"{path}: clips: expected clips covering its {meta.num_frames} frames, found {expect}; "
+                         f"{repair_hint(path)}")
+    return clips
+
+
+def _mismatch(meta: ShardMeta, key: str, want: Any, got: Any) -> ShardError:
+    return ShardError(f"{meta.path}: attribute {key!r}: expected {want!r} (manifest.json), found {got!r} in the shard; "
+                      f"the shard or the manifest was changed after the build: {repair_hint(meta.path)}")
+
+
+def check_against_manifest(meta: ShardMeta, record: dict[str, Any] | None, manifest: dict[str, Any] | None) -> None:
+    """Refuse a shard whose frame-reading attributes differ from the manifest (the authority):
+    one ShardError naming the file, the attribute and both values. Keys the manifest lacks
+    are not checked; the shard must agree with itself in any case."""
+    a = meta.attrs
+    own = [("num_frames", meta.num_frames, a.get("num_frames", meta.num_frames)),
+           ("num_clips", len(meta.clips), a.get("num_clips", len(meta.clips)))]
+    for key, stored, attr in own:  # the attribute against the rows really stored
+        if attr != stored:
+            raise ShardError(f"{meta.path}: attribute {key!r}: expected {stored} (the rows stored), found {attr!r}; "
+                             f"{repair_hint(meta.path)}")
+    rec, doc = record or {}, manifest or {}
+    checks: list[tuple[str, Any, Any]] = [
+        ("split", rec.get("split"), meta.split),
+        ("num_frames", rec.get("num_frames"), meta.num_frames),
+        ("num_clips", rec.get("num_clips"), len(meta.clips)),
+        ("schema_version", doc.get("schema_version"), a.get("schema_version")),
+        ("channels", doc.get("channels"), list(meta.channels)),
+    ]
+    res = doc.get("resolution")
+    if isinstance(res, list) and len(res) == 2:
+        checks += [("width", res[0], meta.width), ("height", res[1], meta.height)]
+    for key, want, got in checks:
+        if want is not None and want != got:
+            raise _mismatch(meta, key, want, got)

@@ -1,0 +1,121 @@
+"""What protects a shard's bytes, and the one text that says how to repair a damaged one.
+
+Chunk payloads carry HDF5's fletcher32 checksum (schema), verified by HDF5 on every read.
+The rest of the file, the HDF5 metadata (superblock, object headers with the attributes,
+datatypes, dataspaces and filter pipelines, chunk indexes, heaps holding the strings),
+carries no checksum in the file format shards use, and a changed byte there does not
+always fail: a chunk index can point a row at another chunk whose checksum is fine, a
+datatype can flip its byte order. So the writer records a digest of it:
+
+``metadata_digest(path)`` is the sha256 of (a) every dataset's name and chunk layout (per
+chunk: logical offset, file offset, stored size, filter mask) and (b) every byte of the
+file outside the chunk payloads. The writer records it as ``ShardInfo.meta_sha256`` (in
+``manifest.json`` and the shard's ``NAME.h5.json``); the reader compares it before it
+trusts anything in the header. Metadata by the digest, chunk payloads by fletcher32: any
+single changed byte anywhere in a shard is refused with :func:`damaged`'s one line.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+from typing import Any
+
+from mocagen.errors import ShardError, first_line
+
+# How to repair a damaged or incomplete dataset (the reader, inspect, preview, validate, the trainer).
+REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir={out}' again with the recipe that built it "
+          "({out}/plan/recipe.json is its resolved form): shards missing or differing from their record "
+          "are rendered again, byte-identical; the others are kept")
+
+
+def h5py_module() -> Any:
+    """h5py, with hdf5plugin's filters (Zstd) registered; plain gzip/lzf shards read without them."""
+    import h5py
+
+    try:
+        import hdf5plugin  # noqa: F401
+    except ImportError:  # pragma: no cover - hdf5plugin is a core dependency
+        pass
+    return h5py
+
+
+def repair_hint(path: str | os.PathLike[str] | None = None) -> str:
+    """REPAIR with OUT filled in from a shard path (``OUT/shards/NAME.h5``) or a dataset dir."""
+    out = "OUT"
+    if path is not None:
+        p = Path(path)
+        out = str(p.parent.parent if p.parent.name == "shards" else p)
+    return REPAIR.format(out=out)
+
+
+def damaged(path: str | os.PathLike[str], what: str, exc: BaseException | str) -> ShardError:
+    """The one-line error of a shard whose stored bytes do not read back as written:
+    ``PATH: WHAT: expected intact data, found ...; repair: ...``."""
+    if isinstance(exc, str):
+        found = exc
+    else:
+        found = f"bytes that do not decode ({type(exc).__name__}: {first_line(exc)[:200]})"
+    return ShardError(f"{path}: {what}: expected intact data, found {found}; {repair_hint(path)}")
+
+
+def chunk_damaged(path: str | os.PathLike[str], what: str, exc: BaseException) -> ShardError:
+    """``damaged`` for a data read: the chunk failed its fletcher32 checksum or its codec."""
+    return damaged(path, what, f"a chunk that fails its fletcher32 checksum or does not decode "
+                               f"(HDF5: {first_line(exc)[:200]})")
+
+
+def _chunk_layout(fh: Any) -> tuple[bytes, list[tuple[int, int]]]:
+    """(layout bytes to hash, sorted (start, end) byte ranges of every chunk payload)."""
+    import h5py
+
+    names: list[str] = []
+    fh.visit_links(names.append)
+    layout, ranges = bytearray(), []
+    for name in sorted(names):
+        obj = fh.get(name)
+        layout += f"{name}\0".encode()
+        if not isinstance(obj, h5py.Dataset) or obj.chunks is None:
+            continue
+        rows: list[Any] = []
+        obj.id.chunk_iter(rows.append)
+        for c in rows:
+            offset, at, size, mask = tuple(c.chunk_offset), c.byte_offset, c.size, c.filter_mask
+            layout += f"{offset} {at} {size} {mask}\n".encode()
+            ranges.append((at, at + size))
+    return bytes(layout), sorted(ranges)
+
+
+def metadata_digest(path: str | os.PathLike[str]) -> str:
+    """Hex sha256 of a shard's chunk layout and of every byte outside its chunk payloads.
+
+    Raises whatever h5py raises on a file it cannot parse (callers turn it into ``damaged``).
+    """
+    import h5py  # no filter is decoded here
+
+    with h5py.File(path, "r", locking=False) as fh:
+        layout, ranges = _chunk_layout(fh)
+    h = hashlib.sha256(layout)
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        pos = 0
+        for start, end in [*ranges, (size, size)]:
+            if start > pos:
+                f.seek(pos)
+                h.update(f.read(start - pos))
+            pos = max(pos, end)
+    h.update(str(size).encode())
+    return h.hexdigest()
+
+
+def read_rows(fh: Any, path: str | os.PathLike[str], name: str, rows: Any) -> Any:
+    """``fh[name][rows]`` as a numpy array; a chunk that fails its checksum or codec, or a
+    dataset header that does not read, is :func:`chunk_damaged` naming file, dataset and rows."""
+    import numpy as np
+
+    try:
+        return np.asarray(fh[name][rows])
+    except Exception as exc:  # noqa: BLE001 - OSError (fletcher32), KeyError, RuntimeError of damaged bytes
+        where = "" if rows == () else f" rows {rows.start}..{rows.stop - 1}" if isinstance(rows, slice) else f" row {rows}"
+        raise chunk_damaged(path, f"dataset {name!r}{where}", exc) from None
