@@ -18,6 +18,8 @@ def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[
     ds = open_dataset(out)
     template = find_template(out, manifest)
     clips = [(split, c) for split in ds.splits for c in ds[split].clips()]
+    if not clips:
+        raise ShardError(f"{out}: expected frames to preview, found no clip in {ds.splits or 'any split'}")
     chosen = None
     if clip_id is not None:
         for split, c in clips:
@@ -63,6 +65,9 @@ def preview(target: str, n: int, clip_id: str | None, gif: bool, out_path: str |
     if path.is_dir():
         frames, template, ctx = _dataset_frames(path, n, clip_id)
         default = path / "preview.png"
+        if out_path is None and not pv.writable_dir(path):  # a finished dataset on read-only storage
+            default = Path.cwd() / f"{path.resolve().name}-preview.png"
+            click.echo(f"{path}: read-only; writing the preview to {default} (--out PATH to choose)", err=True)
     else:
         from mocagen.pipeline import recipe_frames
         from mocagen.recipe import load_recipe

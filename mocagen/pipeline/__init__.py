@@ -241,9 +241,38 @@ def _clean_partials(out: Path) -> None:
                 p.unlink(missing_ok=True)
 
 
+def _unwritable(out: Path) -> str | None:
+    """Why nothing can be written into ``out`` (or created there), or None when it can."""
+    probe = out
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        readonly = bool(os.statvfs(probe).f_flag & os.ST_RDONLY)
+    except OSError:
+        readonly = False
+    if readonly:
+        return "on a read-only file system" + ("" if probe == out else f" (at {probe})")
+    if probe != out:  # created by the build: its nearest existing parent must take new entries
+        return None if os.access(probe, os.W_OK | os.X_OK) else f"not creatable: {probe} is not writable"
+    import tempfile
+
+    try:  # a real write: permission bits do not stop root, an ACL or a full quota may
+        fd, name = tempfile.mkstemp(prefix=".mocagen-write-test-", dir=out)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        return f"not writable ({exc.strerror or exc})"
+    return None
+
+
 def _check_output_dir(recipe: Recipe, out: Path, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory, found the file {out}")
+    why = _unwritable(out)
+    if why:
+        raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory mocagen can write, found {out} {why}; "
+                          "build into another output.dir (a finished dataset on read-only storage is read as is: "
+                          "mocagen validate, inspect, preview, open_dataset)")
     other = [] if force else foreign_entries(out)
     if other:
         shown = ", ".join(repr(n) for n in other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")

@@ -26,7 +26,14 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
+from mocagen.errors import (
+    InputFileError,
+    MocagenError,
+    RenderError,
+    ShardError,
+    TemplateError,
+    first_line,
+)
 from mocagen.files import sha256_file, write_atomic
 from mocagen.pipeline.lock import (
     DriverLink,
@@ -44,6 +51,7 @@ from mocagen.render.frames import (
     skeleton_attrs,
 )
 from mocagen.retarget.cache import cache_path, clip_key, load_clip, read_or_retarget, used_map
+from mocagen.shards.integrity import metadata_digest
 from mocagen.shards.schema import SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter
 
@@ -118,6 +126,9 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
     info = read_sidecar(sidecar)
     digest = sha256_file(final)
     if info is not None and info.get("sha256") == digest:
+        if "meta_sha256" not in info:  # a record without the metadata digest: add it
+            info["meta_sha256"] = metadata_digest(final)
+            _write_json(sidecar, info)
         return info
     if info is not None:
         log.warning("%s: sha256 differs from its record; rendering it again", final)
@@ -131,8 +142,9 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
                     "num_frames": int(f.attrs["num_frames"]), "num_clips": int(f.attrs["num_clips"]),
                     "sequences": sorted({int(s) for s in seq}), "identities": sorted({int(i) for i in ident}),
                     "skipped": json.loads(f.attrs.get("skipped", "[]"))}
-    except (OSError, KeyError, ValueError) as exc:
-        log.warning("%s: unreadable (%s); rendering it again", final, exc)
+        info["meta_sha256"] = metadata_digest(final)
+    except Exception as exc:  # noqa: BLE001 - any failure of a damaged file: render it again
+        log.warning("%s: unreadable (%s); rendering it again", final, first_line(exc))
         final.unlink(missing_ok=True)
         return None
     _write_json(sidecar, info)

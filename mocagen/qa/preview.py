@@ -8,6 +8,7 @@ painter's-algorithm fallback draws it.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -138,12 +139,25 @@ def contact_sheet(tiles: list[np.ndarray], cols: int = 4) -> np.ndarray:
 
 
 def write_png(path: Path, img: np.ndarray) -> Path:
+    """Write ``img`` (BGR) as a PNG; MocagenError naming the path when it cannot be written."""
     import cv2
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), img):
-        raise OSError(f"{path}: could not write the PNG")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        ok = bool(cv2.imwrite(str(path), img))
+        reason = "the PNG encoder refused it"
+    except (OSError, cv2.error) as exc:
+        ok, reason = False, str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if not ok:
+        writable = os.access(path.parent, os.W_OK) if path.parent.is_dir() else False
+        raise MocagenError(f"{path}: expected a PNG written there, found {reason if writable else 'no writable directory'}"
+                           "; pass --out PATH on writable storage")
     return path
+
+
+def writable_dir(path: Path) -> bool:
+    """True when files can be created in the directory ``path`` (False on read-only storage)."""
+    return path.is_dir() and os.access(path, os.W_OK | os.X_OK)
 
 
 def write_gif(path: Path, frames: Iterable[np.ndarray], fps: float = 15.0) -> Path:

@@ -29,7 +29,7 @@ import numpy as np
 
 from mocagen.body.atlas import flip_iuv
 from mocagen.body.template import Template
-from mocagen.errors import require
+from mocagen.errors import MocagenError, first_line, require
 from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import Split
 
@@ -278,6 +278,31 @@ class ShardDataset:
         f = self.split.read_many(indices, self.fields)
         return [self.to_tensors(self.augmented(int(i), frame={k: v[j] for k, v in f.items()}))
                 for j, i in enumerate(indices)]  # fmt: skip
+
+
+def worker_errors(loader: Any) -> Any:
+    """Iterate ``loader`` (a ``torch.utils.data.DataLoader``); a mocagen error raised in one of its
+    worker processes comes back as the worker's own one-line error (torch re-raises it with the
+    worker's traceback folded into the message)."""
+    it = iter(loader)
+    while True:
+        try:
+            batch = next(it)
+        except StopIteration:
+            return
+        except MocagenError as exc:
+            raise type(exc)(worker_message(exc)) from None
+        yield batch
+
+
+def worker_message(exc: MocagenError) -> str:
+    """The original one-line message of an error torch re-raised from a loader worker."""
+    text = str(exc)
+    if "\n" not in text:
+        return text
+    prefix = f"{type(exc).__module__}.{type(exc).__qualname__}: "
+    lines = [ln for ln in text.splitlines() if ln.startswith(prefix)]
+    return lines[-1][len(prefix):] if lines else first_line(exc)
 
 
 class ChunkRunSampler:

@@ -51,6 +51,7 @@ from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig, load_config
+from mocagen.train.data import worker_errors
 from mocagen.train.losses import posed
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, Regressor
 from mocagen.train.render_torch import SoftRenderer
@@ -220,7 +221,7 @@ def _run(cfg: TrainConfig, template: Any, loader: Any, body: Any, device: Any,
     confs = {"coarse14": np.zeros((15, 15), np.int64), "up6": np.zeros((7, 7), np.int64), "fg": np.zeros((2, 2), np.int64)}
     n = 0
     with torch.no_grad():
-        for batch in loader:
+        for batch in worker_errors(loader):
             batch = {k: v.to(device) for k, v in batch.items()}
             pred = predict(batch)
             for k, v in batch_metrics(pred, batch, body, hard, groups, confs).items():

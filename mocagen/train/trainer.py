@@ -33,7 +33,7 @@ from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig
-from mocagen.train.data import AugmentConfig, ShardDataset
+from mocagen.train.data import AugmentConfig, ShardDataset, worker_errors
 from mocagen.train.losses import TERMS, generator_losses, lsgan_discriminator
 from mocagen.train.model import DenseRaC, Discriminators
 from mocagen.train.precision import Precision, precision_for, resolve_flag
@@ -291,7 +291,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
     try:
         while step < total_steps:
             ds.epoch = epoch
-            for batch in loader:
+            for batch in worker_errors(loader):
                 if step >= total_steps:
                     break
                 set_learning_rates(p, cfg, step, total_steps)
