@@ -91,6 +91,32 @@ def _value(val: Any) -> Any:
     return val.decode() if isinstance(val, bytes) else val.item() if hasattr(val, "item") else val
 
 
+_MAX_ATTR_ITEMS = 4096  # joint_names has 58; a damaged dataspace could claim any size
+# The attributes that decide how frames are read (checked against the manifest).
+FRAME_ATTRS = ("schema_version", "split", "num_frames", "num_clips", "height", "width", "channels")
+
+
+def _safe_value(fh: Any, key: str, path: Path) -> Any:
+    """One attribute, its HDF5 type and dataspace checked before its value is read (a damaged
+    type read as is can crash HDF5): a number, a string, or a 1-D array of them."""
+    from h5py import h5t
+
+    aid = fh.attrs.get_id(key)
+    kind, shape = aid.get_type(), aid.shape
+    fits = (isinstance(kind, h5t.TypeStringID)
+            or (isinstance(kind, (h5t.TypeIntegerID, h5t.TypeFloatID)) and kind.get_size() in (1, 2, 4, 8)))
+    if not fits or len(shape) > 1 or (shape and shape[0] > _MAX_ATTR_ITEMS):
+        raise damaged(path, f"attribute {key!r}", f"HDF5 type {type(kind).__name__} of shape {shape}, "
+                      f"not a number, a string or a list of up to {_MAX_ATTR_ITEMS} of them")
+    return _value(fh.attrs[key])
+
+
+def safe_attrs(fh: Any, path: Path, keys: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """Attributes ``keys`` (all when None) of an open shard, read by :func:`_safe_value`."""
+    names = list(fh.attrs) if keys is None else [k for k in keys if k in fh.attrs]
+    return {k: _safe_value(fh, k, path) for k in names}
+
+
 def _attr(attrs: dict[str, Any], key: str, path: Path, kind: type) -> Any:
     if key not in attrs:
         raise ShardError(f"{path}: attribute {key!r}: expected it (schema v{SCHEMA_VERSION}), found none; "
@@ -121,7 +147,7 @@ def read_shard_meta(path: Path, split_hint: str | None = None, record: dict[str,
         except Exception as exc:  # noqa: BLE001 - any h5py failure on damaged metadata is the same fault
             raise damaged(path, "HDF5 metadata", exc) from None
         if got != want:
-            _read_checked(path, split_hint, record, manifest)  # an edited attribute is named with both values
+            _explain(path, record, manifest)  # an edited attribute is named with both values
             raise damaged(path, "HDF5 metadata (attributes, dataset headers, chunk index)",
                           f"bytes that differ from the build's record (metadata sha256 {got[:12]}..., "
                           f"manifest.json {want[:12]}...)")
@@ -142,14 +168,34 @@ def _read_checked(path: Path, split_hint: str | None, record: dict[str, Any] | N
     return meta
 
 
-def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
-    attrs = {k: _value(fh.attrs[k]) for k in fh.attrs}
+def _explain(path: Path, record: dict[str, Any] | None, manifest: dict[str, Any] | None) -> None:
+    """Metadata that differs from its record: name the attribute when one of FRAME_ATTRS differs
+    from the manifest (an edit), reading only those; any failure leaves it to the caller."""
+    try:
+        with h5py_module().File(path, "r", locking=False) as fh:
+            attrs = safe_attrs(fh, path, FRAME_ATTRS)
+    except Exception:  # noqa: BLE001 - too damaged to say more than the digest does
+        return
+    _check_version(attrs, path)
+    try:
+        channels = json.loads(attrs.get("channels", "null"))
+    except (TypeError, ValueError):
+        channels = attrs.get("channels")
+    compare(path, {**attrs, "channels": channels}, record, manifest)
+
+
+def _check_version(attrs: dict[str, Any], path: Path) -> None:
     version = _attr(attrs, "schema_version", path, int)
     if version != SCHEMA_VERSION:
         raise ShardError(
             f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
             "rebuild the dataset with this mocagen or read it with the version that wrote it"
         )
+
+
+def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
+    attrs = safe_attrs(fh, path)
+    _check_version(attrs, path)
     height, width = _attr(attrs, "height", path, int), _attr(attrs, "width", path, int)
     channels = _channels(attrs, path)
     if "iuv" not in fh:
@@ -223,33 +269,31 @@ def _read_clips(fh: Any, meta: ShardMeta) -> list[Clip]:
     return clips
 
 
-def _mismatch(meta: ShardMeta, key: str, want: Any, got: Any) -> ShardError:
-    return ShardError(f"{meta.path}: attribute {key!r}: expected {want!r} (manifest.json), found {got!r} in the shard; "
-                      f"the shard or the manifest was changed after the build: {repair_hint(meta.path)}")
-
-
 def check_against_manifest(meta: ShardMeta, record: dict[str, Any] | None, manifest: dict[str, Any] | None) -> None:
-    """Refuse a shard whose frame-reading attributes differ from the manifest (the authority):
-    one ShardError naming the file, the attribute and both values. Keys the manifest lacks
-    are not checked; the shard must agree with itself in any case."""
+    """Refuse a shard whose frame-reading attributes differ from the rows it stores or from the
+    manifest (the authority): one ShardError naming the file, the attribute and both values."""
     a = meta.attrs
-    own = [("num_frames", meta.num_frames, a.get("num_frames", meta.num_frames)),
-           ("num_clips", len(meta.clips), a.get("num_clips", len(meta.clips)))]
-    for key, stored, attr in own:  # the attribute against the rows really stored
-        if attr != stored:
-            raise ShardError(f"{meta.path}: attribute {key!r}: expected {stored} (the rows stored), found {attr!r}; "
+    for key, stored in (("num_frames", meta.num_frames), ("num_clips", len(meta.clips))):
+        if a.get(key, stored) != stored:
+            raise ShardError(f"{meta.path}: attribute {key!r}: expected {stored} (the rows stored), found {a[key]!r}; "
                              f"{repair_hint(meta.path)}")
+    values = {"split": meta.split, "num_frames": meta.num_frames, "num_clips": len(meta.clips),
+              "schema_version": a.get("schema_version"), "channels": list(meta.channels),
+              "width": meta.width, "height": meta.height}
+    compare(meta.path, values, record, manifest)
+
+
+def compare(path: Path, values: dict[str, Any], record: dict[str, Any] | None, manifest: dict[str, Any] | None) -> None:
+    """ShardError for the first of FRAME_ATTRS in ``values`` that differs from the manifest's
+    entry ``record`` or top level ``manifest``; keys the manifest lacks are not compared."""
     rec, doc = record or {}, manifest or {}
-    checks: list[tuple[str, Any, Any]] = [
-        ("split", rec.get("split"), meta.split),
-        ("num_frames", rec.get("num_frames"), meta.num_frames),
-        ("num_clips", rec.get("num_clips"), len(meta.clips)),
-        ("schema_version", doc.get("schema_version"), a.get("schema_version")),
-        ("channels", doc.get("channels"), list(meta.channels)),
-    ]
     res = doc.get("resolution")
-    if isinstance(res, list) and len(res) == 2:
-        checks += [("width", res[0], meta.width), ("height", res[1], meta.height)]
-    for key, want, got in checks:
-        if want is not None and want != got:
-            raise _mismatch(meta, key, want, got)
+    want = {"split": rec.get("split"), "num_frames": rec.get("num_frames"), "num_clips": rec.get("num_clips"),
+            "schema_version": doc.get("schema_version"), "channels": doc.get("channels"),
+            "width": res[0] if isinstance(res, list) and len(res) == 2 else None,
+            "height": res[1] if isinstance(res, list) and len(res) == 2 else None}
+    for key in FRAME_ATTRS:
+        if want[key] is not None and key in values and values[key] != want[key]:
+            raise ShardError(f"{path}: attribute {key!r}: expected {want[key]!r} (manifest.json), found "
+                             f"{values[key]!r} in the shard; the shard or the manifest was changed after the build: "
+                             f"{repair_hint(path)}")
