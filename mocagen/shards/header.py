@@ -137,20 +137,25 @@ def read_shard_meta(path: Path, split_hint: str | None = None, record: dict[str,
         raise ShardError(f"{path}: expected a shard file, found {'a directory' if path.is_dir() else 'no file'}; "
                          f"{repair_hint(path)}")
     size, recorded = path.stat().st_size, (record or {}).get("bytes")
-    if size == 0 or (isinstance(recorded, int) and size != recorded):
-        found = f"{size} bytes" + (f", manifest.json records {recorded}" if isinstance(recorded, int) else "")
-        raise damaged(path, "file", f"{found} (truncated, or replaced)" if size < (recorded or 1) else found)
+    if size == 0:
+        raise damaged(path, "file", "an empty file (0 bytes)")
+    fault = None
+    if isinstance(recorded, int) and size != recorded:
+        fault = damaged(path, "file", f"{size} bytes, manifest.json records {recorded}"
+                        + (" (truncated, or replaced)" if size < recorded else ""))
     want = (record or {}).get("meta_sha256")
-    if isinstance(want, str):
+    if fault is None and isinstance(want, str):
         try:
             got = metadata_digest(path)
         except Exception as exc:  # noqa: BLE001 - any h5py failure on damaged metadata is the same fault
-            raise damaged(path, "HDF5 metadata", exc) from None
-        if got != want:
-            _explain(path, record, manifest)  # an edited attribute is named with both values
-            raise damaged(path, "HDF5 metadata (attributes, dataset headers, chunk index)",
-                          f"bytes that differ from the build's record (metadata sha256 {got[:12]}..., "
-                          f"manifest.json {want[:12]}...)")
+            got, fault = "", damaged(path, "HDF5 metadata", exc)
+        if fault is None and got != want:
+            fault = damaged(path, "HDF5 metadata (attributes, dataset headers, chunk index)",
+                            f"bytes that differ from the build's record (metadata sha256 {got[:12]}..., "
+                            f"manifest.json {want[:12]}...)")
+    if fault is not None:
+        _explain(path, record, manifest)  # an edited attribute is named with both values
+        raise fault
     return _read_checked(path, split_hint, record, manifest)
 
 
