@@ -8,7 +8,13 @@ left +X, so ``ours = (x, z, -y)`` (a proper rotation about X).
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import io
 import logging
+import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -78,13 +84,45 @@ class AnnyArrays:
     model: Any  # the anny.Anny torch module, for coefficients and cross-checks
 
 
+@contextlib.contextmanager
+def _library_output() -> Iterator[None]:
+    """What anny's Warp prints while the model is made (its banner on stdout from Python, a
+    CUDA note on descriptor 2 from C): on stderr with ``--debug`` (debug logging), dropped
+    otherwise; stdout never gets it."""
+    debug = logging.getLogger().isEnabledFor(logging.DEBUG)
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    saved: list[tuple[int, int]] = []
+    try:
+        sink = os.open(os.devnull, os.O_WRONLY)
+        for fd in (1, 2):
+            saved.append((fd, os.dup(fd)))
+        os.dup2(saved[1][1] if debug else sink, 1)
+        if not debug:
+            os.dup2(sink, 2)
+        os.close(sink)
+    except OSError:  # no real descriptors (a test runner): Python-level redirect only
+        pass
+    target = sys.stderr if debug else io.StringIO()
+    try:
+        with contextlib.redirect_stdout(target):
+            yield
+    finally:
+        with contextlib.suppress(Exception):
+            ctypes.CDLL(None).fflush(None)
+        for fd, copy in saved:
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
 def load_anny() -> AnnyArrays:
     """Load anny with its 254 default local changes, converted to our frame."""
     anny = require("anny", "template", "deriving the body template")
     torch = require("torch", "template", "deriving the body template")
     import warnings
 
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), _library_output():
         warnings.simplefilter("ignore")
         model = anny.Anny(local_changes="default")
     with torch.no_grad():

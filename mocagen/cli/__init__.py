@@ -58,6 +58,27 @@ def cli(ctx: click.Context, debug: bool) -> None:
         level=logging.DEBUG if debug else logging.INFO,
         format="%(levelname)s %(name)s: %(message)s" if debug else "%(message)s",
     )
+    if not debug:
+        quiet_third_parties()
+
+
+def _own_record(record: logging.LogRecord) -> bool:
+    return record.name == "root" or record.name == "mocagen" or record.name.startswith("mocagen.")
+
+
+def quiet_third_parties() -> None:
+    """stderr carries mocagen's own log lines, warnings and errors only (``--debug`` shows the
+    rest): other libraries' log records (PyOpenGL's "No OpenGL_accelerate module loaded") and
+    Python warnings (loky's note about a stopped worker on a resumed build) are dropped, here
+    and, through PYTHONWARNINGS, in the worker processes a build starts."""
+    import os
+    import warnings
+
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(_own_record)
+    warnings.filterwarnings("ignore")
+    warnings.filterwarnings("default", module=r"mocagen(\.|$)")
+    os.environ["PYTHONWARNINGS"] = "ignore"
 
 
 def main(argv: list[str] | None = None) -> Any:

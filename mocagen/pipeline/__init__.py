@@ -294,7 +294,8 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
     out = Path(recipe.output.dir).resolve()
     _check_output_dir(recipe, out, force)
     if par.scheduler and not dry_run:
-        check_scheduler(par.scheduler)  # before planning: an unreachable scheduler fails in seconds
+        where = f"{recipe.source_path}: parallel.scheduler" + (" (--scheduler)" if scheduler else "")
+        check_scheduler(par.scheduler, where=where)  # before planning: an unreachable scheduler fails in seconds
     lock = BuildLock(out)
     try:
         link = lock.acquire()

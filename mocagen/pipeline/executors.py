@@ -17,10 +17,10 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlsplit
 
 from mocagen.errors import DependencyError, MocagenError, RecipeError
 from mocagen.pipeline.jobs import PROGRESS_DIR, ShardTask, run_shard_task
+from mocagen.recipe.load import scheduler_address
 
 
 def effective_workers(workers: int) -> int:
@@ -53,16 +53,14 @@ class SchedulerError(MocagenError):
 CONNECT_TIMEOUT_S = 5.0
 
 
-def check_scheduler(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> None:
+def check_scheduler(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S, where: str = "parallel.scheduler") -> None:
     """A TCP connect to ``scheduler`` (tcp://HOST:PORT) within ``timeout_s``, else one
-    SchedulerError line (distributed itself retries for its whole timeout)."""
-    parts = urlsplit(scheduler)
-    try:
-        host, port = parts.hostname, parts.port
-    except ValueError:
-        host = port = None
-    if parts.scheme not in ("tcp", "tls") or not host or not port:
-        raise RecipeError(f"parallel.scheduler: expected tcp://HOST:PORT, found {scheduler!r}")
+    SchedulerError line (distributed itself retries for its whole timeout). ``where`` names the
+    setting in a malformed-address error (``RECIPE: parallel.scheduler (--scheduler)``)."""
+    address = scheduler_address(scheduler)
+    if address is None:
+        raise RecipeError(f"{where}: expected tcp://HOST:PORT, found {scheduler!r}")
+    host, port = address
     try:
         socket.create_connection((host, port), timeout=timeout_s).close()
     except OSError as exc:

@@ -42,6 +42,20 @@ MAX_EXPANDED_SIZE = 1 << 20
 MAX_NESTING = 32
 
 
+def scheduler_address(address: str) -> tuple[str, int] | None:
+    """(host, port) of a dask scheduler address ``tcp://HOST:PORT`` (or ``tls://``), None if malformed."""
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(address.strip())
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        return None
+    if parts.scheme not in ("tcp", "tls") or not host or not port:
+        return None
+    return host, port
+
+
 def load_recipe(path: str | os.PathLike[str], overrides: list[str] | tuple[str, ...] = ()) -> Recipe:
     """Load and validate a recipe file; ``overrides`` are ``key=value`` strings (``--set``)."""
     raw = read_yaml_mapping(path, "recipe")
@@ -354,7 +368,7 @@ def _check_values(r: Recipe, origin: str) -> Recipe:
     if count is not None and r.sampling.shapes_per_sequence > count:
         raise bad("sampling.shapes_per_sequence", f"at most the {count} identities of sources.identities",
                   r.sampling.shapes_per_sequence)
-    if r.parallel.scheduler is not None and not r.parallel.scheduler.strip():
+    if r.parallel.scheduler is not None and scheduler_address(r.parallel.scheduler) is None:
         raise bad("parallel.scheduler", "null or an address like tcp://HOST:PORT", r.parallel.scheduler)
     out_dir = _check_output_dir(r.output.dir, bad)
     return dataclasses.replace(r, output=dataclasses.replace(r.output, dir=out_dir))

@@ -36,11 +36,24 @@ def test_unreachable_scheduler_is_one_line(tmp_path: Path, motion_dir: Path, tin
 def test_bad_scheduler_address_is_one_line(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
     from stand_ins import smoke_recipe
 
-    res = run_build(str(smoke_recipe(tmp_path, motion_dir, tiny_template_path)), "--no-progress",
-                    "--scheduler", "localhost:99999",
-                    timeout=60)
+    recipe = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    res = run_build(str(recipe), "--no-progress", "--scheduler", "localhost:99999", timeout=60)
     assert res.returncode == 2, res.stderr
-    assert _lines(res.stderr) == ["error: parallel.scheduler: expected tcp://HOST:PORT, found 'localhost:99999'"]
+    assert _lines(res.stderr) == [f"error: {recipe}: parallel.scheduler (--scheduler): expected tcp://HOST:PORT, "
+                                  "found 'localhost:99999'"]
+
+
+@pytest.mark.parametrize("address", ["localhost:8786", "tcp://host", "http://host:8786", "tcp://host:99999"])
+def test_bad_scheduler_in_the_recipe_names_the_file(tmp_path: Path, motion_dir: Path, tiny_template_path: Path,
+                                                    address: str) -> None:
+    """Refused when the recipe is loaded, so --dry-run catches it too, naming the recipe file."""
+    from stand_ins import smoke_recipe
+
+    recipe = smoke_recipe(tmp_path, motion_dir, tiny_template_path)
+    res = run_build(str(recipe), "--no-progress", "--dry-run", "--set", f"parallel.scheduler={address}", timeout=60)
+    assert res.returncode == 2, res.stderr
+    assert _lines(res.stderr) == [f"error: {recipe}: parallel.scheduler: expected null or an address like "
+                                  f"tcp://HOST:PORT, found {address!r}"]
 
 
 def test_dying_scheduler_is_one_line(tmp_path: Path, tiny_template_path: Path) -> None:
