@@ -47,7 +47,7 @@ from mocagen.pipeline.jobs import (
     identity_tolerances,
     probe_motion,
 )
-from mocagen.pipeline.lock import BuildLock, DriverLink, foreign_entries
+from mocagen.pipeline.lock import BuildLock, DriverLink, foreign_entries, misplaced_entries
 from mocagen.pipeline.manifest import manifest_doc, write_manifest
 from mocagen.pipeline.plan import Plan, check_existing_plan, make_plan, plan_summary, write_plan
 from mocagen.recipe.schema import Recipe
@@ -273,6 +273,12 @@ def _check_output_dir(recipe: Recipe, out: Path, force: bool) -> None:
         raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory mocagen can write, found {out} {why}; "
                           "build into another output.dir (a finished dataset on read-only storage is read as is: "
                           "mocagen validate, inspect, preview, open_dataset)")
+    misplaced = misplaced_entries(out) if out.is_dir() else []
+    if misplaced:
+        path, want = misplaced[0]
+        found = "a directory" if path.is_dir() else "a file" if path.is_file() else "something else"
+        raise RecipeError(f"{recipe.source_path}: output.dir: expected {want} at {path} (a build writes it), found "
+                          f"{found}; move it away and rerun the same command, or build into another output.dir")
     other = [] if force else foreign_entries(out)
     if other:
         shown = ", ".join(repr(n) for n in other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")

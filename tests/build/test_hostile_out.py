@@ -1,0 +1,101 @@
+"""Hostile things in a finished output.dir: entries of the wrong kind are refused in one line
+before any work; damaged shards, records and plan files are repaired by rerunning the build."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from procs import run_build
+from stand_ins import smoke_recipe, write_motion
+
+from mocagen.files import sha256_file
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory, tiny_template_path: Path) -> tuple[Path, Path]:
+    base = tmp_path_factory.mktemp("hostile")
+    motions = base / "motions"
+    motions.mkdir()
+    for i, n in enumerate([12, 20, 9, 15, 7]):
+        write_motion(motions / f"clip_{i:02d}.npz", n, seed=i)
+    res = run_build(str(smoke_recipe(base, motions, tiny_template_path)), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    return motions, base / "out"
+
+
+def _copy(finished: tuple[Path, Path], tmp_path: Path, tiny_template_path: Path) -> tuple[Path, Path]:
+    motions, built = finished
+    out = tmp_path / "out"
+    shutil.copytree(built, out)
+    return smoke_recipe(tmp_path, motions, tiny_template_path), out
+
+
+def _to_dir(p: Path) -> None:
+    p.unlink()
+    p.mkdir()
+
+
+def _to_file(p: Path) -> None:
+    shutil.rmtree(p)
+    p.write_text("x")
+
+
+MISPLACED: dict[str, tuple[str, Callable[[Path], None], str]] = {
+    "lock is a directory": (".mocagen.lock", _to_dir, "a file"),
+    "manifest is a directory": ("manifest.json", _to_dir, "a file"),
+    "shards is a file": ("shards", _to_file, "a directory"),
+    "shard is a directory": ("shards/train-00000.h5", _to_dir, "a file"),
+    "plan is a file": ("plan", _to_file, "a directory"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MISPLACED))
+@pytest.mark.parametrize("dry_run", [False, True], ids=["build", "dry-run"])
+def test_entry_of_the_wrong_kind_is_one_line(finished: tuple[Path, Path], tmp_path: Path, tiny_template_path: Path,
+                                             case: str, dry_run: bool) -> None:
+    recipe, out = _copy(finished, tmp_path, tiny_template_path)
+    name, damage, want = MISPLACED[case]
+    damage(out / name)
+    before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+    res = run_build(str(recipe), "--no-progress", *(["--dry-run"] if dry_run else []))
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "Traceback" not in res.stderr, res.stderr
+    found = "a file" if want == "a directory" else "a directory"
+    assert lines[0] == (f"error: {recipe}: output.dir: expected {want} at {out / name} (a build writes it), found "
+                        f"{found}; move it away and rerun the same command, or build into another output.dir")
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+
+
+def _garbage(p: Path) -> None:
+    p.write_bytes(b"\x00garbage" * 10)
+
+
+def _truncate(p: Path) -> None:
+    p.write_bytes(p.read_bytes()[:4096])
+
+
+REPAIRED: dict[str, tuple[str, Callable[[Path], None]]] = {
+    "shard truncated": ("shards/train-00000.h5", _truncate),
+    "shard garbage": ("shards/train-00000.h5", _garbage),
+    "shard record garbage": ("shards/train-00000.h5.json", _garbage),
+    "shard record deleted": ("shards/train-00000.h5.json", Path.unlink),
+    "manifest garbage": ("manifest.json", _garbage),
+    "manifest deleted": ("manifest.json", Path.unlink),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REPAIRED))
+def test_rerun_repairs(finished: tuple[Path, Path], tmp_path: Path, tiny_template_path: Path, case: str) -> None:
+    recipe, out = _copy(finished, tmp_path, tiny_template_path)
+    want = (out / "manifest.json").read_bytes()
+    name, damage = REPAIRED[case]
+    damage(out / name)
+    res = run_build(str(recipe), "--no-progress")
+    assert res.returncode == 0, res.stderr
+    assert (out / "manifest.json").read_bytes() == want
+    for s in json.loads(want)["shards"]:
+        assert sha256_file(out / "shards" / s["name"]) == s["sha256"]
