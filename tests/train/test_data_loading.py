@@ -78,3 +78,32 @@ def test_chunk_run_sampler_covers_every_frame_in_aligned_random_runs(fake_datase
     assert list(s) != order  # drawn anew each epoch
     with pytest.raises(ValueError, match="positive"):
         ChunkRunSampler(ds, run=0)
+
+
+def test_damaged_chunk_in_a_loader_worker_is_the_workers_one_line(fake_dataset, synth_template, tmp_path):
+    """A DataLoader worker that hits a chunk failing its checksum: the loop ends with the
+    worker's own ShardError line (torch folds the worker's traceback into the message)."""
+    import shutil
+
+    import h5py
+
+    from mocagen.errors import ShardError
+    from mocagen.train.data import worker_errors
+
+    root = tmp_path / "ds"
+    shutil.copytree(fake_dataset, root)
+    path = root / "shards" / "train-00000.h5"
+    with h5py.File(path, "r") as f:
+        info = f["iuv"].id.get_chunk_info(0)
+    with open(path, "r+b") as fh:
+        fh.seek(info.byte_offset + info.size // 2)
+        byte = fh.read(1)[0]
+        fh.seek(info.byte_offset + info.size // 2)
+        fh.write(bytes([byte ^ 0x5A]))
+    ds = ShardDataset(open_dataset(root)["train"], synth_template, input_res=32, render_res=8, num_correspondences=4)
+    loader = torch.utils.data.DataLoader(ds, batch_size=2, num_workers=1)
+    with pytest.raises(ShardError) as err:
+        list(worker_errors(loader))
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith(f"{path}: dataset 'iuv' rows ") and "fletcher32" in msg
+    assert "mocagen build" in msg
