@@ -116,9 +116,10 @@ def _write_json(path: Path, data: Any) -> None:
 def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
     """The record of a published shard, or None when it must be rendered again.
 
-    No sidecar (a crash between the rename and the sidecar write): rebuilt from the file.
-    A sidecar whose sha256 differs from the file, or an unreadable file: the shard is
-    damaged; it is deleted and rendered again.
+    No sidecar (a crash between the rename and the sidecar write, or deleted): rebuilt from
+    the file, if its sha256 is the one ``manifest.json`` records (when there is one). A record
+    whose sha256 differs from the file, or an unreadable file: the shard is damaged; it is
+    deleted and rendered again.
     """
     import h5py
     import hdf5plugin  # noqa: F401 - Zstd shards
@@ -130,7 +131,9 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
             info["meta_sha256"] = metadata_digest(final)
             _write_json(sidecar, info)
         return info
-    if info is not None:
+    if info is None:
+        info = _manifest_record(final)
+    if info is not None and info.get("sha256") != digest:
         log.warning("%s: sha256 differs from its record; rendering it again", final)
         final.unlink(missing_ok=True)
         return None
@@ -149,6 +152,15 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
         return None
     _write_json(sidecar, info)
     return info
+
+
+def _manifest_record(final: Path) -> dict[str, Any] | None:
+    """The entry of shard ``final`` in its dataset's ``manifest.json``, when there is one."""
+    try:
+        doc = json.loads((final.parent.parent / "manifest.json").read_text())
+        return next((s for s in doc["shards"] if isinstance(s, dict) and s.get("name") == final.name), None)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)

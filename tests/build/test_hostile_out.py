@@ -78,7 +78,17 @@ def _truncate(p: Path) -> None:
     p.write_bytes(p.read_bytes()[:4096])
 
 
+def _edit_without_record(p: Path) -> None:
+    """An attribute edited with h5py and the shard's record deleted: only the manifest knows."""
+    import h5py
+
+    with h5py.File(p, "r+") as f:
+        f.attrs["split"] = "test"
+    p.with_name(p.name + ".json").unlink()
+
+
 REPAIRED: dict[str, tuple[str, Callable[[Path], None]]] = {
+    "shard edited, record deleted": ("shards/train-00000.h5", _edit_without_record),
     "shard truncated": ("shards/train-00000.h5", _truncate),
     "shard garbage": ("shards/train-00000.h5", _garbage),
     "shard record garbage": ("shards/train-00000.h5.json", _garbage),
