@@ -181,7 +181,7 @@ def _explain(path: Path, record: dict[str, Any] | None, manifest: dict[str, Any]
             attrs = safe_attrs(fh, path, FRAME_ATTRS)
     except Exception:  # noqa: BLE001 - too damaged to say more than the digest does
         return
-    _check_version(attrs, path)
+    _check_version(attrs, path, repair=True)
     try:
         channels = json.loads(attrs.get("channels", "null"))
     except (TypeError, ValueError):
@@ -189,13 +189,14 @@ def _explain(path: Path, record: dict[str, Any] | None, manifest: dict[str, Any]
     compare(path, {**attrs, "channels": channels}, record, manifest)
 
 
-def _check_version(attrs: dict[str, Any], path: Path) -> None:
+def _check_version(attrs: dict[str, Any], path: Path, repair: bool = False) -> None:
+    """Refuse another schema version; ``repair``: the shard also differs from its record, so
+    it is damaged or edited rather than written by another mocagen."""
     version = _attr(attrs, "schema_version", path, int)
     if version != SCHEMA_VERSION:
-        raise ShardError(
-            f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; "
-            "rebuild the dataset with this mocagen or read it with the version that wrote it"
-        )
+        fix = (f"the shard differs from the build's record: {repair_hint(path)}" if repair else
+               "rebuild the dataset with this mocagen or read it with the version that wrote it")
+        raise ShardError(f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; {fix}")
 
 
 def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
@@ -279,7 +280,7 @@ def check_against_manifest(meta: ShardMeta, record: dict[str, Any] | None, manif
     manifest (the authority): one ShardError naming the file, the attribute and both values."""
     a = meta.attrs
     for key, stored in (("num_frames", meta.num_frames), ("num_clips", len(meta.clips))):
-        if a.get(key, stored) != stored:
+        if _plain(a.get(key, stored)) != stored:
             raise ShardError(f"{meta.path}: attribute {key!r}: expected {stored} (the rows stored), found {a[key]!r}; "
                              f"{repair_hint(meta.path)}")
     values = {"split": meta.split, "num_frames": meta.num_frames, "num_clips": len(meta.clips),
@@ -298,7 +299,13 @@ def compare(path: Path, values: dict[str, Any], record: dict[str, Any] | None, m
             "width": res[0] if isinstance(res, list) and len(res) == 2 else None,
             "height": res[1] if isinstance(res, list) and len(res) == 2 else None}
     for key in FRAME_ATTRS:
-        if want[key] is not None and key in values and values[key] != want[key]:
+        got = _plain(values.get(key))
+        if want[key] is not None and key in values and got != want[key]:
             raise ShardError(f"{path}: attribute {key!r}: expected {want[key]!r} (manifest.json), found "
-                             f"{values[key]!r} in the shard; the shard or the manifest was changed after the build: "
+                             f"{got!r} in the shard; the shard or the manifest was changed after the build: "
                              f"{repair_hint(path)}")
+
+
+def _plain(value: Any) -> Any:
+    """An attribute value comparable with ``==`` to JSON (arrays as lists)."""
+    return value.tolist() if isinstance(value, np.ndarray) else list(value) if isinstance(value, tuple) else value
