@@ -13,6 +13,7 @@ file outside the chunk payloads. The writer records it as ``ShardInfo.meta_sha25
 ``manifest.json`` and the shard's ``NAME.h5.json``); the reader compares it before it
 trusts anything in the header. Metadata by the digest, chunk payloads by fletcher32: any
 single changed byte anywhere in a shard is refused with :func:`damaged`'s one line.
+:func:`fletcher32` is HDF5's chunk checksum, for the chunks the writer encodes itself.
 """
 
 from __future__ import annotations
@@ -22,12 +23,37 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mocagen.errors import ShardError, first_line
 
 # How to repair a damaged or incomplete dataset (the reader, inspect, preview, validate, the trainer).
 REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir={out}' again with the recipe that built it "
           "({out}/plan/recipe.json is its resolved form): shards missing or differing from their record "
           "are rendered again, byte-identical; the others are kept")
+
+
+# Fletcher-32 as HDF5 computes it (H5_checksum_fletcher32): 16-bit big-endian words, an odd
+# last byte as the high byte of a last word, both sums mod 65535 with 0 kept for all-zero
+# input and 65535 for other multiples of 65535; HDF5 appends it little-endian.
+_F32_BLOCK = 1 << 20  # words per partial sum: products < 2**32, sums < 2**52
+
+
+def fletcher32(data: bytes | memoryview) -> int:
+    """HDF5's fletcher32 checksum of ``data`` (the 4 bytes its filter appends, as an int)."""
+    a = np.frombuffer(data, np.uint8)
+    if len(a) % 2:
+        a = np.concatenate([a, np.zeros(1, np.uint8)])
+    w = (a[0::2].astype(np.int64) << 8) | a[1::2]
+    m = len(w)
+    if m == 0 or not w.any():
+        return 0
+    s1 = int(w.sum()) % 65535
+    s2 = 0  # sum over i of the prefix sums = sum_j w_j * (m - j)
+    for lo in range(0, m, _F32_BLOCK):
+        weights = np.arange(m - lo, max(m - lo - _F32_BLOCK, 0), -1, dtype=np.int64) % 65535
+        s2 = (s2 + int(np.dot(w[lo : lo + _F32_BLOCK], weights))) % 65535
+    return ((s2 or 65535) << 16) | (s1 or 65535)
 
 
 def h5py_module() -> Any:
@@ -112,8 +138,6 @@ def metadata_digest(path: str | os.PathLike[str]) -> str:
 def read_rows(fh: Any, path: str | os.PathLike[str], name: str, rows: Any) -> Any:
     """``fh[name][rows]`` as a numpy array; a chunk that fails its checksum or codec, or a
     dataset header that does not read, is :func:`chunk_damaged` naming file, dataset and rows."""
-    import numpy as np
-
     try:
         return np.asarray(fh[name][rows])
     except Exception as exc:  # noqa: BLE001 - OSError (fletcher32), KeyError, RuntimeError of damaged bytes

@@ -38,7 +38,7 @@ import numpy as np
 from mocagen.errors import ShardError
 from mocagen.files import publish, sha256_file, temp_path
 from mocagen.shards.channels import RECIPE_CHANNELS
-from mocagen.shards.integrity import metadata_digest
+from mocagen.shards.integrity import fletcher32, metadata_digest
 from mocagen.shards.schema import (
     CLIP_FIELDS,
     DEFAULT_COMPRESSION,
@@ -69,29 +69,6 @@ class ShardInfo:
     sequences: list[int]
     identities: list[int]
     meta_sha256: str = ""  # mocagen.shards.integrity.metadata_digest
-
-
-# Fletcher-32 as HDF5 computes it (H5_checksum_fletcher32): 16-bit big-endian words, an odd
-# last byte as the high byte of a last word, both sums mod 65535 with 0 kept for all-zero
-# input and 65535 for other multiples of 65535; HDF5 appends it little-endian.
-_F32_BLOCK = 1 << 20  # words per partial sum: products < 2**32, sums < 2**52
-
-
-def fletcher32(data: bytes | memoryview) -> int:
-    """HDF5's fletcher32 checksum of ``data`` (the 4 bytes its filter appends, as an int)."""
-    a = np.frombuffer(data, np.uint8)
-    if len(a) % 2:
-        a = np.concatenate([a, np.zeros(1, np.uint8)])
-    w = (a[0::2].astype(np.int64) << 8) | a[1::2]
-    m = len(w)
-    if m == 0 or not w.any():
-        return 0
-    s1 = int(w.sum()) % 65535
-    s2 = 0  # sum over i of the prefix sums = sum_j w_j * (m - j)
-    for lo in range(0, m, _F32_BLOCK):
-        weights = np.arange(m - lo, max(m - lo - _F32_BLOCK, 0), -1, dtype=np.int64) % 65535
-        s2 = (s2 + int(np.dot(w[lo : lo + _F32_BLOCK], weights))) % 65535
-    return ((s2 or 65535) << 16) | (s1 or 65535)
 
 
 class ChunkEncoder:

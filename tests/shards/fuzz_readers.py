@@ -109,8 +109,10 @@ def _validate(root: Path, shard: Path) -> str:
 def main() -> None:
     src, shard_name, offsets, log = Path(sys.argv[1]), sys.argv[2], json.loads(sys.argv[3]), Path(sys.argv[4])
     from mocagen.body.template import default_template_path, load_template
+    from mocagen.qa.checks import find_template
+    from mocagen.shards.reader import read_manifest
 
-    TEMPLATE.append(load_template(default_template_path()))
+    TEMPLATE.append(find_template(src, read_manifest(src)) or load_template(default_template_path()))
     work = Path(tempfile.mkdtemp(prefix="fuzz-")) / "ds"
     shutil.copytree(src, work)
     shard = work / "shards" / shard_name
