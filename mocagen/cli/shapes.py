@@ -26,7 +26,11 @@ def sample_cmd(n: int, seed: int, from_anny: bool, ages: str, out: Path, templat
     """Draw identities from the shipped population (the same on every machine), or sample
     new ones from anny with --anny, projected onto the template."""
     from mocagen.body.template import load_template
-    from mocagen.sampling.identities import draw_identities, sample_identity_bank, save_identity_bank
+    from mocagen.sampling.identities import (
+        draw_identities,
+        sample_identity_bank,
+        save_identity_bank,
+    )
 
     t = load_template(template_path)
     bank = sample_identity_bank(n, seed, t, ages=ages) if from_anny else draw_identities(n, seed, t)

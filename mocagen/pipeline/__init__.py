@@ -47,7 +47,7 @@ from mocagen.pipeline.jobs import (
     identity_tolerances,
     probe_motion,
 )
-from mocagen.pipeline.lock import BuildLock, DriverLink, foreign_entries
+from mocagen.pipeline.lock import BuildLock, DriverLink, foreign_entries, misplaced_entries
 from mocagen.pipeline.manifest import manifest_doc, write_manifest
 from mocagen.pipeline.plan import Plan, check_existing_plan, make_plan, plan_summary, write_plan
 from mocagen.recipe.schema import Recipe
@@ -241,9 +241,44 @@ def _clean_partials(out: Path) -> None:
                 p.unlink(missing_ok=True)
 
 
+def _unwritable(out: Path) -> str | None:
+    """Why nothing can be written into ``out`` (or created there), or None when it can."""
+    probe = out
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    try:
+        readonly = bool(os.statvfs(probe).f_flag & os.ST_RDONLY)
+    except OSError:
+        readonly = False
+    if readonly:
+        return "on a read-only file system" + ("" if probe == out else f" (at {probe})")
+    if probe != out:  # created by the build: its nearest existing parent must take new entries
+        return None if os.access(probe, os.W_OK | os.X_OK) else f"not creatable: {probe} is not writable"
+    import tempfile
+
+    try:  # a real write: permission bits do not stop root, an ACL or a full quota may
+        fd, name = tempfile.mkstemp(prefix=".mocagen-write-test-", dir=out)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        return f"not writable ({exc.strerror or exc})"
+    return None
+
+
 def _check_output_dir(recipe: Recipe, out: Path, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory, found the file {out}")
+    why = _unwritable(out)
+    if why:
+        raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory mocagen can write, found {out} {why}; "
+                          "build into another output.dir (a finished dataset on read-only storage is read as is: "
+                          "mocagen validate, inspect, preview, open_dataset)")
+    misplaced = misplaced_entries(out) if out.is_dir() else []
+    if misplaced:
+        path, want = misplaced[0]
+        found = "a directory" if path.is_dir() else "a file" if path.is_file() else "something else"
+        raise RecipeError(f"{recipe.source_path}: output.dir: expected {want} at {path} (a build writes it), found "
+                          f"{found}; move it away and rerun the same command, or build into another output.dir")
     other = [] if force else foreign_entries(out)
     if other:
         shown = ", ".join(repr(n) for n in other[:3]) + (f" and {len(other) - 3} more" if len(other) > 3 else "")
@@ -265,7 +300,8 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
     out = Path(recipe.output.dir).resolve()
     _check_output_dir(recipe, out, force)
     if par.scheduler and not dry_run:
-        check_scheduler(par.scheduler)  # before planning: an unreachable scheduler fails in seconds
+        where = f"{recipe.source_path}: parallel.scheduler" + (" (--scheduler)" if scheduler else "")
+        check_scheduler(par.scheduler, where=where)  # before planning: an unreachable scheduler fails in seconds
     lock = BuildLock(out)
     try:
         link = lock.acquire()

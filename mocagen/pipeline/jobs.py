@@ -1,7 +1,7 @@
 """Shard jobs: what a worker (joblib process or Dask worker) runs.
 
 ``run_shard_task(task)`` renders the clips of one planned shard into a file of its
-own (``shards/NAME.PID-RANDOM.incomplete``), checks that the build driver is still
+own (``shards/NAME.h5.PID-RANDOM.incomplete``), checks that the build driver is still
 alive and publishes it as ``shards/NAME`` with a sidecar ``shards/NAME.json``
 (sha256, counts, skipped clips). A worker whose driver is gone stops (see
 ``mocagen.pipeline.lock``) and publishes nothing. A shard already published is
@@ -17,17 +17,24 @@ import json
 import logging
 import os
 import resource
-import secrets
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from mocagen.errors import InputFileError, MocagenError, RenderError, ShardError, TemplateError
-from mocagen.files import publish, sha256_file, write_atomic
+from mocagen.errors import (
+    InputFileError,
+    MocagenError,
+    RenderError,
+    ShardError,
+    TemplateError,
+    first_line,
+)
+from mocagen.files import sha256_file, write_atomic
 from mocagen.pipeline.lock import (
     DriverLink,
     check_driver,
@@ -44,7 +51,8 @@ from mocagen.render.frames import (
     skeleton_attrs,
 )
 from mocagen.retarget.cache import cache_path, clip_key, load_clip, read_or_retarget, used_map
-from mocagen.shards.schema import INCOMPLETE_SUFFIX, SHARD_DIR, Compression
+from mocagen.shards.integrity import metadata_digest
+from mocagen.shards.schema import SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter
 
 PROGRESS_DIR = ".progress"
@@ -108,9 +116,10 @@ def _write_json(path: Path, data: Any) -> None:
 def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
     """The record of a published shard, or None when it must be rendered again.
 
-    No sidecar (a crash between the rename and the sidecar write): rebuilt from the file.
-    A sidecar whose sha256 differs from the file, or an unreadable file: the shard is
-    damaged; it is deleted and rendered again.
+    No sidecar (a crash between the rename and the sidecar write, or deleted): rebuilt from
+    the file, if its sha256 is the one ``manifest.json`` records (when there is one). A record
+    whose sha256 differs from the file, or an unreadable file: the shard is damaged; it is
+    deleted and rendered again.
     """
     import h5py
     import hdf5plugin  # noqa: F401 - Zstd shards
@@ -118,8 +127,13 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
     info = read_sidecar(sidecar)
     digest = sha256_file(final)
     if info is not None and info.get("sha256") == digest:
+        if "meta_sha256" not in info:  # a record without the metadata digest: add it
+            info["meta_sha256"] = metadata_digest(final)
+            _write_json(sidecar, info)
         return info
-    if info is not None:
+    if info is None:
+        info = _manifest_record(final)
+    if info is not None and info.get("sha256") != digest:
         log.warning("%s: sha256 differs from its record; rendering it again", final)
         final.unlink(missing_ok=True)
         return None
@@ -131,12 +145,22 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
                     "num_frames": int(f.attrs["num_frames"]), "num_clips": int(f.attrs["num_clips"]),
                     "sequences": sorted({int(s) for s in seq}), "identities": sorted({int(i) for i in ident}),
                     "skipped": json.loads(f.attrs.get("skipped", "[]"))}
-    except (OSError, KeyError, ValueError) as exc:
-        log.warning("%s: unreadable (%s); rendering it again", final, exc)
+        info["meta_sha256"] = metadata_digest(final)
+    except Exception as exc:  # noqa: BLE001 - any failure of a damaged file: render it again
+        log.warning("%s: unreadable (%s); rendering it again", final, first_line(exc))
         final.unlink(missing_ok=True)
         return None
     _write_json(sidecar, info)
     return info
+
+
+def _manifest_record(final: Path) -> dict[str, Any] | None:
+    """The entry of shard ``final`` in its dataset's ``manifest.json``, when there is one."""
+    try:
+        doc = json.loads((final.parent.parent / "manifest.json").read_text())
+        return next((s for s in doc["shards"] if isinstance(s, dict) and s.get("name") == final.name), None)
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
@@ -260,21 +284,14 @@ def run_shard_task(task: ShardTask) -> dict[str, Any]:
 
 
 def _publish_shard(task: ShardTask, final: Path) -> dict[str, Any]:
-    """Write the shard under a name no other writer uses, then rename it to ``final``
-    if the driver is still alive (a file of a dead build is deleted, never published)."""
-    staged = final.with_name(f"{final.name}.{os.getpid()}-{secrets.token_hex(3)}{INCOMPLETE_SUFFIX}")
-    try:
-        info = _write_shard(task, staged)
-        ensure_driver(task.driver, final.name)
-        publish(staged, final)
-    except BaseException:
-        staged.unlink(missing_ok=True)
-        staged.with_name(staged.name + INCOMPLETE_SUFFIX).unlink(missing_ok=True)  # a writer that failed to start
-        raise
+    """Write the shard under a name no other writer uses (``NAME.h5.PID-RANDOM.incomplete``),
+    then rename it to ``final`` if the driver is still alive (a file of a dead build is
+    deleted, never published)."""
+    info = _write_shard(task, final, lambda: ensure_driver(task.driver, final.name))
     return {**info, "name": final.name}
 
 
-def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
+def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None]) -> dict[str, Any]:
     from mocagen.render.engines import get_renderer
 
     r = task.recipe
@@ -294,7 +311,7 @@ def _write_shard(task: ShardTask, final: Path) -> dict[str, Any]:
             if reason:
                 skipped.append({"input": clip.sequence_id, "identity": clip.identity_id, "stage": "render", "reason": reason})
         writer.set_attrs(skipped=json.dumps(skipped, sort_keys=True))
-        info = writer.close()
+        info = writer.close(before_publish)
     except BaseException:
         writer.abort()
         progress.done()

@@ -68,7 +68,12 @@ def test_missing_damaged_and_wrong_version(tmp_path, template):
 
 
 def test_shipped_template_is_the_pinned_file(template) -> None:  # type: ignore[no-untyped-def]
-    from mocagen.body.template import SHIPPED_TEMPLATE_HASH, SHIPPED_TEMPLATE_SHA256, load_template, shipped_template_path
+    from mocagen.body.template import (
+        SHIPPED_TEMPLATE_HASH,
+        SHIPPED_TEMPLATE_SHA256,
+        load_template,
+        shipped_template_path,
+    )
     from mocagen.files import sha256_file
 
     path = shipped_template_path()

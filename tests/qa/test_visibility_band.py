@@ -20,8 +20,8 @@ pytestmark = pytest.mark.gl
 
 @pytest.fixture(scope="module")
 def frame(tmp_path_factory: pytest.TempPathFactory, template):  # type: ignore[no-untyped-def]
-    from mocagen.render.platforms import get_context
     from mocagen.errors import RenderError
+    from mocagen.render.platforms import get_context
     from mocagen.shards import open_dataset
 
     try:
