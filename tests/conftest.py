@@ -37,3 +37,22 @@ def gl_context():
         return get_context()
     except RenderError as exc:
         pytest.skip(f"no off-screen GL platform here: {exc}")
+
+
+@pytest.fixture(scope="session")
+def rerecord_shards():
+    """A function that rewrites a dataset's manifest records of its shards' metadata digests
+    after a test edited their attributes, as a build that wrote them so would have recorded
+    them (otherwise every reader refuses the edited shards as damaged)."""
+    import json
+
+    from mocagen.shards.integrity import metadata_digest
+
+    def rerecord(out: Path) -> None:
+        path = out / "manifest.json"
+        m = json.loads(path.read_text())
+        for s in m["shards"]:
+            s["meta_sha256"] = metadata_digest(out / "shards" / s["name"])
+        path.write_text(json.dumps(m, indent=1))
+
+    return rerecord

@@ -22,12 +22,13 @@ def test_build_records_the_template_atlas_version(smoke_build: Path, template) -
     assert all(s.atlas_version == 2 for sp in ds.splits for s in ds[sp].shards)
 
 
-def test_version_1_is_read_and_named_and_mixing_is_refused(smoke_build: Path, tmp_path: Path) -> None:
+def test_version_1_is_read_and_named_and_mixing_is_refused(smoke_build: Path, tmp_path: Path, rerecord_shards) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "copy"
     shutil.copytree(smoke_build, out)
     shards = sorted((out / "shards").glob("*.h5"))
     with h5py.File(shards[0], "r+") as f:  # as a build of atlas version 1 wrote it
         del f.attrs["atlas_version"]
+    rerecord_shards(out)
     ds = open_dataset(out)
     split = ds[ds.splits[0]]
     assert split.atlas_version == 1 and split.atlas_versions == [1]
@@ -37,4 +38,5 @@ def test_version_1_is_read_and_named_and_mixing_is_refused(smoke_build: Path, tm
     for s in shards[1:]:
         with h5py.File(s, "r+") as f:
             del f.attrs["atlas_version"]
+    rerecord_shards(out)
     assert open_dataset(out).atlas_version == 1

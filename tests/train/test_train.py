@@ -161,7 +161,7 @@ def test_exponent_numbers_yaml_reads_as_strings_are_numbers(tmp_path):
             load_config(None, {"optim.lr_generator": bad})
 
 
-def test_train_refuses_shards_of_another_or_mixed_atlas_versions(fake_dataset, template_file, tmp_path):
+def test_train_refuses_shards_of_another_or_mixed_atlas_versions(fake_dataset, template_file, tmp_path, rerecord_shards):
     """U, V of two chart layouts never meet in one run: one line naming a shard of each."""
     import shutil
 
@@ -175,12 +175,14 @@ def test_train_refuses_shards_of_another_or_mixed_atlas_versions(fake_dataset, t
     shards = sorted((ds / "shards").glob("train-*.h5"))
     with h5py.File(shards[0], "r+") as f:
         del f.attrs["atlas_version"]  # a shard of atlas version 1
+    rerecord_shards(ds)
     o = _overrides(ds, template_file, tmp_path / "run", 2)
     with pytest.raises(ShardError, match=r"expected shards of one atlas version .* found 1 \(.*train-00000.h5\), 2 \("):
         train(load_config(None, o))
     for s in shards[1:]:
         with h5py.File(s, "r+") as f:
             del f.attrs["atlas_version"]
+    rerecord_shards(ds)
     with pytest.raises(ShardError, match=r"train-00000.h5: atlas_version 1, the template loaded .* has atlas version 2"):
         train(load_config(None, o))
     assert not (tmp_path / "run" / "losses.csv").exists()
