@@ -17,7 +17,9 @@ draw of those parameters is ``mocagen.sampling.camera.sample_camera``). Per fram
 ``frame_camera(camera, joints, vertices) -> FrameCamera`` frames the person's projected
 box so that its longer side is ``camera.person_px`` pixels in an ``out_size`` square crop
 and fits the weak-perspective camera to the projected joints; ``frame_cameras`` does T
-frames of a clip at once (vectorized: what the builder uses).
+frames of a clip at once (vectorized: what the builder uses). ``person_boxes`` is that crop
+rule alone, for person bounds measured in an image (``mocagen predict`` crops DensePose
+output with it).
 """
 
 from __future__ import annotations
@@ -201,6 +203,31 @@ def crop_intrinsics(K: np.ndarray, box: np.ndarray, out_size: int) -> np.ndarray
     return out[0] if box.ndim == 1 else out
 
 
+def person_boxes(lo: np.ndarray, hi: np.ndarray, out_size: int, person_px: float) -> np.ndarray:
+    """The builder's crop: square boxes around person bounds whose longer side becomes
+    ``person_px`` of the ``out_size`` crop side.
+
+    Args:
+        lo, hi: (T, 2) min and max full-frame pixel coordinates of each person (edges).
+    Returns:
+        (T, 4) float64 boxes [x0, y0, x1, y1], centred on the bounds, side ``extent * out_size / person_px``.
+    Raises:
+        RenderError when a person has no positive extent.
+    """
+    lo, hi = np.asarray(lo, np.float64).reshape(-1, 2), np.asarray(hi, np.float64).reshape(-1, 2)
+    extent = (hi - lo).max(axis=1)
+    if not (extent > 0).all():
+        raise RenderError(f"person box: expected a body of positive size on screen, found extent {extent.min()} px")
+    half, centre = (extent * out_size / person_px / 2)[:, None], (lo + hi) / 2
+    return np.concatenate([centre - half, centre + half], axis=1)
+
+
+def crop_affine(box: np.ndarray, out_size: int) -> np.ndarray:
+    """(2, 3) float64 affine map of full-frame pixels to the crop of ``box`` (crop_intrinsics' map):
+    ``u' = s (u - x0) - 0.5``, ``s = out_size / (x1 - x0)`` (``cv2.warpAffine`` takes it as is)."""
+    return crop_intrinsics(np.eye(3), np.asarray(box, np.float64), out_size)[:2]
+
+
 def fit_weak_perspective(X: np.ndarray, x_n: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares (s, tx, ty) with ``x_n ~ s * X[:, :2] + [tx, ty]``.
 
@@ -308,11 +335,7 @@ def frame_cameras(
     if camera.projection == "perspective" and not zmin.min() > MIN_DEPTH_M:
         k = int(np.argmin(zmin))
         raise RenderError(f"frame_camera: frame {k}: body reaches {zmin[k]:.3f} m from the camera; expected > {MIN_DEPTH_M} m")
-    extent = (hi - lo).max(axis=1)
-    if not (extent > 0).all():
-        raise RenderError(f"person box: expected a body of positive size on screen, found extent {extent.min()} px")
-    half, centre = (extent * out / px / 2)[:, None], (lo + hi) / 2
-    box = np.concatenate([centre - half, centre + half], axis=1)
+    box = person_boxes(lo, hi, out, px)
     K = crop_intrinsics(camera.K, box, out)
     # 2. Joints in the crop, and the weak-perspective camera fitted to them.
     j2d, cam = project_frames(J, K, camera.R, camera.t, camera.projection)

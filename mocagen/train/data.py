@@ -123,6 +123,13 @@ def _area_weights(n: int, res: int) -> np.ndarray:
     return (overlap.clip(0) * (res / n)).astype(np.float32)
 
 
+def network_image(iuv: np.ndarray, input_res: int) -> np.ndarray:
+    """(H, W, 3) uint8 IUV -> (3, r, r) float32 network input (I / 24, U, V), resized with nearest
+    neighbour (shard frames and ``mocagen predict``'s crops alike)."""
+    img = cv2.resize(iuv, (input_res, input_res), interpolation=cv2.INTER_NEAREST)
+    return img.astype(np.float32).transpose(2, 0, 1) * np.array([1 / 24, 1 / 255, 1 / 255], np.float32)[:, None, None]
+
+
 class ShardDataset:
     """``torch.utils.data.Dataset`` over one split: item -> dict of tensors (see ``__getitem__``).
 
@@ -250,10 +257,8 @@ class ShardDataset:
         W, H = s["size"]
         size = np.array([W, H])
         inside = ((s["joints2d"] >= -0.5) & (s["joints2d"] <= size - 0.5)).all(1)
-        img = cv2.resize(s["iuv"], (self.input_res, self.input_res), interpolation=cv2.INTER_NEAREST)
-        image = img.astype(np.float32).transpose(2, 0, 1) * np.array([1 / 24, 1 / 255, 1 / 255], np.float32)[:, None, None]
         out = {
-            "image": image, "gt_parts": part_masks(s["iuv"][..., 0], self.render_res),
+            "image": network_image(s["iuv"], self.input_res), "gt_parts": part_masks(s["iuv"][..., 0], self.render_res),
             "rotmat": axis_angle_to_matrix(s["pose"]), "pose": s["pose"], "beta": s["beta"], "cam": s["cam"],
             "joints3d": s["joints3d"], "joints2d": 2.0 * s["joints2d"] / size - 1.0, "vis": s["vis"] * inside,
             "has_smpl": np.ones(()), "has_3d": np.ones(()),

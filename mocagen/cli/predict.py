@@ -1,0 +1,77 @@
+"""``mocagen predict CKPT INPUT... --out DIR``: 3-D bodies from DensePose output (extra ``train``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from mocagen.cli.jsonout import JsonOutput
+
+
+@click.command("predict")
+@click.argument("ckpt", type=click.Path(exists=True, dir_okay=False))
+@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Write NAME-K.json/.obj, NAME-overlay.png here.")
+@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
+              help="Skip detections scoring lower (COCO results JSON).")
+@click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True,
+              help="Skip people with fewer foreground pixels.")
+@click.option("--salient", is_flag=True, help="Only the most salient person of each image (match's rule).")
+@click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=0, show_default=True,
+              help="Test-time optimisation steps against the input.")
+@click.option("--crop-size", type=click.IntRange(16, 1024), default=None,
+              help="Crop side in pixels (default: the checkpoint's input_res).")
+@click.option("--person-px", type=click.FloatRange(1.0, 1024.0), default=None,
+              help="The person's box side in the crop (default: 165/224 of the crop, the builder's default).")
+@click.option("--image", "photo", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="The photograph under the overlay (one INPUT; default: the IUV's parts).")
+@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Template .npz (default: the checkpoint's).")
+@click.option("--mesh", "mesh_ext", type=click.Choice(["obj", "ply"]), default="obj", show_default=True)
+@click.option("--json", "as_json", is_flag=True, help="JSON lines on stdout: one object per person.")
+def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, min_pixels: int, salient: bool,
+            refine_steps: int, crop_size: int | None, person_px: float | None, photo: str | None,
+            template_path: str | None, mesh_ext: str, as_json: bool) -> None:  # fmt: skip
+    """Pose, shape, camera, joints and a fit score per person of each DensePose IUV PNG
+    (with *_INDS.png beside it) or COCO DensePose results JSON (README "Predicting on real
+    DensePose output")."""
+    if photo and len(inputs) > 1:
+        raise click.UsageError("--image: one photograph goes under one INPUT's overlay; give one INPUT")
+    if crop_size and person_px and person_px > crop_size:
+        raise click.UsageError(f"--person-px {person_px}: expected at most --crop-size {crop_size}")
+    with JsonOutput(as_json) as out:
+        _predict(ckpt, inputs, Path(out_dir), (min_score, min_pixels, salient), refine_steps, crop_size, person_px,
+                 photo, template_path, mesh_ext, out)  # fmt: skip
+
+
+def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[float, int, bool], refine_steps: int,
+             crop_size: int | None, person_px: float | None, photo: str | None, template_path: str | None,
+             mesh_ext: str, out: JsonOutput) -> None:  # fmt: skip
+    from mocagen.train.densepose_io import read_people, read_png, select_people
+    from mocagen.train.predict import load_predictor, predict_people
+    from mocagen.train.predict_out import write_prediction
+
+    pr = load_predictor(ckpt, template_path, crop_size, person_px)
+    base = read_png(photo, 1) if photo else None
+    people_per_input = [(name, select_people(read_people(name), *select)) for name in inputs]  # read all before writing
+    if base is not None and people_per_input[0][1] and base.shape[:2] != people_per_input[0][1][0].iuv.shape[:2]:
+        shape = people_per_input[0][1][0].iuv.shape
+        raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "
+                               f"{shape[1]} x {shape[0]} px")  # fmt: skip
+    if not out.enabled:
+        click.echo(f"{'person':32s} {'fg_iou':>7s} {'part_iou':>8s} {'match':>6s} {'fit':>6s}")
+    for name, people in people_per_input:
+        if not people:
+            click.echo(f"{name}: no person above --min-score / --min-pixels", err=True)
+            continue
+        res = predict_people(pr, people, refine_steps)
+        files = write_prediction(pr, res, out_dir, base, mesh_ext)
+        for rec in res.records:
+            if out.enabled:
+                out.emit(rec)
+            else:
+                f = rec["fit"]
+                who = f"{rec['image']}-{rec['person']}"
+                click.echo(f"{who[-32:]:32s} {f['fg_iou']:7.3f} {f['part_iou']:8.3f} {f['match_share']:6.3f} {f['fit']:6.3f}")
+        click.echo(f"{name}: {len(res.records)} people, {len(files)} files in {out_dir}", err=True)

@@ -1,0 +1,222 @@
+"""Readers of DensePose output for ``mocagen predict``: people and the builder's crops.
+
+Two formats (README "Predicting on real DensePose output"):
+
+* an IUV PNG as DensePose's inference script writes it (``cv2.imwrite``: array channel 0 = I,
+  1 = U * 255, 2 = V * 255), with an optional instance PNG ``*_INDS.png`` beside it (same
+  size, one value per person, 0 background); without it, people are the connected
+  foreground components (8-connectivity, as ``match``);
+* the COCO DensePose results JSON: a list of detections ``{image_id, bbox [x, y, w, h],
+  score, uv_shape [3, h, w], uv_data}``, ``uv_data`` a base64 PNG of the box's (I, U, V)
+  written as RGB, so ``cv2.imdecode`` returns (V, U, I): the channels are reversed here.
+
+Each person becomes a full-image IUV holding only that person's pixels; ``crop_person``
+crops it with the builder's rule (``mocagen.geometry.projection.person_boxes``: the longer
+side of the person's pixel box is ``person_px`` of the crop side). numpy + OpenCV only; no
+pickle (detectron2's ``.pkl`` dumps are refused with the conversion to use instead).
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from mocagen.errors import InputFileError
+from mocagen.geometry.projection import crop_affine, person_boxes
+
+
+@dataclass
+class Person:
+    """One person of one input image.
+
+    Attributes:
+        name: the image's name (file stem, or JSON stem + image id); index: K in NAME-K.
+        iuv: (H, W, 3) uint8 (I, U * 255, V * 255) of the whole image, this person's pixels only.
+        score: detector score (1.0 for PNG input); pixels: foreground pixel count.
+        saliency: ``match``'s s = |m| / ||m_c - I_c|| (area over centroid distance to the image centre).
+    """
+
+    name: str
+    index: int
+    iuv: np.ndarray
+    score: float
+    pixels: int
+    saliency: float
+
+
+def _saliency(mask: np.ndarray) -> float:
+    ys, xs = np.nonzero(mask)
+    if not len(ys):
+        return 0.0
+    H, W = mask.shape
+    d = float(np.hypot(xs.mean() - (W - 1) / 2.0, ys.mean() - (H - 1) / 2.0))
+    return float(len(ys)) / max(d, 1.0)
+
+
+def _person(name: str, index: int, iuv: np.ndarray, mask: np.ndarray, score: float) -> Person:
+    out = np.where(mask[..., None], iuv, 0).astype(np.uint8)
+    return Person(name, index, out, float(score), int(mask.sum()), _saliency(mask))
+
+
+def check_iuv(iuv: np.ndarray, path: str | os.PathLike[str], where: str | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 with I in 0..24, else InputFileError naming ``path``."""
+    if iuv.ndim != 3 or iuv.shape[2] != 3 or iuv.dtype != np.uint8:
+        raise InputFileError(path, where, "an 8-bit 3-channel IUV image (H, W, 3)", f"{iuv.dtype} {iuv.shape}")
+    top = int(iuv[..., 0].max())
+    if top > 24:
+        raise InputFileError(path, where, "part labels 0..24 in array channel 0 (I)", f"values up to {top}",
+                             "DensePose IUV PNGs store I in the first array channel (cv2 order B)")  # fmt: skip
+    return iuv
+
+
+def read_png(path: str | os.PathLike[str], flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        raise InputFileError(path, None, "a PNG image", "an unreadable file")
+    return img
+
+
+def instance_path(path: Path) -> Path | None:
+    """``X_INDS.png`` beside ``X_IUV.png`` (or ``X.png``), when it exists."""
+    stem = path.stem[: -len("_IUV")] if path.stem.endswith("_IUV") else path.stem
+    cand = path.with_name(stem + "_INDS.png")
+    return cand if cand.is_file() else None
+
+
+def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] | None = None) -> list[Person]:
+    """People of a DensePose IUV PNG: by the instance PNG ``inds`` (default: ``instance_path``),
+    else by connected foreground components."""
+    p = Path(path)
+    iuv = check_iuv(read_png(p), p)
+    fg = iuv[..., 0] > 0
+    ipath = Path(inds) if inds is not None else instance_path(p)
+    name = p.stem[: -len("_IUV")] if p.stem.endswith("_IUV") else p.stem
+    if ipath is not None:
+        ids = read_png(ipath, cv2.IMREAD_UNCHANGED)
+        if ids.ndim == 3:
+            ids = ids[..., 0]
+        if ids.shape != fg.shape:
+            raise InputFileError(ipath, None, f"an instance image of {fg.shape[1]} x {fg.shape[0]} px (as {p.name})",
+                                 f"{ids.shape[1]} x {ids.shape[0]} px")  # fmt: skip
+        values = [int(v) for v in np.unique(ids[fg]) if v > 0]
+        return [_person(name, k, iuv, fg & (ids == v), 1.0) for k, v in enumerate(values)]
+    count, comp = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
+    return [_person(name, k, iuv, comp == k + 1, 1.0) for k in range(count - 1)]
+
+
+def _field(det: Any, key: str, path: Path, where: str) -> Any:
+    if not isinstance(det, dict) or key not in det:
+        raise InputFileError(path, where, f"a detection object with '{key}'", type(det).__name__ if not isinstance(det, dict)
+                             else f"keys {sorted(det)}")  # fmt: skip
+    return det[key]
+
+
+def decode_uv_data(det: Any, path: Path, where: str) -> np.ndarray:
+    """A detection's ``uv_data`` -> (h, w, 3) uint8 (I, U * 255, V * 255) (PNG RGB order reversed)."""
+    try:
+        raw = base64.b64decode(str(_field(det, "uv_data", path, where)), validate=True)
+    except (binascii.Error, ValueError):
+        raise InputFileError(path, f"{where}.uv_data", "base64 text of a PNG", "text that is not base64") from None
+    img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputFileError(path, f"{where}.uv_data", "a base64 PNG", f"{len(raw)} bytes that do not decode as an image")
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise InputFileError(path, f"{where}.uv_data", "an RGB PNG of (I, U, V)", f"an image of shape {img.shape}")
+    iuv = np.ascontiguousarray(img[..., ::-1])
+    shape = _field(det, "uv_shape", path, where)
+    if list(shape)[1:] != list(iuv.shape[:2]):
+        raise InputFileError(path, f"{where}.uv_shape", f"[3, {iuv.shape[0]}, {iuv.shape[1]}] (the decoded uv_data)",
+                             list(shape))  # fmt: skip
+    return check_iuv(iuv, path, f"{where}.uv_data")
+
+
+def _bbox(det: Any, path: Path, where: str) -> tuple[int, int]:
+    box = _field(det, "bbox", path, where)
+    if not (isinstance(box, list) and len(box) == 4 and all(isinstance(v, (int, float)) for v in box)):
+        raise InputFileError(path, f"{where}.bbox", "[x, y, w, h] numbers", box)
+    if box[0] < 0 or box[1] < 0:
+        raise InputFileError(path, f"{where}.bbox", "x, y >= 0", box[:2])
+    return int(box[0]), int(box[1])
+
+
+def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] | None = None) -> list[Person]:
+    """People of a COCO DensePose results JSON, one per detection, each pasted at its box into
+    an image of ``image_size`` (W, H) (default: the smallest that holds every box of its image)."""
+    p = Path(path)
+    try:
+        dets = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputFileError(p, None, "a COCO DensePose results JSON", f"unreadable JSON ({exc})") from None
+    if not isinstance(dets, list):
+        raise InputFileError(p, None, "a JSON list of detections", type(dets).__name__)
+    decoded = []
+    for k, det in enumerate(dets):
+        where = f"[{k}]"
+        iuv = decode_uv_data(det, p, where)
+        x, y = _bbox(det, p, where)
+        score = _field(det, "score", p, where)
+        if not isinstance(score, (int, float)):
+            raise InputFileError(p, f"{where}.score", "a number", score)
+        decoded.append((det.get("image_id", 0), x, y, iuv, float(score)))
+    images = list(dict.fromkeys(d[0] for d in decoded))
+    people = []
+    for image_id in images:
+        mine = [d for d in decoded if d[0] == image_id]
+        W = max(x + iuv.shape[1] for _, x, _, iuv, _ in mine) if image_size is None else image_size[0]
+        H = max(y + iuv.shape[0] for _, _, y, iuv, _ in mine) if image_size is None else image_size[1]
+        name = p.stem if len(images) == 1 else f"{p.stem}-{image_id}"
+        for k, (_, x, y, iuv, score) in enumerate(mine):
+            full = np.zeros((H, W, 3), np.uint8)
+            h, w = min(iuv.shape[0], H - y), min(iuv.shape[1], W - x)
+            full[y : y + h, x : x + w] = iuv[:h, :w]
+            people.append(_person(name, k, full, full[..., 0] > 0, score))
+    return people
+
+
+READERS: dict[str, Callable[..., list[Person]]] = {".png": read_iuv_people, ".json": read_coco_people}
+CONVERSION_HINT = ("convert detectron2's results to an IUV PNG or the COCO results JSON "
+                   "(README 'Predicting on real DensePose output'); pickles are not read")  # fmt: skip
+
+
+def read_people(path: str | os.PathLike[str]) -> list[Person]:
+    """People of one input file, by suffix (``READERS``)."""
+    p = Path(path)
+    reader = READERS.get(p.suffix.lower())
+    if reader is None:
+        raise InputFileError(p, None, f"one of {', '.join(READERS)}", f"'{p.suffix}'",
+                             CONVERSION_HINT if p.suffix.lower() in (".pkl", ".pickle") else None)  # fmt: skip
+    return reader(p)
+
+
+def select_people(people: list[Person], min_score: float = 0.0, min_pixels: int = 0, salient: bool = False) -> list[Person]:
+    """People above both thresholds; with ``salient`` the one of largest saliency among them."""
+    kept = [q for q in people if q.score >= min_score and q.pixels >= max(min_pixels, 1)]
+    if salient and kept:
+        kept = [max(kept, key=lambda q: q.saliency)]
+    return kept
+
+
+def person_box(iuv: np.ndarray, crop_size: int, person_px: float) -> np.ndarray:
+    """(4,) the builder's crop box of the person in ``iuv``: pixel bounds are edges
+    (columns a..b span u in [a - 0.5, b + 0.5])."""
+    ys, xs = np.nonzero(iuv[..., 0] > 0)
+    lo = np.array([xs.min() - 0.5, ys.min() - 0.5])
+    hi = np.array([xs.max() + 0.5, ys.max() + 0.5])
+    return person_boxes(lo[None], hi[None], crop_size, person_px)[0]
+
+
+def crop_person(iuv: np.ndarray, crop_size: int, person_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """The person's crop: (crop_size, crop_size, 3) uint8 (nearest neighbour) and its (4,) box."""
+    box = person_box(iuv, crop_size, person_px)
+    M = crop_affine(box, crop_size)
+    crop = cv2.warpAffine(iuv, M, (crop_size, crop_size), flags=cv2.INTER_NEAREST, borderValue=0)
+    return crop, box

@@ -1,0 +1,135 @@
+"""Render-and-compare of a predicted body against its input crop: the fit score that says
+when not to trust a prediction, and ``--refine``'s test-time optimisation.
+
+Fit score (each in [0, 1], higher is better; ``fit`` is their mean):
+
+* ``fg_iou``: foreground IoU of the predicted body's hard render and the input's
+  foreground, on the ``res`` x ``res`` grid (the input reduced by block majority, as the
+  trainer's part masks);
+* ``part_iou``: mean IoU over the DensePose parts present in either;
+* ``match_share``: the share of ``match``'s correspondences (input pixel -> template vertex)
+  whose vertex the predicted body projects within ``k_px`` crop pixels of the pixel.
+
+Refinement starts from the network's prediction and minimises, over the 58 rotations (6-D
+form), beta and the camera, the fit loss = the trainer's part-mask term ``L_msk`` (soft
+render vs the input's part masks) + the L1 distance, in normalised crop units, of the
+projected matched vertices to their pixels; kept plausible by the checkpoint's
+discriminators (LSGAN generator term) and a pull to the starting beta.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from mocagen.errors import require
+from mocagen.train.data import part_masks
+from mocagen.train.losses import lsgan_generator, mask_loss, posed
+from mocagen.train.match import Matcher
+from mocagen.train.render_torch import weak_perspective
+from mocagen.train.rotations_torch import matrix_to_rot6d, rot6d_to_matrix
+
+torch: Any = require("torch", "train", "mocagen predict")
+
+
+@dataclass
+class Target:
+    """What a prediction is compared with, for B crops of side S.
+
+    Attributes:
+        labels: (B, res, res) int64 input part labels (block majority); parts: (B, 25, res, res)
+            float32 their fractions; corr_xy: list of (N_b, 2) float32 matched pixels in normalised
+            crop coordinates; corr_vertex: list of (N_b,) int64 their template vertices; size: S.
+    """
+
+    labels: np.ndarray
+    parts: np.ndarray
+    corr_xy: list[np.ndarray]
+    corr_vertex: list[np.ndarray]
+    size: int
+
+
+def make_target(crops: np.ndarray, matcher: Matcher, res: int) -> Target:
+    """crops (B, S, S, 3) uint8 IUV -> the Target of each."""
+    S = crops.shape[1]
+    parts = np.stack([part_masks(c[..., 0], res) for c in crops])
+    xy, vert = [], []
+    for c in crops:
+        m = matcher.match(c)
+        xy.append((2.0 * m.pixels.astype(np.float32) / S - 1.0).astype(np.float32))
+        vert.append(m.vertices.astype(np.int64))
+    return Target(parts.argmax(1), parts, xy, vert, S)
+
+
+def fit_scores(verts: Any, cam: Any, target: Target, renderer: Any, k_px: float) -> list[dict[str, float]]:
+    """verts (B, V, 3) pelvis-relative camera-axes vertices, cam (B, 3) -> per crop
+    fg_iou, part_iou, match_share and fit (their mean)."""
+    with torch.no_grad():
+        pred = renderer.hard(verts, cam)["I"].cpu().numpy()
+        proj = weak_perspective(verts, cam).cpu().numpy()
+    out = []
+    for b in range(len(pred)):
+        p, g = pred[b], target.labels[b]
+        fg_union = ((p > 0) | (g > 0)).sum()
+        fg = float(((p > 0) & (g > 0)).sum() / fg_union) if fg_union else 0.0
+        ious = [((p == k) & (g == k)).sum() / ((p == k) | (g == k)).sum() for k in range(1, 25)
+                if ((p == k) | (g == k)).any()]  # fmt: skip
+        part = float(np.mean(ious)) if ious else 0.0
+        v = target.corr_vertex[b]
+        if len(v):
+            d_px = np.linalg.norm(proj[b, v] - target.corr_xy[b], axis=1) * target.size / 2.0
+            share = float((d_px <= k_px).mean())
+        else:
+            share = 0.0
+        out.append({"fg_iou": fg, "part_iou": part, "match_share": share, "fit": float(np.mean([fg, part, share]))})
+    return out
+
+
+def fit_loss(verts: Any, cam: Any, target: Target, renderer: Any, gt_parts: Any) -> Any:
+    """(B,) part-mask term + correspondence L1 (normalised crop units) of each crop."""
+    parts = renderer(verts, cam)["parts"]
+    msk = torch.stack([mask_loss(parts[b : b + 1], gt_parts[b : b + 1]) for b in range(len(verts))])
+    proj = weak_perspective(verts, cam)
+    corr = []
+    for b, (xy, v) in enumerate(zip(target.corr_xy, target.corr_vertex, strict=True)):
+        if len(v):
+            d = (proj[b, torch.as_tensor(v, device=verts.device)] - torch.as_tensor(xy, device=verts.device)).abs().sum(-1)
+            corr.append(d.mean())
+        else:
+            corr.append(torch.zeros((), device=verts.device))
+    return msk + torch.stack(corr)
+
+
+def refine(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,
+           lr: float = 0.01, prior: float = 0.1) -> tuple[dict[str, Any], list[float]]:  # fmt: skip
+    """``steps`` Adam steps on rotations, beta and camera from ``pred`` (rotmat, beta, cam).
+
+    Returns the refined prediction and the mean fit loss before each step and after the last
+    (``steps + 1`` values).
+    """
+    dev = pred["beta"].device
+    rot6 = matrix_to_rot6d(pred["rotmat"].detach()).clone().requires_grad_(True)
+    beta0 = pred["beta"].detach()
+    beta = beta0.clone().requires_grad_(True)
+    cam = pred["cam"].detach().clone().requires_grad_(True)
+    gt = torch.as_tensor(target.parts, device=dev)
+    opt = torch.optim.Adam([rot6, beta, cam], lr=lr)
+    history = []
+    for step in range(steps + 1):
+        rot = rot6d_to_matrix(rot6)
+        v, _ = posed(body, rot, beta)
+        fit = fit_loss(v, cam, target, renderer, gt)
+        history.append(float(fit.mean()))
+        if step == steps:
+            break
+        loss = fit.sum()
+        if disc is not None and prior > 0:
+            loss = loss + prior * len(v) * lsgan_generator(disc(rot, beta))
+        loss = loss + prior * ((beta - beta0) ** 2).mean(1).sum()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    out = {"rotmat": rot6d_to_matrix(rot6).detach(), "beta": beta.detach(), "cam": cam.detach()}
+    return out, history
