@@ -121,7 +121,7 @@ def refine(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Ta
         rot = rot6d_to_matrix(rot6)
         v, _ = posed(body, rot, beta)
         fit = fit_loss(v, cam, target, renderer, gt)
-        history.append(float(fit.mean()))
+        history.append(float(fit.detach().mean()))
         if step == steps:
             break
         loss = fit.sum()

@@ -1,0 +1,260 @@
+"""mocagen predict: DensePose PNG / COCO JSON readers, the builder's crop, outputs, fit score, refine.
+
+Frames here are rendered as the builder frames them (``frame_camera``: the person's box is
+``person_px`` of the crop) from the synthetic template, by the fakes' point rasterizer.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from scipy.stats import spearmanr
+from train_fakes import rasterize, surface_points
+
+from mocagen.body.lbs import pose_body
+from mocagen.errors import InputFileError
+from mocagen.geometry.projection import frame_camera, make_camera
+from mocagen.train.data import camera_pose
+from mocagen.train.densepose_io import crop_person, read_coco_people, read_iuv_people, read_people
+from mocagen.train.fit import fit_scores, refine
+from mocagen.train.losses import posed
+from mocagen.train.predict import load_predictor, predict_crops, predict_people, target_of
+
+CROP, PX, FULL = 64, 48.0, 160
+
+
+def _body(template, rng):
+    theta = rng.normal(scale=0.12, size=(58, 3))
+    theta[0] = [0.0, rng.uniform(-0.6, 0.6), 0.0]
+    beta = rng.normal(size=50) * 0.5
+    return theta, beta
+
+
+def builder_frame(template, theta, beta, points, az=0.0):
+    """The crop the builder would store (CROP px, PX person) and the full frame (FULL px) it was cut from."""
+    posed_body = pose_body(template, theta[None], beta, np.zeros((1, 3)))
+    v, j = posed_body.vertices[0].astype(np.float64), posed_body.joints[0].astype(np.float64)
+    cam = make_camera(az, 5.0, 5.0, 40.0, look_at=np.array([0.1, 0.9, 0.0]), person_px=PX, image_size=(FULL, FULL), out_size=CROP)
+    fc = frame_camera(cam, j, v)
+    vc = v @ cam.R.T + cam.t
+    crop = rasterize(template, vc, fc.K, CROP, *points)[0]
+    full = rasterize(template, vc, cam.K, FULL, *points)[0]
+    gt = {"rotmat": camera_pose(theta, cam.R), "beta": beta, "cam": fc.weak_perspective, "box": fc.box}
+    return crop, full, gt
+
+
+@pytest.fixture(scope="module")
+def frames(synth_template):
+    rng = np.random.default_rng(3)
+    points = surface_points(synth_template, 30 * FULL * FULL, 0)
+    return [builder_frame(synth_template, *_body(synth_template, rng), points, az) for az in (-20.0, 0.0, 25.0, 10.0)]
+
+
+@pytest.fixture(scope="module")
+def ckpt(fake_dataset, template_file, tmp_path_factory):
+    from mocagen.train.config import load_config
+    from mocagen.train.trainer import train
+
+    out = tmp_path_factory.mktemp("pred_run")
+    cfg = load_config(None, {
+        "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 8,
+        "data.input_res": 64, "data.render_res": 32, "data.correspondences": 64, "model.backbone": "tiny",
+        "model.hidden": 128, "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5,
+        "optim.lr_generator": 1e-3, "optim.steps": 30, "output.dir": str(out), "output.checkpoint_every": 100,
+    })  # fmt: skip
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return train(cfg)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _coco(tmp_path, full, boxes, image_id=1):
+    """COCO results JSON of ``full``'s people in ``boxes`` (x, y, w, h), uv_data as PIL writes RGB."""
+    dets = []
+    for k, (x, y, w, h) in enumerate(boxes):
+        patch = full[y : y + h, x : x + w]
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(patch[..., ::-1]))  # cv2 writes BGR: PNG R = I
+        dets.append({"image_id": image_id, "category_id": 1, "bbox": [x, y, w, h], "score": 0.9 - 0.1 * k,
+                     "uv_shape": [3, h, w], "uv_data": base64.b64encode(buf.tobytes()).decode()})  # fmt: skip
+    path = tmp_path / "res.json"
+    path.write_text(json.dumps(dets))
+    return path
+
+
+def _fg_box(iuv):
+    ys, xs = np.nonzero(iuv[..., 0])
+    return int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
+
+
+def test_png_and_json_give_the_same_person_channel_order_reversed(frames, tmp_path):
+    full = frames[0][1]
+    png = tmp_path / "a_IUV.png"
+    cv2.imwrite(str(png), full)
+    (p_png,) = read_iuv_people(png)
+    (p_json,) = read_coco_people(_coco(tmp_path, full, [_fg_box(full)]), image_size=(FULL, FULL))
+    assert p_png.pixels == p_json.pixels == int((full[..., 0] > 0).sum())
+    assert np.array_equal(p_png.iuv, full) and np.array_equal(p_json.iuv, full)
+    assert p_json.score == pytest.approx(0.9) and p_png.score == 1.0
+
+
+def test_instance_png_separates_touching_people(frames, tmp_path):
+    a, b = frames[0][0], frames[1][0]
+    shift = 14
+    canvas = np.zeros((CROP, CROP + shift, 3), np.uint8)
+    canvas[:, :CROP] = a
+    ids = np.zeros(canvas.shape[:2], np.uint8)
+    ids[:, :CROP][a[..., 0] > 0] = 7
+    right = canvas[:, shift:]
+    right[b[..., 0] > 0] = b[b[..., 0] > 0]  # b's pixels win where they overlap
+    ids[:, shift:][b[..., 0] > 0] = 12
+    cv2.imwrite(str(tmp_path / "two_IUV.png"), canvas)
+    merged = read_iuv_people(tmp_path / "two_IUV.png")
+    assert len(merged) == 1  # touching: one connected component
+    cv2.imwrite(str(tmp_path / "two_INDS.png"), ids)
+    people = read_iuv_people(tmp_path / "two_IUV.png")
+    assert len(people) == 2
+    assert [q.pixels for q in people] == [int((ids == 7).sum()), int((ids == 12).sum())]
+    assert sum(q.pixels for q in people) == int((canvas[..., 0] > 0).sum())
+
+
+def test_crop_of_the_full_frame_is_the_builders_crop(frames):
+    for crop, full, gt in frames:
+        got, box = crop_person(full, CROP, PX)
+        # pixel bounds vs the builder's projected-vertex bounds: within a pixel of the full frame
+        assert np.abs(box - gt["box"]).max() < 1.5, (box, gt["box"])
+        fg_a, fg_b = got[..., 0] > 0, crop[..., 0] > 0
+        iou = (fg_a & fg_b).sum() / (fg_a | fg_b).sum()
+        assert iou > 0.8, iou  # the full frame holds the person at ~half the crop's pixels
+        assert box[2] - box[0] == pytest.approx(box[3] - box[1])
+
+
+def test_prediction_on_exported_frames_equals_the_shard_frame(frames, ckpt, tmp_path):
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    crops = np.stack([c for c, _, _ in frames])
+    ref = predict_crops(pr, crops)
+    for k, (crop, full, _) in enumerate(frames):
+        cv2.imwrite(str(tmp_path / f"f{k}_IUV.png"), crop)  # the shard frame exported as DensePose PNG
+        (person,) = read_iuv_people(tmp_path / f"f{k}_IUV.png")
+        got, box = crop_person(person.iuv, CROP, PX)
+        assert np.abs(box - [-0.5, -0.5, CROP - 0.5, CROP - 0.5]).max() < 1.0, box
+        res = predict_people(pr, [person])
+        rec = res.records[0]
+        v_ref, j_ref = posed(pr.body, ref["rotmat"][k : k + 1], ref["beta"][k : k + 1])
+        err_mm = np.linalg.norm(np.asarray(rec["joints3d"]) - j_ref[0].numpy(), axis=1).mean() * 1000
+        assert err_mm < 15.0, err_mm
+        assert np.allclose(rec["camera"]["weak_perspective"], ref["cam"][k].numpy(), atol=0.05)
+
+
+def test_outputs_shapes_names_and_files(frames, ckpt, tmp_path, synth_template):
+    import trimesh
+
+    png = tmp_path / "demo_IUV.png"
+    cv2.imwrite(str(png), frames[2][1])
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(png), "--out", str(out),
+                           "--crop-size", str(CROP), "--person-px", str(PX), "--min-pixels", "50", "--json"],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    (line,) = proc.stdout.strip().splitlines()
+    rec = json.loads(line)
+    assert rec == json.loads((out / "demo-0.json").read_text())
+    assert np.asarray(rec["pose"]).shape == (58, 3) and len(rec["betas"]) == 50
+    assert np.asarray(rec["joints3d"]).shape == (58, 3) and np.asarray(rec["joints2d"]).shape == (58, 2)
+    assert rec["joint_names"] == list(synth_template.joint_names)
+    assert len(rec["smpl24"]) == 24 and "left_shoulder" in rec["smpl24"]
+    assert len(rec["lsp14"]) == 14 and "head_top" in rec["lsp14"]
+    assert len(rec["coco17"]) == 17 and "nose" in rec["coco17"]
+    assert set(rec["fit"]) == {"fg_iou", "part_iou", "match_share", "fit"} and 0 <= rec["fit"]["fit"] <= 1
+    # the image-pixel camera puts the pelvis-relative joints where joints2d says
+    s, tx, ty = rec["camera"]["image_px"]
+    J = np.asarray(rec["joints3d"])
+    assert np.allclose(s * J[:, :2] + [tx, ty], rec["joints2d"], atol=0.02)
+    # 2-D joints land on the person's box in the image
+    x0, y0, w, h = _fg_box(frames[2][1])
+    pelvis = np.asarray(rec["joints2d"])[1]
+    assert x0 - w < pelvis[0] < x0 + 2 * w and y0 - h < pelvis[1] < y0 + 2 * h
+    mesh = trimesh.load(out / "demo-0.obj", process=False)
+    assert len(mesh.vertices) == len(np.unique(synth_template.faces)) and len(mesh.faces) == len(synth_template.faces)
+    sheet = cv2.imread(str(out / "demo-overlay.png"))
+    assert sheet.shape == (FULL, 2 * FULL, 3)
+
+
+def test_fit_score_ranks_bad_predictions_below_good(frames, ckpt):
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    rng = np.random.default_rng(0)
+    from mocagen.geometry.rotations import axis_angle_to_matrix
+
+    fits, errs = [], []
+    for crop, _, gt in frames:
+        target = target_of(pr, crop[None])
+        _, j_gt = posed(pr.body, torch.as_tensor(axis_angle_to_matrix(gt["rotmat"]), dtype=torch.float32)[None],
+                        torch.as_tensor(gt["beta"], dtype=torch.float32)[None])  # fmt: skip
+        for noise in (0.0, 0.1, 0.2, 0.35, 0.5, 0.7):
+            theta = gt["rotmat"] + rng.normal(scale=noise, size=(58, 3))
+            rot = torch.as_tensor(axis_angle_to_matrix(theta), dtype=torch.float32)[None]
+            v, j = posed(pr.body, rot, torch.as_tensor(gt["beta"], dtype=torch.float32)[None])
+            cam = torch.as_tensor(gt["cam"], dtype=torch.float32)[None]
+            fits.append(fit_scores(v, cam, target, pr.hard, pr.k_px)[0]["fit"])
+            errs.append(float((j - j_gt).norm(dim=-1).mean()) * 1000)
+    rho = spearmanr(fits, errs).statistic
+    assert rho < -0.6, (rho, fits, errs)
+    assert max(fits[0::6]) > 0.5  # the true body fits its own frame
+
+
+def test_refine_lowers_the_fit_loss(frames, ckpt):
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    crops = np.stack([c for c, _, _ in frames[:2]])
+    pred = predict_crops(pr, crops)
+    _, history = refine(pr.body, pr.soft, pr.disc, pred, target_of(pr, crops), steps=12)
+    assert len(history) == 13 and np.isfinite(history).all()
+    assert history[-1] < 0.9 * history[0], history
+
+
+def test_bad_inputs_name_the_file(tmp_path, frames):
+    bad = tmp_path / "x.png"
+    bad.write_bytes(b"not a png")
+    with pytest.raises(InputFileError, match="x.png: expected a PNG image, found an unreadable file"):
+        read_people(bad)
+    big = frames[0][0].copy()
+    big[0, 0, 0] = 200
+    cv2.imwrite(str(tmp_path / "hi.png"), big)
+    with pytest.raises(InputFileError, match=r"hi.png:channel 0 \(I\)|part labels 0..24"):
+        read_people(tmp_path / "hi.png")
+    (tmp_path / "d.pkl").write_bytes(b"\x80\x04")
+    with pytest.raises(InputFileError, match="pickles are not read"):
+        read_people(tmp_path / "d.pkl")
+    (tmp_path / "o.json").write_text('{"a": 1}')
+    with pytest.raises(InputFileError, match="expected a JSON list of detections, found dict"):
+        read_people(tmp_path / "o.json")
+    (tmp_path / "b.json").write_text(json.dumps([{"bbox": [0, 0, 2, 2], "score": 1, "uv_shape": [3, 2, 2], "uv_data": "@@"}]))
+    with pytest.raises(InputFileError, match=r"b.json:\[0\].uv_data: expected base64"):
+        read_people(tmp_path / "b.json")
+    path = _coco(tmp_path, frames[0][1], [_fg_box(frames[0][1])])
+    dets = json.loads(path.read_text())
+    dets[0]["uv_shape"] = [3, 5, 5]
+    path.write_text(json.dumps(dets))
+    with pytest.raises(InputFileError, match=r"\[0\].uv_shape: expected \[3, "):
+        read_people(path)
+    cv2.imwrite(str(tmp_path / "s_IUV.png"), frames[0][0])
+    cv2.imwrite(str(tmp_path / "s_INDS.png"), np.zeros((10, 10), np.uint8))
+    with pytest.raises(InputFileError, match="s_INDS.png: expected an instance image of 64 x 64 px"):
+        read_people(tmp_path / "s_IUV.png")
+
+
+def test_cli_bad_input_is_one_line(tmp_path, ckpt):
+    bad = tmp_path / "x.png"
+    bad.write_bytes(b"nope")
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(bad), "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "x.png" in proc.stderr
+    assert not (tmp_path / "o").exists()
