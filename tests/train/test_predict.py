@@ -141,17 +141,18 @@ def test_prediction_on_exported_frames_equals_the_shard_frame(frames, ckpt, tmp_
     pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
     crops = np.stack([c for c, _, _ in frames])
     ref = predict_crops(pr, crops)
-    for k, (crop, full, _) in enumerate(frames):
+    for k, (crop, _, _) in enumerate(frames):
         cv2.imwrite(str(tmp_path / f"f{k}_IUV.png"), crop)  # the shard frame exported as DensePose PNG
-        (person,) = read_iuv_people(tmp_path / f"f{k}_IUV.png")
-        got, box = crop_person(person.iuv, CROP, PX)
-        assert np.abs(box - [-0.5, -0.5, CROP - 0.5, CROP - 0.5]).max() < 1.0, box
-        res = predict_people(pr, [person])
-        rec = res.records[0]
-        v_ref, j_ref = posed(pr.body, ref["rotmat"][k : k + 1], ref["beta"][k : k + 1])
-        err_mm = np.linalg.norm(np.asarray(rec["joints3d"]) - j_ref[0].numpy(), axis=1).mean() * 1000
-        assert err_mm < 15.0, err_mm
-        assert np.allclose(rec["camera"]["weak_perspective"], ref["cam"][k].numpy(), atol=0.05)
+        (from_png,) = read_iuv_people(tmp_path / f"f{k}_IUV.png")
+        (from_json,) = read_coco_people(_coco(tmp_path, crop, [_fg_box(crop)]), image_size=(CROP, CROP))
+        for person in (from_png, from_json):
+            _, box = crop_person(person.iuv, CROP, PX)
+            assert np.abs(box - [-0.5, -0.5, CROP - 0.5, CROP - 0.5]).max() < 1.0, box
+            rec = predict_people(pr, [person]).records[0]
+            _, j_ref = posed(pr.body, ref["rotmat"][k : k + 1], ref["beta"][k : k + 1])
+            err_mm = np.linalg.norm(np.asarray(rec["joints3d"]) - j_ref[0].numpy(), axis=1).mean() * 1000
+            assert err_mm < 15.0, err_mm
+            assert np.allclose(rec["camera"]["weak_perspective"], ref["cam"][k].numpy(), atol=0.05)
 
 
 def test_outputs_shapes_names_and_files(frames, ckpt, tmp_path, synth_template):
