@@ -28,6 +28,7 @@ JSON_COMMANDS = {
     "motions inspect": "tests/cli/test_json.py",
     "motions check": "tests/cli/test_json.py",
     "match": "tests/cli/test_json.py",
+    "predict": "tests/train/test_predict.py",
     "bench skinning": "tests/cli/test_json.py",
     "bench motion": "tests/cli/test_json.py",
     "bench render": "tests/cli/test_json.py",
