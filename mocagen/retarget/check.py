@@ -9,6 +9,7 @@ Per clip, after retargeting and posing the template from the stored float32 thet
   1 cm (at template scale) of its lowest height in the clip; there the template foot's
   lowest point (ankle / ball joint height minus its rest height) must be within 2 cm of
   the ground. ``ground_min_cm`` is the lowest foot point over the clip (0 = no sinking).
+  Both template foot joints (ankle, ball) count even where the source has no toe joint.
 """
 
 from __future__ import annotations
@@ -74,7 +75,7 @@ def foot_contacts(tr: Transfer, posed: np.ndarray) -> tuple[int, float, float]:
         names = [n for n in joints if n in tr.source_foot_height]
         if not names:
             continue
-        ids = [JOINT_INDEX[n] for n in names]
+        ids = [JOINT_INDEX[n] for n in joints]  # both template joints, mapped or not (a toe-less source)
         h_tpl = np.min(posed[:, ids, 1] - tr.rest_joints[ids, 1], axis=1)
         h_src = np.min(np.stack([tr.source_foot_height[n] for n in names]), axis=0) * tr.scale
         contact = h_src < _CONTACT_M

@@ -2,7 +2,8 @@
 
 A map is a table ``template joint name -> source joint name`` (names compared
 after stripping namespaces such as ``mixamorig5:`` and ignoring case). Built-in
-maps cover Mixamo, CMU (cgspeed MotionBuilder-friendly and 3dsMax-friendly),
+maps cover Mixamo, CMU (cgspeed MotionBuilder-friendly and 3dsMax-friendly BVH, the
+Daz/Poser-style FBX conversion),
 Bandai-Namco, generic BVH names (Boxing/bvhio style) and MakeHuman/anny bone
 names; ``detect_map`` picks the one that matches a skeleton best. A user map is a
 YAML file (README, "Joint maps")::
@@ -114,6 +115,23 @@ def _cmu_max() -> dict[str, str]:
     return joints
 
 
+def _cmu_daz() -> dict[str, str]:
+    """Daz/Poser-style names of the CMU library's FBX conversion ("Huge FBX Mocap Library").
+
+    The clip-named node above ``hip`` (``01_01``) is the source root and stays unmapped;
+    ``l/rButtock`` sit between ``hip`` and ``l/rThigh`` (the hip joint). Fingers have two
+    bones each and are not animated: they keep their rest curl relative to the hand."""
+    joints = {"pelvis": "hip", "spine1": "abdomen", "spine5": "chest", "neck": "neck", "head": "head"}
+    side = {"hip": "{S}Thigh", "knee": "{S}Shin", "ankle": "{S}Foot", "collar": "{S}Collar",
+            "shoulder": "{S}Shldr", "elbow": "{S}ForeArm", "wrist": "{S}Hand", "hand": "{S}Mid1",
+            "middle2": "{S}Mid2"}  # fmt: skip
+    for finger, name in (("thumb", "Thumb"), ("index", "Index"), ("ring", "Ring"), ("pinky", "Pinky")):
+        for k in (1, 2):
+            side[f"{finger}{k}"] = "{S}" + name + str(k)
+    joints.update(_sided(side, "l", "r"))
+    return joints
+
+
 def _bandai() -> dict[str, str]:
     joints = {"pelvis": "Hips", "spine1": "Spine", "spine5": "Chest", "neck": "Neck", "head": "Head"}
     joints.update(_sided({"hip": "UpperLeg_{S}", "knee": "LowerLeg_{S}", "ankle": "Foot_{S}", "foot": "Toes_{S}",
@@ -158,6 +176,7 @@ BUILTIN_MAPS: dict[str, JointMap] = {
         JointMap("mixamo", _mixamo(), "Adobe Mixamo (mixamorig*: prefixes)"),
         JointMap("cmu_mb", _cmu_mb(), "CMU mocap, cgspeed MotionBuilder-friendly BVH (LeftUpLeg, LowerBack, ...)"),
         JointMap("cmu_max", _cmu_max(), "CMU mocap, cgspeed 3dsMax-friendly BVH (LeftHip, lowerback, Chest2, ...)"),
+        JointMap("cmu_daz", _cmu_daz(), "CMU mocap, Daz/Poser-style FBX (hip, abdomen, chest, lShldr, rThigh, ...)"),
         JointMap("bandai", _bandai(), "Bandai-Namco Research Motiondataset (UpperLeg_L, ...)"),
         JointMap("generic_bvh", _generic_boxing(), "generic BVH (Hips, Ab, Chest, LeftCollar, LeftHip, LeftToes)"),
         JointMap("generic_uparm", _generic_uparm(), "generic BVH (LeftUpArm, LeftLowArm, LeftUpLeg, LeftLowLeg)"),

@@ -46,7 +46,7 @@ _Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # ours = (x, z, 
 _WEAK_HINGE = 0.1  # mean |sin(bend)| below which a hinge normal is too noisy to use
 _FOOT_JOINTS = ("left_ankle", "left_foot", "right_ankle", "right_foot")
 _HELD_UP_M = 0.03
-TRANSFER_VERSION = "1"
+TRANSFER_VERSION = "2"
 
 
 @dataclass
@@ -160,6 +160,29 @@ def _flat_foot_dir(W: np.ndarray, P: np.ndarray, plan: Plan, j: int, u_t: np.nda
     return unit(np.einsum("tba,tb->a", W[flat, plan.t2s[j]], flat_t))
 
 
+def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray, j: int,
+                       M0: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Offset of an ankle whose source has no toe joint (CMU Daz rig): M0 (the mean
+    rotation relative to the knee) turned so the template foot is flat where the source
+    ankle is at its lowest (a planted foot); elsewhere the foot follows the source ankle.
+
+    Without it the template foot keeps the source's mean ankle angle, which in a walk
+    points the toes 4-15 deg below flat and puts the ball of the foot through the floor."""
+    ball = JOINT_INDEX[JOINT_NAMES[j].replace("_ankle", "_foot")]
+    u_t = unit(rest[ball] - rest[j])
+    y = P[:, plan.t2s[j], 1]
+    legs = max(_leg_length(P, plan.t2s), 1e-6)
+    for tol in (0.0125, 0.025, 0.05):  # fraction of leg length
+        flat = np.flatnonzero(y - y.min() < tol * legs)
+        if flat.size:
+            break
+    d = np.einsum("tab,b->ta", W[flat, plan.t2s[j]] @ M0, u_t)
+    yaw = np.arctan2(d[:, 0], d[:, 2]) - np.arctan2(u_t[0], u_t[2])
+    target = np.einsum("tab,b->ta", yaw_matrix(yaw), u_t)
+    local = unit(np.einsum("tba,tb->a", W[flat, plan.t2s[j]], target))
+    return swing(M0 @ u_t, local) @ M0
+
+
 def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
     """Constant offset M_j (3, 3) of every mapped template joint (step 3), and for the
     ankles the calibration rotation (source-local) applied to the source foot bone."""
@@ -176,7 +199,8 @@ def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tupl
         else:
             M0 = Wj[0].T
         if j not in plan.primary:
-            M[j] = M0
+            no_ball = JOINT_NAMES[j].endswith("_ankle") and JOINT_INDEX[JOINT_NAMES[j].replace("_ankle", "_foot")] not in plan.t2s
+            M[j] = _flat_ankle_offset(W, P, plan, rest, j, M0) if no_ball else M0
             continue
         a, b = plan.primary[j]
         u_t = unit(rest[b] - rest[a])
