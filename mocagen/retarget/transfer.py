@@ -46,6 +46,7 @@ _Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # ours = (x, z, 
 _WEAK_HINGE = 0.1  # mean |sin(bend)| below which a hinge normal is too noisy to use
 _FOOT_JOINTS = ("left_ankle", "left_foot", "right_ankle", "right_foot")
 _HELD_UP_M = 0.03
+_ANKLE_PITCH_DEG = 60.0  # search range of a toe-less ankle's calibration
 TRANSFER_VERSION = "2"
 
 
@@ -163,24 +164,28 @@ def _flat_foot_dir(W: np.ndarray, P: np.ndarray, plan: Plan, j: int, u_t: np.nda
 def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray, j: int,
                        M0: np.ndarray) -> np.ndarray:  # fmt: skip
     """Offset of an ankle whose source has no toe joint (CMU Daz rig): M0 (the mean
-    rotation relative to the knee) turned so the template foot is flat where the source
-    ankle is at its lowest (a planted foot); elsewhere the foot follows the source ankle.
+    rotation relative to the knee) pitched about the template foot's lateral axis so the
+    ball of the template foot touches the floor, never passes below it, on the clip's most
+    constraining frame (a flat planted foot in a walk; ball height = the source ankle's
+    height above its lowest, scaled, plus the template bone's drop below its rest drop).
 
     Without it the template foot keeps the source's mean ankle angle, which in a walk
     points the toes 4-15 deg below flat and puts the ball of the foot through the floor."""
     ball = JOINT_INDEX[JOINT_NAMES[j].replace("_ankle", "_foot")]
-    u_t = unit(rest[ball] - rest[j])
+    bone = rest[ball] - rest[j]
+    length = float(np.linalg.norm(bone))
     y = P[:, plan.t2s[j], 1]
     legs = max(_leg_length(P, plan.t2s), 1e-6)
-    for tol in (0.0125, 0.025, 0.05):  # fraction of leg length
-        flat = np.flatnonzero(y - y.min() < tol * legs)
-        if flat.size:
-            break
-    d = np.einsum("tab,b->ta", W[flat, plan.t2s[j]] @ M0, u_t)
-    yaw = np.arctan2(d[:, 0], d[:, 2]) - np.arctan2(u_t[0], u_t[2])
-    target = np.einsum("tab,b->ta", yaw_matrix(yaw), u_t)
-    local = unit(np.einsum("tba,tb->a", W[flat, plan.t2s[j]], target))
-    return swing(M0 @ u_t, local) @ M0
+    lift = (y - y.min()) * (_leg_length(rest[None]) / legs)  # (T,) template ankle above its lowest
+    pitch = np.radians(np.arange(-_ANKLE_PITCH_DEG, _ANKLE_PITCH_DEG + 0.01, 0.25))  # (G,) + lifts the toes
+    c, s = np.cos(-pitch), np.sin(-pitch)  # rotation about +X lowers a +Z bone for positive angles
+    R = np.zeros((len(pitch), 3, 3))
+    R[:, 0, 0], R[:, 1, 1], R[:, 1, 2], R[:, 2, 1], R[:, 2, 2] = 1, c, -s, s, c
+    drop = np.einsum("tb,gbc,c->tg", (W[:, plan.t2s[j]] @ M0)[:, 1], R, bone)  # (T, G) ball - ankle height
+    clearance = (lift[:, None] + drop - bone[1]).min(axis=0)  # (G,) lowest ball height over the clip
+    ok = np.flatnonzero(clearance >= 0)
+    g = int(ok[0]) if ok.size else int(np.argmax(clearance))  # no pitch clears every frame (a rolled foot)
+    return M0 @ R[g]
 
 
 def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
