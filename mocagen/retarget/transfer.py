@@ -46,6 +46,7 @@ _Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # ours = (x, z, 
 _WEAK_HINGE = 0.1  # mean |sin(bend)| below which a hinge normal is too noisy to use
 _FOOT_JOINTS = ("left_ankle", "left_foot", "right_ankle", "right_foot")
 _HELD_UP_M = 0.03
+_CONTACT_LIFT_M = 0.01  # a toe-less ankle this close to its lowest is planted
 _ANKLE_PITCH_DEG = 60.0  # search range of a toe-less ankle's calibration
 TRANSFER_VERSION = "2"
 
@@ -182,10 +183,13 @@ def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarra
     R = np.zeros((len(pitch), 3, 3))
     R[:, 0, 0], R[:, 1, 1], R[:, 1, 2], R[:, 2, 1], R[:, 2, 2] = 1, c, -s, s, c
     drop = np.einsum("tb,gbc,c->tg", (W[:, plan.t2s[j]] @ M0)[:, 1], R, bone)  # (T, G) ball - ankle height
-    clearance = (lift[:, None] + drop - bone[1]).min(axis=0)  # (G,) lowest ball height over the clip
-    ok = np.flatnonzero(clearance >= 0)
-    g = int(ok[0]) if ok.size else int(np.argmax(clearance))  # no pitch clears every frame (a rolled foot)
-    return M0 @ R[g]
+    height = lift[:, None] + drop - bone[1]  # (T, G) ball height above the floor
+    for frames in (lift >= 0, lift < _CONTACT_LIFT_M):  # every frame, else the planted ones (a rolled foot)
+        clearance = height[frames].min(axis=0)  # (G,) lowest ball height
+        ok = np.flatnonzero(clearance >= 0)
+        if ok.size:
+            return M0 @ R[int(ok[0])]
+    return M0 @ R[int(np.argmax(clearance))]
 
 
 def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
