@@ -18,9 +18,11 @@ EXIT_SKIPPED = 3
 def _print_plan(summary: dict, out_dir: str) -> None:
     click.echo(f"plan for {out_dir}  (plan {summary['plan_hash'][:12]}, recipe {summary['recipe_hash'][:12]})")
     click.echo(f"  identities: {summary['identity_source']}")
-    click.echo(f"  {'split':<6} {'sequences':>9} {'identities':>10} {'clips':>7} {'frames':>10} {'shards':>6}")
+    click.echo(f"  {'split':<6} {'sequences':>9} {'groups':>7} {'identities':>10} {'clips':>7} {'frames':>10} {'shards':>6}"
+               f"   (group_by: {summary.get('group_by', 'none')})")  # fmt: skip
     for split, s in summary["splits"].items():
-        click.echo(f"  {split:<6} {s['sequences']:>9} {s['identities']:>10} {s['clips']:>7} {s['frames']:>10} {s['shards']:>6}")
+        click.echo(f"  {split:<6} {s['sequences']:>9} {s.get('groups', s['sequences']):>7} {s['identities']:>10} "
+                   f"{s['clips']:>7} {s['frames']:>10} {s['shards']:>6}")  # fmt: skip
     gb = summary["est_bytes"] / 1e9
     click.echo(f"  frames {summary['frames']}, estimated {summary['est_bytes_per_frame'] / 1e3:.1f} KB a frame, "
                f"{gb:.3f} GB, ~{summary['est_seconds'] / 60:.1f} min at the planning rate; skipped inputs: {summary['skipped']}")

@@ -27,6 +27,7 @@ import numpy as np
 
 from mocagen.errors import InputFileError, ShardError
 from mocagen.files import atomic_path, write_atomic
+from mocagen.motion.corpus import sequence_group
 from mocagen.pipeline.inputs import IdentityInput, MotionInput, resolve_input_path
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
 from mocagen.recipe.schema import Recipe
@@ -68,6 +69,7 @@ class SequenceEntry:
     split: str
     joint_map: str  # the map the clip was retargeted with, "name:digest" (retarget.cache.used_map)
     cache: str  # its file in the output's clip cache (OUT/inputs/clips)
+    group: str = ""  # split group (split.group_by, mocagen.motion.corpus); the id when none
 
 
 @dataclass(frozen=True)
@@ -116,7 +118,7 @@ class Plan:
     @property
     def inputs_hash(self) -> str:
         """sha256 of the planned sequences (content, joint map, frames), identities and split."""
-        doc = {"sequences": [asdict(s) | {"path": "", "cache": ""} for s in self.sequences],
+        doc = {"sequences": [_hashed(s) for s in self.sequences],
                "identities": self.identity_ids, "split": self.identity_split,
                "betas": hashlib.sha256(np.ascontiguousarray(self.betas).tobytes()).hexdigest(),
                "shards": [asdict(s) for s in self.shards]}
@@ -134,6 +136,14 @@ class Plan:
         retargeting (``TRANSFER_VERSION``), the motion readers (``READER_VERSION``) and the
         planned inputs."""
         return hashlib.sha256(json.dumps(self.hash_parts(), sort_keys=True).encode()).hexdigest()
+
+
+def _hashed(seq: SequenceEntry) -> dict[str, Any]:
+    """A sequence's part of inputs_hash: no paths (they differ between machines) and no
+    group (what it decides, the split, is hashed; the grouping rule is in the recipe)."""
+    doc = asdict(seq) | {"path": "", "cache": ""}
+    doc.pop("group")
+    return doc
 
 
 def estimate_bytes_per_frame(recipe: Recipe) -> float:
@@ -186,14 +196,15 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
                              f"none of {len(motions)} ({first})")
     if recipe.split.lists:
         good, identities, split = _apply_split_lists(recipe, good, identities, skipped)
-    else:
+    groups = [sequence_group(recipe.split.group_by, m.id, m.path) for m, _ in good]
+    if not recipe.split.lists:
         split = make_split([m.id for m, _ in good], identities.ids, recipe.split.train_fraction,
                            recipe.sampling.shapes_per_sequence, recipe.seed, recipe.split.train_sequences,
-                           recipe.split.train_identities, recipe.split.order)
+                           recipe.split.train_identities, recipe.split.order, groups, recipe.split.test_groups)
     sequences = [
         SequenceEntry(i, m.id, m.path, p["sha256"], int(p["clip_frames"]),
                       frames_kept(int(p["clip_frames"]), recipe.sampling.frame_stride, recipe.sampling.max_frames),
-                      float(p["source_fps"]), split.sequence_split[i], p["joint_map"], p["cache"])
+                      float(p["source_fps"]), split.sequence_split[i], p["joint_map"], p["cache"], groups[i])
         for i, (m, p) in enumerate(good)
     ]
     clips: dict[str, list[ClipJob]] = {s: [] for s in SPLITS}
@@ -292,8 +303,9 @@ def write_plan(plan: Plan, out_dir: Path) -> None:
     d = out_dir / PLAN_DIR
     d.mkdir(parents=True, exist_ok=True)
     _atomic_text(d / "recipe.json", json.dumps({"recipe_hash": plan.recipe_hash, "recipe": recipe_to_dict(plan.recipe)}, indent=1, sort_keys=True))
-    rows: list[list[Any]] = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path", "joint_map"]]
-    rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path, s.joint_map]
+    rows: list[list[Any]] = [["index", "id", "split", "sha256", "clip_frames", "num_frames", "source_fps", "path",
+                              "joint_map", "group"]]  # fmt: skip
+    rows += [[s.index, s.id, s.split, s.sha256, s.clip_frames, s.num_frames, s.source_fps, s.path, s.joint_map, s.group]
              for s in plan.sequences]
     _atomic_csv(d / "sequences.csv", rows)
     _atomic_csv(d / "identities.csv", [["index", "id", "split"]] + [[i, n, s] for i, (n, s) in enumerate(zip(plan.identity_ids, plan.identity_split, strict=True))])
@@ -318,6 +330,7 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
         seqs = [s for s in plan.sequences if s.split == split]
         per[split] = {
             "sequences": len(seqs),
+            "groups": len({s.group for s in seqs}),
             "identities": sum(1 for s in plan.identity_split if s == split),
             "clips": sum(len(s.clips) for s in plan.shards if s.split == split),
             "frames": plan.frames(split),
@@ -327,7 +340,7 @@ def plan_summary(plan: Plan) -> dict[str, Any]:
     workers = plan.recipe.parallel.workers or (os.cpu_count() or 1)
     return {
         "plan_hash": plan.plan_hash, **plan.hash_parts(),
-        "identity_source": plan.identity_source, "splits": per, "frames": frames, "skipped": len(plan.skipped),
+        "identity_source": plan.identity_source, "group_by": plan.recipe.split.group_by, "splits": per, "frames": frames, "skipped": len(plan.skipped),
         "est_bytes_per_frame": round(plan.est_bytes_per_frame()),
         "est_bytes": int(frames * plan.est_bytes_per_frame()),
         "est_seconds": round(frames / (EST_FPS_PER_WORKER * workers), 1),

@@ -8,7 +8,8 @@ Checks (each yields Findings; any failed one makes validate exit non-zero):
 2. schema: shard attributes (schema version, template / recipe hash = manifest's, split),
    every dataset of the schema with its dtype and shape, frame counts, clip table
    contiguous and agreeing with the per-frame ids.
-3. split: sequences and identities of train and test are disjoint (from the frames).
+3. split: sequences and identities of train and test are disjoint (from the frames), and
+   so are the split groups of their sequences (plan/sequences.csv ``group``).
 4. ground truth, on ``sample`` frames: camera algebra (R orthonormal, joints3d_cam = R
    joints3d_world + t, joints2d = K projection, weak-perspective residual), FK (the
    template posed with pose/shape/root_translation gives joints3d_world), IUV value
@@ -139,6 +140,34 @@ def check_split(dataset: Any) -> list[Finding]:
     return [Finding("split", not bad, "; ".join(bad) or f"disjoint by sequence and identity ({counts})")]
 
 
+def check_groups(out: Path, dataset: Any) -> list[Finding]:
+    """No split group (plan/sequences.csv ``group``, split.group_by) on both sides, from the
+    sequences the shards' frames hold; nothing to check for a plan without the column."""
+    import csv
+
+    try:
+        with open(out / PLAN_DIR / "sequences.csv", newline="", encoding="utf-8") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        return [Finding("split.groups", False, f"{out / PLAN_DIR / 'sequences.csv'}: unreadable ({exc})")]
+    if not rows or "group" not in rows[0]:
+        return []
+    group = {int(r["index"]): r["group"] for r in rows}
+    seen: dict[str, set[str]] = {}
+    for split in dataset.splits:
+        seen[split] = {group.get(c.sequence_index, f"<sequence {c.sequence_index} not in the plan>")
+                       for c in dataset[split].clips()}  # fmt: skip
+    names = sorted(seen)
+    bad = []
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            shared = sorted(seen[a] & seen[b])
+            if shared:
+                bad.append(f"{a}/{b} share {len(shared)} groups ({', '.join(shared[:3])}{' ...' if len(shared) > 3 else ''})")
+    counts = ", ".join(f"{s}: {len(seen[s])}" for s in names)
+    return [Finding("split.groups", not bad, "; ".join(bad) or f"no group on both sides (groups {counts})")]
+
+
 def load_recipe_of(out: Path) -> dict[str, Any]:
     try:
         return dict(json.loads((out / PLAN_DIR / "recipe.json").read_text())["recipe"])
@@ -174,7 +203,7 @@ def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str |
         return findings
     ds = open_dataset(out)
     try:
-        findings += check_split(ds)
+        findings += check_split(ds) + check_groups(out, ds)
         template = find_template(out, manifest, template_path)
         engine = (load_recipe_of(out).get("render") or {}).get("engine", "gl")
         findings += check_ground_truth(ds, template, sample, pixels=engine != "stub")

@@ -28,6 +28,7 @@ from mocagen.recipe.schema import (
     CODEC_LEVELS,
     LIMITS,
     MAX_CHUNK_BYTES,
+    NEUTRAL_DEFAULTS,
     NON_CONTENT_KEYS,
     Bound,
     IdentitySource,
@@ -178,6 +179,10 @@ def recipe_hash(recipe: Recipe) -> str:
         for part in head:
             node = node.get(part, {})
         node.pop(last, None)
+    for key, neutral in NEUTRAL_DEFAULTS.items():
+        section, last = key.split(".")
+        if data.get(section, {}).get(last) == neutral:
+            data[section].pop(last)
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
 

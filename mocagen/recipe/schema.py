@@ -79,6 +79,11 @@ class Split:
     order: "given" (first ones in id order go to train, as MOCA) or "shuffled" (seeded).
     lists: a split-list file (manifests/*_split.json) naming the train and test sequence and
         identity ids explicitly; overrides the fraction and counts.
+    group_by: split whole groups of sequences (mocagen.motion.corpus): "source" (corpus),
+        "subject" (CMU subject, Bandai dataset + content), "content" (CMU subject, Bandai
+        action whatever the style) or "none" (every sequence its own group).
+    test_groups: fnmatch patterns of group names (as in plan/sequences.csv) that form the
+        test split, the rest train; overrides the fraction and train_sequences.
     """
 
     train_fraction: float = 0.9
@@ -86,6 +91,8 @@ class Split:
     train_identities: int | None = None
     order: Literal["given", "shuffled"] = "given"
     lists: str | None = None
+    group_by: Literal["none", "source", "subject", "content"] = "none"
+    test_groups: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -228,3 +235,6 @@ CHOICES: dict[str, tuple[str, ...]] = {
 CHANNEL_CHOICES = CHANNELS
 # Keys that do not change the dataset's content and are left out of the recipe hash.
 NON_CONTENT_KEYS: tuple[str, ...] = ("parallel", "output.dir", "strict", "name", "source_path")
+# Keys left out of the recipe hash while at these values: the split they give is the
+# split without them, so recipes that do not use them keep their hash.
+NEUTRAL_DEFAULTS: dict[str, object] = {"split.group_by": "none", "split.test_groups": []}

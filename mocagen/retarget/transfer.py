@@ -174,7 +174,6 @@ def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarra
     points the toes 4-15 deg below flat and puts the ball of the foot through the floor."""
     ball = JOINT_INDEX[JOINT_NAMES[j].replace("_ankle", "_foot")]
     bone = rest[ball] - rest[j]
-    length = float(np.linalg.norm(bone))
     y = P[:, plan.t2s[j], 1]
     legs = max(_leg_length(P, plan.t2s), 1e-6)
     lift = (y - y.min()) * (_leg_length(rest[None]) / legs)  # (T,) template ankle above its lowest

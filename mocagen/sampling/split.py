@@ -73,6 +73,41 @@ def split_indices(n: int, n_train: int, order: str, rng: np.random.Generator) ->
     return labels
 
 
+def split_groups(groups: list[str], n_train: int, order: str, rng: np.random.Generator,
+                 test_groups: tuple[str, ...] = ()) -> list[str]:  # fmt: skip
+    """Split label per item, whole groups at a time (items of a group share their label).
+
+    ``test_groups`` (fnmatch patterns) given: the groups matching one are test, the rest
+    train. Otherwise groups are taken in sorted order (or a seeded shuffle) into train
+    while train holds fewer than ``n_train`` items; at least one group stays in each split.
+    Raises RecipeError when there are fewer than 2 groups or no group matches a side."""
+    from fnmatch import fnmatchcase
+
+    names = sorted(set(groups))
+    if len(names) < 2 and len(groups) >= 2:
+        raise RecipeError(f"split.group_by: expected at least 2 groups to split, found {len(names)} "
+                          f"({names[0]!r} holds all {len(groups)} sequences); group by subject or content, or none")  # fmt: skip
+    if test_groups:
+        test = {g for g in names if any(fnmatchcase(g, pat) for pat in test_groups)}
+        if not test or len(test) == len(names):
+            side = "no group" if not test else "every group"
+            raise RecipeError(f"split.test_groups: expected patterns matching some but not all of the {len(names)} "
+                              f"groups ({', '.join(names[:6])}{' ...' if len(names) > 6 else ''}), found {side} matched")  # fmt: skip
+        return ["test" if g in test else "train" for g in groups]
+    size = {g: 0 for g in names}
+    for g in groups:
+        size[g] += 1
+    ranked = names if order == "given" else [names[int(i)] for i in rng.permutation(len(names))]
+    train: set[str] = set()
+    count = 0
+    for g in ranked[:-1]:  # the last group always stays in test
+        if count >= n_train:
+            break
+        train.add(g)
+        count += size[g]
+    return ["train" if g in train else "test" for g in groups]
+
+
 def assign_identities(
     sequence_split: list[str] | tuple[str, ...],
     identity_split: list[str] | tuple[str, ...],
@@ -116,11 +151,19 @@ def make_split(
     train_sequences: int | None = None,
     train_identities: int | None = None,
     order: str = "given",
+    groups: list[str] | None = None,
+    test_groups: tuple[str, ...] = (),
 ) -> SplitPlan:
-    """Split sequences and identities, and give each sequence its identities."""
+    """Split sequences and identities, and give each sequence its identities.
+
+    ``groups`` (one per sequence): split whole groups (``split_groups``); None or every
+    sequence its own group without ``test_groups``: split by sequence."""
     n_seq = train_count(len(sequence_ids), train_fraction, train_sequences, "sequences")
     n_id = train_count(len(identity_ids), train_fraction, train_identities, "identities")
-    seq_split = split_indices(len(sequence_ids), n_seq, order, derive_rng(seed, "split-sequences"))
+    if groups is not None and (test_groups or len(set(groups)) < len(groups)):
+        seq_split = split_groups(groups, n_seq, order, derive_rng(seed, "split-groups"), test_groups)
+    else:
+        seq_split = split_indices(len(sequence_ids), n_seq, order, derive_rng(seed, "split-sequences"))
     id_split = split_indices(len(identity_ids), n_id, order, derive_rng(seed, "split-identities"))
     if len(sequence_ids) >= 2 and len(identity_ids) < 2:
         raise RecipeError(

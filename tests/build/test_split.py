@@ -53,3 +53,39 @@ def test_seeded_and_order_independent() -> None:
 def test_too_few_identities() -> None:
     with pytest.raises(RecipeError, match="shapes_per_sequence: expected at most 1 \\(the test split has 1"):
         make_split(["a", "b", "c"], ["x", "y", "z"], 0.7, 2, seed=0)
+
+
+def test_groups_stay_on_one_side() -> None:
+    from mocagen.sampling.split import split_groups
+
+    groups = [f"g{i % 7}" for i in range(40)]  # 7 groups of 5-6 sequences, interleaved
+    ids = [f"b{i}" for i in range(20)]
+    for order in ("given", "shuffled"):
+        plan = make_split([f"s{i:02d}" for i in range(40)], ids, 0.75, 2, seed=3, order=order, groups=groups)
+        side = {g: {s for g2, s in zip(groups, plan.sequence_split, strict=True) if g2 == g} for g in set(groups)}
+        assert all(len(s) == 1 for s in side.values())
+        assert 30 <= plan.sequence_split.count("train") <= 35  # whole groups until >= 30 of 40
+    given = split_groups(groups, 30, "given", derive_rng(0, "x"))
+    assert {g for g, s in zip(groups, given, strict=True) if s == "test"} == {"g5", "g6"}  # sorted: g0..g4 train
+    assert split_groups(["a", "a", "b"], 3, "given", derive_rng(0, "x")) == ["train", "train", "test"]  # one group stays test
+    tested = split_groups(groups, 1, "given", derive_rng(0, "x"), test_groups=("g[36]",))
+    assert {g for g, s in zip(groups, tested, strict=True) if s == "test"} == {"g3", "g6"}
+
+
+def test_group_errors() -> None:
+    from mocagen.sampling.split import split_groups
+
+    with pytest.raises(RecipeError, match="split.group_by: expected at least 2 groups to split, found 1 \\('cmu' holds all 3"):
+        split_groups(["cmu"] * 3, 2, "given", derive_rng(0, "x"))
+    with pytest.raises(RecipeError, match="split.test_groups: expected patterns matching some but not all of the 2 groups"):
+        split_groups(["a", "b"], 1, "given", derive_rng(0, "x"), test_groups=("c*",))
+    with pytest.raises(RecipeError, match="found every group matched"):
+        split_groups(["a", "b"], 1, "given", derive_rng(0, "x"), test_groups=("*",))
+
+
+def test_singleton_groups_split_as_sequences() -> None:
+    seqs = [f"s{i}" for i in range(20)]
+    ids = [f"b{i}" for i in range(20)]
+    plain = make_split(seqs, ids, 0.8, 3, seed=1, order="shuffled")
+    grouped = make_split(seqs, ids, 0.8, 3, seed=1, order="shuffled", groups=list(seqs))
+    assert plain.sequence_split == grouped.sequence_split
