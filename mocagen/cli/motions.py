@@ -180,3 +180,79 @@ def synth(out_dir: str, count: int | None, seed: int, start: int, workers: int) 
     paths = write_generated(out_dir, count, seed, start, workers)
     click.echo(f"{len(paths)} clips of set {seed} ({paths[0].name} .. {paths[-1].name}) -> {out_dir} "
                f"in {time.perf_counter() - t0:.1f} s")  # fmt: skip
+
+
+def _source_files(spec: str) -> tuple[str, list[str]]:
+    """``[LABEL=]GLOB`` or ``[LABEL=]builtin:synth:N[:SEED]`` -> (label, sorted files)."""
+    import glob
+    import os
+
+    label, _, pattern = spec.rpartition("=") if "=" in spec.split("/")[0] else ("", "", spec)
+    if pattern.startswith("builtin:synth:"):
+        from mocagen.pipeline.inputs import generated_motions
+
+        files = [str(p) for p in generated_motions(pattern, "motions stats")]
+    else:
+        from mocagen.pipeline.inputs import MOTION_SUFFIXES
+
+        path = os.path.expanduser(pattern)
+        if os.path.isdir(path):
+            path = os.path.join(path, "**", "*")
+        files = sorted(p for p in glob.glob(path, recursive=True)
+                       if os.path.isfile(p) and p.lower().endswith(MOTION_SUFFIXES))  # fmt: skip
+    return label or pattern, files
+
+
+@motions.command("stats")
+@click.argument("sources", nargs=-1, required=True, metavar="[LABEL=]SRC...")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="The sheet (.png).")
+@click.option("--max-clips", type=int, default=200, show_default=True, help="Clips per source, evenly spaced.")
+@_template_option
+@click.option("--json", "as_json", is_flag=True, help="One JSON document: the per-source numbers.")
+def stats(sources: tuple[str, ...], out_path: str, max_clips: int, template_path: str | None, as_json: bool) -> None:
+    """How SOURCES cover pose space: per body-23 joint the rotation-angle histogram, a PCA
+    embedding of body-23 rotations, pelvis heights, root speeds and clip lengths, on one
+    PNG sheet (README 'Motion statistics'). A SRC is a glob, a folder or builtin:synth:N:SEED,
+    optionally LABEL=SRC; clips go through the clip cache ($MOCAGEN_CACHE/clips)."""
+    import json
+
+    import numpy as np
+
+    from mocagen.retarget.cache import retarget_file
+    from mocagen.retarget.stats import draw_sheet, source_stats
+
+    if max_clips < 1:
+        click.echo(f"error: motions stats: expected --max-clips >= 1, found {max_clips}", err=True)
+        sys.exit(2)
+    template = _template(template_path)
+    rest = np.asarray(template.rest_joints(None))
+    results = []
+    for spec in sources:
+        label, files = _source_files(spec)
+        if not files:
+            click.echo(f"error: motions stats: {spec}: expected motion files (.bvh, .fbx, .npz), found none", err=True)
+            sys.exit(2)
+        picked = [files[int(i)] for i in np.unique(np.linspace(0, len(files) - 1, min(max_clips, len(files))).astype(int))]
+        clips, failures = [], []
+        for i, path in enumerate(picked):
+            click.echo(f"\r{label}: {i + 1}/{len(picked)} clips", err=True, nl=False)
+            try:
+                clips.append(retarget_file(path, template))
+            except MocagenError as exc:
+                failures.append((path, str(exc)))
+        click.echo("", err=True)
+        results.append(source_stats(label, clips, rest, failures))
+    if not any(len(s.clip_seconds) for s in results):
+        click.echo("error: motions stats: no clip of any source could be read", err=True)
+        sys.exit(2)
+    draw_sheet(results, out_path)
+    summaries = [s.summary() for s in results]
+    if as_json:
+        click.echo(json.dumps({"out": out_path, "sources": summaries}))
+        return
+    click.echo(f"{'source':24s} {'clips':>6s} {'failed':>6s} {'median s':>8s} {'total s':>8s} {'pelvis m p5-p95':>16s} {'speed m/s p50-p95':>18s}")
+    for s in summaries:
+        h, v = s["pelvis_height_m_p5_p95"], s["speed_mps_p50_p95"]
+        click.echo(f"{str(s['source'])[:24]:24s} {s['clips']:6d} {s['failed']:6d} {s['seconds_median']:8.1f} "
+                   f"{s['seconds_total']:8.0f} {h[0]:7.2f}-{h[1]:<8.2f} {v[0]:8.2f}-{v[1]:<9.2f}")  # type: ignore[index]  # fmt: skip
+    click.echo(f"-> {out_path}")

@@ -109,11 +109,16 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
         return _read_motion_manifest(resolve_input_path(recipe, src.motion_manifest), out_dir, origin)
     files: list[Path] = []
     for pattern in src.optional_motions:
-        matched = _glob_motions(pattern)
+        matched = _glob_motions(corpus_glob(pattern, src.corpus_root))
         if not matched:
             logging.getLogger(__name__).info("%s: sources.optional_motions: nothing matches %r", origin, pattern)
         files += matched
-    for pattern in src.motions:
+    required = list(src.motions)
+    if not files and src.fallback_motions:
+        logging.getLogger(__name__).warning("%s: no motion corpus found (sources.optional_motions); using "
+                                            "sources.fallback_motions %s", origin, list(src.fallback_motions))  # fmt: skip
+        required += src.fallback_motions
+    for pattern in (corpus_glob(p, src.corpus_root) for p in required):
         if pattern == BUILTIN_SYNTH:
             files += sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))
             continue
@@ -133,6 +138,11 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
                           f"found {str(root)!r} (leave it out to use their common parent)")
     out = [MotionInput(id=p.relative_to(root).as_posix(), path=str(p)) for p in files]
     return sorted(out, key=lambda m: m.id)
+
+
+def corpus_glob(pattern: str, corpus_root: str | None) -> str:
+    """``pattern`` with ``{corpus_root}`` replaced by the recipe's sources.corpus_root."""
+    return pattern.replace("{corpus_root}", corpus_root) if corpus_root else pattern
 
 
 def _glob_motions(pattern: str) -> list[Path]:

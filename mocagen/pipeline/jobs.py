@@ -366,8 +366,8 @@ class ProbeTask:
 def probe_motion(task: ProbeTask) -> dict[str, Any]:
     """sha256 and frame count of a motion, retargeted once into the output's clip cache.
 
-    Returns ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache"}``
-    or ``{"ok": False, "reason"}`` for a bad input (never raises for one).
+    Returns ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache",
+    "motion_deg"}`` or ``{"ok": False, "reason"}`` for a bad input (never raises for one).
     """
 
     guard_driver(task.driver)
@@ -394,7 +394,19 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     finally:
         release_driver(task.driver)
     return {"ok": True, "sha256": digest, "clip_frames": clip.num_frames, "source_fps": clip.source_fps,
-            "joint_map": used_map(clip), "cache": str(target)}
+            "joint_map": used_map(clip), "cache": str(target), "motion_deg": motion_range_deg(clip.theta)}
+
+
+def motion_range_deg(theta: np.ndarray) -> float:
+    """How far the clip moves: the largest angle (degrees) between any joint's rotation in
+    any frame and in frame 0, root excluded. theta: (T, 58, 3) axis-angle. A T-pose-only
+    file gives 0."""
+    from mocagen.geometry.rotations import axis_angle_to_matrix
+
+    rot = axis_angle_to_matrix(np.asarray(theta[:, 1:], np.float64))
+    rel = np.einsum("tjab,jcb->tjac", rot, rot[0])
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).max(initial=0.0))
 
 
 def identity_tolerances(args: tuple[str, str, np.ndarray]) -> np.ndarray:

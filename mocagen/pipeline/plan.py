@@ -179,6 +179,19 @@ ProbeFn = Callable[[list[Any]], list[dict[str, Any]]]
 Probed = tuple[MotionInput, dict[str, Any]]  # a motion input and its probe result
 
 
+def unusable_clip(recipe: Recipe, path: str, probe: dict[str, Any]) -> str | None:
+    """Why a readable clip is left out (sampling.min_clip_s, sampling.min_motion_deg), or None."""
+    seconds = (int(probe["clip_frames"]) - 1) / 30.0
+    if seconds < recipe.sampling.min_clip_s:
+        return (f"{path}: expected a clip of at least {recipe.sampling.min_clip_s:g} s (sampling.min_clip_s), "
+                f"found {seconds:.2f} s ({probe['clip_frames']} frames at 30 fps)")  # fmt: skip
+    moved = float(probe.get("motion_deg", float("inf")))
+    if moved < recipe.sampling.min_motion_deg:
+        return (f"{path}: expected a joint to turn by at least {recipe.sampling.min_motion_deg:g} deg "
+                f"(sampling.min_motion_deg), found {moved:.2f} deg (a rest or T-pose only file)")  # fmt: skip
+    return None
+
+
 def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: str,
               motions: list[MotionInput], identities: IdentityInput, probes: list[dict[str, Any]]) -> Plan:
     """Assemble the plan from resolved inputs and their probe results (one per motion:
@@ -186,10 +199,11 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
     good: list[Probed] = []
     skipped: list[dict[str, str]] = []
     for m, p in zip(motions, probes, strict=True):
-        if p["ok"]:
+        reason = p.get("reason") if not p["ok"] else unusable_clip(recipe, m.path, p)
+        if reason is None:
             good.append((m, p))
         else:
-            skipped.append({"input": m.path, "id": m.id, "stage": "motion", "reason": p["reason"]})
+            skipped.append({"input": m.path, "id": m.id, "stage": "motion", "reason": reason})
     if not good:
         first = skipped[0]["reason"] if skipped else "no motion inputs"
         raise InputFileError(recipe.source_path, "sources", "at least one usable motion",

@@ -409,14 +409,19 @@ def _check_sources(r: Recipe, bad: BadFn) -> None:
     given = [k for k in ("path", "sample", "random") if getattr(ident, k) is not None]
     if len(given) != 1:
         raise bad("sources.identities", "exactly one of a bank path, {sample: N} or {random: N}", dataclasses.asdict(ident))
-    if not r.sources.motions and not r.sources.motion_manifest:
-        raise bad("sources.motions", "motion globs, 'builtin:synth' or sources.motion_manifest", [])
-    for key in ("motions", "optional_motions"):
+    fallback = bool(r.sources.optional_motions and r.sources.fallback_motions)
+    if not r.sources.motions and not r.sources.motion_manifest and not fallback:
+        raise bad("sources.motions", "motion globs, 'builtin:synth', sources.motion_manifest or "
+                  "sources.optional_motions with sources.fallback_motions", [])  # fmt: skip
+    for key in ("motions", "optional_motions", "fallback_motions"):
         for i, m in enumerate(getattr(r.sources, key)):
             if not m.strip():
                 raise bad(f"sources.{key}[{i}]", "a glob or file path", m)
+            if "{corpus_root}" in m and not r.sources.corpus_root:
+                raise bad("sources.corpus_root", f"a folder (sources.{key}[{i}] uses {{corpus_root}})", None)
     paths = {"sources.identities": ident.path, "sources.motion_manifest": r.sources.motion_manifest,
              "sources.motion_root": r.sources.motion_root, "sources.template": r.sources.template,
+             "sources.corpus_root": r.sources.corpus_root,
              "split.lists": r.split.lists}
     for key, value in paths.items():
         if value is not None and not value.strip():

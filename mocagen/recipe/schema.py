@@ -46,6 +46,10 @@ class Sources:
     identities: see IdentitySource.
     template: body template .npz (default: the cached one, ``mocagen template build``).
     joint_map: retargeting joint map name, or "auto".
+    corpus_root: folder of the motion corpora; ``{corpus_root}`` in a glob of ``motions``,
+        ``optional_motions`` or ``fallback_motions`` is replaced by it (one key moves them all).
+    fallback_motions: globs or ``builtin:synth:N:SEED`` used instead when ``optional_motions``
+        match nothing (no corpus on this machine); ``motions`` may then be empty.
     """
 
     motions: tuple[str, ...] = ()
@@ -55,6 +59,8 @@ class Sources:
     identities: IdentitySource = field(default_factory=IdentitySource)
     template: str | None = None
     joint_map: str = "auto"
+    corpus_root: str | None = None
+    fallback_motions: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -62,11 +68,15 @@ class Sampling:
     """shapes_per_sequence: identities rendered per sequence (MOCA: 8).
     frame_stride: keep every n-th frame of the 30 fps clip.
     max_frames: cap per sequence after striding (None: all).
+    min_clip_s / min_motion_deg: clips shorter (at 30 fps) or whose joints turn less than this
+        (a T-pose-only file) are skipped, one line each.
     camera: mocagen.sampling.camera.CameraSpec."""
 
     shapes_per_sequence: int = 8
     frame_stride: int = 1
     max_frames: int | None = None
+    min_clip_s: float = 0.0
+    min_motion_deg: float = 0.0
     camera: CameraSpec = field(default_factory=CameraSpec)
 
 
@@ -210,6 +220,8 @@ LIMITS: dict[str, Bound] = {
     "sampling.shapes_per_sequence": Bound(1, MAX_SHAPES_PER_SEQUENCE),
     "sampling.frame_stride": Bound(1, MAX_CLIP_FRAMES),
     "sampling.max_frames": Bound(1, MAX_CLIP_FRAMES),
+    "sampling.min_clip_s": Bound(0.0, 600.0),
+    "sampling.min_motion_deg": Bound(0.0, 180.0),
     "sampling.camera.azimuth_deg": Bound(-360.0, 360.0),
     "sampling.camera.elevation_deg": Bound(-90.0, 90.0),
     "sampling.camera.distance_m": Bound(MIN_DEPTH_M, 1000.0, open_lo=True),
@@ -237,4 +249,6 @@ CHANNEL_CHOICES = CHANNELS
 NON_CONTENT_KEYS: tuple[str, ...] = ("parallel", "output.dir", "strict", "name", "source_path")
 # Keys left out of the recipe hash while at these values: the split they give is the
 # split without them, so recipes that do not use them keep their hash.
-NEUTRAL_DEFAULTS: dict[str, object] = {"split.group_by": "none", "split.test_groups": []}
+NEUTRAL_DEFAULTS: dict[str, object] = {"split.group_by": "none", "split.test_groups": [],
+                                       "sources.corpus_root": None, "sources.fallback_motions": [],
+                                       "sampling.min_clip_s": 0.0, "sampling.min_motion_deg": 0.0}
