@@ -1,0 +1,41 @@
+# Training data for the real-motion CPU proof, read by recipes/train-cpu-real.yaml: like
+# recipes/train-cpu-data.yaml (4 of 2,000 sampled bodies a sequence, every 4th frame, 128 x 128
+# IUV + face_id) on real motion capture, tested on sources it never trains on:
+#   train: the CMU library's first two trials of every subject and the first take of every
+#          Bandai content and style (../motion-corpora, README "Real motion corpora");
+#   test:  the files of ../shared/data/motion that are neither CMU nor Bandai (Mixamo FBX,
+#          Boxing_Toes, ...): split.test_groups picks their sources, whole.
+# About 465 train sequences x 4 bodies x <= 22 frames = ~40,000 frames. The shared copies of
+# CMU and Bandai clips group with their corpora (train). Without the corpora the train side
+# falls back to generated motion set 1 (recipes/train-cpu-data.yaml's 400 clips).
+#   mocagen build recipes/train-cpu-real-data.yaml        # out/train-cpu-real
+name: train-cpu-real
+seed: 11
+sources:
+  corpus_root: ../motion-corpora
+  optional_motions:
+    - "{corpus_root}/cmu/*/*_0[12].fbx"
+    - "{corpus_root}/bandai/Bandai-Namco-Research-Motiondataset-*/data/*_001.bvh"
+  fallback_motions: ["builtin:synth:400:1"]
+  motions: ["../shared/data/motion/**/*.bvh", "../shared/data/motion/**/*.fbx"]
+  identities: {sample: 2000, seed: 11}
+sampling:
+  shapes_per_sequence: 4
+  frame_stride: 4
+  max_frames: 22
+  min_clip_s: 1.0
+  min_motion_deg: 1.0
+  camera: {per: clip}
+split:
+  train_fraction: 0.8          # of the bodies; the sequences follow test_groups
+  order: shuffled
+  group_by: source
+  test_groups: ["other*"]      # sources outside CMU, Bandai and the generated sets
+render:
+  resolution: [128, 128]
+  channels: [iuv, face_id]
+output:
+  dir: out/train-cpu-real
+  shard_size_mb: 128
+parallel:
+  workers: 2

@@ -1,0 +1,60 @@
+# The real-motion CPU proof: recipes/train-cpu.yaml (same model, losses and 2,000 steps, about
+# 30 minutes on 2 cores) on recipes/train-cpu-real-data.yaml (CMU + Bandai train, held-out
+# sources as test):
+#   mocagen build recipes/train-cpu-real-data.yaml    # out/train-cpu-real
+#   mocagen train recipes/train-cpu-real.yaml         # runs/train-cpu-real
+#   mocagen evaluate runs/train-cpu-real/ --curve --max-frames 512 --baseline mean
+# Why these settings (measured, README "Does it learn?"):
+# - backbone small + encoding onehot: a 6.4 M-parameter CNN whose 4 x 4 map is flattened, not
+#   averaged, fed the parts as 25 one-hot channels + U, V + pixel coordinates. ResNet-50 from
+#   scratch costs ~8x more per step on this CPU; the averaged tiny CNN learned only the root.
+# - part_stats: each part's (U, V) -> image affine fit joins the feature. A shape component
+#   moves the silhouette by under a pixel at 128 px; the fit over all of a part's pixels
+#   resolves that (probe on these shards: an MLP on them alone reaches 0.69 of the mean's
+#   beta error, part areas 0.95), the CNN alone did not (beta 1.00 of the mean).
+# - 128 px input, 64 px render grid (128 / 64 is whole: part masks are 2 x 2 block means; the
+#   soft render of the true body matches its hard render at IoU 0.96, part IoU 0.73).
+# - lr 1e-3 with a cosine decay: the paper's 1e-5 fine-tunes a pretrained ResNet-50 at batch
+#   128; from scratch at batch 32 it moves nothing in 2,000 steps.
+# - rgr_pose 20: L_rgr's rotation part is a mean over 58 joints, 28 of them fingers that
+#   barely move; without the weight beta's error (~1 per coefficient) drowns it.
+# - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
+#   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
+# - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
+#   fast as the generator, with an R1 penalty so D does not saturate; at 0.01 / 1e-4 the
+#   prior was too weak to hold the joints that 2-D terms leave free (README ablation).
+data:
+  dataset: out/train-cpu-real
+  batch_size: 32
+  workers: 1
+  input_res: 128
+  render_res: 64
+  correspondences: 256
+model:
+  backbone: small
+  encoding: onehot
+  dropout: 0.1
+  part_stats: true
+render:
+  samples: 8192
+loss:
+  rpj: 1.0
+  msk: 0.05
+  adv: 0.1
+  rec: 10.0
+  rgr: 1.0
+  rgr_pose: 20.0
+  rgr_shape: 50.0
+optim:
+  lr_generator: 1.0e-3
+  lr_discriminator: 1.0e-3
+  schedule: cosine
+  warmup_steps: 50
+  disc_r1: 1.0
+  steps: 2000
+  seed: 0
+output:
+  dir: runs/train-cpu-real
+  checkpoint_every: 250
+  log_every: 25
+device: cpu
