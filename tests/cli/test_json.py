@@ -27,6 +27,7 @@ JSON_COMMANDS = {
     "template check": "tests/cli/test_json.py",
     "motions inspect": "tests/cli/test_json.py",
     "motions check": "tests/cli/test_json.py",
+    "motions stats": "tests/cli/test_json.py",
     "match": "tests/cli/test_json.py",
     "bench skinning": "tests/cli/test_json.py",
     "bench motion": "tests/cli/test_json.py",
@@ -123,6 +124,15 @@ def test_motions_check_json_lines(clips: Path, tmp_path: Path) -> None:
     assert proc.returncode == 1  # the missing file
     assert docs[0]["joint_map"] and docs[0]["frames"] > 0
     assert docs[1] == {"file": str(tmp_path / "missing.bvh"), "error": docs[1]["error"], "ok": False}
+
+
+def test_motions_stats_json(clips: Path, tmp_path: Path) -> None:
+    sheet = tmp_path / "stats.png"
+    proc, (doc,) = run_json("motions", "stats", f"walks={clips / 'walk.bvh'}", f"jumps={clips / 'jump.bvh'}",
+                            "--out", str(sheet), "--json")  # fmt: skip
+    assert proc.returncode == 0 and doc["out"] == str(sheet) and sheet.stat().st_size > 20_000
+    assert [s["source"] for s in doc["sources"]] == ["walks", "jumps"] and all(s["clips"] == 1 for s in doc["sources"])
+    assert 1.0 < doc["sources"][0]["seconds_median"] < 10.0 and "1/1 clips" in proc.stderr
 
 
 def test_match_json_lines(tmp_path: Path) -> None:

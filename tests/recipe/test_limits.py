@@ -41,7 +41,7 @@ def _numeric_keys(tp: type, prefix: str = "") -> list[str]:
 def test_every_number_key_is_bounded() -> None:
     keys = _numeric_keys(Recipe)
     assert "sampling.camera.fov_deg" in keys and "sources.identities.random" in keys and "seed" in keys
-    assert len(keys) == 23
+    assert len(keys) == 25
     assert sorted(keys) == sorted(LIMITS)
     assert IdentitySource.__dataclass_fields__["random"].default is None
 
@@ -120,7 +120,7 @@ def _msg(patch: dict, sets: tuple[str, ...] = ()) -> str:
         ({"sources": {"motions": "x", "identities": {"random": 16}, "template": ""}},
          "sources.template: expected null or a file path, found ''"),
         ({"sources": {"motions": "x", "identities": {"random": 16}, "joint_map": "mixamoo"}},
-         "sources.joint_map: expected 'auto', a built-in map (mixamo, cmu_mb, cmu_max, bandai, generic_bvh, "
+         "sources.joint_map: expected 'auto', a built-in map (mixamo, cmu_mb, cmu_max, cmu_daz, bandai, generic_bvh, "
          "generic_uparm, makehuman) or a .yaml joint map file, found 'mixamoo'"),
         ({"output": {"dir": ""}}, "output.dir: expected a dataset directory, found ''"),
         ({"output": {"dir": "/"}}, "output.dir: expected a dataset directory, not the filesystem root, found '/'"),

@@ -100,11 +100,12 @@ def test_transfer_version_bump_re_retargets(monkeypatch: pytest.MonkeyPatch, bod
                                             calls: list[str]) -> None:  # fmt: skip
     old = cache_path(clip_key(file_sha256(walk), body.content_hash))
     retarget_file(walk, body)
-    monkeypatch.setattr(transfer_module, "TRANSFER_VERSION", "2")
+    bumped = transfer_module.TRANSFER_VERSION + "-next"
+    monkeypatch.setattr(transfer_module, "TRANSFER_VERSION", bumped)
     new = cache_path(clip_key(file_sha256(walk), body.content_hash))
     clip = retarget_file(walk, body)
     assert new != old and old.exists() and new.exists() and calls == [str(walk), str(walk)]
-    assert clip.meta["transfer_version"] == "2" and load_clip(new).meta["transfer_version"] == "2"
+    assert clip.meta["transfer_version"] == bumped and load_clip(new).meta["transfer_version"] == bumped
 
 
 def _truncated(path: Path) -> None:
