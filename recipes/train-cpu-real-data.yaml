@@ -5,8 +5,10 @@
 #          Bandai content and style (../motion-corpora, README "Real motion corpora");
 #   test:  the files of ../shared/data/motion that are neither CMU nor Bandai (Mixamo FBX,
 #          Boxing_Toes, ...): split.test_groups picks their sources, whole.
-# About 465 train sequences x 4 bodies x <= 22 frames = ~40,000 frames. The shared copies of
-# CMU and Bandai clips group with their corpora (train). Without the corpora the train side
+# Dry run (2026-12-20): train 438 sequences (2 sources), 1,600 bodies, 37,084 frames; test 10
+# sequences (Mixamo FBX, Boxing_Toes), 400 bodies, 704 frames; 18 inputs skipped (under 1 s,
+# motionless, unknown skeleton, damaged). The shared copies of CMU and Bandai clips group
+# with their corpora (train). Without the corpora the train side
 # falls back to generated motion set 1 (recipes/train-cpu-data.yaml's 400 clips).
 #   mocagen build recipes/train-cpu-real-data.yaml        # out/train-cpu-real
 name: train-cpu-real
