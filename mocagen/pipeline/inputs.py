@@ -119,12 +119,17 @@ def resolve_motions(recipe: Recipe, out_dir: Path) -> list[MotionInput]:
         return _read_motion_manifest(resolve_input_path(recipe, src.motion_manifest), out_dir, origin)
     root = Path(os.path.expanduser(src.motion_root)).resolve() if src.motion_root else None
     named: list[tuple[str, Path]] = []
-    for pattern in src.optional_motions:
+    for pattern in (corpus_glob(p, src.corpus_root) for p in src.optional_motions):
         matched = _glob_motions(pattern)
         if not matched:
             logging.getLogger(__name__).info("%s: sources.optional_motions: nothing matches %r", origin, pattern)
         named += _named_by_glob(matched, root or _glob_root(pattern), origin)
-    for pattern in src.motions:
+    required = list(src.motions)
+    if not named and src.fallback_motions:
+        logging.getLogger(__name__).warning("%s: no motion corpus found (sources.optional_motions); using "
+                                            "sources.fallback_motions %s", origin, list(src.fallback_motions))  # fmt: skip
+        required += src.fallback_motions
+    for pattern in (corpus_glob(p, src.corpus_root) for p in required):
         if pattern == BUILTIN_SYNTH:
             named += [(f"{BUILTIN_SYNTH}/{p.name}", p) for p in sorted(synth_motions(out_dir / "inputs" / "motions").glob("*.bvh"))]
             continue
@@ -170,6 +175,11 @@ def _unique_ids(named: list[tuple[str, Path]]) -> list[MotionInput]:
     out = [MotionInput(id=ident if count[ident] == 1 else f"{ident}@sha256:{sha256_file(p)[:12]}", path=str(p))
            for p, ident in by_path.items()]  # fmt: skip
     return sorted(out, key=lambda m: m.id)
+
+
+def corpus_glob(pattern: str, corpus_root: str | None) -> str:
+    """``pattern`` with ``{corpus_root}`` replaced by the recipe's sources.corpus_root."""
+    return pattern.replace("{corpus_root}", corpus_root) if corpus_root else pattern
 
 
 def _glob_motions(pattern: str) -> list[Path]:

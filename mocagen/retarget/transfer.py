@@ -46,7 +46,9 @@ _Z_UP_TO_Y_UP = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])  # ours = (x, z, 
 _WEAK_HINGE = 0.1  # mean |sin(bend)| below which a hinge normal is too noisy to use
 _FOOT_JOINTS = ("left_ankle", "left_foot", "right_ankle", "right_foot")
 _HELD_UP_M = 0.03
-TRANSFER_VERSION = "1"
+_CONTACT_LIFT_M = 0.01  # a toe-less ankle this close to its lowest is planted
+_ANKLE_PITCH_DEG = 60.0  # search range of a toe-less ankle's calibration
+TRANSFER_VERSION = "2"
 
 
 @dataclass
@@ -160,6 +162,35 @@ def _flat_foot_dir(W: np.ndarray, P: np.ndarray, plan: Plan, j: int, u_t: np.nda
     return unit(np.einsum("tba,tb->a", W[flat, plan.t2s[j]], flat_t))
 
 
+def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray, j: int,
+                       M0: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Offset of an ankle whose source has no toe joint (CMU Daz rig): M0 (the mean
+    rotation relative to the knee) pitched about the template foot's lateral axis so the
+    ball of the template foot touches the floor, never passes below it, on the clip's most
+    constraining frame (a flat planted foot in a walk; ball height = the source ankle's
+    height above its lowest, scaled, plus the template bone's drop below its rest drop).
+
+    Without it the template foot keeps the source's mean ankle angle, which in a walk
+    points the toes 4-15 deg below flat and puts the ball of the foot through the floor."""
+    ball = JOINT_INDEX[JOINT_NAMES[j].replace("_ankle", "_foot")]
+    bone = rest[ball] - rest[j]
+    y = P[:, plan.t2s[j], 1]
+    legs = max(_leg_length(P, plan.t2s), 1e-6)
+    lift = (y - y.min()) * (_leg_length(rest[None]) / legs)  # (T,) template ankle above its lowest
+    pitch = np.radians(np.arange(-_ANKLE_PITCH_DEG, _ANKLE_PITCH_DEG + 0.01, 0.25))  # (G,) + lifts the toes
+    c, s = np.cos(-pitch), np.sin(-pitch)  # rotation about +X lowers a +Z bone for positive angles
+    R = np.zeros((len(pitch), 3, 3))
+    R[:, 0, 0], R[:, 1, 1], R[:, 1, 2], R[:, 2, 1], R[:, 2, 2] = 1, c, -s, s, c
+    drop = np.einsum("tb,gbc,c->tg", (W[:, plan.t2s[j]] @ M0)[:, 1], R, bone)  # (T, G) ball - ankle height
+    height = lift[:, None] + drop - bone[1]  # (T, G) ball height above the floor
+    for frames in (lift >= 0, lift < _CONTACT_LIFT_M):  # every frame, else the planted ones (a rolled foot)
+        clearance = height[frames].min(axis=0)  # (G,) lowest ball height
+        ok = np.flatnonzero(clearance >= 0)
+        if ok.size:
+            return M0 @ R[int(ok[0])]
+    return M0 @ R[int(np.argmax(clearance))]
+
+
 def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
     """Constant offset M_j (3, 3) of every mapped template joint (step 3), and for the
     ankles the calibration rotation (source-local) applied to the source foot bone."""
@@ -176,7 +207,8 @@ def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tupl
         else:
             M0 = Wj[0].T
         if j not in plan.primary:
-            M[j] = M0
+            no_ball = JOINT_NAMES[j].endswith("_ankle") and JOINT_INDEX[JOINT_NAMES[j].replace("_ankle", "_foot")] not in plan.t2s
+            M[j] = _flat_ankle_offset(W, P, plan, rest, j, M0) if no_ball else M0
             continue
         a, b = plan.primary[j]
         u_t = unit(rest[b] - rest[a])
