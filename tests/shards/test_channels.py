@@ -1,5 +1,5 @@
 """The channel registry (mocagen.shards.channels): agrees with the schema and the README,
-converts exactly; shards describe their joints and GL renderer (issue 12, items 4 and 8)."""
+converts exactly; shards describe their joints and GL renderer."""
 
 from __future__ import annotations
 
