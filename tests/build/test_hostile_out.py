@@ -10,21 +10,15 @@ from pathlib import Path
 
 import pytest
 from procs import run_build
-from stand_ins import smoke_recipe, write_motion
+from stand_ins import smoke_recipe
 
 from mocagen.files import sha256_file
 
 
 @pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory, tiny_template_path: Path) -> tuple[Path, Path]:
-    base = tmp_path_factory.mktemp("hostile")
-    motions = base / "motions"
-    motions.mkdir()
-    for i, n in enumerate([12, 20, 9, 15, 7]):
-        write_motion(motions / f"clip_{i:02d}.npz", n, seed=i)
-    res = run_build(str(smoke_recipe(base, motions, tiny_template_path)), "--no-progress")
-    assert res.returncode == 0, res.stderr
-    return motions, base / "out"
+def finished(finished_build: tuple[Path, Path, Path]) -> tuple[Path, Path]:
+    """(motion folder, output.dir) of the finished stub build."""
+    return finished_build[1], finished_build[2]
 
 
 def _copy(finished: tuple[Path, Path], tmp_path: Path, tiny_template_path: Path) -> tuple[Path, Path]:

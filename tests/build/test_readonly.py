@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from procs import mocagen_env, run_build
-from stand_ins import smoke_recipe, write_motion
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -30,17 +29,9 @@ def _mount(*args: str) -> None:
 
 
 @pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory, tiny_template_path: Path) -> tuple[Path, Path]:
-    """(recipe, its finished stub build), once for the module."""
-    base = tmp_path_factory.mktemp("finished")
-    motions = base / "motions"
-    motions.mkdir()
-    for i, n in enumerate([12, 20, 9, 15, 7]):
-        write_motion(motions / f"clip_{i:02d}.npz", n, seed=i)
-    recipe = smoke_recipe(base, motions, tiny_template_path)
-    res = run_build(str(recipe), "--no-progress")
-    assert res.returncode == 0, res.stderr
-    return recipe, base / "out"
+def finished(finished_build: tuple[Path, Path, Path]) -> tuple[Path, Path]:
+    """(recipe, its finished stub build)."""
+    return finished_build[0], finished_build[2]
 
 
 @pytest.fixture(params=["tmpfs", "bind"])
