@@ -4,6 +4,7 @@ counts, bad inputs, plan mismatch, dry run."""
 
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
@@ -43,8 +44,9 @@ def test_build_counts_manifest_and_gt(tmp_path: Path, motion_dir: Path, tiny_tem
         assert sha256_file(res.out_dir / "shards" / s["name"]) == s["sha256"]
     for name in ("recipe.json", "sequences.csv", "identities.csv", "identities.npz", "shards.json", "plan.json"):
         assert (res.out_dir / "plan" / name).is_file()
-    header, *rows = (res.out_dir / "plan" / "sequences.csv").read_text().splitlines()
-    assert header.endswith(",path,joint_map") and all(r.endswith(",pre-retargeted") for r in rows) and len(rows) == 5
+    header, *rows = list(csv.reader((res.out_dir / "plan" / "sequences.csv").read_text().splitlines()))
+    assert header[-3:] == ["path", "joint_map", "group"] and len(rows) == 5
+    assert [r[-2] for r in rows] == ["pre-retargeted"] * 5 and [r[-1] for r in rows] == [r[1] for r in rows]  # group: the id
     assert [q["joint_map"] for q in m["sequences"]] == ["pre-retargeted"] * 5
     assert not list((res.out_dir / "shards").glob("*.incomplete"))
     with h5py.File(res.out_dir / "shards" / "train-00000.h5", "r") as f:
