@@ -120,3 +120,42 @@ def test_densepose_atlas_lands_where_densepose_puts_it(template, gl_context, den
     # measured: print 1.7-2.0 % of the front torso at height 0.20-0.22; jeans at 0.81-0.89
     assert all(f["print"] > 0.01 and f["print_height"] < 0.4 and f["jeans_height"] > 0.55 for f in front)
     assert all(b["print"] == 0.0 for b in back)  # the torso back shows no print
+
+
+def _foot_figures(iuv: np.ndarray, person: np.ndarray) -> dict[int, tuple[float, float]]:
+    """Per foot (5 left, 6 right) of one person: (corr of V with the image column, median V)."""
+    out = {}
+    for p in (5, 6):
+        m = person & (iuv[..., 0] == p)
+        if m.sum() >= 100:
+            v = iuv[..., 2][m].astype(np.float64)
+            out[p] = (float(np.corrcoef(v, np.nonzero(m)[1])[0, 1]), float(np.median(v) / 255.0))
+    return out
+
+
+@pytest.mark.gl
+def test_feet_seen_from_the_front_read_like_densepose_feet(template, gl_context, densepose):
+    """The front of a foot, as DensePose's frontal people show it: V rises towards the
+    outer side (with the image column on the left foot, against it on the right) and lies
+    in the chart's upper half. DensePose's frontal people (front torso only, both feet
+    shown): corr +0.98 / -0.74, median V 0.64 / 0.71; built rest pose from the front:
+    +0.67 / -0.67, 0.73."""
+    import cv2
+
+    from mocagen.qa.chart_frames import AZIMUTHS_DEG, render_chart_frames
+
+    iuv = cv2.imread(str(densepose / "demo_im_IUV.png"))
+    inds = cv2.imread(str(densepose / "demo_im_INDS.png"), cv2.IMREAD_GRAYSCALE)
+    theirs = []
+    for k in np.unique(inds)[1:]:
+        person = inds == k
+        front, back = (int((person & (iuv[..., 0] == t)).sum()) for t in (2, 1))
+        feet = _foot_figures(iuv, person)
+        if front > 1000 and back < 100 and len(feet) == 2:
+            theirs.append(feet)
+    assert len(theirs) >= 1
+    frame = render_chart_frames(template)[AZIMUTHS_DEG.index(0)]  # rest pose, from the front
+    ours = _foot_figures(frame, frame[..., 0] > 0)
+    for feet in [*theirs, ours]:
+        assert feet[5][0] > 0.5 and feet[6][0] < -0.5, feet
+        assert all(0.55 < feet[p][1] < 0.85 for p in (5, 6)), feet
