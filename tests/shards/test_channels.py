@@ -1,4 +1,4 @@
-"""The channel registry (mocagen.shards.channels): agrees with the schema and the README,
+"""The channel registry (mocagen.shards.channels): agrees with the schema and docs/shards.md,
 converts exactly; shards describe their joints and GL renderer."""
 
 from __future__ import annotations
@@ -21,13 +21,13 @@ from mocagen.shards.channels import (
 )
 from mocagen.shards.schema import CHANNELS, FRAME_FIELDS, GL_ATTRS, SHARD_ATTRS, SKELETON_ATTRS
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+SHARDS_DOC = Path(__file__).resolve().parents[2] / "docs" / "shards.md"
 
 
 def _shards_section() -> str:
-    text = README.read_text()
-    start = text.index("\n### Shards\n")
-    return text[start : text.index("\n### ", start + 5)]
+    """The schema section of docs/shards.md (between its section:schema markers)."""
+    text = SHARDS_DOC.read_text()
+    return text[text.index("<!-- section:schema -->") : text.index("<!-- /section:schema -->")]
 
 
 def _table(section: str, header: str) -> list[list[str]]:
@@ -47,7 +47,7 @@ def _shape(cell: str) -> tuple[int | str, ...]:
     return tuple(int(d) if d.isdigit() else d for d in inner.split(",") if d)
 
 
-def test_readme_dataset_table_agrees_with_registry_and_schema() -> None:
+def test_docs_dataset_table_agrees_with_registry_and_schema() -> None:
     rows = {r[0].strip("`"): r for r in _table(_shards_section(), "| dataset |")}
     assert list(rows) == list(FRAME_FIELDS)  # every field, in write order, images first
     for name, (_, dtype, shape, present, units, meaning) in rows.items():
@@ -59,7 +59,7 @@ def test_readme_dataset_table_agrees_with_registry_and_schema() -> None:
             assert (units, meaning) == (c.units, c.doc), name
 
 
-def test_readme_channel_table_agrees_with_registry() -> None:
+def test_docs_channel_table_agrees_with_registry() -> None:
     rows = _table(_shards_section(), "| channel |")
     assert [r[0].strip("`") for r in rows] == list(IMAGE_CHANNELS)
     for name, recipe, output, conversion in rows:
@@ -115,7 +115,7 @@ def test_writer_refuses_unknown_channels(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
-def test_readme_documents_every_shard_attribute() -> None:
+def test_docs_document_every_shard_attribute() -> None:
     section = _shards_section()
     missing = [k for k in SHARD_ATTRS if f"`{k}`" not in section]
     assert not missing

@@ -1,4 +1,4 @@
-"""Every recipe key is documented in the README's build section."""
+"""Every recipe key is documented in docs/recipes.md, with its default and its bound."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mocagen.recipe.schema import IdentitySource, Recipe
 
-README = Path(__file__).resolve().parents[2] / "README.md"
+RECIPES_DOC = Path(__file__).resolve().parents[2] / "docs" / "recipes.md"
 
 
 def _keys(tp: type, prefix: str = "") -> list[str]:
@@ -26,25 +26,31 @@ def _keys(tp: type, prefix: str = "") -> list[str]:
     return out
 
 
-def test_every_recipe_key_is_in_the_readme() -> None:
-    text = README.read_text()
-    section = text[text.index("<!-- section:build -->") : text.index("<!-- /section:build -->")]
+def _key_rows() -> dict[str, list[str]]:
+    """The key table of docs/recipes.md: key -> its cells (key, default, allowed, meaning)."""
+    rows = {}
+    for line in RECIPES_DOC.read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`"):
+            rows.setdefault(cells[0].strip("`"), cells)
+    return rows
+
+
+def test_every_recipe_key_has_a_row_in_docs_recipes() -> None:
     keys = _keys(Recipe)
     assert len(keys) > 30
-    missing = [k for k in keys if f"`{k}`" not in section]
-    assert not missing, f"recipe keys not documented in README (build section): {missing}"
+    rows = _key_rows()
+    missing = [k for k in keys if k not in rows]
+    assert not missing, f"recipe keys without a row in docs/recipes.md: {missing}"
+    assert not [k for k in rows if k not in keys], "rows of docs/recipes.md that are no recipe key"
+    assert all(cells[1] for cells in rows.values()), "every key names its default"
 
 
-def test_every_bound_is_in_the_readme_table() -> None:
+def test_every_bound_is_in_the_docs_table() -> None:
     from mocagen.recipe.load import _hint
     from mocagen.recipe.schema import LIMITS
 
-    text = README.read_text()
-    rows = {}
-    for line in text.splitlines():
-        cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) == 4 and cells[0].startswith("`"):
-            rows.setdefault(cells[0].strip("`"), cells[2])
+    rows = {key: cells[2] for key, cells in _key_rows().items()}
     worded = {"seed": "`0..2^63-1`", "sources.identities.seed": None, "sources.identities.sample": None,
               "sources.identities.random": None, "sampling.camera.person_px": "`(0, S]`",
               "output.compression.level": "zstd `1..22`, gzip `0..9`, else `0..22`"}
