@@ -27,5 +27,5 @@ def test_readme_reader_snippet_runs(smoke_build: Path) -> None:
     clips = train.clips()
     assert lines[0] == f"{len(train)} (224, 224, 3) (58, 2)" and len(train) == 56
     assert len(lines) == 1 + len(clips) == 1 + 14
-    for line, clip in zip(lines[1:], clips):
+    for line, clip in zip(lines[1:], clips, strict=True):
         assert line == f"{clip.sequence_id} {clip.identity_id} ({clip.num_frames}, 58, 3)"
