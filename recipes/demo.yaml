@@ -1,4 +1,4 @@
-# The README's main command: `mocagen build recipes/demo.yaml` (about a minute on 2 cores).
+# The README's quickstart build (`make demo`): `mocagen build recipes/demo.yaml`.
 # 8 built-in synthesized motions (mocagen motions synth) x 4 sampled bodies each,
 # 224x224 IUV with full ground truth, split by sequence and identity.
 name: demo

@@ -3,7 +3,7 @@
 # (2,446 sequences -> 2,201 train / 245 test; 2,781 bodies -> 2,502 train / 279 test).
 # Point it at your Mixamo download:
 #   mocagen build recipes/full.yaml --set sources.motions='/data/mixamo/**/*.fbx'
-# Multi-machine: start a dask scheduler and workers (README, "Distributed builds") and add
+# Multi-machine: start a dask scheduler and workers (docs/building.md, "Parallel and distributed builds") and add
 #   --scheduler tcp://HOST:8786     (output.dir must be on storage every worker sees)
 name: moca
 seed: 2019

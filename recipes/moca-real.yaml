@@ -2,7 +2,7 @@
 # resolution and channels; 8 bodies a sequence): the CMU Graphics Lab library (the "Huge
 # FBX Mocap Library" conversion, Daz/Poser rig, 2,534 clips; "can be used for any purpose")
 # and the Bandai-Namco Research Motiondataset (3,077 BVH, CC BY-NC 4.0: non-commercial) kept
-# outside the repository, as README "Real motion corpora" lays out:
+# outside the repository, as docs/building.md ("MOCA from real motion") lays out:
 #   ../motion-corpora/cmu/<subject>/<trial>.fbx
 #   ../motion-corpora/bandai/Bandai-Namco-Research-Motiondataset-{1,2}/data/*.bvh
 #   mocagen build recipes/moca-real.yaml                               # run from the repository root

@@ -1,4 +1,4 @@
-# MOCA-sized rehearsal (issue 13) on the project's own motions: recipes/full.yaml with its
+# MOCA-sized rehearsal on the project's own motions (docs/building.md, "Building MOCA at full size"): recipes/full.yaml with its
 # sampling, split sizes (2,446 sequences -> 2,201 train / 245 test; 2,781 bodies -> 2,502 /
 # 279), resolution and channels, pointed at 2,446 generated clips (generated motion set 2019,
 # mocagen motions synth --n 2446 --seed 2019), written on first use into

@@ -2,7 +2,7 @@
 # recipes/train-cpu-data.yaml (4 of 2,000 sampled bodies a sequence, every 4th frame, 128 x 128
 # IUV + face_id) on real motion capture, tested on sources it never trains on:
 #   train: the CMU library's first two trials of every subject and the first take of every
-#          Bandai content and style (../motion-corpora, README "Real motion corpora");
+#          Bandai content and style (../motion-corpora, docs/building.md "MOCA from real motion");
 #   test:  the files of ../shared/data/motion that are neither CMU nor Bandai (Mixamo FBX,
 #          Boxing_Toes, ...): split.test_groups picks their sources, whole.
 # Dry run (2026-12-20): train 438 sequences (2 sources), 1,600 bodies, 37,084 frames; test 10

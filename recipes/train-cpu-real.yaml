@@ -4,7 +4,7 @@
 #   mocagen build recipes/train-cpu-real-data.yaml    # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real.yaml         # runs/train-cpu-real
 #   mocagen evaluate runs/train-cpu-real/ --curve --max-frames 512 --baseline mean
-# Why these settings (measured, README "Does it learn?"):
+# Why these settings (docs/training.md, "Why these settings"; measured: docs/results.md):
 # - backbone small + encoding onehot: a 6.4 M-parameter CNN whose 4 x 4 map is flattened, not
 #   averaged, fed the parts as 25 one-hot channels + U, V + pixel coordinates. ResNet-50 from
 #   scratch costs ~8x more per step on this CPU; the averaged tiny CNN learned only the root.
@@ -22,7 +22,7 @@
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
 #   fast as the generator, with an R1 penalty so D does not saturate; at 0.01 / 1e-4 the
-#   prior was too weak to hold the joints that 2-D terms leave free (README ablation).
+#   prior was too weak to hold the joints that 2-D terms leave free (docs/results.md, ablation).
 data:
   dataset: out/train-cpu-real
   batch_size: 32

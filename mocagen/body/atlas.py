@@ -1,7 +1,7 @@
 """DensePose-style IUV atlas of the body template: 24 parts, one disc chart each.
 
 Part numbering is DensePose's (../shared/docs/CONVENTIONS.md). Which of each pair is
-which is mocagen's choice, fixed here and in the README ("IUV atlas"), and follows the
+which is mocagen's choice, fixed here and in docs/template.md ("IUV atlas"), and follows the
 most used third-party table (DensePose-COCO tools, e.g. ``DP_partIdx``):
 
 ====  ===========================  ====  ===========================

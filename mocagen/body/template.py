@@ -1,7 +1,7 @@
 """The body template file: one ``.npz`` holding everything needed to pose, skin and
 rasterize a body. Loaded with numpy + scipy only (no torch, no anny).
 
-Fields are documented in the README ("Template file"). Shapes use V vertices,
+Fields are documented in docs/template.md ("Template file"). Shapes use V vertices,
 F faces, J = 58 joints, B = 50 shape coefficients.
 """
 

@@ -41,7 +41,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
              baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...],
              json_path: str | None) -> None:  # fmt: skip
     """MPJPE (all, per joint group), PA-MPJPE, MPVPE (mm), rotation errors (deg), beta errors,
-    MSE(theta, beta), part segmentation and foreground scores (see README, "Evaluation")."""
+    MSE(theta, beta), part segmentation and foreground scores (docs/training.md, "Evaluation")."""
     from mocagen.train.evaluate import format_table
 
     path = Path(target)

@@ -19,7 +19,7 @@ def export() -> None:
               help="Output directory (default: DATASET/export/spin).")
 @click.option("--limit", type=int, default=None, help="Export at most this many frames.")
 def spin(dataset: str, split: str, dest: str | None, limit: int | None) -> None:
-    """Write DEST/SPLIT.npz (SPIN keys, see README) and DEST/iuv/SPLIT/*.png."""
+    """Write DEST/SPLIT.npz (SPIN keys: docs/shards.md) and DEST/iuv/SPLIT/*.png."""
     from mocagen.shards.export import export_spin
 
     out = Path(dest) if dest else Path(dataset) / "export" / "spin"

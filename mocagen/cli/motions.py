@@ -90,7 +90,7 @@ def inspect_cmd(files: tuple[str, ...], joint_map: str | None, unit_scale: float
 @_template_option
 def convert(files: tuple[str, ...], out_dir: str, joint_map: str | None, unit_scale: float | None,
             template_path: str | None) -> None:  # fmt: skip
-    """Retarget FILES onto the template and write OUT/<name>.npz (README 'Retargeted clip')."""
+    """Retarget FILES onto the template and write OUT/<name>.npz (docs/retarget.md, 'Retargeted clip')."""
     from mocagen.retarget.cache import retarget_file, save_clip
 
     template = _template(template_path)
@@ -118,7 +118,7 @@ def convert(files: tuple[str, ...], out_dir: str, joint_map: str | None, unit_sc
 @click.option("--json", "as_json", is_flag=True, help="JSON lines: one object per file.")
 def check(files: tuple[str, ...], joint_map: str | None, unit_scale: float | None, template_path: str | None,
           as_json: bool) -> None:  # fmt: skip
-    """Retarget error table of FILES; exits 1 when a bound is missed (README 'Check table';
+    """Retarget error table of FILES; exits 1 when a bound is missed (docs/retarget.md, 'Check table';
     --json: JSON lines, one object per file)."""
     from mocagen.motion import load_motion
     from mocagen.retarget.check import BOUNDS, check_transfer
@@ -161,7 +161,7 @@ def check(files: tuple[str, ...], joint_map: str | None, unit_scale: float | Non
 @click.option("--workers", type=int, default=1, show_default=True, help="Processes (with --n; same bytes).")
 def synth(out_dir: str, count: int | None, seed: int, start: int, workers: int) -> None:  # fmt: skip
     """Write the built-in procedural clips (walk, run, jump, ...) as BVH into OUT, or with
-    --n N the clips START .. START+N-1 of generated motion set SEED (README 'Generated motion sets')."""
+    --n N the clips START .. START+N-1 of generated motion set SEED (docs/motion.md, 'Generated motion sets')."""
     import time
 
     if count is None:
@@ -212,7 +212,7 @@ def _source_files(spec: str) -> tuple[str, list[str]]:
 def stats(sources: tuple[str, ...], out_path: str, max_clips: int, template_path: str | None, as_json: bool) -> None:
     """How SOURCES cover pose space: per body-23 joint the rotation-angle histogram, a PCA
     embedding of body-23 rotations, pelvis heights, root speeds and clip lengths, on one
-    PNG sheet (README 'Motion statistics'). A SRC is a glob, a folder or builtin:synth:N:SEED,
+    PNG sheet (docs/retarget.md, 'Motion statistics'). A SRC is a glob, a folder or builtin:synth:N:SEED,
     optionally LABEL=SRC; clips go through the clip cache ($MOCAGEN_CACHE/clips)."""
     import json
 

@@ -34,8 +34,7 @@ def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, 
             refine_steps: int, crop_size: int | None, person_px: float | None, photo: str | None,
             template_path: str | None, mesh_ext: str, as_json: bool) -> None:  # fmt: skip
     """Pose, shape, camera, joints and a fit score per person of each DensePose IUV PNG
-    (with *_INDS.png beside it) or COCO DensePose results JSON (README "Predicting on real
-    DensePose output")."""
+    (with *_INDS.png beside it) or COCO DensePose results JSON (docs/predict.md)."""
     if photo and len(inputs) > 1:
         raise click.UsageError("--image: one photograph goes under one INPUT's overlay; give one INPUT")
     if crop_size and person_px and person_px > crop_size:

@@ -31,7 +31,7 @@ def _overrides(pairs: tuple[str, ...]) -> dict[str, object]:
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | None, keep: int | None,
           eval_frames: int | None, no_progress: bool) -> None:  # fmt: skip
-    """Train on the shards named in CONFIG (see README, "Reading shards and training")."""
+    """Train on the shards named in CONFIG (docs/training.md)."""
     from mocagen.train.config import load_config
 
     overrides = _overrides(sets)

@@ -1,6 +1,6 @@
 """Camera model and projection (pure math): world -> camera -> pixels, crops, weak perspective.
 
-Conventions (also in the README, section "Rendering"):
+Conventions (also in docs/render.md, "Conventions"):
 
 * World frame: metres, Y up, the body faces +Z (mocagen.body.skeleton).
 * Camera frame: OpenCV, x right, y down, z forward (z > 0 in front of the camera).

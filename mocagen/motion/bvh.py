@@ -1,7 +1,7 @@
 """BVH reader: a small token parser for HIERARCHY and one vectorized numpy pass over
 the MOTION block (a 2,752-frame CMU file parses in tens of milliseconds).
 
-Policies (README, "Motion clips"):
+Policies (docs/motion.md, "BVH reader"):
 - Each joint may have any subset of the six channels, in any order; rotation
   channels ``Zrotation Xrotation Yrotation`` mean ``R = Rz @ Rx @ Ry``; orders may
   differ between joints. Position channels REPLACE the OFFSET (Bandai files put

@@ -1,5 +1,5 @@
 """Motion clip data formats shared by the readers (``mocagen.motion``) and the
-retargeter (``mocagen.retarget``). See README, "Motion clips".
+retargeter (``mocagen.retarget``). See docs/motion.md.
 """
 
 from __future__ import annotations

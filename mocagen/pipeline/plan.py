@@ -6,7 +6,7 @@ identity and groups the (sequence, identity) clips into shard jobs. Everything i
 decided here, before any rendering, from the inputs' content alone, so every
 worker count and order renders the same shards.
 
-Plan files written into ``OUT/plan/`` (README, "Plan files"): ``recipe.json``,
+Plan files written into ``OUT/plan/`` (docs/building.md, "Plan files"): ``recipe.json``,
 ``sequences.csv``, ``identities.csv``, ``identities.npz``, ``shards.json``,
 ``skipped.json``, ``split.json`` (split lists: usable as ``split.lists``), ``plan.json``.
 """

@@ -1,6 +1,6 @@
 """Recipe dataclasses: the YAML keys of a build recipe, one dataclass per section.
 
-Every field is documented in the README ("Recipe keys"). Types are enforced by
+Every field is documented in docs/recipes.md ("Keys"). Types are enforced by
 ``mocagen.recipe.load``: ``tuple[float, float]`` fields accept ``[lo, hi]`` or a
 single number (lo = hi); ``str | None`` fields accept null.
 """
@@ -210,7 +210,7 @@ CODEC_LEVELS: dict[str, tuple[int, int]] = {"zstd": (1, 22), "gzip": (0, 9)}
 
 # Every numeric key and its bound (ints: lo..hi; numbers and [lo, hi] ranges: finite and
 # within). tests/recipe/test_limits.py checks that every int / number key of Recipe is here;
-# the README's recipe table lists them. Cross-key rules (person_px <= the crop side, square
+# docs/recipes.md's key table lists them. Cross-key rules (person_px <= the crop side, square
 # resolution, codec levels, chunk bytes, output.dir) are in mocagen.recipe.load._check_values.
 LIMITS: dict[str, Bound] = {
     "seed": Bound(0, SEED_MAX),

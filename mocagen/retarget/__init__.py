@@ -1,6 +1,6 @@
 """Retargeting onto the 58-joint template: joint maps (``maps``), the rest-pose-aware
 transfer (``transfer``, ``plan``, ``solve``), foot contacts (``contact``), the error
-table (``check``) and the clip file format + its one cache (``cache``). See README, "Retargeting".
+table (``check``) and the clip file format + its one cache (``cache``). See docs/retarget.md.
 
 Importing this package pulls in numpy only (no GL, no torch).
 """

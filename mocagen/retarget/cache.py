@@ -1,7 +1,7 @@
 """Retargeted clips on disk: the one clip file format (``save_clip`` / ``load_clip``)
 and the one clip cache (``clip_key``, ``cache_path``, ``read_or_retarget``).
 
-Clip file (README, "Retargeted clip"): ``theta`` (T, 58, 3) float32, ``root_translation``
+Clip file (docs/retarget.md, "Retargeted clip"): ``theta`` (T, 58, 3) float32, ``root_translation``
 (T, 3) float32, ``fps``, and provenance ``coverage`` (58,) bool, ``source_fps``,
 ``source_sha256``, ``source_path``, ``joint_map``, ``meta_json`` (JSON text). Only the
 first three are required, so a pre-retargeted ``.npz`` motion (an input format of its

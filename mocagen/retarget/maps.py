@@ -6,7 +6,7 @@ maps cover Mixamo, CMU (cgspeed MotionBuilder-friendly and 3dsMax-friendly BVH, 
 Daz/Poser-style FBX conversion),
 Bandai-Namco, generic BVH names (Boxing/bvhio style) and MakeHuman/anny bone
 names; ``detect_map`` picks the one that matches a skeleton best. A user map is a
-YAML file (README, "Joint maps")::
+YAML file (docs/retarget.md, "Joint maps")::
 
     name: my_rig            # optional, defaults to the file stem
     joints:                 # template joint: source joint
@@ -209,7 +209,7 @@ def detect_map(source_names: list[str], path: str | os.PathLike[str] = "<clip>")
         raise InputFileError(
             path, "skeleton", f"joint names of a known skeleton ({', '.join(BUILTIN_MAPS)})",
             f"{len(source_names)} joints: {shown}",
-            "write a YAML joint map ('joints: {pelvis: Hips, left_hip: ..., ...}', see README 'Joint maps') "
+            "write a YAML joint map ('joints: {pelvis: Hips, left_hip: ..., ...}', see docs/retarget.md, 'Joint maps') "
             "and pass it with --map FILE (CLI) or sources.joint_map (recipe)",
         )  # fmt: skip
     return best[1]
@@ -237,7 +237,7 @@ def load_map(path: str | os.PathLike[str]) -> JointMap:
     for key, value in data["joints"].items():
         if key not in JOINT_INDEX:
             close = [n for n in JOINT_NAMES if str(key).lower().replace("l_", "left_") in n][:3]
-            raise InputFileError(p, f"joints.{key}", "a template joint name (README 'Skeleton')",
+            raise InputFileError(p, f"joints.{key}", "a template joint name (docs/template.md, 'The 58 joints')",
                                  repr(key), f"did you mean {close}?" if close else None)  # fmt: skip
         if not isinstance(value, str) or not value:
             raise InputFileError(p, f"joints.{key}", "a source joint name (string)", repr(value))

@@ -1,6 +1,6 @@
 """Identity banks: body identities as 50 shape coefficients (betas) of the template.
 
-File formats (see README, "Identity banks"):
+File formats (docs/template.md, "Identity banks"):
 - NPZ: ``ids`` (N,) str, ``betas`` (N, 50) float32, optional per-identity arrays
   (``sex``, ``stature_m``, ``mass_kg``, ``bmi``, ``age_years``, ``phenotypes`` (N, 6),
   ``local_changes`` (N, 254)) and a scalar ``template_hash``. Read with allow_pickle=False.

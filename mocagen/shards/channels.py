@@ -6,10 +6,10 @@ output it is made from and the conversion from that output to what is stored. Th
 renderer (``mocagen.render.iuv``: what it can produce, its arrays), the frame renderers
 (``mocagen.render.engines``: what to ask for), the frame annotation
 (``mocagen.render.frames``: the conversion), the shard schema, writer and reader
-(``FRAME_FIELDS``), ``mocagen inspect`` and the README's channel table all read it.
+(``FRAME_FIELDS``), ``mocagen inspect`` and the channel table of docs/shards.md all read it.
 
 Adding a channel: one ``Channel`` here (and its ``RenderOutput`` when the renderer learns
-to produce something new), one row in the README table (``tests/shards/test_channels.py``
+to produce something new), one row in the docs/shards.md table (``tests/shards/test_channels.py``
 checks they agree).
 """
 
@@ -73,7 +73,7 @@ class Channel:
         shape: per-frame shape ("H", "W" symbolic).
         enabled_by: the ``render.channels`` entry that enables it ("iuv" is mandatory).
         source: the :data:`RENDER_OUTPUTS` entry it is made from.
-        conversion: the conversion from ``source``, in words (README table).
+        conversion: the conversion from ``source``, in words (docs/shards.md table).
         convert: that conversion, render output (T, ...) -> stored (T, ...) of ``dtype``.
         units: stored values' unit or encoding.
         doc: one-line meaning.

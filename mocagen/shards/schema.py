@@ -18,7 +18,7 @@ chunk fails the read (h5py raises OSError; the reader, a ShardError naming the f
 dataset) instead of decoding to wrong values. Variable-length strings (``/clips/*_id``)
 are covered only by the shard's sha256 in the manifest.
 
-Conventions (also in the README, "Shard schema"):
+Conventions (also in docs/shards.md, "Schema"):
 
 * World frame: metres, Y up, body faces +Z, person's left = +X (mocagen.body.skeleton).
 * Camera frame: OpenCV, x right, y down, z forward (into the scene), metres.
@@ -32,7 +32,7 @@ Conventions (also in the README, "Shard schema"):
 * ``crop_box`` = (x0, y0, x1, y1): the region of the full virtual sensor image
   (before cropping to the person) that the stored frame covers, in sensor pixels.
 * IUV: channel 0 = I (part 0..24, 0 = background), 1 = round(U * 255), 2 = round(V * 255),
-  DensePose part numbering (README, "Rendering").
+  DensePose part numbering (docs/template.md, "IUV atlas").
 
 Names and dtypes here are stable within a SCHEMA_VERSION; readers
 (``mocagen.shards.reader``) check ``schema_version`` and refuse other versions.

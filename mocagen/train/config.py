@@ -1,7 +1,7 @@
 """Training configuration: YAML (``yaml.safe_load``) mapped onto dataclasses.
 
 Unknown keys and wrong types raise RecipeError naming the file, the key, expected vs
-found, and a near miss when there is one. Every key is documented in the README
+found, and a near miss when there is one. Every key is documented in docs/training.md
 ("Reading shards and training").
 """
 
@@ -45,7 +45,7 @@ class ModelConfig:
     cache, never downloaded) | PATH (a local backbone state dict with torchvision parameter
     names); channels_last: NHWC memory layout for the backbone (auto: on CUDA); part_stats:
     also feed the regressor each part's (U, V) -> image affine fit, area, centroid and spread
-    (model.part_stats; what makes body shape learnable at 128 px, README "Does it learn?")."""
+    (model.part_stats; what makes body shape learnable at 128 px, docs/training.md, "Why these settings")."""
 
     backbone: Literal["resnet50", "resnet18", "small", "tiny"] = "resnet50"
     iterations: int = 3

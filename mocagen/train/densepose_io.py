@@ -1,6 +1,6 @@
 """Readers of DensePose output for ``mocagen predict``: people and the builder's crops.
 
-Two formats (README "Predicting on real DensePose output"):
+Two formats (docs/predict.md, "Inputs"):
 
 * an IUV PNG as DensePose's inference script writes it (``cv2.imwrite``: array channel 0 = I,
   1 = U * 255, 2 = V * 255), with an optional instance PNG ``*_INDS.png`` beside it (same
@@ -184,7 +184,7 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
 
 READERS: dict[str, Callable[..., list[Person]]] = {".png": read_iuv_people, ".json": read_coco_people}
 CONVERSION_HINT = ("convert detectron2's results to an IUV PNG or the COCO results JSON "
-                   "(README 'Predicting on real DensePose output'); pickles are not read")  # fmt: skip
+                   "(docs/predict.md, 'Inputs'); pickles are not read")  # fmt: skip
 
 
 def read_people(path: str | os.PathLike[str]) -> list[Person]:

@@ -96,7 +96,7 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
     ratio of a part's girth to its length and to other parts' sizes; at 128 px a shape
     component moves the silhouette by a fraction of a pixel, and each Jacobian entry is fitted
     over all of the part's pixels, so it resolves that where a convolution over a few
-    pixels does not (measured, README "Does it learn?"). Plus the part's visible area, centroid,
+    pixels does not (measured: docs/results.md, "CPU proof settings: probes"). Plus the part's visible area, centroid,
     mean (U, V) (which side of it is seen) and the spread of x and y. Parts with fewer than
     ``min_pixels`` pixels give zeros and present = 0. No weights: a fixed function of the
     input, computed in the model so evaluation, ``match`` and real DensePose output get it

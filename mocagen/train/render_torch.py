@@ -1,6 +1,6 @@
 """A differentiable IUV / part-mask renderer in torch: soft splatting of surface samples.
 
-Approximation (what L_msk sees, documented in the README):
+Approximation (what L_msk sees, documented in docs/training.md):
 
 * The surface is represented by M fixed samples (face, barycentrics), drawn once by
   area (systematic sampling along the face order, so no region gets a clump or a gap),

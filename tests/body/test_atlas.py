@@ -197,7 +197,7 @@ def test_template_parts_sit_where_densepose_puts_them(template, built):
         if "right" in name:
             assert np.median(x[m]) < -0.02, name
     assert np.median(z[parts == 2]) > np.median(z[parts == 1]) + 0.1  # torso front before back
-    # a limb's front half lies on the +Z side of the plane through its bone (README rule)
+    # a limb's front half lies on the +Z side of the plane through its bone (docs/template.md rule)
     joints = np.asarray(template.joint_template)
     for seg in atlas.SEGMENTS:
         if seg.split != "front_back" or seg.name == "torso":

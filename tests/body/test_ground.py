@@ -109,7 +109,7 @@ def test_grounded_at_every_contact_builtin_and_generated(template, clips, tmp_pa
     generated = {p.stem: retarget_file(p, template, use_cache=False) for p in write_generated(tmp_path, 40, 3)}
     worst, n, where = _worst_contact(template, {**clips, **generated})
     assert len(generated) == 40 and n > 10_000, n
-    assert worst < 0.002, (worst, where)  # README bound: 1 cm
+    assert worst < 0.002, (worst, where)  # validate's gt.grounding bound: 1 cm
 
 
 def test_grounded_at_every_contact_shared_files(template, shared_motion: Path) -> None:

@@ -100,7 +100,7 @@ def test_dask_scheduler_gives_identical_shards(tmp_path: Path, motion_dir: Path,
     assert (a / "out" / "manifest.json").read_bytes() == (b / "out" / "manifest.json").read_bytes()
 
 
-# -- the README's promise with the real renderer: kill -9 twice, resume; rm a shard, repair --
+# -- docs/building.md's "Resume" with the real renderer: kill -9 twice, resume; rm a shard, repair --
 
 SMOKE = Path(__file__).resolve().parents[2] / "recipes" / "smoke.yaml"
 # 8 sequences x 1 body x 4 frames, one clip a shard: 8 shards of 4 frames.
