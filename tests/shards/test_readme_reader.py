@@ -21,7 +21,7 @@ def test_readme_reader_snippet_runs(smoke_build: Path) -> None:
     assert len(code.strip().splitlines()) <= 10 and '"out/demo"' in code
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        exec(compile(code.replace('"out/demo"', repr(str(smoke_build))), "README.md", "exec"), {})  # noqa: S102
+        exec(compile(code.replace('"out/demo"', repr(str(smoke_build))), "README.md", "exec"), {})
     lines = out.getvalue().splitlines()
     train = open_dataset(smoke_build)["train"]
     clips = train.clips()
