@@ -106,9 +106,18 @@ def refine(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Ta
            lr: float = 0.01, prior: float = 0.1) -> tuple[dict[str, Any], list[float]]:  # fmt: skip
     """``steps`` Adam steps on rotations, beta and camera from ``pred`` (rotmat, beta, cam).
 
-    Returns the refined prediction and the mean fit loss before each step and after the last
-    (``steps + 1`` values).
+    Returns the refined prediction and the mean fit loss over the crops before each step and
+    after the last (``steps + 1`` values); ``refine_crops`` gives each crop's own.
     """
+    out, losses = refine_crops(body, renderer, disc, pred, target, steps, lr, prior)
+    return out, [float(x) for x in losses.mean(1)]
+
+
+def refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,
+                 lr: float = 0.01, prior: float = 0.1) -> tuple[dict[str, Any], np.ndarray]:  # fmt: skip
+    """``refine``, with the fit loss of each crop: (steps + 1, B) float64, before each step and
+    after the last. Every term of the objective is a sum over crops of a term of one crop, so
+    a crop refines as it would alone."""
     dev = pred["beta"].device
     rot6 = matrix_to_rot6d(pred["rotmat"].detach()).clone().requires_grad_(True)
     beta0 = pred["beta"].detach()
@@ -121,7 +130,7 @@ def refine(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Ta
         rot = rot6d_to_matrix(rot6)
         v, _ = posed(body, rot, beta)
         fit = fit_loss(v, cam, target, renderer, gt)
-        history.append(float(fit.detach().mean()))
+        history.append(fit.detach().cpu().double().numpy())
         if step == steps:
             break
         loss = fit.sum()
@@ -132,4 +141,4 @@ def refine(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Ta
         loss.backward()
         opt.step()
     out = {"rotmat": rot6d_to_matrix(rot6).detach(), "beta": beta.detach(), "cam": cam.detach()}
-    return out, history
+    return out, np.stack(history)

@@ -6,10 +6,15 @@ joints in 3-D, 2-D joints in image pixels (all 58 and the SMPL-24, LSP-14, COCO-
 subsets), the fit score (``mocagen.train.fit``) and, with ``refine`` > 0, the same after
 test-time optimisation. The crop is the builder's (``person_px`` of ``crop_size``) and the
 network input is made from it as from a shard frame (``data.network_image``).
+
+``fit_crops`` does the prediction, scoring and refinement of crops already cut (``predict_people``
+cuts them from DensePose input; ``mocagen bench predict`` hands it built frames, ``eval_frames``,
+next to the mean pose, ``mean_pose``).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -25,12 +30,13 @@ from mocagen.errors import ShardError, require
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.train.data import network_image
 from mocagen.train.densepose_io import Person, crop_person
-from mocagen.train.evaluate import config_from_json
-from mocagen.train.fit import Target, fit_scores, make_target, refine
+from mocagen.train.evaluate import _joint_sets, _prepare, config_from_json
+from mocagen.train.fit import Target, fit_scores, make_target, refine_crops
 from mocagen.train.losses import posed
 from mocagen.train.match import Matcher
-from mocagen.train.model import DenseRaC, Discriminators
+from mocagen.train.model import NUM_BETAS, NUM_JOINTS, DenseRaC, Discriminators, Regressor
 from mocagen.train.render_torch import SoftRenderer
+from mocagen.train.rotations_torch import rot6d_to_matrix
 from mocagen.train.trainer import load_checkpoint
 
 torch: Any = require("torch", "train", "mocagen predict")
@@ -146,14 +152,74 @@ def person_record(pr: Predictor, person: Person, box: np.ndarray, pred: dict[str
 
 
 @dataclass
+class CropFit:
+    """Predictions of B crops and how they fit them.
+
+    Attributes:
+        network: the network's rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3) tensors;
+        pred: the same after ``refine_steps`` (the network's when 0); vertices (B, V, 3),
+        joints (B, 58, 3) tensors of ``pred``; target: what both were compared with;
+        network_fits, fits: ``fit_scores`` of each crop for ``network`` and ``pred``;
+        losses: (refine_steps + 1, B) each crop's fit loss along the refinement (None when 0);
+        seconds: per crop, the network's prediction with its fit score (``network``) and with
+        the refinement and its score too (``refined``).
+    """
+
+    network: dict[str, Any]
+    pred: dict[str, Any]
+    vertices: Any
+    joints: Any
+    target: Target
+    network_fits: list[dict[str, float]]
+    fits: list[dict[str, float]]
+    losses: np.ndarray | None
+    seconds: dict[str, float]
+
+
+def fit_crops(pr: Predictor, crops: np.ndarray, refine_steps: int = 0) -> CropFit:
+    """crops (B, S, S, 3) uint8 IUV (S = ``pr.crop_size``) -> predict, score, refine, score."""
+    t0 = time.perf_counter()
+    net = predict_crops(pr, crops)
+    target = target_of(pr, crops)
+    v, j = posed(pr.body, net["rotmat"], net["beta"])
+    net_fits = fit_scores(v, net["cam"], target, pr.hard, pr.k_px)
+    t_net = time.perf_counter() - t0
+    pred, fits, losses = net, net_fits, None
+    if refine_steps > 0:
+        pred, losses = refine_crops(pr.body, pr.soft, pr.disc, net, target, refine_steps)
+        with torch.no_grad():
+            v, j = posed(pr.body, pred["rotmat"], pred["beta"])
+        fits = fit_scores(v, pred["cam"], target, pr.hard, pr.k_px)
+    B = max(len(crops), 1)
+    seconds = {"network": t_net / B, "refined": (time.perf_counter() - t0) / B}
+    return CropFit(net, pred, v, j, target, net_fits, fits, losses, seconds)
+
+
+def mean_pose(B: int) -> dict[str, Any]:
+    """The regressor's mean parameters for B people (``evaluate --baseline mean``'s prediction):
+    rotmat (B, 58, 3, 3) (identity joints, the root upright and facing the camera), beta (B, 50) = 0."""
+    rot, beta = _mean_params()
+    return {"rotmat": rot.expand(B, -1, -1, -1).clone(), "beta": beta.expand(B, -1).clone()}
+
+
+@functools.cache
+def _mean_params() -> tuple[Any, Any]:
+    mean = Regressor(1, iterations=1, hidden=1).mean_params
+    return rot6d_to_matrix(mean[: NUM_JOINTS * 6].reshape(NUM_JOINTS, 6)), mean[NUM_JOINTS * 6 : NUM_JOINTS * 6 + NUM_BETAS]
+
+
+@dataclass
 class Prediction:
-    """People of one run: records (NAME-K.json objects), vertices (B, V, 3), crops, boxes."""
+    """People of one run: records (NAME-K.json objects), vertices (B, V, 3), crops, boxes;
+    network: the network's own rotmat, beta, cam (before ``--refine``); target: the crops' fit target."""
 
     records: list[dict[str, Any]]
     vertices: np.ndarray
     crops: np.ndarray
     boxes: np.ndarray
     people: list[Person]
+    network: dict[str, Any] | None = None
+    target: Target | None = None
 
 
 def predict_people(pr: Predictor, people: list[Person], refine_steps: int = 0) -> Prediction:
@@ -164,35 +230,52 @@ def predict_people(pr: Predictor, people: list[Person], refine_steps: int = 0) -
     t0 = time.perf_counter()
     cropped = [crop_person(q.iuv, pr.crop_size, pr.person_px) for q in people]
     crops, boxes = np.stack([c for c, _ in cropped]), np.stack([b for _, b in cropped])
-    pred = predict_crops(pr, crops)
-    target = make_target(crops, pr.matcher, pr.hard.res)
-    v, j = posed(pr.body, pred["rotmat"], pred["beta"])
-    fits = fit_scores(v, pred["cam"], target, pr.hard, pr.k_px)
-    history: list[float] = []
-    if refine_steps > 0:
-        net_fits = fits
-        pred, history = refine(pr.body, pr.soft, pr.disc, pred, target, refine_steps)
-        with torch.no_grad():
-            v, j = posed(pr.body, pred["rotmat"], pred["beta"])
-        fits = fit_scores(v, pred["cam"], target, pr.hard, pr.k_px)
+    fc = fit_crops(pr, crops, refine_steps)
     seconds = (time.perf_counter() - t0) / len(people)
-    V, J = v.detach().cpu().numpy().astype(np.float64), j.detach().cpu().numpy().astype(np.float64)
+    V, J = (x.detach().cpu().numpy().astype(np.float64) for x in (fc.vertices, fc.joints))
     records = []
     for b, q in enumerate(people):
-        rec = person_record(pr, q, boxes[b], pred, b, V[b], J[b])
-        rec["fit"] = {k: round(x, 4) for k, x in fits[b].items()}
-        if refine_steps > 0:
-            rec["fit_network"] = {k: round(x, 4) for k, x in net_fits[b].items()}
-            rec["refine"] = {"steps": refine_steps, "fit_loss_start": _r(history[0]), "fit_loss_end": _r(history[-1])}
+        rec = person_record(pr, q, boxes[b], fc.pred, b, V[b], J[b])
+        rec["fit"] = {k: round(x, 4) for k, x in fc.fits[b].items()}
+        if fc.losses is not None:
+            rec["fit_network"] = {k: round(x, 4) for k, x in fc.network_fits[b].items()}
+            rec["refine"] = {"steps": refine_steps, "fit_loss_start": _r(fc.losses[0, b]), "fit_loss_end": _r(fc.losses[-1, b])}
         rec["seconds"] = round(seconds, 3)
         records.append(rec)
-    return Prediction(records, V, crops, boxes, people)
+    return Prediction(records, V, crops, boxes, people, fc.network, fc.target)
 
 
 def _r(x: float) -> float | None:
-    return round(x, 5) if math.isfinite(x) else None
+    return round(float(x), 5) if math.isfinite(x) else None
 
 
 def target_of(pr: Predictor, crops: np.ndarray) -> Target:
     """The fit target of crops (B, S, S, 3), for callers that score predictions of their own."""
     return make_target(crops, pr.matcher, pr.hard.res)
+
+
+@dataclass
+class EvalFrames:
+    """Built frames as ``evaluate`` reads them, and a predictor whose crops are those frames.
+
+    Attributes:
+        predictor: the checkpoint with ``crop_size`` = the frames' side; loader: their batches
+        (unaugmented, in the order of ``indices``); dataset: the ShardDataset; indices: the
+        frames (``evaluate``'s ``max_frames`` spread); joint_sets: ``batch_metrics``'s index sets.
+    """
+
+    predictor: Predictor
+    loader: Any
+    dataset: Any
+    indices: np.ndarray
+    joint_sets: dict[str, np.ndarray]
+
+
+def eval_frames(ckpt: str | Path, dataset: str | Path, split: str = "test", max_frames: int | None = None) -> EvalFrames:
+    """The ``split`` frames of ``dataset`` that ``evaluate ckpt`` scores, on CPU in this process."""
+    state = load_checkpoint(ckpt)
+    cfg = config_from_json(state["config_json"], {"data.dataset": str(dataset), "data.workers": 0, "device": "cpu"},
+                           str(ckpt))  # fmt: skip
+    template, loader, ds, idx = _prepare(cfg, split, max_frames)
+    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]))
+    return EvalFrames(pr, loader, ds, idx, _joint_sets(template))
