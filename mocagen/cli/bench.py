@@ -15,10 +15,12 @@ STAGES = {
     "train": "mocagen.bench.train",
     "device": "mocagen.bench.device",
     "timeline": "mocagen.bench.timeline",
+    "predict": "mocagen.bench.predict",
 }
 # Run only when named: ``mocagen bench device`` is the one-GPU paper-scale run (minutes).
 # ``mocagen bench timeline OUT`` reads a finished build's build_timeline.csv.
-ON_DEMAND = {"device", "timeline"}
+# ``mocagen bench predict CKPT ...`` needs a trained checkpoint and DensePose output.
+ON_DEMAND = {"device", "timeline", "predict"}
 
 
 class _StageGroup(click.Group):
