@@ -29,7 +29,7 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
     "evaluate": ("mocagen.cli.evaluate", "evaluate", "Evaluate a checkpoint on a dataset split."),
     "match": ("mocagen.cli.match", "match", "Dense correspondences for DensePose IUV images."),
     "predict": ("mocagen.cli.predict", "predict", "3-D bodies from DensePose output with a trained checkpoint."),
-    "bench": ("mocagen.cli.bench", "bench", "Benchmarks: skinning, motion, render, build, train."),
+    "bench": ("mocagen.cli.bench", "bench", "Benchmarks: skinning, motion, render, build, train; device, timeline, predict when named."),
 }
 
 

@@ -38,7 +38,7 @@ class _StageGroup(click.Group):
 @click.group(cls=_StageGroup, invoke_without_command=True)
 @click.pass_context
 def bench(ctx: click.Context) -> None:
-    """Run benchmarks (no stage: all but device, --json not available)."""
+    """Run benchmarks (no stage: all but device, timeline and predict; --json not available)."""
     if ctx.invoked_subcommand is None:
         for name in (n for n in STAGES if n not in ON_DEMAND):
             click.echo(f"== bench {name}")
