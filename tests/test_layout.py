@@ -29,7 +29,7 @@ ALLOWED: dict[str, set[str]] = {
     "sampling": {"geometry", "body"},
     "shards": {"geometry", "body"},
     "recipe": {"geometry", "motion", "retarget", "sampling", "shards"},
-    "render": {"geometry", "body", "sampling", "shards", "recipe"},
+    "render": {"geometry", "body", "shards"},  # takes a camera and frames, samples nothing
     "qa": {"geometry", "body", "motion", "render", "shards"},
     "train": {"geometry", "body", "shards", "recipe"},
     "pipeline": {"geometry", "motion", "retarget", "body", "sampling", "render", "shards", "recipe"},
@@ -104,6 +104,7 @@ def test_the_rules_of_style_md() -> None:
     assert ALLOWED["geometry"] == set()
     assert not ALLOWED["motion"] & {"body", "retarget", "sampling", "render", "shards", "recipe", "qa"}
     assert "sampling" not in ALLOWED["qa"] and "qa" not in ALLOWED["pipeline"]
+    assert not ALLOWED["render"] & {"recipe", "sampling"}  # the renderer is handed a camera and frames
 
 
 def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
@@ -125,7 +126,10 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
          ["mocagen/motion/bvh.py:4: motion imports mocagen.body; motion may import ['geometry']"]),
         ({"render/frames.py": "from ..pipeline.clips import read_clip_npz\n"},
          ["mocagen/render/frames.py:1: render imports mocagen.pipeline.clips; render may import "
-          "['body', 'geometry', 'recipe', 'sampling', 'shards']"]),
+          "['body', 'geometry', 'shards']"]),
+        ({"render/frames.py": "def f():\n    from mocagen.sampling.camera import sample_camera\n"},
+         ["mocagen/render/frames.py:2: render imports mocagen.sampling.camera; render may import "
+          "['body', 'geometry', 'shards']"]),
         ({"shards/reader.py": "import mocagen.train.data\n"},
          ["mocagen/shards/reader.py:1: shards imports mocagen.train.data; shards may import ['body', 'geometry']"]),
         ({"recipe/load.py": "import importlib\nm = importlib.import_module('mocagen.cli.jsonout')\n"},

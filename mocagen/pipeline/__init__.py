@@ -199,9 +199,9 @@ def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray]
     """Render ``n`` frames of a recipe's plan without building (``mocagen preview RECIPE``):
     frames spread over the first clips of each split. Returns (frame dict, caption) pairs
     and the template."""
-    from mocagen.pipeline.jobs import worker_template
+    from mocagen.pipeline.jobs import prepare_recipe_clip, worker_template
     from mocagen.render.engines import get_renderer
-    from mocagen.render.frames import camera_spec, prepare_clip, render_clip
+    from mocagen.render.frames import render_clip
     from mocagen.retarget.cache import load_clip
 
     plan = prepare_plan(recipe)
@@ -211,15 +211,14 @@ def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray]
     template = worker_template(plan.template_path, plan.template_hash)
     w, h = recipe.render.resolution
     renderer = get_renderer(recipe.render.engine, template, w, h, tuple(recipe.render.channels), recipe.render.platform)
-    spec = camera_spec(recipe)
     picked = [clips[i] for i in np.unique(np.linspace(0, len(clips) - 1, min(n, len(clips))).round().astype(int))]
     per_clip = max(1, -(-n // len(picked)))
     out: list[tuple[dict[str, np.ndarray], str]] = []
     for clip in picked:
-        state = prepare_clip(template, recipe, spec, clip, load_clip(clip.cache))
+        state = prepare_recipe_clip(template, recipe, clip, load_clip(clip.cache))
         keep = np.unique(np.linspace(0, len(state.frames) - 1, min(per_clip, len(state.frames))).round().astype(int))
         state.theta, state.trans, state.frames = state.theta[keep], state.trans[keep], state.frames[keep]
-        for batch in render_clip(state, renderer, recipe):
+        for batch in render_clip(state, renderer, tuple(recipe.render.channels), w):
             for j in range(len(batch["iuv"])):
                 fr = {k: v[j] for k, v in batch.items()}
                 out.append((fr, f"{clip.sequence_id[:22]} {clip.identity_id[:14]} f{int(fr['frame_index'])}"))

@@ -45,12 +45,15 @@ from mocagen.pipeline.lock import (
 from mocagen.recipe.schema import Recipe
 from mocagen.render.frames import (
     ClipInput,
-    camera_spec,
+    ClipMotion,
+    ClipState,
     prepare_clip,
     render_clip,
     skeleton_attrs,
 )
 from mocagen.retarget.cache import cache_path, clip_key, load_clip, read_or_retarget, used_map
+from mocagen.sampling.camera import camera_rng, sample_clip_camera
+from mocagen.sampling.frames import frame_indices
 from mocagen.shards.integrity import metadata_digest
 from mocagen.shards.schema import SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter
@@ -298,7 +301,6 @@ def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None
     template = worker_template(task.template_path, task.template_hash)
     w, h = r.render.resolution
     renderer = get_renderer(r.render.engine, template, w, h, tuple(r.render.channels), r.render.platform)
-    spec = camera_spec(r)
     attrs = {"template_hash": task.template_hash, "atlas_version": int(template.atlas_version),
              "recipe_hash": task.recipe_hash, "split": task.split,
              "shard_index": task.index, **skeleton_attrs(template), **renderer.gl_strings}
@@ -307,7 +309,7 @@ def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None
     skipped: list[dict[str, str]] = []
     try:
         for clip in task.clips:
-            reason = _write_clip(writer, task.name, template, renderer, r, spec, clip, progress)
+            reason = _write_clip(writer, task.name, template, renderer, r, clip, progress)
             if reason:
                 skipped.append({"input": clip.sequence_id, "identity": clip.identity_id, "stage": "render", "reason": reason})
         writer.set_attrs(skipped=json.dumps(skipped, sort_keys=True))
@@ -321,18 +323,29 @@ def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None
             "peak_rss_mb": max(progress.peak_rss_mb, _rss_mb())}
 
 
-def _write_clip(writer: ShardWriter, name: str, template: Any, renderer: Any, r: Recipe, spec: Any,
+def prepare_recipe_clip(template: Any, recipe: Recipe, clip: ClipInput, motion: ClipMotion) -> ClipState:
+    """The recipe's frames of ``clip`` (sampling.frames) and its camera (sampling.camera),
+    handed to the renderer's ``prepare_clip``. The camera is drawn from the clip as
+    retargeted, so every body of a sequence shares it (``sampling.camera.per``)."""
+    s = recipe.sampling
+    frames = frame_indices(motion.num_frames, s.frame_stride, s.max_frames)
+    rng = camera_rng(recipe.seed, s.camera, clip.sequence_id, clip.identity_id)
+    camera = sample_clip_camera(rng, s.camera, motion.root_translation[frames], recipe.render.resolution[0])
+    return prepare_clip(template, clip, motion, frames, camera)
+
+
+def _write_clip(writer: ShardWriter, name: str, template: Any, renderer: Any, r: Recipe,
                 clip: ClipInput, progress: _Progress) -> str | None:
     """Write one clip; returns None, or the reason it was skipped (non-strict builds)."""
     try:
-        state = prepare_clip(template, r, spec, clip, load_clip(clip.cache))
+        state = prepare_recipe_clip(template, r, clip, load_clip(clip.cache))
     except (InputFileError, RenderError) as exc:
         if r.strict:
             raise InputFileError(clip.sequence_id, None, None, f"{exc} (identity {clip.identity_id}; strict build)") from exc
         return str(exc)
     writer.begin_clip(clip.sequence_index, clip.identity_index, clip.sequence_id, clip.identity_id)
     try:
-        for batch in render_clip(state, renderer, r):
+        for batch in render_clip(state, renderer, tuple(r.render.channels), r.render.resolution[0]):
             writer.add_frames(batch)
             progress.add(len(batch["iuv"]))
     except RenderError as exc:

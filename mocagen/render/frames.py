@@ -1,10 +1,11 @@
 """One (sequence, identity) clip -> per-frame images and ground truth.
 
-``prepare_clip`` takes the retargeted clip, samples its camera and checks, from the joints of
-every frame (FK only, cheap), that the camera can frame the whole clip; a clip it
-rejects raises before anything is written. ``render_clip`` then poses, frames,
-rasterizes and annotates the frames in batches of ``BATCH`` (memory bounded) and
-yields complete frames for the shard writer.
+``prepare_clip`` takes the retargeted clip, the frames to render and the clip's camera
+(both chosen by the caller, ``mocagen.sampling.frames`` and ``mocagen.sampling.camera``),
+grounds the body and checks, from the joints of every frame (FK only, cheap), that the
+camera can frame the whole clip; a clip it rejects raises before anything is written.
+``render_clip`` then poses, frames, rasterizes and annotates the frames in batches of
+``BATCH`` (memory bounded) and yields complete frames for the shard writer.
 """
 
 from __future__ import annotations
@@ -18,14 +19,11 @@ import scipy.sparse as sp
 
 from mocagen.body.ground import ground_clip, sole_vertices
 from mocagen.body.lbs import ShapedBody, skin_vertices
-from mocagen.errors import RecipeError, RenderError
-from mocagen.recipe.schema import Recipe
-from mocagen.sampling.split import derive_rng
+from mocagen.errors import RenderError
 from mocagen.shards.channels import stored_images
 
 BATCH = 64
 PELVIS = 1
-LOOK_AT_HEIGHT_M = 0.9  # look-at point above the mean root position (roughly the pelvis)
 # Joints-only framing check: no surface point lies further than this from the nearest joint.
 BODY_RADIUS_M = 0.35
 
@@ -125,42 +123,6 @@ def joints_visible(joints2d: np.ndarray, joints_depth: np.ndarray, depth: np.nda
     return out[0] if one else out
 
 
-def camera_spec(recipe: Recipe) -> Any:
-    """The recipe's mocagen.sampling.camera.CameraSpec (``sampling.camera``; the crop side is
-    ``render.resolution``, square, checked when the recipe is loaded)."""
-    w, h = recipe.render.resolution
-    if w != h:
-        raise RecipeError(f"{recipe.source_path}: render.resolution: expected a square [S, S] (the crop is square), found [{w}, {h}]")
-    return recipe.sampling.camera
-
-
-def sample_clip_camera(recipe: Recipe, spec: Any, clip: ClipInput, root_translation: np.ndarray) -> Any:
-    """The clip's camera, seeded by (seed, sequence id[, identity id]).
-
-    It aims at the mean root position (+ 0.9 m); a clip that travels (walk, run) moves the
-    camera back by the largest horizontal distance of the root from that point, so the
-    sampled distance holds from the nearest point of the path and the camera is never
-    inside it. The tracking crop keeps the person's size in the frame either way.
-    """
-    from mocagen.geometry.projection import make_camera
-    from mocagen.sampling.camera import sample_camera
-
-    keys = (clip.sequence_id,) if recipe.sampling.camera.per == "sequence" else (clip.sequence_id, clip.identity_id)
-    root = np.asarray(root_translation, np.float64)
-    look_at = root.mean(axis=0) + [0.0, LOOK_AT_HEIGHT_M, 0.0]
-    cam = sample_camera(derive_rng(recipe.seed, "camera", *keys), spec, look_at, recipe.render.resolution[0])
-    reach = float(np.hypot(*(root[:, [0, 2]] - look_at[[0, 2]]).T).max())
-    if reach < 1e-6:
-        return cam
-    return make_camera(cam.azimuth_deg, cam.elevation_deg, cam.distance_m + reach, cam.fov_deg, look_at,
-                       cam.roll_deg, cam.person_px, cam.image_size, cam.out_size, cam.projection)
-
-
-def frame_indices(num_frames: int, recipe: Recipe) -> np.ndarray:
-    idx = np.arange(0, num_frames, recipe.sampling.frame_stride)
-    return idx if recipe.sampling.max_frames is None else idx[: recipe.sampling.max_frames]
-
-
 @dataclass
 class ClipState:
     clip: ClipInput
@@ -185,15 +147,13 @@ class ClipMotion(Protocol):
     def num_frames(self) -> int: ...
 
 
-def prepare_clip(template: Any, recipe: Recipe, spec: Any, clip: ClipInput, motion: ClipMotion) -> ClipState:
-    """Sample the camera of ``clip`` (its retargeted ``motion``), ground it, check framing.
-    Raises RenderError for a clip to skip."""
+def prepare_clip(template: Any, clip: ClipInput, motion: ClipMotion, frames: np.ndarray, camera: Any) -> ClipState:
+    """Ground ``clip`` (its retargeted ``motion``) and check that ``camera`` (a
+    mocagen.geometry.projection.Camera) frames its ``frames`` (K,) indices. Raises
+    RenderError for a clip to skip."""
     from mocagen.geometry.projection import MIN_DEPTH_M
 
-    frames = frame_indices(motion.num_frames, recipe)
     theta = motion.theta[frames]
-    # the camera comes from the clip as retargeted, so all bodies of a sequence share it
-    camera = sample_clip_camera(recipe, spec, clip, motion.root_translation[frames])
     body = ShapedBody(template, clip.beta)
     mean, soles = _mean_body(template)
     # grounded on every frame of the clip, so the kept frames do not depend on the stride
@@ -218,14 +178,16 @@ def keypoint_operator(body: ShapedBody) -> sp.csr_matrix:
     return (reg @ body.operator.astype(np.float64)).astype(np.float32).tocsr()
 
 
-def render_clip(state: ClipState, renderer: FrameRenderer, recipe: Recipe) -> Iterator[dict[str, np.ndarray]]:
-    """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames."""
+def render_clip(state: ClipState, renderer: FrameRenderer, channels: tuple[str, ...],
+                out_size: int) -> Iterator[dict[str, np.ndarray]]:
+    """Pose, frame, rasterize and annotate the clip; yields dicts of <= BATCH complete frames
+    of the stored ``channels`` (mocagen.shards.channels), ``out_size`` px square."""
     from mocagen.geometry.projection import frame_cameras, project_frames
 
     body, clip = state.body, state.clip
     template = body.template
-    w = recipe.render.resolution[0]  # square (camera_spec)
-    channels = tuple(recipe.render.channels)
+    w = out_size
+    channels = tuple(channels)
     # ~100 ms per body: computed once per identity at planning time, not once per clip.
     tolerance = clip.tolerance if clip.tolerance is not None else identity_tolerance(template, clip.beta)
     allowed = part_table(template)

@@ -3,7 +3,9 @@
 ``sample_camera(rng, spec, look_at) -> Camera`` draws azimuth around the look-at point
 (0 = in front of the body), elevation, distance, field of view, roll and the person's
 height in the crop, then builds the camera with ``mocagen.geometry.projection.make_camera``
-(conventions, projection and per-frame framing live there).
+(conventions, projection and per-frame framing live there). ``sample_clip_camera`` aims
+that camera at a clip's root path, drawn from ``camera_rng`` (seeded by the recipe seed
+and the clip's ids); the renderer receives the finished camera.
 """
 
 from __future__ import annotations
@@ -14,8 +16,10 @@ from typing import Literal
 import numpy as np
 
 from mocagen.geometry.projection import Camera, make_camera
+from mocagen.sampling.split import derive_rng
 
 Range = tuple[float, float]
+LOOK_AT_HEIGHT_M = 0.9  # look-at point above the mean root position (roughly the pelvis)
 
 
 def person_px_default(out_size: int) -> Range:
@@ -47,7 +51,7 @@ class CameraSpec:
         image_size: (width, height) of the full frame the camera films, pixels.
         projection: "perspective" or "orthographic" (same scale at the look-at point).
         per: one camera per "sequence" (MOCA; shared by its identities) or per "clip"
-            (sequence, identity); used by the builder (mocagen.render.frames).
+            (sequence, identity); ``camera_rng`` seeds it accordingly.
     """
 
     azimuth_deg: tuple[float, float] = (-180.0, 180.0)
@@ -82,3 +86,30 @@ def sample_camera(
     )  # fmt: skip
     size = (int(spec.image_size[0]), int(spec.image_size[1]))
     return make_camera(az, el, dist, fov, look_at, roll, px, size, int(out_size), spec.projection)
+
+
+def camera_rng(seed: int, spec: CameraSpec, sequence_id: str, identity_id: str) -> np.random.Generator:
+    """The generator of one clip's camera: seeded by (seed, sequence id) when ``spec.per``
+    is "sequence" (every body of a sequence shares its camera), by (seed, sequence id,
+    identity id) when it is "clip"."""
+    keys = (sequence_id,) if spec.per == "sequence" else (sequence_id, identity_id)
+    return derive_rng(seed, "camera", *keys)
+
+
+def sample_clip_camera(rng: np.random.Generator, spec: CameraSpec, root_translation: np.ndarray, out_size: int) -> Camera:
+    """The camera of one clip, aimed at the mean of ``root_translation`` (T, 3) metres
+    (the root path of the frames it films) + LOOK_AT_HEIGHT_M.
+
+    A clip that travels (walk, run) moves the camera back by the largest horizontal
+    distance of the root from that point, so the sampled distance holds from the nearest
+    point of the path and the camera is never inside it. The tracking crop keeps the
+    person's size in the frame either way. ``out_size``: side of the square crop, pixels.
+    """
+    root = np.asarray(root_translation, np.float64)
+    look_at = root.mean(axis=0) + [0.0, LOOK_AT_HEIGHT_M, 0.0]
+    cam = sample_camera(rng, spec, look_at, out_size)
+    reach = float(np.hypot(*(root[:, [0, 2]] - look_at[[0, 2]]).T).max())
+    if reach < 1e-6:
+        return cam
+    return make_camera(cam.azimuth_deg, cam.elevation_deg, cam.distance_m + reach, cam.fov_deg, look_at,
+                       cam.roll_deg, cam.person_px, cam.image_size, cam.out_size, cam.projection)
