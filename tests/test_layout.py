@@ -152,7 +152,7 @@ def test_checker_accepts_allowed_imports(tmp_path: Path) -> None:
         "motion/bvh.py": "from mocagen.geometry.rotations import euler_to_matrix\nfrom mocagen.errors import X\n",
         "render/frames.py": "from .groundtruth import joint_visibility\nfrom ._private import y\n",
         "cli/build.py": "from mocagen.pipeline import build\nfrom mocagen.cli.train import _overrides\n",
-        "pipeline/jobs.py": "from mocagen.render.frames import prepare_clip\n",
+        "pipeline/shard_job.py": "from mocagen.render.frames import prepare_clip\n",
         "__main__.py": "from mocagen.cli import main\n",
     })  # fmt: skip
     assert layout_violations(root) == []

@@ -1,9 +1,8 @@
 """Running shard jobs: serially, on local joblib processes, or on a Dask cluster.
 
 Each backend yields job results as they complete; the shards themselves do not
-depend on which worker ran them or in which order. ``Progress`` shows frames/s
-and the ETA from the results and from the per-shard progress files workers write
-into the (shared) output directory.
+depend on which worker ran them or in which order (``mocagen.pipeline.progress``
+shows how far they are).
 """
 
 from __future__ import annotations
@@ -12,14 +11,11 @@ import contextlib
 import logging
 import os
 import socket
-import sys
-import time
 from collections.abc import Callable, Iterable, Iterator
-from pathlib import Path
 from typing import Any
 
 from mocagen.errors import DependencyError, MocagenError, RecipeError
-from mocagen.pipeline.jobs import PROGRESS_DIR, ShardTask, run_shard_task
+from mocagen.pipeline.shard_job import ShardTask, run_shard_task
 from mocagen.recipe.load import scheduler_address
 
 
@@ -149,70 +145,4 @@ def run_tasks(tasks: list[ShardTask], backend: str, workers: int, scheduler: str
         yield from run_local(run_shard_task, order, effective_workers(workers))
 
 
-class Progress:
-    """A one-line progress display: frames done / planned, frames/s, ETA, shards."""
-
-    def __init__(self, total_frames: int, total_shards: int, out_dir: Path, enabled: bool = True) -> None:
-        self.total, self.shards = total_frames, total_shards
-        self.progress_dir = out_dir / "shards" / PROGRESS_DIR
-        self.enabled = enabled
-        self.done_frames = 0
-        self.reused_frames = 0
-        self.done_shards = 0
-        self.t0 = time.monotonic()
-        self.last_print = 0.0
-        self.tty = sys.stderr.isatty()
-
-    def shard_done(self, result: dict[str, Any], planned: int) -> None:
-        self.done_shards += 1
-        if result.get("status") == "reused":
-            self.reused_frames += planned
-        self.done_frames += planned
-        self.show(force=True)
-
-    def _in_flight(self) -> int:
-        n = 0
-        if self.progress_dir.is_dir():
-            for p in self.progress_dir.iterdir():
-                try:
-                    n += int(p.read_text() or 0)
-                except (OSError, ValueError):
-                    pass
-        return n
-
-    def counts(self) -> tuple[int, int]:
-        """(frames done, of them rendered by this run rather than reused)."""
-        done = min(self.total, self.done_frames + self._in_flight())
-        return done, max(done - self.reused_frames, 0)
-
-    def line(self) -> str:
-        done = min(self.total, self.done_frames + self._in_flight())
-        elapsed = max(time.monotonic() - self.t0, 1e-6)
-        rendered = max(done - self.reused_frames, 0)
-        fps = rendered / elapsed
-        left = self.total - done
-        eta = "?" if fps <= 0 else _hms(left / fps)
-        pct = 100.0 * done / max(self.total, 1)
-        return (f"build: {done}/{self.total} frames ({pct:5.1f}%), {fps:6.1f} frames/s, ETA {eta}, "
-                f"shards {self.done_shards}/{self.shards}")
-
-    def show(self, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if not force and now - self.last_print < (1.0 if self.tty else 10.0):
-            return
-        self.last_print = now
-        end = "\r" if self.tty else "\n"
-        sys.stderr.write(self.line() + end)
-        sys.stderr.flush()
-
-    def finish(self) -> None:
-        if self.enabled and self.tty:
-            sys.stderr.write("\n")
-
-
-def _hms(seconds: float) -> str:
-    s = int(seconds)
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 

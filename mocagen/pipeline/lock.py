@@ -43,10 +43,6 @@ from typing import Any
 from mocagen.errors import MocagenError
 
 LOCK_NAME = ".mocagen.lock"
-# What a directory holding a mocagen build may contain (anything else: not ours).
-BUILD_DIRS = frozenset({"plan", "shards", "inputs"})
-BUILD_FILES = frozenset({LOCK_NAME, "manifest.json", "build_log.json"})
-BUILD_ENTRIES = BUILD_DIRS | BUILD_FILES
 HEARTBEAT_S = 2.0
 HEARTBEAT_STALE_S = 15.0
 _PR_SET_PDEATHSIG = 1
@@ -152,31 +148,6 @@ class BuildLock:
 
     def __exit__(self, *_: Any) -> None:
         self.release()
-
-
-def foreign_entries(out_dir: Path) -> list[str]:
-    """Entries of ``out_dir`` that no mocagen build writes, sorted ([] if it is empty,
-    missing, or holds a build). A directory with any build entry counts as a build."""
-    try:
-        names = sorted(p.name for p in Path(out_dir).iterdir())
-    except FileNotFoundError:
-        return []
-    if not names or BUILD_ENTRIES.intersection(names):
-        return []
-    return names
-
-
-def misplaced_entries(out_dir: Path) -> list[tuple[Path, str]]:
-    """(path, what a build expects there) for each build entry of ``out_dir`` of the wrong kind:
-    a directory where the build writes a file (the lock, the manifest, a shard or its record)
-    or anything else where it keeps a directory (``plan/``, ``shards/``, ``inputs/``)."""
-    out = Path(out_dir)
-    bad = [(out / n, "a directory") for n in sorted(BUILD_DIRS) if (out / n).exists() and not (out / n).is_dir()]
-    bad += [(out / n, "a file") for n in sorted(BUILD_FILES) if (out / n).is_dir()]
-    shards = out / "shards"
-    if shards.is_dir():
-        bad += [(p, "a file") for p in sorted(shards.iterdir()) if p.name.endswith((".h5", ".h5.json")) and p.is_dir()]
-    return bad
 
 
 # --- the worker side -------------------------------------------------------------------

@@ -33,10 +33,10 @@ _LIBRARIES = """
         pass
     logging.getLogger("OpenGL.acceleratesupport").info("No OpenGL_accelerate module loaded")
     logging.getLogger("distributed.core").warning("a library warning record")
-    logging.getLogger("mocagen.pipeline.jobs").warning("our own warning")
+    logging.getLogger("mocagen.pipeline.shard_job").warning("our own warning")
     warnings.warn_explicit("A worker stopped while some jobs were given to the executor.", UserWarning,
                            "process_executor.py", 787, module="joblib.externals.loky.process_executor")
-    warnings.warn_explicit("our own python warning", UserWarning, "jobs.py", 1, module="mocagen.pipeline.jobs")
+    warnings.warn_explicit("our own python warning", UserWarning, "shard_job.py", 1, module="mocagen.pipeline.shard_job")
     sys.stderr.flush()
     # a worker process of a build (loky, dask) inherits the filter
     subprocess.run([sys.executable, "-c", "import warnings; warnings.warn('a worker library warning')"])
@@ -46,7 +46,7 @@ _LIBRARIES = """
 def test_third_party_records_and_warnings_only_with_debug() -> None:
     quiet = run(_LIBRARIES, "quiet")
     assert quiet.returncode == 0, quiet.stderr
-    assert quiet.stderr.strip().splitlines() == ["our own warning", "jobs.py:1: UserWarning: our own python warning"]
+    assert quiet.stderr.strip().splitlines() == ["our own warning", "shard_job.py:1: UserWarning: our own python warning"]
     loud = run(_LIBRARIES, "debug")
     assert loud.returncode == 0, loud.stderr
     for text in ("No OpenGL_accelerate module loaded", "a library warning record", "our own warning",
