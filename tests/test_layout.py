@@ -4,8 +4,9 @@ Every ``import mocagen.x`` / ``from mocagen.x import y`` (also the lazy ones ins
 functions, and ``import_module("mocagen.x")`` / ``require("mocagen.x")`` calls with a
 literal name) is parsed with ``ast`` and must be allowed by ``ALLOWED``: a stage imports
 geometry/, the base modules (errors, files, the package root) and the stages whose output
-it consumes; only cli/ and bench/ import pipeline/ or cli/; train/ is a leaf only cli/ and
-bench/ import. No module imports a ``_private`` name (or module) of another package.
+it consumes; only cli/ imports cli/, only cli/ and bench/ import pipeline/ and train/ (a
+leaf); report/ (what commands print) sits below both. No module imports a ``_private`` name
+(or module) of another package.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "mocagen"
 
 BASE = "base"  # mocagen/__init__.py, errors.py, files.py: below every stage
-TOP = {"cli", "bench"}  # entry points: may import any stage
+TOP = {"cli"}  # the entry point: may import any stage
 # stage -> the stages it may import (besides itself and BASE)
 ALLOWED: dict[str, set[str]] = {
     BASE: set(),
@@ -33,6 +34,9 @@ ALLOWED: dict[str, set[str]] = {
     "qa": {"geometry", "body", "motion", "render", "shards"},
     "train": {"geometry", "body", "shards", "recipe"},
     "pipeline": {"geometry", "motion", "retarget", "body", "sampling", "render", "shards", "recipe"},
+    "report": {"shards"},  # --json output and the dataset summary, for cli/ and bench/
+    # benchmarks call the stages they measure as a user would, and print through report/
+    "bench": {"geometry", "motion", "body", "render", "shards", "recipe", "pipeline", "train", "report"},
 }
 
 
@@ -100,7 +104,9 @@ def test_mocagen_follows_the_stage_order() -> None:
 def test_the_rules_of_style_md() -> None:
     never_import = {"pipeline", "cli", "bench", "train"}
     for stage, allowed in ALLOWED.items():
-        assert not allowed & never_import, stage
+        if stage != "bench":
+            assert not allowed & never_import, stage
+    assert "cli" not in ALLOWED["bench"] and TOP == {"cli"}  # bench is checked like any other package
     assert ALLOWED["geometry"] == set()
     assert not ALLOWED["motion"] & {"body", "retarget", "sampling", "render", "shards", "recipe", "qa"}
     assert "sampling" not in ALLOWED["qa"] and "qa" not in ALLOWED["pipeline"]
@@ -132,13 +138,18 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
           "['body', 'geometry', 'shards']"]),
         ({"shards/reader.py": "import mocagen.train.data\n"},
          ["mocagen/shards/reader.py:1: shards imports mocagen.train.data; shards may import ['body', 'geometry']"]),
-        ({"recipe/load.py": "import importlib\nm = importlib.import_module('mocagen.cli.jsonout')\n"},
-         ["mocagen/recipe/load.py:2: recipe imports mocagen.cli.jsonout; recipe may import "
+        ({"recipe/load.py": "import importlib\nm = importlib.import_module('mocagen.report.jsonout')\n"},
+         ["mocagen/recipe/load.py:2: recipe imports mocagen.report.jsonout; recipe may import "
           "['geometry', 'motion', 'retarget', 'sampling', 'shards']"]),
         ({"sampling/identities.py": "from mocagen.body.derive import _aligned, build_template\n"},
          ["mocagen/sampling/identities.py:1: sampling imports private _aligned of mocagen.body.derive"]),
         ({"cli/fbx.py": "from mocagen.motion import _ufbx_child\n"},
          ["mocagen/cli/fbx.py:1: cli imports private _ufbx_child of mocagen.motion"]),
+        ({"bench/build.py": "def f():\n    from mocagen.cli.inspect import inspect_cmd\n"},
+         ["mocagen/bench/build.py:2: bench imports mocagen.cli.inspect; bench may import "
+          "['body', 'geometry', 'motion', 'pipeline', 'recipe', 'render', 'report', 'shards', 'train']"]),
+        ({"report/summary.py": "from mocagen.pipeline.build import build\n"},
+         ["mocagen/report/summary.py:1: report imports mocagen.pipeline.build; report may import ['shards']"]),
         ({"extras/x.py": "from mocagen.geometry import rotations\n"},
          ["mocagen/extras/x.py:1: extras imports mocagen.geometry (unknown stage extras)"]),
     ],
@@ -154,5 +165,6 @@ def test_checker_accepts_allowed_imports(tmp_path: Path) -> None:
         "cli/build.py": "from mocagen.pipeline import build\nfrom mocagen.cli.train import _overrides\n",
         "pipeline/shard_job.py": "from mocagen.render.frames import prepare_clip\n",
         "__main__.py": "from mocagen.cli import main\n",
+        "bench/build.py": "from mocagen.pipeline import build\nfrom mocagen.report.summary import dataset_summary\n",
     })  # fmt: skip
     assert layout_violations(root) == []

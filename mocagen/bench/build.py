@@ -69,8 +69,8 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat
     import statistics
     from dataclasses import replace
 
-    from mocagen.cli.inspect import dataset_summary
     from mocagen.pipeline import build
+    from mocagen.report.summary import dataset_summary
 
     cfg = {**CONFIGS[name], **({"workers": workers or os.cpu_count() or 1} if workers is not None else {})}
     recipe = _recipe(tmp, name, cfg, template, motions)
@@ -111,8 +111,8 @@ def run_config(name: str, tmp: Path, template: str | None, motions: Path, repeat
 def bench(as_json: bool = False, configs: tuple[str, ...] = (), template: str | None = None, keep: str | None = None,
           repeat: int = 1, workers: int | None = None) -> None:  # fmt: skip
     """End-to-end build speed (frames/s) and size (bytes a frame)."""
-    from mocagen.cli.jsonout import JsonOutput
     from mocagen.motion.synth import write_synth_clips
+    from mocagen.report.jsonout import JsonOutput
 
     tmp = Path(keep) if keep else Path(tempfile.mkdtemp(prefix="mocagen-bench-build-"))
     tmp.mkdir(parents=True, exist_ok=True)

@@ -88,7 +88,7 @@ def bench(corpus: Path, repeats: int, as_json: bool) -> None:
     """Parse time (whole file and per frame) of the motion readers."""
     if not corpus.is_dir():
         raise click.ClickException(f"{corpus}: motion corpus not found (give --corpus DIR)")
-    from mocagen.cli.jsonout import JsonOutput
+    from mocagen.report.jsonout import JsonOutput
 
     with JsonOutput(as_json):  # library prints go to stderr
         rows = run_bench(corpus, repeats)

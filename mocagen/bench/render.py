@@ -207,7 +207,7 @@ def _print(res: dict[str, Any]) -> None:
 @click.option("--pyrender-frames", default=100, show_default=True, help="Frames through pyrender (0: skip).")
 def bench(as_json: bool, frames: int, sizes: str, source: str, pyrender_frames: int) -> None:
     """Frames/s of the IUV pass (1 and 2 processes) against pyrender."""
-    from mocagen.cli.jsonout import JsonOutput
+    from mocagen.report.jsonout import JsonOutput
 
     if source == "auto":
         from mocagen.body.template import default_template_path

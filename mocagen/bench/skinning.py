@@ -41,7 +41,7 @@ def run(repeats: int = 20) -> dict[str, float]:
 @click.option("--repeats", type=int, default=20, show_default=True)
 def bench(as_json: bool = False, repeats: int = 20) -> None:
     """FK + linear blend skinning of the template: ms per frame."""
-    from mocagen.cli.jsonout import JsonOutput
+    from mocagen.report.jsonout import JsonOutput
 
     with JsonOutput(as_json):  # library prints go to stderr
         res = run(repeats)

@@ -183,7 +183,7 @@ def bench(backbone: str, batch: int, res: int, render_res: int, repeat: int, dev
     """Trainer forward/backward per batch, the render-and-compare share, and the loader's rate."""
     from pathlib import Path
 
-    from mocagen.cli.jsonout import JsonOutput
+    from mocagen.report.jsonout import JsonOutput
 
     if data is None and (Path("out/smoke") / "manifest.json").is_file():
         data = "out/smoke"

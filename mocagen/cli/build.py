@@ -55,9 +55,9 @@ def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: b
           backend: str | None, scheduler: str | None, force: bool, only: tuple[str, ...], no_progress: bool,
           as_json: bool) -> None:
     """Build the dataset of RECIPE into its output.dir; rerun the same command to resume."""
-    from mocagen.cli.jsonout import JsonOutput
     from mocagen.pipeline import build as run_build
     from mocagen.recipe import load_recipe
+    from mocagen.report.jsonout import JsonOutput
 
     with JsonOutput(as_json) as out:
         recipe = load_recipe(recipe_path, overrides)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from mocagen.cli.jsonout import JsonOutput
+from mocagen.report.jsonout import JsonOutput
 
 
 @click.command("match")

@@ -8,8 +8,8 @@ from typing import Any
 
 import click
 
-from mocagen.cli.jsonout import JsonOutput
 from mocagen.errors import MocagenError
+from mocagen.report.jsonout import JsonOutput
 
 _map_option = click.option("--map", "joint_map", default=None, metavar="NAME|FILE.yaml",
                            help="Joint map: a built-in name or a YAML file (default: detect).")  # fmt: skip

@@ -68,7 +68,7 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int, charts: bool) ->
     than the shipped template is also compared with the shipped one (micrometres)."""
     from mocagen.body.check import Check, check_template, compare_templates
     from mocagen.body.template import load_template, shipped_template_path
-    from mocagen.cli.jsonout import JsonOutput
+    from mocagen.report.jsonout import JsonOutput
 
     with JsonOutput(as_json) as out:  # anny brings Warp, whose banner goes to stderr
         t = load_template(file, verify=True)

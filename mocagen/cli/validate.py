@@ -12,8 +12,8 @@ import click
 @click.option("--json", "as_json", is_flag=True, help="Print the findings as JSON.")
 def validate(out_dir: str, sample: int, template_path: str | None, as_json: bool) -> None:
     """Check a built dataset; exits 1 when any check fails."""
-    from mocagen.cli.jsonout import JsonOutput
     from mocagen.qa.checks import validate_dataset
+    from mocagen.report.jsonout import JsonOutput
 
     with JsonOutput(as_json) as out:
         findings = validate_dataset(out_dir, sample=sample, template_path=template_path)

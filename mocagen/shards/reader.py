@@ -330,6 +330,22 @@ class Dataset:
         seen = {json.dumps(g, sort_keys=True) for s in self._splits.values() for g in s.gl_renderers}
         return [json.loads(g) for g in sorted(seen)]
 
+    def stored_bytes(self) -> dict[str, int]:
+        """Stored (compressed) bytes of each frame field, summed over every shard: field ->
+        bytes. A shard whose headers no longer read is one ShardError naming it."""
+        per_field: dict[str, int] = {}
+        h5py = h5py_module()
+        for split in self.splits:
+            for meta in self._splits[split].shards:
+                try:
+                    with h5py.File(meta.path, "r", locking=False) as f:
+                        for name, ds in f.items():
+                            if isinstance(ds, h5py.Dataset):
+                                per_field[name] = per_field.get(name, 0) + int(ds.id.get_storage_size())
+                except Exception as exc:  # noqa: BLE001 - changed since the dataset was opened
+                    raise damaged(meta.path, "HDF5 header", exc) from None
+        return per_field
+
     def __repr__(self) -> str:
         return f"Dataset({str(self.root)!r}, " + ", ".join(f"{k}={len(v)}" for k, v in self._splits.items()) + ")"
 

@@ -77,7 +77,7 @@ def test_every_json_command_is_tested() -> None:
 
 def test_json_output_sends_every_print_to_stderr(tmp_path: Path) -> None:
     code = ("import ctypes, os, sys\n"
-            "from mocagen.cli.jsonout import JsonOutput\n"
+            "from mocagen.report.jsonout import JsonOutput\n"
             "print('before')\n"
             "with JsonOutput(True) as out:\n"
             "    print('python banner')\n"

@@ -52,7 +52,7 @@ def read_all(root: Path) -> Any:
 
 
 def summary(root: Path) -> Any:
-    from mocagen.cli.inspect import dataset_summary
+    from mocagen.report.summary import dataset_summary
 
     return dataset_summary(root)
 

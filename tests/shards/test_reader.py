@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import pickle
+import shutil
 import sys
 from pathlib import Path
 
@@ -59,9 +60,27 @@ def test_random_access_matches_clip_reads(fake_root):
     assert set(sub) == {"pose", "index"}
 
 
-def test_schema_version_mismatch_names_both(fake_root, tmp_path):
-    import shutil
+def test_stored_bytes_sum_every_shards_field(fake_root, tmp_path):
+    ds = open_dataset(fake_root)
+    stored = ds.stored_bytes()
+    want: dict[str, int] = {}
+    for path in sorted((fake_root / "shards").glob("*.h5")):
+        with h5py.File(path, "r") as f:
+            for name, d in f.items():
+                if isinstance(d, h5py.Dataset):
+                    want[name] = want.get(name, 0) + d.id.get_storage_size()
+    assert stored == want and {"iuv", "pose", "joints2d"} <= set(stored)
+    assert 0 < sum(stored.values()) < sum(p.stat().st_size for p in (fake_root / "shards").glob("*.h5"))
+    ds.close()
+    copy = tmp_path / "copy"
+    shutil.copytree(fake_root, copy)
+    opened = open_dataset(copy)
+    (copy / "shards" / "train-00001.h5").write_bytes(b"not hdf5")  # replaced after it was opened
+    with pytest.raises(ShardError, match=r"train-00001\.h5: HDF5 header: expected intact data.*repair: "):
+        opened.stored_bytes()
 
+
+def test_schema_version_mismatch_names_both(fake_root, tmp_path):
     root = tmp_path / "old"
     shutil.copytree(fake_root, root)
     with h5py.File(root / "shards" / "test-00000.h5", "r+") as fh:
@@ -75,8 +94,6 @@ def test_schema_version_mismatch_names_both(fake_root, tmp_path):
 def test_missing_manifest_and_missing_shard(fake_root, tmp_path):
     with pytest.raises(ShardError, match="manifest"):
         open_dataset(tmp_path)
-    import shutil
-
     root = tmp_path / "partial"
     shutil.copytree(fake_root, root)
     (root / "shards" / "train-00001.h5").unlink()
