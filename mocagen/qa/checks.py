@@ -31,7 +31,7 @@ from mocagen.errors import MocagenError, ShardError
 from mocagen.files import sha256_file
 from mocagen.qa.findings import Finding
 from mocagen.qa.gtchecks import check_ground_truth
-from mocagen.shards.integrity import REPAIR, damaged, read_rows, repair_hint
+from mocagen.shards.integrity import damaged, read_rows, repair_hint
 from mocagen.shards.reader import read_manifest
 from mocagen.shards.schema import (
     FRAME_FIELDS,
@@ -196,4 +196,4 @@ def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str |
     return findings
 
 
-__all__ = ["FRAME_FIELDS", "REPAIR", "Finding", "validate_dataset"]
+__all__ = ["FRAME_FIELDS", "Finding", "validate_dataset"]

@@ -26,7 +26,14 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
-from mocagen.shards.integrity import damaged, h5py_module, metadata_digest, read_rows, repair_hint
+from mocagen.shards.integrity import (
+    REBUILD,
+    damaged,
+    h5py_module,
+    metadata_digest,
+    read_rows,
+    repair_hint,
+)
 from mocagen.shards.schema import (
     CHANNELS,
     CLIP_FIELDS,
@@ -73,8 +80,7 @@ class ShardMeta:
         """A self-description attribute (schema SKELETON_ATTRS / GL_ATTRS), or ShardError."""
         if key not in self.attrs:
             raise ShardError(f"{self.path}: attribute {key!r}: expected it (joint names and GL strings are written by "
-                             "every build of this mocagen), found none; rebuild the dataset with this mocagen to name "
-                             "joints without the template")
+                             f"every build of this mocagen), found none; {REBUILD}")
         return self.attrs[key]
 
     @property
@@ -96,8 +102,7 @@ def single_atlas_version(what: str, shards: list[ShardMeta]) -> int:
         first.setdefault(s.atlas_version, s.path)
     if len(first) > 1:
         found = ", ".join(f"{v} ({p})" for v, p in sorted(first.items()))
-        raise ShardError(f"{what}: expected shards of one atlas version (chart layout of U, V), found {found}; "
-                         "rebuild the older shards with this mocagen")
+        raise ShardError(f"{what}: expected shards of one atlas version (chart layout of U, V), found {found}; {REBUILD}")
     return next(iter(first), 1)
 
 
@@ -212,8 +217,7 @@ def _check_version(attrs: dict[str, Any], path: Path, repair: bool = False) -> N
     it is damaged or edited rather than written by another mocagen."""
     version = _attr(attrs, "schema_version", path, int)
     if version != SCHEMA_VERSION:
-        fix = (f"the shard differs from the build's record: {repair_hint(path)}" if repair else
-               "rebuild the dataset with this mocagen or read it with the version that wrote it")
+        fix = f"the shard differs from the build's record: {repair_hint(path)}" if repair else REBUILD
         raise ShardError(f"{path}: schema_version {version}, this mocagen reads schema_version {SCHEMA_VERSION}; {fix}")
 
 

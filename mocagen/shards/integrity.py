@@ -1,4 +1,4 @@
-"""What protects a shard's bytes, and the one text that says how to repair a damaged one.
+"""What protects a shard's bytes, and the texts that say how to repair a dataset.
 
 Chunk payloads carry HDF5's fletcher32 checksum (schema), verified by HDF5 on every read.
 The rest of the file, the HDF5 metadata (superblock, object headers with the attributes,
@@ -27,10 +27,14 @@ import numpy as np
 
 from mocagen.errors import ShardError, first_line
 
-# How to repair a damaged or incomplete dataset (the reader, inspect, preview, validate, the trainer).
+# How to repair a damaged or incomplete dataset (the reader, inspect, preview, validate, the trainer);
+# ``repair_hint`` fills in OUT.
 REPAIR = ("repair: run 'mocagen build RECIPE --set output.dir={out}' again with the recipe that built it "
           "({out}/plan/recipe.json is its resolved form): shards missing or differing from their record "
           "are rendered again, byte-identical; the others are kept")
+# What to do with an intact dataset another mocagen wrote (another schema version, shards of
+# several atlas versions, shards without the self-description attributes this mocagen writes).
+REBUILD = "rebuild the dataset with this mocagen or read it with the version that wrote it"
 
 
 # Fletcher-32 as HDF5 computes it (H5_checksum_fletcher32): 16-bit big-endian words, an odd

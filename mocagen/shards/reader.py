@@ -35,11 +35,17 @@ import numpy as np
 
 from mocagen.errors import ShardError
 from mocagen.shards.header import Clip, ShardMeta, read_shard_meta, single_atlas_version
-from mocagen.shards.integrity import chunk_damaged, damaged, h5py_module, read_rows, repair_hint
+from mocagen.shards.integrity import (
+    REBUILD,
+    chunk_damaged,
+    damaged,
+    h5py_module,
+    read_rows,
+    repair_hint,
+)
 from mocagen.shards.schema import (
     DATASET_FORMAT,
     FRAME_FIELDS,
-    INCOMPLETE_SUFFIX,
     MANIFEST_NAME,
     SCHEMA_VERSION,
     SHARD_DIR,
@@ -52,26 +58,44 @@ __all__ = ["Clip", "Dataset", "ShardMeta", "Split", "damaged", "open_dataset", "
 _RDCC_NBYTES = 16 << 20
 
 
-def manifest_records(manifest: Any) -> dict[str, dict[str, Any]]:
-    """Shard file name -> its manifest entry (every dict under ``shards`` whose ``name`` ends .h5)."""
-    found: dict[str, dict[str, Any]] = {}
-
-    def walk(node: Any) -> None:
-        if isinstance(node, dict):
-            name = node.get("name") or node.get("file")
-            if isinstance(name, str) and name.endswith(SHARD_SUFFIX):
-                found[Path(name).name] = node
-            for v in node.values():
-                walk(v)
-        elif isinstance(node, list):
-            for v in node:
-                walk(v)
-
-    walk(manifest.get("shards", manifest) if isinstance(manifest, dict) else manifest)
+def manifest_records(manifest: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Shard file name -> its entry in a manifest ``read_manifest`` accepted, sorted by name
+    (entries whose ``name`` does not end .h5 name no shard)."""
+    found = {Path(s["name"]).name: s for s in manifest["shards"] if s["name"].endswith(SHARD_SUFFIX)}
     return dict(sorted(found.items()))
 
 
-class Split(Sequence[dict[str, np.ndarray]]):
+class SkeletonNames:
+    """The names a dataset's shards give their joints and keypoints (shard attributes
+    ``mocagen.shards.schema.SKELETON_ATTRS``), so no template is needed to read them; a
+    subclass says where ``_described(key)`` reads an attribute from."""
+
+    def _described(self, key: str) -> Any:
+        raise NotImplementedError
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The 58 joint names, in the order of ``pose``, ``joints3d_*``, ``joints2d``, ``joints_vis``:
+        ``pose[:, joint_names.index("left_knee")]``."""
+        return tuple(self._described("joint_names"))
+
+    @property
+    def smpl24_index(self) -> np.ndarray:
+        """(24,) int64 joint index of each SMPL-24 joint, SMPL order: ``pose[:, smpl24_index]``."""
+        return np.asarray(self._described("smpl24_index"), np.int64)
+
+    @property
+    def lsp14_names(self) -> tuple[str, ...]:
+        """Names of the ``lsp14_2d`` / ``lsp14_3d`` keypoints, in order."""
+        return tuple(self._described("lsp14_names"))
+
+    @property
+    def coco17_names(self) -> tuple[str, ...]:
+        """Names of the ``coco17_2d`` / ``coco17_3d`` keypoints, in order."""
+        return tuple(self._described("coco17_names"))
+
+
+class Split(SkeletonNames, Sequence[dict[str, np.ndarray]]):
     """The frames of one split, indexed 0 .. len - 1 across its shards (in shard order).
 
     ``split[i]`` reads one frame as a dict field -> array (per-frame shape of the schema),
@@ -107,26 +131,6 @@ class Split(Sequence[dict[str, np.ndarray]]):
         if not self.shards:
             raise ShardError(f"split {self.name!r}: attribute {key!r}: expected a shard to read it from, found none")
         return self.shards[0].described(key)
-
-    @property
-    def joint_names(self) -> tuple[str, ...]:
-        """The 58 joint names, in the order of ``pose``, ``joints3d_*``, ``joints2d``, ``joints_vis``."""
-        return tuple(self._described("joint_names"))
-
-    @property
-    def smpl24_index(self) -> np.ndarray:
-        """(24,) int64 joint index of each SMPL-24 joint, SMPL order: ``pose[:, smpl24_index]``."""
-        return np.asarray(self._described("smpl24_index"), np.int64)
-
-    @property
-    def lsp14_names(self) -> tuple[str, ...]:
-        """Names of the ``lsp14_2d`` / ``lsp14_3d`` keypoints, in order."""
-        return tuple(self._described("lsp14_names"))
-
-    @property
-    def coco17_names(self) -> tuple[str, ...]:
-        """Names of the ``coco17_2d`` / ``coco17_3d`` keypoints, in order."""
-        return tuple(self._described("coco17_names"))
 
     @property
     def atlas_versions(self) -> list[int]:
@@ -272,7 +276,7 @@ class Split(Sequence[dict[str, np.ndarray]]):
         self.__dict__.pop("_dsets", None)
 
 
-class Dataset:
+class Dataset(SkeletonNames):
     """A dataset directory opened for reading. ``dataset["train"]`` is a :class:`Split`."""
 
     def __init__(self, root: Path, manifest: dict[str, Any], shards: list[ShardMeta]) -> None:
@@ -296,28 +300,10 @@ class Dataset:
     def __contains__(self, split: object) -> bool:
         return split in self._splits
 
-    def _first(self) -> Split:
+    def _described(self, key: str) -> Any:
         if not self._splits:
             raise ShardError(f"{self.root}: expected at least one shard to read joint names from, found none")
-        return self._splits[self.splits[0]]
-
-    @property
-    def joint_names(self) -> tuple[str, ...]:
-        """The 58 joint names (shard attribute ``joint_names``): ``pose[:, joint_names.index("left_knee")]``."""
-        return self._first().joint_names
-
-    @property
-    def smpl24_index(self) -> np.ndarray:
-        """(24,) joint index of each SMPL-24 joint, SMPL order (shard attribute ``smpl24_index``)."""
-        return self._first().smpl24_index
-
-    @property
-    def lsp14_names(self) -> tuple[str, ...]:
-        return self._first().lsp14_names
-
-    @property
-    def coco17_names(self) -> tuple[str, ...]:
-        return self._first().coco17_names
+        return self._splits[self.splits[0]]._described(key)
 
     @property
     def atlas_version(self) -> int:
@@ -354,8 +340,11 @@ class Dataset:
             s.close()
 
 
-def _load_manifest(root: Path) -> dict[str, Any]:
-    """``root/manifest.json`` as a dict; one ShardError when it is absent, not a file, not JSON."""
+def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """Read ``OUT/manifest.json``, the one reader of it (open_dataset, inspect, preview,
+    validate): one ShardError when it is absent, not a file, not a JSON object, of another
+    schema version, not a mocagen dataset's, or without a list of shard entries."""
+    root = Path(out_dir)
     path = root / MANIFEST_NAME
     if not path.is_file():
         found = "a directory" if path.is_dir() else "none"
@@ -370,21 +359,12 @@ def _load_manifest(root: Path) -> dict[str, Any]:
         raise ShardError(f"{path}: expected a JSON object, found {type(doc).__name__}; {repair_hint(root)}")
     version = doc.get("schema_version")
     if version is not None and version != SCHEMA_VERSION:
-        raise ShardError(f"{path}: schema_version {version!r}, this mocagen reads schema_version {SCHEMA_VERSION}; "
-                         "rebuild the dataset with this mocagen")
-    return doc
-
-
-def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
-    """Read ``OUT/manifest.json``; ShardError when absent, unreadable or not a mocagen dataset."""
-    root = Path(out_dir)
-    doc = _load_manifest(root)
+        raise ShardError(f"{path}: schema_version {version!r}, this mocagen reads schema_version {SCHEMA_VERSION}; {REBUILD}")
     if doc.get("format") != DATASET_FORMAT:
-        raise ShardError(f"{root / MANIFEST_NAME}: format: expected {DATASET_FORMAT!r}, found {doc.get('format')!r}; "
-                         f"{repair_hint(root)}")
+        raise ShardError(f"{path}: format: expected {DATASET_FORMAT!r}, found {doc.get('format')!r}; {repair_hint(root)}")
     if not isinstance(doc.get("shards"), list) or not all(isinstance(s, dict) and isinstance(s.get("name"), str)
                                                           for s in doc["shards"]):
-        raise ShardError(f"{root / MANIFEST_NAME}: shards: expected a list of shard entries with a 'name', "
+        raise ShardError(f"{path}: shards: expected a list of shard entries with a 'name', "
                          f"found {str(doc.get('shards'))[:80]!r}; {repair_hint(root)}")
     return doc
 
@@ -400,20 +380,17 @@ def open_dataset(root: str | os.PathLike[str], verify: bool = False) -> Dataset:
     Any failure is one ShardError naming the file and how to repair it.
     """
     root = Path(root)
-    manifest = _load_manifest(root)
+    manifest = read_manifest(root)
     shard_dir = root / SHARD_DIR
     records = manifest_records(manifest)
-    if records:
-        absent = [n for n in records if not (shard_dir / n).is_file()]
-        if absent:
-            raise ShardError(f"{shard_dir / absent[0]}: expected the shard file manifest.json lists "
-                             f"({len(absent)} of {len(records)} absent: {absent[:3]}), found "
-                             f"{'a directory' if (shard_dir / absent[0]).is_dir() else 'no file'}; {repair_hint(root)}")
-        paths = [shard_dir / n for n in records]
-        if verify:
-            _verify_sha256(paths, records)
-    else:
-        paths = sorted(p for p in shard_dir.glob(f"*{SHARD_SUFFIX}") if not p.name.endswith(INCOMPLETE_SUFFIX))
+    absent = [n for n in records if not (shard_dir / n).is_file()]
+    if absent:
+        raise ShardError(f"{shard_dir / absent[0]}: expected the shard file manifest.json lists "
+                         f"({len(absent)} of {len(records)} absent: {absent[:3]}), found "
+                         f"{'a directory' if (shard_dir / absent[0]).is_dir() else 'no file'}; {repair_hint(root)}")
+    paths = [shard_dir / n for n in records]
+    if verify:
+        _verify_sha256(paths, records)
     shards = [read_shard_meta(p, p.name.split("-")[0], records.get(p.name), manifest) for p in paths]
     return Dataset(root, manifest, shards)
 

@@ -103,6 +103,44 @@ def test_missing_manifest_and_missing_shard(fake_root, tmp_path):
     assert len(m["shards"]) == 3
 
 
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda m: m.pop("format"), "format: expected 'mocagen-dataset', found None; repair: "),
+    (lambda m: m.update(shards={"train-00000.h5": {}}), "shards: expected a list of shard entries with a 'name'"),
+    (lambda m: m.update(schema_version=99), "schema_version 99, this mocagen reads schema_version 1; rebuild the "
+                                            "dataset with this mocagen or read it with the version that wrote it"),
+])
+def test_open_dataset_reads_the_manifest_through_read_manifest(fake_root, tmp_path, edit, words):
+    from mocagen.shards.reader import read_manifest
+
+    root = tmp_path / "ds"
+    shutil.copytree(fake_root, root)
+    m = json.loads((root / "manifest.json").read_text())
+    edit(m)
+    (root / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ShardError) as opened:
+        open_dataset(root)
+    with pytest.raises(ShardError) as read:
+        read_manifest(root)
+    assert str(opened.value) == str(read.value) and str(opened.value).startswith(f"{root / 'manifest.json'}: ")
+    assert words in str(opened.value)
+
+
+def test_split_and_dataset_read_self_description_the_same_way(fake_root):
+    """Shards without the skeleton attributes (the fakes write none): every property of
+    Split and Dataset fails with the same line naming the first shard."""
+    ds = open_dataset(fake_root)
+    first = ds["test"].shards[0].path
+    for name in ("joint_names", "smpl24_index", "lsp14_names", "coco17_names"):
+        errors = []
+        for owner in (ds, ds["test"]):
+            with pytest.raises(ShardError) as err:
+                getattr(owner, name)
+            errors.append(str(err.value))
+        assert errors[0] == errors[1] == (
+            f"{first}: attribute {name!r}: expected it (joint names and GL strings are written by every build of this "
+            "mocagen), found none; rebuild the dataset with this mocagen or read it with the version that wrote it")
+
+
 def _worker_sum(args):
     split, idx = args
     return float(split[idx]["pose"].sum())

@@ -308,5 +308,5 @@ def write_fake_dataset(root: Path, template: Template, clips: dict[str, int], fr
                 seq += 1
             info = w.close()
             entries.append({**info.__dict__, "split": split})
-    (root / "manifest.json").write_text(json.dumps({"schema_version": 1, "shards": entries}, indent=1))
+    (root / "manifest.json").write_text(json.dumps({"format": "mocagen-dataset", "schema_version": 1, "shards": entries}, indent=1))
     return root
