@@ -174,7 +174,7 @@ def synth(out_dir: str, count: int | None, seed: int, start: int, workers: int) 
         click.echo(f"error: motions synth: expected --n >= 1, --start >= 0, --workers >= 1, found "
                    f"--n {count} --start {start} --workers {workers}", err=True)  # fmt: skip
         sys.exit(2)
-    from mocagen.motion.synth_gen import write_generated
+    from mocagen.motion.synth import write_generated
 
     t0 = time.perf_counter()
     paths = write_generated(out_dir, count, seed, start, workers)

@@ -77,7 +77,7 @@ def synth_motions(out_dir: Path) -> Path:
 def generated_motions(spec: str, origin: str) -> tuple[int, list[Path]]:
     """``builtin:synth:N[:SEED]``: SEED (default 0) and clips 0 .. N-1 of generated motion
     set SEED, written on first use into ``$MOCAGEN_CACHE/synth/v<generator version>-seed<SEED>/``."""
-    from mocagen.motion import synth_gen
+    from mocagen.motion.synth import GENERATOR_VERSION, write_generated
 
     parts = spec.split(":")[2:]
     try:
@@ -87,8 +87,8 @@ def generated_motions(spec: str, origin: str) -> tuple[int, list[Path]]:
     if count < 1 or len(parts) > 2:
         raise RecipeError(f"{origin}: sources.motions: expected 'builtin:synth:N' or 'builtin:synth:N:SEED' "
                           f"with N >= 1, found {spec!r}")  # fmt: skip
-    folder = cache_dir() / "synth" / f"v{synth_gen.GENERATOR_VERSION}-seed{seed}"
-    return seed, synth_gen.write_generated(folder, count, seed, workers=os.cpu_count() or 1, skip_existing=True)
+    folder = cache_dir() / "synth" / f"v{GENERATOR_VERSION}-seed{seed}"
+    return seed, write_generated(folder, count, seed, workers=os.cpu_count() or 1, skip_existing=True)
 
 
 def resolve_input_path(recipe: Recipe, path: str) -> Path:

@@ -103,7 +103,7 @@ def _worst_contact(template, clips) -> tuple[float, int, str]:  # type: ignore[n
 
 
 def test_grounded_at_every_contact_builtin_and_generated(template, clips, tmp_path: Path) -> None:
-    from mocagen.motion.synth_gen import write_generated
+    from mocagen.motion.synth import write_generated
     from mocagen.retarget.cache import retarget_file
 
     generated = {p.stem: retarget_file(p, template, use_cache=False) for p in write_generated(tmp_path, 40, 3)}

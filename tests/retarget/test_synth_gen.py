@@ -13,9 +13,9 @@ from click.testing import CliRunner
 from mocagen.cli import cli
 from mocagen.motion import load_motion
 from mocagen.motion.kinematics import forward_kinematics
-from mocagen.motion.synth import _REST, NAMES
-from mocagen.motion.synth_gen import KINDS, clip_name, generate_clip, write_generated
-from mocagen.motion.synth_pose import joint_angles, limits
+from mocagen.motion.synth import KINDS, clip_name, generate_clip, write_generated
+from mocagen.motion.synth.pose import joint_angles, limits
+from mocagen.motion.synth.skeleton import NAMES, REST
 
 SAMPLE = 50  # clips of seed 0 the plausibility checks read back from BVH
 _FEET = [NAMES.index(n) for n in ("LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase")]
@@ -78,7 +78,7 @@ def _angle_deg(pos: np.ndarray, a: int, b: int, c: int) -> np.ndarray:
 def test_feet_are_planted_and_never_below_the_ground(sample) -> None:  # type: ignore[no-untyped-def]
     slides, planted = [], 0
     for path, _, pos in sample:
-        h = pos[:, _FEET, 1] - _REST[_FEET, 1]  # foot point height above its standing height
+        h = pos[:, _FEET, 1] - REST[_FEET, 1]  # foot point height above its standing height
         assert h.min() > -0.01, (path.name, h.min())
         on = (h[1:] < GROUND_M) & (h[:-1] < GROUND_M)
         step_cm = 100 * np.linalg.norm(pos[1:, _FEET][..., [0, 2]] - pos[:-1, _FEET][..., [0, 2]], axis=-1)
@@ -199,7 +199,7 @@ def test_knee_and_pelvis_show_the_activity(sample) -> None:  # type: ignore[no-u
             assert pelvis[:, 1].min() < 0.75, (i, acts)
             seen.add(acts[0])
         if acts == ["jump"]:
-            assert (pos[:, _FEET, 1] - _REST[_FEET, 1]).min(1).max() > 0.05, (i, acts)
+            assert (pos[:, _FEET, 1] - REST[_FEET, 1]).min(1).max() > 0.05, (i, acts)
             seen.add("jump")
         if acts in (["walk"], ["run"]):
             assert travel > 0.8, (i, acts, travel)

@@ -2,43 +2,23 @@
 (wave, point, reach, throw, clap, cheer, hands on hips, punches, phone, arm circles,
 shrug, look around, crossed arms, stretch), blended over time windows.
 
-Angles are left-convention degrees (x, y, z) as in ``mocagen.motion.synth_pose``; a
+Angles are left-convention degrees (x, y, z) as in ``mocagen.motion.synth.pose``; a
 gesture written for "Left" drives the right side through the same numbers.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
-FPS = 30.0
-SIDES = ("Left", "Right")
-UPPER = ["Spine", "Spine1", "Spine2", "Neck", "Head"] + [f"{s}{j}" for s in SIDES for j in ("Shoulder", "Arm", "ForeArm", "Hand")]
-Pose = dict[str, np.ndarray]  # joint -> (T, 3) degrees
+from mocagen.motion.synth.curves import bump, ease, keys
+from mocagen.motion.synth.pose import JointAngles, add, blend
+from mocagen.motion.synth.skeleton import FPS, SIDES, UPPER
 
 
-def ease(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """Smoothstep from 0 (t <= t0) to 1 (t >= t1)."""
-    s = np.clip((t - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)
-    return s * s * (3 - 2 * s)
-
-
-def bump(t: np.ndarray, t0: float, t1: float, t2: float, t3: float) -> np.ndarray:
-    """0 -> 1 over [t0, t1], hold, 1 -> 0 over [t2, t3]."""
-    return ease(t, t0, t1) * (1 - ease(t, t2, t3))
-
-
-def keys(s: np.ndarray, at: list[float], values: list[np.ndarray]) -> np.ndarray:
-    """Eased piecewise interpolation of ``values`` (each (3,)) at parameters ``at`` -> (T, 3)."""
-    v = np.asarray(values, np.float64)
-    i = np.clip(np.searchsorted(at, s, side="right") - 1, 0, len(at) - 2)
-    a = np.asarray(at)
-    f = ease(s, 0.0, 1.0) if len(at) == 2 else ease((s - a[i]) / (a[i + 1] - a[i]), 0.0, 1.0)
-    return v[i] + (v[i + 1] - v[i]) * f[:, None]
-
-
-def resting_style(rng: np.random.Generator, n: int) -> Pose:
+def resting_style(rng: np.random.Generator, n: int) -> JointAngles:
     """The clip's standing posture: lean, head carriage, arms hanging near the body."""
     u = rng.uniform
     pose = {j: np.zeros((n, 3)) for j in UPPER}
@@ -54,15 +34,7 @@ def resting_style(rng: np.random.Generator, n: int) -> Pose:
     return pose
 
 
-def blend(pose: Pose, joint: str, target: np.ndarray, w: np.ndarray, sl: slice) -> None:
-    """pose[joint][sl] moves towards ``target`` (T, 3) or (3,) by weight ``w`` (T,)."""
-    pose[joint][sl] += w[:, None] * (np.asarray(target) - pose[joint][sl])
-
-
-def add(pose: Pose, joint: str, delta: np.ndarray, w: np.ndarray, sl: slice) -> None:
-    pose[joint][sl] += w[:, None] * np.asarray(delta)
-
-
+# (rng, times (T,) s, side) -> [(joint, (T, 3) or (3,) degrees, "set" (blend towards) | "add")]
 Gesture = Callable[[np.random.Generator, np.ndarray, str], list[tuple[str, np.ndarray, str]]]
 
 
@@ -180,25 +152,36 @@ def _stretch(rng: np.random.Generator, t: np.ndarray, s: str) -> list:  # type: 
         (j, np.array([0, 0, -lean]), "add") for j in ("Spine", "Spine1", "Spine2")]  # fmt: skip
 
 
-# name -> (function, probability, duration range s)
-GESTURES: dict[str, tuple[Gesture, float, tuple[float, float]]] = {
-    "wave": (_wave, 0.14, (1.0, 3.0)), "point": (_point, 0.12, (0.8, 2.5)), "reach": (_reach, 0.14, (0.8, 2.5)),
-    "throw": (_throw, 0.08, (0.9, 1.4)), "clap": (_clap, 0.06, (1.0, 2.5)), "cheer": (_cheer, 0.07, (1.0, 2.5)),
-    "hips": (_hips, 0.07, (1.2, 3.0)), "punch": (_punch, 0.07, (1.2, 3.0)), "phone": (_phone, 0.05, (1.5, 3.5)),
-    "circles": (_circles, 0.05, (1.5, 3.0)), "shrug": (_shrug, 0.05, (0.7, 1.2)), "look": (_look, 0.06, (1.5, 3.5)),
-    "cross": (_cross, 0.04, (1.5, 3.5)),
+class GestureSpec(NamedTuple):
+    """A gesture: what it does to the joints, how often it is drawn, how long it lasts."""
+
+    layers: Gesture
+    probability: float
+    duration_s: tuple[float, float]
+
+
+GESTURES: dict[str, GestureSpec] = {
+    "wave": GestureSpec(_wave, 0.14, (1.0, 3.0)), "point": GestureSpec(_point, 0.12, (0.8, 2.5)),
+    "reach": GestureSpec(_reach, 0.14, (0.8, 2.5)), "throw": GestureSpec(_throw, 0.08, (0.9, 1.4)),
+    "clap": GestureSpec(_clap, 0.06, (1.0, 2.5)), "cheer": GestureSpec(_cheer, 0.07, (1.0, 2.5)),
+    "hips": GestureSpec(_hips, 0.07, (1.2, 3.0)), "punch": GestureSpec(_punch, 0.07, (1.2, 3.0)),
+    "phone": GestureSpec(_phone, 0.05, (1.5, 3.5)), "circles": GestureSpec(_circles, 0.05, (1.5, 3.0)),
+    "shrug": GestureSpec(_shrug, 0.05, (0.7, 1.2)), "look": GestureSpec(_look, 0.06, (1.5, 3.5)),
+    "cross": GestureSpec(_cross, 0.04, (1.5, 3.5)),
 }  # fmt: skip
-_NAMES = list(GESTURES)
-_P = np.array([GESTURES[g][1] for g in _NAMES])
+# "stretch" is drawn apart from the others (6% of the draws), with this spec
+STRETCH = GestureSpec(_stretch, 0.0, (1.5, 3.0))
+_DRAWN = list(GESTURES)
+_DRAW_P = np.array([GESTURES[g].probability for g in _DRAWN])
 
 
-def add_gestures(rng: np.random.Generator, pose: Pose, start: int, n: int) -> list[str]:
+def add_gestures(rng: np.random.Generator, pose: JointAngles, start: int, n: int) -> list[str]:
     """Overlay 0-2 random gestures on frames [start, n) of ``pose``; returns their names."""
     count = int(rng.choice(3, p=[0.2, 0.5, 0.3]))
     names = []
     for _ in range(count):
-        name = _NAMES[int(rng.choice(len(_NAMES), p=_P / _P.sum()))] if rng.random() > 0.06 else "stretch"
-        fn, _, (lo, hi) = GESTURES.get(name, (_stretch, 0.0, (1.5, 3.0)))
+        name = _DRAWN[int(rng.choice(len(_DRAWN), p=_DRAW_P / _DRAW_P.sum()))] if rng.random() > 0.06 else "stretch"
+        fn, _, (lo, hi) = GESTURES.get(name, STRETCH)
         avail = (n - start) / FPS
         dur = min(rng.uniform(lo, hi), avail)
         g0 = start + int(rng.uniform(0, max(avail - dur, 0)) * FPS)

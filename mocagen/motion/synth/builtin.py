@@ -1,7 +1,7 @@
 """Built-in procedural motions for the demo (``mocagen motions synth``).
 
 Eight clips (walk, run, jump, wave, squat, turn, kick, sit_to_stand; 2-5 s at 30 fps)
-on a 25-joint skeleton with Mixamo joint names (detected as the ``mixamo`` map),
+on the 25-joint skeleton of ``mocagen.motion.synth.skeleton`` (Mixamo joint names),
 written as BVH so the demo goes through the same reader and retargeter as user files.
 Joint angles are smooth periodic or eased curves within human ranges; the root path
 comes from the stance foot (no foot skating) and the body is put on the ground
@@ -18,39 +18,16 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from mocagen.motion.bvh_write import write_bvh
 from mocagen.motion.kinematics import forward_kinematics
+from mocagen.motion.synth.curves import bump, ease
+from mocagen.motion.synth.skeleton import END_SITES, FOOT_JOINTS, FPS, NAMES, OFFSETS, PARENTS, REST
 
-FPS = 30.0
-_ARM = np.array([0.5, -0.866, 0.0])  # left arm hangs 30 deg out from vertical
-# (name, parent, rest position in metres); depth-first order.
-_SKELETON: list[tuple[str, int, tuple[float, float, float]]] = [
-    ("Hips", -1, (0.0, 0.889, 0.014)),
-    ("LeftUpLeg", 0, (0.105, 0.865, 0.012)), ("LeftLeg", 1, (0.13, 0.45, 0.03)),
-    ("LeftFoot", 2, (0.15, 0.075, 0.0)), ("LeftToeBase", 3, (0.16, 0.018, 0.135)),
-    ("RightUpLeg", 0, (-0.105, 0.865, 0.012)), ("RightLeg", 5, (-0.13, 0.45, 0.03)),
-    ("RightFoot", 6, (-0.15, 0.075, 0.0)), ("RightToeBase", 7, (-0.16, 0.018, 0.135)),
-    ("Spine", 0, (0.0, 0.96, 0.0)), ("Spine1", 9, (0.0, 1.10, 0.02)), ("Spine2", 10, (0.0, 1.25, 0.0)),
-    ("Neck", 11, (0.0, 1.41, 0.007)), ("Head", 12, (0.0, 1.51, 0.016)), ("HeadTop_End", 13, (0.0, 1.67, 0.016)),
-    ("LeftShoulder", 11, (0.03, 1.34, 0.05)), ("LeftArm", 15, (0.17, 1.345, 0.0)),
-    ("LeftForeArm", 16, tuple(np.array([0.17, 1.345, 0]) + 0.28 * _ARM)),
-    ("LeftHand", 17, tuple(np.array([0.17, 1.345, 0]) + 0.53 * _ARM)),
-    ("LeftHandMiddle1", 18, tuple(np.array([0.17, 1.345, 0]) + 0.62 * _ARM)),
-    ("RightShoulder", 11, (-0.03, 1.34, 0.05)), ("RightArm", 20, (-0.17, 1.345, 0.0)),
-    ("RightForeArm", 21, tuple(np.array([-0.17, 1.345, 0]) + 0.28 * _ARM * [-1, 1, 1])),
-    ("RightHand", 22, tuple(np.array([-0.17, 1.345, 0]) + 0.53 * _ARM * [-1, 1, 1])),
-    ("RightHandMiddle1", 23, tuple(np.array([-0.17, 1.345, 0]) + 0.62 * _ARM * [-1, 1, 1])),
-]  # fmt: skip
-NAMES = [n for n, _, _ in _SKELETON]
-PARENTS = np.array([p for _, p, _ in _SKELETON], dtype=np.int64)
-_REST = np.array([pos for _, _, pos in _SKELETON], dtype=np.float64)
-OFFSETS = np.where(PARENTS[:, None] >= 0, _REST - _REST[np.maximum(PARENTS, 0)], _REST)
-_FEET = [NAMES.index(n) for n in ("LeftFoot", "LeftToeBase", "RightFoot", "RightToeBase")]
-END_SITES = {NAMES.index(n): np.array(v) for n, v in (("LeftToeBase", (0, 0, 0.06)), ("RightToeBase", (0, 0, 0.06)),
-             ("HeadTop_End", (0, 0.02, 0)), ("LeftHandMiddle1", (0.03, -0.05, 0)), ("RightHandMiddle1", (-0.03, -0.05, 0)))}  # fmt: skip
+JointRotations = dict[str, np.ndarray]  # joint name -> (T, 3, 3) local rotations
 
 
 def _rot(x: np.ndarray | float = 0.0, y: np.ndarray | float = 0.0, z: np.ndarray | float = 0.0) -> np.ndarray:
@@ -65,23 +42,9 @@ def _rot(x: np.ndarray | float = 0.0, y: np.ndarray | float = 0.0, z: np.ndarray
     return Ry @ Rx @ Rz
 
 
-def _ease(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
-    """Smoothstep from 0 (t <= t0) to 1 (t >= t1)."""
-    s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
-    return s * s * (3 - 2 * s)
-
-
-def _bump(t: np.ndarray, t0: float, t1: float, t2: float, t3: float) -> np.ndarray:
-    """0 -> 1 over [t0, t1], hold, 1 -> 0 over [t2, t3]."""
-    return _ease(t, t0, t1) * (1 - _ease(t, t2, t3))
-
-
-Pose = dict[str, np.ndarray]  # joint name -> (T, 3, 3)
-
-
-def _gait(t: np.ndarray, freq: float, hip: float, knee: float, arm: float, elbow: float, lean: float) -> Pose:
+def _gait(t: np.ndarray, freq: float, hip: float, knee: float, arm: float, elbow: float, lean: float) -> JointRotations:
     ph = 2 * np.pi * freq * t
-    pose: Pose = {"Spine": _rot(x=lean, y=4 * np.sin(ph)), "Hips": _rot(y=-5 * np.sin(ph))}
+    pose: JointRotations = {"Spine": _rot(x=lean, y=4 * np.sin(ph)), "Hips": _rot(y=-5 * np.sin(ph))}
     for side, sgn, off in (("Left", 1, 0.0), ("Right", -1, np.pi)):
         p = ph + off
         pose[f"{side}UpLeg"] = _rot(x=-hip * np.sin(p) - 0.3 * hip)
@@ -92,15 +55,15 @@ def _gait(t: np.ndarray, freq: float, hip: float, knee: float, arm: float, elbow
     return pose
 
 
-def _walk(t: np.ndarray) -> Pose:
+def _walk(t: np.ndarray) -> JointRotations:
     return _gait(t, 0.9, 22, 45, 18, 15, 3)
 
 
-def _run(t: np.ndarray) -> Pose:
+def _run(t: np.ndarray) -> JointRotations:
     return _gait(t, 1.4, 35, 85, 35, 75, 12)
 
 
-def _crouch(amount: np.ndarray, pose: Pose, spine: float = 25) -> Pose:
+def _crouch(amount: np.ndarray, pose: JointRotations, spine: float = 25) -> JointRotations:
     for side in ("Left", "Right"):
         pose[f"{side}UpLeg"] = _rot(x=-95 * amount)
         pose[f"{side}Leg"] = _rot(x=110 * amount)
@@ -110,7 +73,7 @@ def _crouch(amount: np.ndarray, pose: Pose, spine: float = 25) -> Pose:
     return pose
 
 
-def _squat(t: np.ndarray) -> Pose:
+def _squat(t: np.ndarray) -> JointRotations:
     amount = 0.9 * (np.sin(2 * np.pi * t / 2.0 - np.pi / 2) * 0.5 + 0.5)
     pose = _crouch(amount, {})
     for side, sgn in (("Left", 1), ("Right", -1)):
@@ -118,13 +81,13 @@ def _squat(t: np.ndarray) -> Pose:
     return pose
 
 
-def _jump(t: np.ndarray) -> Pose:
-    crouch = 0.55 * _bump(t, 0.3, 0.8, 0.8, 1.0) + 0.4 * _bump(t, 1.45, 1.6, 1.6, 2.2)
+def _jump(t: np.ndarray) -> JointRotations:
+    crouch = 0.55 * bump(t, 0.3, 0.8, 0.8, 1.0) + 0.4 * bump(t, 1.45, 1.6, 1.6, 2.2)
     pose = _crouch(crouch, {})
-    swing = _bump(t, 0.8, 1.0, 1.2, 1.5)
+    swing = bump(t, 0.8, 1.0, 1.2, 1.5)
     for side, sgn in (("Left", 1), ("Right", -1)):
         pose[f"{side}Arm"] = _rot(x=40 * crouch - 150 * swing, z=-sgn * 10)
-        pose[f"{side}Foot"] = _rot(x=-25 * crouch + 30 * _bump(t, 0.95, 1.05, 1.35, 1.45))
+        pose[f"{side}Foot"] = _rot(x=-25 * crouch + 30 * bump(t, 0.95, 1.05, 1.35, 1.45))
     return pose
 
 
@@ -134,17 +97,17 @@ def _jump_air(t: np.ndarray) -> np.ndarray:
     return 1.2 * s * (1 - s)
 
 
-def _wave(t: np.ndarray) -> Pose:
-    up = _bump(t, 0.2, 0.8, 2.4, 2.9)
+def _wave(t: np.ndarray) -> JointRotations:
+    up = bump(t, 0.2, 0.8, 2.4, 2.9)
     wave = up * 25 * np.sin(2 * np.pi * 2.0 * t)
     return {"RightArm": _rot(z=-125 * up, x=-20 * up), "RightForeArm": _rot(z=-30 * up + wave, x=-30 * up),
             "Head": _rot(y=-15 * up), "LeftArm": _rot(z=-5 * up)}  # fmt: skip
 
 
-def _turn(t: np.ndarray) -> Pose:
+def _turn(t: np.ndarray) -> JointRotations:
     ph = 2 * np.pi * 1.2 * t
-    step = _bump(t, 0.2, 0.5, 2.3, 2.7)
-    pose: Pose = {"Head": _rot(y=20 * step)}
+    step = bump(t, 0.2, 0.5, 2.3, 2.7)
+    pose: JointRotations = {"Head": _rot(y=20 * step)}
     for side, off in (("Left", 0.0), ("Right", np.pi)):
         lift = step * np.clip(np.sin(ph + off), 0, None)
         pose[f"{side}UpLeg"] = _rot(x=-30 * lift)
@@ -153,19 +116,19 @@ def _turn(t: np.ndarray) -> Pose:
     return pose
 
 
-def _kick(t: np.ndarray) -> Pose:
-    chamber = _bump(t, 0.5, 1.0, 1.25, 1.6)
-    extend = _bump(t, 0.95, 1.15, 1.3, 1.6)
-    pose: Pose = {"RightUpLeg": _rot(x=-85 * chamber), "RightLeg": _rot(x=100 * chamber * (1 - extend)),
+def _kick(t: np.ndarray) -> JointRotations:
+    chamber = bump(t, 0.5, 1.0, 1.25, 1.6)
+    extend = bump(t, 0.95, 1.15, 1.3, 1.6)
+    pose: JointRotations = {"RightUpLeg": _rot(x=-85 * chamber), "RightLeg": _rot(x=100 * chamber * (1 - extend)),
                   "RightFoot": _rot(x=20 * extend), "LeftLeg": _rot(x=12 * chamber),
                   "Spine": _rot(x=-12 * chamber), "LeftArm": _rot(x=-40 * chamber, z=20 * chamber),
                   "RightArm": _rot(x=30 * chamber, z=-20 * chamber)}  # fmt: skip
     return pose
 
 
-def _sit_to_stand(t: np.ndarray) -> Pose:
-    sit = 1 - _ease(t, 1.2, 3.0)
-    lean = _bump(t, 0.4, 1.4, 1.8, 3.2)
+def _sit_to_stand(t: np.ndarray) -> JointRotations:
+    sit = 1 - ease(t, 1.2, 3.0)
+    lean = bump(t, 0.4, 1.4, 1.8, 3.2)
     pose = _crouch(0.82 * sit, {}, spine=0)
     pose["Spine"] = _rot(x=45 * lean + 5 * sit)
     pose["Neck"] = _rot(x=-15 * lean)
@@ -175,16 +138,25 @@ def _sit_to_stand(t: np.ndarray) -> Pose:
     return pose
 
 
-# name -> (duration s, pose function, walks forward by its stance feet, yaw curve (deg), flight)
-CLIPS: dict[str, tuple[float, Callable[[np.ndarray], Pose], bool, Callable | None, Callable | None]] = {  # type: ignore[type-arg]
-    "walk": (4.0, _walk, True, None, None),
-    "run": (3.0, _run, True, None, None),
-    "jump": (3.0, _jump, False, None, _jump_air),
-    "wave": (3.0, _wave, False, None, None),
-    "squat": (4.0, _squat, False, None, None),
-    "turn": (3.0, _turn, False, lambda t: 180 * _ease(t, 0.3, 2.6), None),
-    "kick": (2.5, _kick, False, None, None),
-    "sit_to_stand": (4.0, _sit_to_stand, False, None, None),
+class BuiltinClip(NamedTuple):
+    """One built-in clip: its length, joint rotations over time, and how its root moves."""
+
+    duration_s: float
+    pose: Callable[[np.ndarray], JointRotations]  # times (T,) s -> joint rotations
+    walks: bool  # the root moves forward with the stance feet
+    yaw_deg: Callable[[np.ndarray], np.ndarray] | None  # turn of the whole body over time
+    flight_m: Callable[[np.ndarray], np.ndarray] | None  # extra root height over time (jumps)
+
+
+CLIPS: dict[str, BuiltinClip] = {
+    "walk": BuiltinClip(4.0, _walk, True, None, None),
+    "run": BuiltinClip(3.0, _run, True, None, None),
+    "jump": BuiltinClip(3.0, _jump, False, None, _jump_air),
+    "wave": BuiltinClip(3.0, _wave, False, None, None),
+    "squat": BuiltinClip(4.0, _squat, False, None, None),
+    "turn": BuiltinClip(3.0, _turn, False, lambda t: 180 * ease(t, 0.3, 2.6), None),
+    "kick": BuiltinClip(2.5, _kick, False, None, None),
+    "sit_to_stand": BuiltinClip(4.0, _sit_to_stand, False, None, None),
 }
 
 
@@ -192,13 +164,13 @@ def _place(rot: np.ndarray, progress: bool, air: np.ndarray | None) -> np.ndarra
     """Root translation (T, 3): feet on the ground, and stance-foot progression."""
     T = rot.shape[0]
     _, pos = forward_kinematics(PARENTS, rot, np.zeros((T, 3)), OFFSETS)
-    heights = pos[:, _FEET, 1] - _REST[_FEET, 1]
+    heights = pos[:, FOOT_JOINTS, 1] - REST[FOOT_JOINTS, 1]
     root = np.zeros((T, 3))
-    root[:, 1] = _REST[0, 1] - heights.min(axis=1) + (0 if air is None else air)
+    root[:, 1] = REST[0, 1] - heights.min(axis=1) + (0 if air is None else air)
     if progress:  # move the root so the lowest foot stays put (a stance foot does not slide)
         for k in range(1, T):
             f = int(np.argmin(heights[k - 1]))
-            root[k, [0, 2]] = root[k - 1, [0, 2]] - (pos[k, _FEET[f], [0, 2]] - pos[k - 1, _FEET[f], [0, 2]])
+            root[k, [0, 2]] = root[k - 1, [0, 2]] - (pos[k, FOOT_JOINTS[f], [0, 2]] - pos[k - 1, FOOT_JOINTS[f], [0, 2]])
     return root
 
 
