@@ -113,6 +113,27 @@ def test_the_rules_of_style_md() -> None:
     assert not ALLOWED["render"] & {"recipe", "sampling"}  # the renderer is handed a camera and frames
 
 
+def class_homes(root: Path = ROOT) -> dict[str, list[str]]:
+    """Class name -> the modules defining a class of that name at top level."""
+    homes: dict[str, list[str]] = {}
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.parse(path.read_text(), str(path)).body:
+            if isinstance(node, ast.ClassDef):
+                homes.setdefault(node.name, []).append(module_name(path, root))
+    return homes
+
+
+def test_one_class_per_name() -> None:
+    twice = {name: where for name, where in class_homes().items() if len(where) > 1}
+    assert twice == {}, twice
+    assert {"BuildPlan", "RetargetPlan", "SplitSpec", "SplitReader"} <= set(class_homes())
+
+
+def test_class_names_checker_sees_a_second_class(tmp_path: Path) -> None:
+    root = _plant(tmp_path, {"pipeline/plan.py": "class Plan:\n    pass\n", "retarget/plan.py": "class Plan: ...\n"})
+    assert class_homes(root)["Plan"] == ["mocagen.pipeline.plan", "mocagen.retarget.plan"]
+
+
 def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
     root = tmp_path / "mocagen"
     for rel, text in {"__init__.py": "", "errors.py": "", **files}.items():

@@ -45,7 +45,13 @@ from mocagen.pipeline.manifest import (
     write_manifest,
 )
 from mocagen.pipeline.outdir import check_output_dir, clean_partials
-from mocagen.pipeline.plan import Plan, check_existing_plan, make_plan, plan_summary, write_plan
+from mocagen.pipeline.plan import (
+    BuildPlan,
+    check_existing_plan,
+    make_plan,
+    plan_summary,
+    write_plan,
+)
 from mocagen.pipeline.probe import ProbeTask, probe_motion
 from mocagen.pipeline.progress import TIMELINE_NAME, Progress, tick
 from mocagen.pipeline.shard_job import ShardTask, prepare_recipe_clip
@@ -62,7 +68,7 @@ class BuildResult:
     """out_dir, the plan, the manifest dict (None for a dry run), skipped inputs, timings."""
 
     out_dir: Path
-    plan: Plan
+    plan: BuildPlan
     manifest: dict[str, Any] | None
     skipped: list[dict[str, Any]]
     seconds: float
@@ -102,7 +108,7 @@ def _template_path(recipe: Recipe) -> str:
     return str(path.resolve())
 
 
-def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageClock | None = None) -> Plan:
+def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageClock | None = None) -> BuildPlan:
     """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan. Under
     ``strict`` the first bad input raises InputFileError. ``driver``: the build's lock
     (probing workers exit when its driver dies); ``clock`` records each stage's time."""
@@ -134,7 +140,7 @@ def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageC
     return plan
 
 
-def shard_tasks(plan: Plan, driver: DriverLink | None = None) -> list[ShardTask]:
+def shard_tasks(plan: BuildPlan, driver: DriverLink | None = None) -> list[ShardTask]:
     """One ShardTask per planned shard (``driver``: the lock of the build running them)."""
     out = str(Path(plan.recipe.output.dir).resolve())
     seqs = plan.sequences
@@ -180,7 +186,7 @@ def recipe_frames(recipe: Any, n: int) -> tuple[list[tuple[dict[str, np.ndarray]
     return out[:n], template
 
 
-def _check_existing(out: Path, plan: Plan) -> None:
+def _check_existing(out: Path, plan: BuildPlan) -> None:
     check_existing_plan(out, plan.plan_hash, plan.hash_parts())
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.files import write_atomic
-from mocagen.pipeline.plan import Plan
+from mocagen.pipeline.plan import BuildPlan
 from mocagen.recipe.load import recipe_to_dict
 from mocagen.recipe.schema import Recipe
 from mocagen.shards.schema import DATASET_FORMAT, MANIFEST_NAME, SCHEMA_VERSION, SPLITS
@@ -20,7 +20,7 @@ from mocagen.shards.schema import DATASET_FORMAT, MANIFEST_NAME, SCHEMA_VERSION,
 _SHARD_KEYS = ("name", "split", "sha256", "meta_sha256", "bytes", "num_frames", "num_clips", "sequences", "identities")
 
 
-def manifest_doc(plan: Plan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+def manifest_doc(plan: BuildPlan, results: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """The manifest of a finished build; ``results`` maps shard name -> job record."""
     from mocagen import __version__
 

@@ -92,7 +92,7 @@ class ShardJob:
 
 
 @dataclass
-class Plan:
+class BuildPlan:
     recipe: Recipe
     recipe_hash: str
     template_path: str
@@ -193,7 +193,7 @@ def unusable_clip(recipe: Recipe, path: str, probe: dict[str, Any]) -> str | Non
 
 
 def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: str,
-              motions: list[MotionInput], identities: IdentityInput, probes: list[dict[str, Any]]) -> Plan:
+              motions: list[MotionInput], identities: IdentityInput, probes: list[dict[str, Any]]) -> BuildPlan:
     """Assemble the plan from resolved inputs and their probe results (one per motion:
     ``{"ok": True, "sha256", "clip_frames", "source_fps", "joint_map", "cache"}`` or ``{"ok": False, "reason"}``)."""
     good: list[Probed] = []
@@ -226,7 +226,7 @@ def make_plan(recipe: Recipe, out_dir: Path, template_path: str, template_hash: 
         for ident in split.assignments[seq.index]:
             clips[seq.split].append(ClipJob(seq.index, int(ident), seq.num_frames))
     per_shard = max(1, int(recipe.output.shard_size_mb * 1e6 // estimate_bytes_per_frame(recipe)))
-    return Plan(
+    return BuildPlan(
         recipe=recipe, recipe_hash=recipe_hash(recipe), template_path=str(template_path),
         template_hash=template_hash, sequences=sequences, identity_ids=list(identities.ids),
         identity_split=list(split.identity_split), betas=np.asarray(identities.betas, np.float32),
@@ -266,7 +266,7 @@ def _apply_split_lists(recipe: Recipe, good: list[Probed], identities: IdentityI
 def check_existing_plan(out_dir: Path, plan_hash: str, parts: dict[str, str] | None = None) -> None:
     """Before writing a plan into ``out_dir``: refuse a directory whose stored plan differs
     and has published shards (``shards/*.h5``), naming what changed among ``parts``
-    (:meth:`Plan.hash_parts`); a different plan no shard was published from (a build that
+    (:meth:`BuildPlan.hash_parts`); a different plan no shard was published from (a build that
     stopped before its first shard) is replaced, and its manifest.json removed, so a
     corrected recipe can be rerun into the same directory."""
     existing = out_dir / PLAN_DIR / "plan.json"
@@ -312,7 +312,7 @@ def _changes(stored: dict[str, Any], parts: dict[str, str]) -> str:
     return ", ".join(found) or "recipe, inputs or template"
 
 
-def write_plan(plan: Plan, out_dir: Path) -> None:
+def write_plan(plan: BuildPlan, out_dir: Path) -> None:
     """Write the plan files into ``out_dir/plan`` (atomically each)."""
     d = out_dir / PLAN_DIR
     d.mkdir(parents=True, exist_ok=True)
@@ -337,7 +337,7 @@ def write_plan(plan: Plan, out_dir: Path) -> None:
     _atomic_text(d / "plan.json", json.dumps(plan_summary(plan), indent=1, sort_keys=True))
 
 
-def plan_summary(plan: Plan) -> dict[str, Any]:
+def plan_summary(plan: BuildPlan) -> dict[str, Any]:
     """Counts per split, estimated size and time (what ``--dry-run`` prints)."""
     per = {}
     for split in SPLITS:

@@ -15,10 +15,10 @@ from mocagen.pipeline.executors import run_local, run_serial
 from mocagen.pipeline.worker import worker_template
 
 if TYPE_CHECKING:
-    from mocagen.pipeline.plan import Plan
+    from mocagen.pipeline.plan import BuildPlan
 
 
-def plan_tolerances(plan: Plan, workers: int) -> np.ndarray:
+def plan_tolerances(plan: BuildPlan, workers: int) -> np.ndarray:
     """(N, 58) joint depth tolerances of the identities the plan renders (0 for the others),
     cached in ``OUT/inputs`` (a resumed MOCA-size build skips ~1 CPU-minute)."""
     used = sorted({c.identity_index for s in plan.shards for c in s.clips})

@@ -81,7 +81,7 @@ class Sampling:
 
 
 @dataclass(frozen=True)
-class Split:
+class SplitSpec:
     """Train/test split, disjoint by sequence AND by identity.
 
     train_fraction: fraction of sequences and identities in train (floor), e.g. 0.9.
@@ -159,7 +159,7 @@ class Recipe:
     strict: bool = False
     sources: Sources = field(default_factory=Sources)
     sampling: Sampling = field(default_factory=Sampling)
-    split: Split = field(default_factory=Split)
+    split: SplitSpec = field(default_factory=SplitSpec)
     render: Render = field(default_factory=Render)
     output: Output = field(default_factory=Output)
     parallel: Parallel = field(default_factory=Parallel)

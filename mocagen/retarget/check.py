@@ -2,7 +2,7 @@
 
 Per clip, after retargeting and posing the template from the stored float32 theta:
 
-- bone direction angle: for every matched bone (plan.Plan.bones) and every frame, the
+- bone direction angle: for every matched bone (plan.RetargetPlan.bones) and every frame, the
   angle between the source bone and the template bone; median, 95th percentile, max.
 - NaN count over theta and root translation.
 - foot contacts: a foot is in contact where the source foot's lowest joint is within

@@ -22,7 +22,7 @@ _UP_TARGETS = ("neck", "spine5", "neck2", "neck3", "spine4", "head", "spine3")
 
 
 @dataclass
-class Plan:
+class RetargetPlan:
     """t2s: template joint -> source joint. primary/secondary: template joint -> spec.
 
     primary[j] = (a, b): vector from template joint a to b (source: t2s[a] -> t2s[b]).
@@ -103,7 +103,7 @@ def _secondary(name: str, t2s: dict[int, int]) -> tuple | None:  # type: ignore[
     return ("hinge", *chain) if all(c in t2s for c in chain) else None
 
 
-def make_plan(t2s: dict[int, int], src_parents: np.ndarray, rest: np.ndarray, src_pos: np.ndarray) -> Plan:
+def make_plan(t2s: dict[int, int], src_parents: np.ndarray, rest: np.ndarray, src_pos: np.ndarray) -> RetargetPlan:
     """Build the plan from template rest joints (58, 3) and source positions (T, Js, 3)."""
     sample = src_pos[:: max(1, len(src_pos) // 32)]
 
@@ -112,7 +112,7 @@ def make_plan(t2s: dict[int, int], src_parents: np.ndarray, rest: np.ndarray, sr
         ls = float(np.median(np.linalg.norm(sample[:, t2s[b]] - sample[:, t2s[a]], axis=-1)))
         return min(lt, ls)
 
-    plan = Plan(t2s=dict(t2s))
+    plan = RetargetPlan(t2s=dict(t2s))
     for j in sorted(t2s):
         name = JOINT_NAMES[j]
         if name == "pelvis":

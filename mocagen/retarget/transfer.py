@@ -38,7 +38,7 @@ from mocagen.motion.clip import RetargetedClip, SourceClip, check_clip_length, r
 from mocagen.motion.kinematics import forward_kinematics as source_fk
 from mocagen.retarget.contact import local_from_world, plant_feet
 from mocagen.retarget.maps import JointMap, get_map
-from mocagen.retarget.plan import Plan, make_plan
+from mocagen.retarget.plan import RetargetPlan, make_plan
 from mocagen.retarget.solve import heading, mean_rotation, swing, unit, wahba, yaw_matrix
 
 TARGET_FPS = 30.0
@@ -56,7 +56,7 @@ class Transfer:
     """Everything the checks need besides the clip (all at the output fps, our axes)."""
 
     clip: RetargetedClip
-    plan: Plan
+    plan: RetargetPlan
     source_positions: np.ndarray  # (T, Js, 3) source joints, turned to face +Z, source scale
     source_dirs: np.ndarray  # (T, B, 3) unit source direction each plan bone was matched to
     scale: float  # template leg length / source leg length
@@ -132,7 +132,7 @@ def _local_mean(W: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, float]:
     return unit(m), float(np.linalg.norm(m))
 
 
-def _body_forward(P: np.ndarray, plan: Plan) -> np.ndarray:
+def _body_forward(P: np.ndarray, plan: RetargetPlan) -> np.ndarray:
     hips = plan.primary.get(JOINT_INDEX["pelvis"])
     if hips is None:
         return np.broadcast_to(np.array([0.0, 0, 1]), (len(P), 3))
@@ -140,7 +140,7 @@ def _body_forward(P: np.ndarray, plan: Plan) -> np.ndarray:
     return unit(np.cross(lateral, np.array([0.0, 1, 0])))
 
 
-def _flat_foot_dir(W: np.ndarray, P: np.ndarray, plan: Plan, j: int, u_t: np.ndarray) -> np.ndarray | None:
+def _flat_foot_dir(W: np.ndarray, P: np.ndarray, plan: RetargetPlan, j: int, u_t: np.ndarray) -> np.ndarray | None:
     """Source-local direction the template's ankle->ball bone takes when the source foot
     is flat on the ground (both foot joints near their lowest), or None without such frames.
 
@@ -162,7 +162,7 @@ def _flat_foot_dir(W: np.ndarray, P: np.ndarray, plan: Plan, j: int, u_t: np.nda
     return unit(np.einsum("tba,tb->a", W[flat, plan.t2s[j]], flat_t))
 
 
-def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray, j: int,
+def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: RetargetPlan, rest: np.ndarray, j: int,
                        M0: np.ndarray) -> np.ndarray:  # fmt: skip
     """Offset of an ankle whose source has no toe joint (CMU Daz rig): M0 (the mean
     rotation relative to the knee) pitched about the template foot's lateral axis so the
@@ -191,7 +191,7 @@ def _flat_ankle_offset(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarra
     return M0 @ R[int(np.argmax(clearance))]
 
 
-def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+def _offsets(W: np.ndarray, P: np.ndarray, plan: RetargetPlan, rest: np.ndarray) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
     """Constant offset M_j (3, 3) of every mapped template joint (step 3), and for the
     ankles the calibration rotation (source-local) applied to the source foot bone."""
     M: dict[int, np.ndarray] = {}
@@ -230,7 +230,7 @@ def _offsets(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tupl
     return M, calib
 
 
-def _world_rotations(W: np.ndarray, P: np.ndarray, plan: Plan, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _world_rotations(W: np.ndarray, P: np.ndarray, plan: RetargetPlan, rest: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Template world rotations (T, 58, 3, 3) (unmapped joints follow their parent) and
     the source direction (T, B, 3) each plan bone was matched to."""
     M, calib = _offsets(W, P, plan, rest)
@@ -285,7 +285,7 @@ def _local_theta(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return local_from_world(G), G
 
 
-def _foot_heights(P: np.ndarray, plan: Plan) -> dict[str, np.ndarray]:
+def _foot_heights(P: np.ndarray, plan: RetargetPlan) -> dict[str, np.ndarray]:
     """Source foot joint -> (T,) height above the lowest the joint gets in the clip, or its
     mirror twin when that is over _HELD_UP_M lower (a foot held up for the whole clip is
     then not 'on the ground'; CMU legs differ by ~1.7 cm, so small differences are kept)."""
@@ -301,7 +301,7 @@ def _foot_heights(P: np.ndarray, plan: Plan) -> dict[str, np.ndarray]:
     return out
 
 
-def _root_translation(local: np.ndarray, P_src: np.ndarray, plan: Plan, rest: np.ndarray, scale: float,
+def _root_translation(local: np.ndarray, P_src: np.ndarray, plan: RetargetPlan, rest: np.ndarray, scale: float,
                       parents: np.ndarray) -> np.ndarray:  # fmt: skip
     """(T, 3) root translation: scaled ground-plane path, height from foot tracking (step 5)."""
     from mocagen.body.lbs import forward_kinematics

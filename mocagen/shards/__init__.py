@@ -8,10 +8,17 @@ opens dataset directories (h5py is imported when a shard is first opened, so
 
 from __future__ import annotations
 
-from mocagen.shards.reader import Clip, Dataset, ShardMeta, Split, open_dataset, read_shard_meta
+from mocagen.shards.reader import (
+    Clip,
+    Dataset,
+    ShardMeta,
+    SplitReader,
+    open_dataset,
+    read_shard_meta,
+)
 from mocagen.shards.schema import CLIP_FIELDS, FRAME_FIELDS, SCHEMA_VERSION, shard_name
 
 __all__ = [
-    "CLIP_FIELDS", "FRAME_FIELDS", "SCHEMA_VERSION", "Clip", "Dataset", "ShardMeta", "Split", "open_dataset",
+    "CLIP_FIELDS", "FRAME_FIELDS", "SCHEMA_VERSION", "Clip", "Dataset", "ShardMeta", "SplitReader", "open_dataset",
     "read_shard_meta", "shard_name",
 ]  # fmt: skip

@@ -52,7 +52,7 @@ from mocagen.shards.schema import (
     SHARD_SUFFIX,
 )
 
-__all__ = ["Clip", "Dataset", "ShardMeta", "Split", "damaged", "open_dataset", "read_manifest", "read_shard_meta"]
+__all__ = ["Clip", "Dataset", "ShardMeta", "SplitReader", "damaged", "open_dataset", "read_manifest", "read_shard_meta"]
 
 # Chunk cache per open dataset: one chunk of 16 frames of 512x512 IUV is 12 MiB.
 _RDCC_NBYTES = 16 << 20
@@ -95,7 +95,7 @@ class SkeletonNames:
         return tuple(self._described("coco17_names"))
 
 
-class Split(SkeletonNames, Sequence[dict[str, np.ndarray]]):
+class SplitReader(SkeletonNames, Sequence[dict[str, np.ndarray]]):
     """The frames of one split, indexed 0 .. len - 1 across its shards (in shard order).
 
     ``split[i]`` reads one frame as a dict field -> array (per-frame shape of the schema),
@@ -125,7 +125,7 @@ class Split(SkeletonNames, Sequence[dict[str, np.ndarray]]):
         return state
 
     def __repr__(self) -> str:
-        return f"Split({self.name!r}, frames={len(self)}, shards={len(self.shards)}, clips={len(self._clips)})"
+        return f"SplitReader({self.name!r}, frames={len(self)}, shards={len(self.shards)}, clips={len(self._clips)})"
 
     def _described(self, key: str) -> Any:
         if not self.shards:
@@ -277,7 +277,7 @@ class Split(SkeletonNames, Sequence[dict[str, np.ndarray]]):
 
 
 class Dataset(SkeletonNames):
-    """A dataset directory opened for reading. ``dataset["train"]`` is a :class:`Split`."""
+    """A dataset directory opened for reading. ``dataset["train"]`` is a :class:`SplitReader`."""
 
     def __init__(self, root: Path, manifest: dict[str, Any], shards: list[ShardMeta]) -> None:
         self.root = root
@@ -285,14 +285,14 @@ class Dataset(SkeletonNames):
         by_split: dict[str, list[ShardMeta]] = {}
         for s in sorted(shards, key=lambda s: (s.split, s.index, s.path.name)):
             by_split.setdefault(s.split, []).append(s)
-        self._splits = {name: Split(name, metas) for name, metas in by_split.items()}
+        self._splits = {name: SplitReader(name, metas) for name, metas in by_split.items()}
 
     @property
     def splits(self) -> list[str]:
         """Names of the splits that have at least one shard."""
         return sorted(self._splits)
 
-    def __getitem__(self, split: str) -> Split:
+    def __getitem__(self, split: str) -> SplitReader:
         if split not in self._splits:
             raise ShardError(f"{self.root}: split {split!r}: expected one of {self.splits}, found none")
         return self._splits[split]

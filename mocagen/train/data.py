@@ -31,7 +31,7 @@ from mocagen.body.atlas import flip_iuv
 from mocagen.body.template import Template
 from mocagen.errors import MocagenError, first_line, require
 from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
-from mocagen.shards.reader import Split
+from mocagen.shards.reader import SplitReader
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 
@@ -134,7 +134,7 @@ class ShardDataset:
     """``torch.utils.data.Dataset`` over one split: item -> dict of tensors (see ``__getitem__``).
 
     Args:
-        split: a reader Split (``open_dataset(DIR)["train"]``).
+        split: a reader SplitReader (``open_dataset(DIR)["train"]``).
         template: the body template the shards were rendered with (faces and flip tables).
         input_res: side of the network input (IUV resized with nearest neighbour).
         render_res: side of the part masks L_msk compares (the soft renderer's grid).
@@ -143,7 +143,7 @@ class ShardDataset:
         augment: augmentation settings; ``seed`` makes the draws reproducible per index.
     """
 
-    def __init__(self, split: Split, template: Template, input_res: int = 224, render_res: int = 56,
+    def __init__(self, split: SplitReader, template: Template, input_res: int = 224, render_res: int = 56,
                  num_correspondences: int = 256, augment: AugmentConfig | None = None, seed: int = 0) -> None:  # fmt: skip
         self.split = split
         self.faces = np.asarray(template.faces, dtype=np.int64)
@@ -278,7 +278,7 @@ class ShardDataset:
         return self.to_tensors(self.augmented(int(index)))
 
     def __getitems__(self, indices: list[int]) -> list[dict[str, Any]]:
-        """Items of a batch, the shard fields of all of them read at once (``Split.read_many``: one
+        """Items of a batch, the shard fields of all of them read at once (``SplitReader.read_many``: one
         HDF5 read per field and shard). ``torch.utils.data.DataLoader`` calls it with each batch's
         indices; the items equal ``[self[i] for i in indices]``."""
         f = self.split.read_many(indices, self.fields)

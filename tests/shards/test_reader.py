@@ -127,7 +127,7 @@ def test_open_dataset_reads_the_manifest_through_read_manifest(fake_root, tmp_pa
 
 def test_split_and_dataset_read_self_description_the_same_way(fake_root):
     """Shards without the skeleton attributes (the fakes write none): every property of
-    Split and Dataset fails with the same line naming the first shard."""
+    SplitReader and Dataset fails with the same line naming the first shard."""
     ds = open_dataset(fake_root)
     first = ds["test"].shards[0].path
     for name in ("joint_names", "smpl24_index", "lsp14_names", "coco17_names"):
