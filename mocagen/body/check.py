@@ -1,7 +1,8 @@
 """``mocagen template check``: recompute the template's figures and hold them to the
-bounds of the template issue. Figures that need anny (held-out PCA error, population
-statistics) are recomputed on freshly sampled bodies when anny is installed, and read
-from the build record (``meta``) otherwise, which the report says."""
+bounds below (stature, PCA reconstruction error, BMI span, mirror symmetry). Figures
+that need anny (held-out PCA error, population statistics) are recomputed on freshly
+sampled bodies when anny is installed, and read from the build record (``meta``)
+otherwise, which the report says."""
 
 from __future__ import annotations
 

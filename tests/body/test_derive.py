@@ -1,4 +1,4 @@
-"""The derived template against anny itself and against the template issue's bounds."""
+"""The derived template against anny itself and against the bounds of mocagen.body.check."""
 
 import numpy as np
 import pytest

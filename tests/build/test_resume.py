@@ -120,7 +120,7 @@ def _finish(out: Path) -> None:
 
 
 def _kill_after(out: Path, published: int) -> int:
-    """Start a build and kill -9 it (driver and workers: its whole session) once
+    """Start a build and kill -9 it (driver and workers: its whole process group) once
     ``published`` shards exist under their final names; returns how many there were."""
     shards = out / "shards"
     proc = _smoke(out, start_new_session=True)

@@ -20,7 +20,7 @@ def small_bvh() -> str:
 
 @pytest.fixture(scope="session")
 def fbx_clip(shared_motion):
-    """fbx_clip(name) -> SourceClip of shared_motion/name, read once per session, with
+    """fbx_clip(name) -> SourceClip of shared_motion/name, read once per test run, with
     ufbx's evaluate_scene world matrices of every 4th frame and the last one in
     meta["ufbx_world"]."""
     from mocagen.motion.fbx import load_fbx

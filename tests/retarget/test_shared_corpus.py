@@ -1,4 +1,4 @@
-"""Every shared motion file retargets within the issue's bounds (README 'Check table')."""
+"""Every shared motion file retargets within mocagen.retarget.check.BOUNDS."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fixtures of the shard tests: one GL smoke build per session (skipped without GL)."""
+"""Fixtures of the shard tests: one GL smoke build per test run (skipped without GL)."""
 
 from __future__ import annotations
 
