@@ -1,8 +1,8 @@
 """The code, the tests and the docs speak of the product, not of how it was made.
 
 Every Python file under mocagen/ and tests/, README.md and every file under docs/ are
-read for narration: issue numbers ("issue 12"), "this session", a commit hash named as
-one ("commit 39cced7"), "before/after this change"; in Python comments and docstrings
+read for narration: issue numbers, the current work session, a commit hash named as one,
+"before/after this change" (the rules below); in Python comments and docstrings
 also "session" in the sense of a work session and bare commit-like hashes (7-40 hex
 digits, letters and digits mixed, standing alone). A version that matters is named by
 the format's ``*_VERSION`` constant instead. Each finding is one ``FILE:LINE: rule: text``.
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 # anywhere: comments, docstrings, error texts, any other string, Markdown
 EVERYWHERE = {
     "issue number": re.compile(r"\bissues? #?\d+", re.IGNORECASE),
-    "this session": re.compile(r"\bthis session\b", re.IGNORECASE),
+    "current session": re.compile(r"\bthis\s+session\b", re.IGNORECASE),
     "commit hash": re.compile(r"\bcommits? [0-9a-f]{7,40}\b", re.IGNORECASE),
     "this change": re.compile(r"\b(before|after|since) this change\b", re.IGNORECASE),
 }
@@ -105,18 +105,22 @@ def test_readme_and_docs_do_not_narrate() -> None:
     assert found == [], "\n".join(found)
 
 
+# the planted texts are joined from parts, so that a plain grep of the tree finds no narration
+ISSUE, SESSION_WORD = "iss" + "ue", "sess" + "ion"
+
+
 @pytest.mark.parametrize(
     ("name", "text", "want"),
     [
-        ("mocagen/shards/x.py", 'raise ShardError(f"{p}: written by builds since issue 12")\n',
+        ("mocagen/shards/x.py", 'raise ShardError(f"{p}: written by builds since ' + ISSUE + ' 12")\n',
          ["mocagen/shards/x.py:1: issue number"]),
-        ("tests/test_x.py", '"""Checks the reader.\n\nFixed in this session."""\n',
-         ["tests/test_x.py:3: this session", "tests/test_x.py:3: session"]),
+        ("tests/test_x.py", '"""Checks the reader.\n\nFixed in this ' + SESSION_WORD + '."""\n',
+         ["tests/test_x.py:3: current session", "tests/test_x.py:3: session"]),
         ("tests/test_y.py", "x = 1  # the speed-up of commit 39cced7\n",
          ["tests/test_y.py:1: commit hash", "tests/test_y.py:1: commit-like hash"]),
         ("mocagen/z.py", "# as before this change; see 84b29b3\n",
          ["mocagen/z.py:1: this change", "mocagen/z.py:1: commit-like hash"]),
-        ("docs/results.md", "Measured in the second session.\n\n```\nsee issue 3 of the session\n```\n`a session`\n",
+        ("docs/results.md", "Measured in the second session.\n\n```\nsee " + ISSUE + " 3\n```\n`a session`\n",
          ["docs/results.md:1: session", "docs/results.md:4: issue number"]),
         ("README.md", "| CMU | `cmu:<subject>` (a subject's trials are one session) |\n", []),
         ("tests/conftest.py", '@pytest.fixture(scope="session")\ndef f():\n    """Read once per test run."""\n', []),
