@@ -4,8 +4,9 @@ Every ``import mocagen.x`` / ``from mocagen.x import y`` (also the lazy ones ins
 functions, and ``import_module("mocagen.x")`` / ``require("mocagen.x")`` calls with a
 literal name) is parsed with ``ast`` and must be allowed by ``ALLOWED``: a stage imports
 geometry/, the base modules (errors, files, the package root) and the stages whose output
-it consumes; only cli/ and bench/ import pipeline/ or cli/; train/ is a leaf only cli/ and
-bench/ import. No module imports a ``_private`` name (or module) of another package.
+it consumes; only cli/ imports cli/, only cli/ and bench/ import pipeline/ and train/ (a
+leaf); report/ (what commands print) sits below both. No module imports a ``_private`` name
+(or module) of another package.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1] / "mocagen"
 
 BASE = "base"  # mocagen/__init__.py, errors.py, files.py: below every stage
-TOP = {"cli", "bench"}  # entry points: may import any stage
+TOP = {"cli"}  # the entry point: may import any stage
 # stage -> the stages it may import (besides itself and BASE)
 ALLOWED: dict[str, set[str]] = {
     BASE: set(),
@@ -29,10 +30,13 @@ ALLOWED: dict[str, set[str]] = {
     "sampling": {"geometry", "body"},
     "shards": {"geometry", "body"},
     "recipe": {"geometry", "motion", "retarget", "sampling", "shards"},
-    "render": {"geometry", "body", "sampling", "shards", "recipe"},
+    "render": {"geometry", "body", "shards"},  # takes a camera and frames, samples nothing
     "qa": {"geometry", "body", "motion", "render", "shards"},
     "train": {"geometry", "body", "shards", "recipe"},
     "pipeline": {"geometry", "motion", "retarget", "body", "sampling", "render", "shards", "recipe"},
+    "report": {"shards"},  # --json output and the dataset summary, for cli/ and bench/
+    # benchmarks call the stages they measure as a user would, and print through report/
+    "bench": {"geometry", "motion", "body", "render", "shards", "recipe", "pipeline", "train", "report"},
 }
 
 
@@ -100,10 +104,34 @@ def test_mocagen_follows_the_stage_order() -> None:
 def test_the_rules_of_style_md() -> None:
     never_import = {"pipeline", "cli", "bench", "train"}
     for stage, allowed in ALLOWED.items():
-        assert not allowed & never_import, stage
+        if stage != "bench":
+            assert not allowed & never_import, stage
+    assert "cli" not in ALLOWED["bench"] and TOP == {"cli"}  # bench is checked like any other package
     assert ALLOWED["geometry"] == set()
     assert not ALLOWED["motion"] & {"body", "retarget", "sampling", "render", "shards", "recipe", "qa"}
     assert "sampling" not in ALLOWED["qa"] and "qa" not in ALLOWED["pipeline"]
+    assert not ALLOWED["render"] & {"recipe", "sampling"}  # the renderer is handed a camera and frames
+
+
+def class_homes(root: Path = ROOT) -> dict[str, list[str]]:
+    """Class name -> the modules defining a class of that name at top level."""
+    homes: dict[str, list[str]] = {}
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.parse(path.read_text(), str(path)).body:
+            if isinstance(node, ast.ClassDef):
+                homes.setdefault(node.name, []).append(module_name(path, root))
+    return homes
+
+
+def test_one_class_per_name() -> None:
+    twice = {name: where for name, where in class_homes().items() if len(where) > 1}
+    assert twice == {}, twice
+    assert {"BuildPlan", "RetargetPlan", "SplitSpec", "SplitReader"} <= set(class_homes())
+
+
+def test_class_names_checker_sees_a_second_class(tmp_path: Path) -> None:
+    root = _plant(tmp_path, {"pipeline/plan.py": "class Plan:\n    pass\n", "retarget/plan.py": "class Plan: ...\n"})
+    assert class_homes(root)["Plan"] == ["mocagen.pipeline.plan", "mocagen.retarget.plan"]
 
 
 def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
@@ -125,16 +153,24 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
          ["mocagen/motion/bvh.py:4: motion imports mocagen.body; motion may import ['geometry']"]),
         ({"render/frames.py": "from ..pipeline.clips import read_clip_npz\n"},
          ["mocagen/render/frames.py:1: render imports mocagen.pipeline.clips; render may import "
-          "['body', 'geometry', 'recipe', 'sampling', 'shards']"]),
+          "['body', 'geometry', 'shards']"]),
+        ({"render/frames.py": "def f():\n    from mocagen.sampling.camera import sample_camera\n"},
+         ["mocagen/render/frames.py:2: render imports mocagen.sampling.camera; render may import "
+          "['body', 'geometry', 'shards']"]),
         ({"shards/reader.py": "import mocagen.train.data\n"},
          ["mocagen/shards/reader.py:1: shards imports mocagen.train.data; shards may import ['body', 'geometry']"]),
-        ({"recipe/load.py": "import importlib\nm = importlib.import_module('mocagen.cli.jsonout')\n"},
-         ["mocagen/recipe/load.py:2: recipe imports mocagen.cli.jsonout; recipe may import "
+        ({"recipe/load.py": "import importlib\nm = importlib.import_module('mocagen.report.jsonout')\n"},
+         ["mocagen/recipe/load.py:2: recipe imports mocagen.report.jsonout; recipe may import "
           "['geometry', 'motion', 'retarget', 'sampling', 'shards']"]),
         ({"sampling/identities.py": "from mocagen.body.derive import _aligned, build_template\n"},
          ["mocagen/sampling/identities.py:1: sampling imports private _aligned of mocagen.body.derive"]),
         ({"cli/fbx.py": "from mocagen.motion import _ufbx_child\n"},
          ["mocagen/cli/fbx.py:1: cli imports private _ufbx_child of mocagen.motion"]),
+        ({"bench/build.py": "def f():\n    from mocagen.cli.inspect import inspect_cmd\n"},
+         ["mocagen/bench/build.py:2: bench imports mocagen.cli.inspect; bench may import "
+          "['body', 'geometry', 'motion', 'pipeline', 'recipe', 'render', 'report', 'shards', 'train']"]),
+        ({"report/summary.py": "from mocagen.pipeline.build import build\n"},
+         ["mocagen/report/summary.py:1: report imports mocagen.pipeline.build; report may import ['shards']"]),
         ({"extras/x.py": "from mocagen.geometry import rotations\n"},
          ["mocagen/extras/x.py:1: extras imports mocagen.geometry (unknown stage extras)"]),
     ],
@@ -148,7 +184,8 @@ def test_checker_accepts_allowed_imports(tmp_path: Path) -> None:
         "motion/bvh.py": "from mocagen.geometry.rotations import euler_to_matrix\nfrom mocagen.errors import X\n",
         "render/frames.py": "from .groundtruth import joint_visibility\nfrom ._private import y\n",
         "cli/build.py": "from mocagen.pipeline import build\nfrom mocagen.cli.train import _overrides\n",
-        "pipeline/jobs.py": "from mocagen.render.frames import prepare_clip\n",
+        "pipeline/shard_job.py": "from mocagen.render.frames import prepare_clip\n",
         "__main__.py": "from mocagen.cli import main\n",
+        "bench/build.py": "from mocagen.pipeline import build\nfrom mocagen.report.summary import dataset_summary\n",
     })  # fmt: skip
     assert layout_violations(root) == []

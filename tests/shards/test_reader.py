@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import pickle
+import shutil
 import sys
 from pathlib import Path
 
@@ -59,9 +60,27 @@ def test_random_access_matches_clip_reads(fake_root):
     assert set(sub) == {"pose", "index"}
 
 
-def test_schema_version_mismatch_names_both(fake_root, tmp_path):
-    import shutil
+def test_stored_bytes_sum_every_shards_field(fake_root, tmp_path):
+    ds = open_dataset(fake_root)
+    stored = ds.stored_bytes()
+    want: dict[str, int] = {}
+    for path in sorted((fake_root / "shards").glob("*.h5")):
+        with h5py.File(path, "r") as f:
+            for name, d in f.items():
+                if isinstance(d, h5py.Dataset):
+                    want[name] = want.get(name, 0) + d.id.get_storage_size()
+    assert stored == want and {"iuv", "pose", "joints2d"} <= set(stored)
+    assert 0 < sum(stored.values()) < sum(p.stat().st_size for p in (fake_root / "shards").glob("*.h5"))
+    ds.close()
+    copy = tmp_path / "copy"
+    shutil.copytree(fake_root, copy)
+    opened = open_dataset(copy)
+    (copy / "shards" / "train-00001.h5").write_bytes(b"not hdf5")  # replaced after it was opened
+    with pytest.raises(ShardError, match=r"train-00001\.h5: HDF5 header: expected intact data.*repair: "):
+        opened.stored_bytes()
 
+
+def test_schema_version_mismatch_names_both(fake_root, tmp_path):
     root = tmp_path / "old"
     shutil.copytree(fake_root, root)
     with h5py.File(root / "shards" / "test-00000.h5", "r+") as fh:
@@ -75,8 +94,6 @@ def test_schema_version_mismatch_names_both(fake_root, tmp_path):
 def test_missing_manifest_and_missing_shard(fake_root, tmp_path):
     with pytest.raises(ShardError, match="manifest"):
         open_dataset(tmp_path)
-    import shutil
-
     root = tmp_path / "partial"
     shutil.copytree(fake_root, root)
     (root / "shards" / "train-00001.h5").unlink()
@@ -84,6 +101,44 @@ def test_missing_manifest_and_missing_shard(fake_root, tmp_path):
         open_dataset(root)
     m = json.loads((root / "manifest.json").read_text())
     assert len(m["shards"]) == 3
+
+
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda m: m.pop("format"), "format: expected 'mocagen-dataset', found None; repair: "),
+    (lambda m: m.update(shards={"train-00000.h5": {}}), "shards: expected a list of shard entries with a 'name'"),
+    (lambda m: m.update(schema_version=99), "schema_version 99, this mocagen reads schema_version 1; rebuild the "
+                                            "dataset with this mocagen or read it with the version that wrote it"),
+])
+def test_open_dataset_reads_the_manifest_through_read_manifest(fake_root, tmp_path, edit, words):
+    from mocagen.shards.reader import read_manifest
+
+    root = tmp_path / "ds"
+    shutil.copytree(fake_root, root)
+    m = json.loads((root / "manifest.json").read_text())
+    edit(m)
+    (root / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ShardError) as opened:
+        open_dataset(root)
+    with pytest.raises(ShardError) as read:
+        read_manifest(root)
+    assert str(opened.value) == str(read.value) and str(opened.value).startswith(f"{root / 'manifest.json'}: ")
+    assert words in str(opened.value)
+
+
+def test_split_and_dataset_read_self_description_the_same_way(fake_root):
+    """Shards without the skeleton attributes (the fakes write none): every property of
+    SplitReader and Dataset fails with the same line naming the first shard."""
+    ds = open_dataset(fake_root)
+    first = ds["test"].shards[0].path
+    for name in ("joint_names", "smpl24_index", "lsp14_names", "coco17_names"):
+        errors = []
+        for owner in (ds, ds["test"]):
+            with pytest.raises(ShardError) as err:
+                getattr(owner, name)
+            errors.append(str(err.value))
+        assert errors[0] == errors[1] == (
+            f"{first}: attribute {name!r}: expected it (joint names and GL strings are written by every build of this "
+            "mocagen), found none; rebuild the dataset with this mocagen or read it with the version that wrote it")
 
 
 def _worker_sum(args):
