@@ -5,10 +5,13 @@ step checkpoint of a run (the learning curve); table + JSON (extra ``train``).
     mocagen evaluate --baseline mean DATASET [--config CONFIG.yaml] [--set data.input_res=112]
     mocagen evaluate --baseline mean RUN/ [DATASET]          # the run's own data settings
     mocagen evaluate RUN/ --curve [DATASET] [--max-frames 512] [--baseline mean]
+    mocagen evaluate RUN/ckpt-last.pt --corrupt densepose [--corrupt-seed 0]
+    mocagen evaluate --corruption-stats DATASET --real demo_im_IUV.png [--set augment.densepose_params.KEY=V]
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -34,19 +37,36 @@ from mocagen.files import write_atomic
 @click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False), default=None,
               help="--baseline on a dataset directory: the training config whose data settings to use.")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="--baseline: override a config key.")
+@click.option("--corrupt", type=click.Choice(["densepose"]), default=None,
+              help="A checkpoint on test frames corrupted like DensePose output (docs/predict.md); "
+                   "default JSON metrics-SPLIT-densepose.json.")  # fmt: skip
+@click.option("--corrupt-seed", type=int, default=0, show_default=True,
+              help="--corrupt, --corruption-stats: seed of the corruption (with the frame index).")
+@click.option("--corruption-stats", is_flag=True, help="TARGET is a dataset: statistics of real DensePose "
+              "output (--real), of the split's frames and of the same frames corrupted (docs/predict.md).")  # fmt: skip
+@click.option("--real", "real_path", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="--corruption-stats: a DensePose IUV PNG (its *_INDS.png beside it separates people).")
+@click.option("--min-pixels", type=click.IntRange(min=1), default=2000, show_default=True,
+              help="--corruption-stats: people of the real PNG with at least this many pixels.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
               help="Write the metrics here (default: metrics-SPLIT.json next to the checkpoint, "
                    "metrics-mean-SPLIT.json in a run directory).")  # fmt: skip
 def evaluate(target: str, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
-             baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...],
+             baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...], corrupt: str | None,
+             corrupt_seed: int, corruption_stats: bool, real_path: str | None, min_pixels: int,
              json_path: str | None) -> None:  # fmt: skip
     """MPJPE (all, per joint group), PA-MPJPE, MPVPE (mm), rotation errors (deg), beta errors,
     MSE(theta, beta), part segmentation and foreground scores (see README, "Evaluation")."""
     from mocagen.train.evaluate import format_table
 
     path = Path(target)
+    if corruption_stats:
+        _corruption_stats(path, real_path, split, max_frames, corrupt_seed, min_pixels, sets, json_path)
+        return
     if (config_path or sets) and not baseline:
         raise click.UsageError("--config and --set apply to --baseline mean only (a checkpoint carries its config)")
+    if corrupt and (baseline or curve):
+        raise click.UsageError("--corrupt applies to a checkpoint (the mean pose does not read the frames)")
     if curve:
         _curve(path, dataset, split, batch_size, max_frames, baseline is not None, json_path)
         return
@@ -60,9 +80,13 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
                                    "its ckpt-STEP.pt files, or --baseline mean")  # fmt: skip
         from mocagen.train.evaluate import evaluate as run
 
-        res = run(path, dataset, split, batch_size, max_frames)
+        res = run(path, dataset, split, batch_size, max_frames, corrupt, corrupt_seed)
         name = path.parent.name or "run"
-        out = Path(json_path) if json_path else path.with_name(f"metrics-{split}.json")
+        suffix = f"-{corrupt}" if corrupt else ""
+        out = Path(json_path) if json_path else path.with_name(f"metrics-{split}{suffix}.json")
+        if corrupt:
+            name = f"{name} ({corrupt}-corrupted)"
+            click.echo(f"frames: {res['frames']} of split {split}, corrupted by the {corrupt} model, seed {corrupt_seed}")
     click.echo(format_table({name: res}))
     if out is not None:
         write_atomic(out, json.dumps(res, indent=1))
@@ -115,3 +139,50 @@ def _curve(path: Path, dataset: str | None, split: str, batch_size: int | None, 
     click.echo(format_table(table))
     for f in res["files"]:
         click.echo(f"wrote: {f}")
+
+
+def _corruption_stats(path: Path, real_path: str | None, split: str, max_frames: int | None, seed: int,
+                      min_pixels: int, sets: tuple[str, ...], json_path: str | None) -> None:  # fmt: skip
+    """The calibration table of the DensePose-like corruption (docs/predict.md)."""
+    import numpy as np
+
+    from mocagen.qa import iuv_stats
+    from mocagen.sampling.camera import person_px_default
+    from mocagen.shards.reader import open_dataset
+    from mocagen.train.config import load_config
+    from mocagen.train.corrupt import corrupt_iuv
+    from mocagen.train.densepose_io import crop_person, read_iuv_people, select_people
+    from mocagen.train.evaluate import sample_indices
+
+    if real_path is None:
+        raise click.UsageError("--corruption-stats needs --real PNG (a DensePose IUV image)")
+    overrides = _overrides(sets)
+    bad = [k for k in overrides if not k.startswith("augment.densepose_params.")]
+    if bad:
+        raise click.UsageError(f"--corruption-stats: --set takes augment.densepose_params.KEY=VALUE, found {bad[0]!r}")
+    params = load_config(None, overrides).augment.densepose_params
+    frames = open_dataset(path)[split]
+    size = int(frames.image_size[1])
+    person_px = float(np.mean(person_px_default(size)))
+    people = select_people(read_iuv_people(real_path), min_pixels=min_pixels)
+    if not people:
+        raise click.UsageError(f"{real_path}: no person with at least {min_pixels} pixels (--min-pixels)")
+    real = [crop_person(q.iuv, size, person_px)[0] for q in people]
+    idx = sample_indices(len(frames), 256 if max_frames is None else max_frames)
+    clean = [frames.read(int(i), ["iuv"])["iuv"] for i in idx]
+    corrupted = [corrupt_iuv(f, np.random.default_rng([seed, int(i)]), params) for f, i in zip(clean, idx, strict=True)]
+    sets_ = {"real": iuv_stats.measure_set(real), "clean": iuv_stats.measure_set(clean),
+             "corrupted": iuv_stats.measure_set(corrupted)}  # fmt: skip
+    table = iuv_stats.compare(sets_)
+    click.echo(f"real: {len(real)} people of {real_path} (>= {min_pixels} px) cropped to {size} px, person "
+               f"{person_px:.0f} px; clean, corrupted: {len(idx)} frames of {path} split {split}, seed {seed}")  # fmt: skip
+    click.echo(iuv_stats.format_table(table))
+    areas = {n: dict(zip(iuv_stats.AREA_GROUPS, (round(float(v), 4) for v in s["area_share"]), strict=True))
+             for n, s in sets_.items()}  # fmt: skip
+    click.echo("area shares: " + "; ".join(f"{n} " + ", ".join(f"{g} {v:.3f}" for g, v in a.items()) for n, a in areas.items()))
+    if json_path:
+        doc = {"real": str(real_path), "people": len(real), "dataset": str(path), "split": split,
+               "frames": idx.tolist(), "seed": seed, "size": size, "person_px": person_px,
+               "params": dataclasses.asdict(params), "table": table, "area_share": areas}  # fmt: skip
+        write_atomic(Path(json_path), json.dumps(doc, indent=1))
+        click.echo(f"statistics: {json_path}")

@@ -6,8 +6,9 @@ by side (``mocagen evaluate --corruption-stats``, docs/predict.md). Per person c
 
 * roughness: per part of at least ROUGH_MIN_PX pixels, the perimeter of its mask over the
   perimeter of the mask smoothed (Gaussian, ROUGH_SIGMA_PX, thresholded at 0.5); contours
-  traced with every pixel step (a diagonal step counts sqrt 2), so a staircase border of
-  2-pixel blocks measures ~1.4 x a 1-pixel one; 1.0 is as smooth as the smoothed mask;
+  traced through every border pixel (a diagonal step counts sqrt 2): 1.0 is as smooth as the
+  smoothed mask; a diamond whose borders step in 1-pixel stairs measures 1.02, in 3-pixel
+  blocks 1.28, in 6-pixel blocks 1.12 (the smoothing no longer rounds those off);
 * area shares: each body region's share of the person's pixels (AREA_GROUPS: torso, head,
   upper and lower arms, hands, upper and lower legs, feet; front and back, left and right
   together, so the figure does not depend on which way people face);
@@ -180,8 +181,8 @@ def measure_set(iuvs: list[np.ndarray] | np.ndarray) -> dict[str, Any]:
 ROWS = (
     ("roughness", "border roughness (perimeter / smoothed perimeter, median part)", "{:.3f}"),
     ("area_l1", "area shares of 8 body regions: L1 distance to the real ones", "{:.3f}"),
-    ("uv_hf_u", "U high-frequency energy (mean |Laplacian|, 0..255)", "{:.2f}"),
-    ("uv_hf_v", "V high-frequency energy (mean |Laplacian|, 0..255)", "{:.2f}"),
+    ("uv_hf_u", "U high-frequency energy (mean abs Laplacian, 0..255)", "{:.2f}"),
+    ("uv_hf_v", "V high-frequency energy (mean abs Laplacian, 0..255)", "{:.2f}"),
     ("missing_small", "small parts missing (hands, feet, head halves)", "{:.3f}"),
     ("stray_share", "stray pixels (outside their part's largest component)", "{:.4f}"),
     ("lr_cross", "left/right crossings of upper-lower limb contacts", "{:.3f}"),
@@ -210,10 +211,15 @@ def closer(table: dict[str, dict[str, float]], key: str, ref: str = "real", clea
 
 
 def format_table(table: dict[str, dict[str, float]]) -> str:
-    """A Markdown table: one row per statistic, one column per set."""
+    """A Markdown table: one row per statistic, one column per set, and with sets real, clean
+    and corrupted a last column saying whether the corrupted figure is the closer to real."""
     names = list(table)
-    lines = ["| statistic | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
-    lines.append("| person crops | " + " | ".join(f"{table[n]['people']:.0f}" for n in names) + " |")
+    judge = {"real", "clean", "corrupted"} <= set(names)
+    extra = " closer to real |" if judge else ""
+    lines = ["| statistic | " + " | ".join(names) + " |" + extra, "|---|" + "---:|" * len(names) + ("---|" if judge else "")]
+    lines.append("| person crops | " + " | ".join(f"{table[n]['people']:.0f}" for n in names) + " |" + (" |" if judge else ""))
     for key, label, fmt in ROWS:
-        lines.append(f"| {label} | " + " | ".join(fmt.format(table[n][key]) for n in names) + " |")
+        cells = " | ".join(fmt.format(table[n][key]) for n in names)
+        verdict = f" {'yes' if closer(table, key) else 'no'} |" if judge else ""
+        lines.append(f"| {label} | {cells} |{verdict}")
     return "\n".join(lines)

@@ -12,6 +12,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from mocagen.errors import RecipeError
 from mocagen.recipe.load import dataclass_from_mapping, read_yaml_mapping
 from mocagen.train.data import AugmentConfig
 from mocagen.train.losses import LossWeights
@@ -132,4 +133,8 @@ def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str,
         for h in heads:
             node = node.setdefault(h, {})
         node[last] = value
-    return dataclass_from_mapping(TrainConfig, raw, source)
+    cfg: TrainConfig = dataclass_from_mapping(TrainConfig, raw, source)
+    bad = cfg.augment.check()
+    if bad is not None:
+        raise RecipeError(f"{source}: {bad}")
+    return cfg

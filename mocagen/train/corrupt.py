@@ -14,19 +14,20 @@ grid. :func:`corrupt_iuv` follows the same path, each stage with its parameters
 3. sampling onto the grid, optionally through a smooth random displacement field of
    ``jitter_px`` cells correlated over ``jitter_cell`` cells (wavy borders);
 4. label errors on the grid: a whole arm or leg swapped left/right (``lr_swap_prob``); each
-   hand, foot and head half dropped (``drop_prob``; a dropped head half becomes the other
-   half half of the time); blobs covering about ``swap_share`` of the person relabelled to
-   the front/back or left/right partner part (``swap_prob``, islands); each part growing by
+   hand and foot dropped with ``drop_prob``, and with ``drop_prob`` one head half (it becomes
+   the other half or background, even odds); blobs covering about ``swap_share`` of the person relabelled to
+   the left/right partner part (for a share ``swap_lr_share`` of the parts, drawn per frame)
+   or the front/back one, whichever exists (``swap_prob``, islands); each part growing by
    1..``encroach_px`` cells over its neighbours with ``encroach_prob`` (per-part border
    jitter; it brings its U, V); holes (``hole_prob``, up to ``hole_count`` ellipses of about
    ``hole_px`` cells);
-5. U, V blurred within parts by ``uv_sigma`` cells and given Gaussian noise ``uv_noise``
-   (0..255 scale) on the grid;
-6. upsampling: part scores are the one-hot grid blurred by ``score_sigma`` cells, interpolated
-   bilinearly, argmax; U, V bilinear within the pixel's part; through the person's size in
-   the photograph, drawn log-uniformly from ``native_px``, then resized to the frame with
-   nearest neighbour as ``mocagen predict`` crops;
-7. per-pixel U, V noise (``uv_pixel_noise``) and quantisation to ``uv_levels`` levels.
+5. upsampling as DensePose does: each part's score map (its one-hot cells blurred by
+   ``score_sigma`` cells) and U, V maps (averaged within the part over ``uv_sigma`` cells,
+   plus Gaussian noise ``uv_noise``, 0..255 scale, per map cell) interpolated bilinearly; a
+   pixel takes the part of largest score and that part's U, V. The box is rendered at the
+   person's size in the photograph (longer side drawn log-uniformly from ``native_px``) and
+   resized to the frame with nearest neighbour, as ``mocagen predict`` crops a person;
+6. per-pixel U, V noise (``uv_pixel_noise``) and quantisation to ``uv_levels`` levels.
 
 ``box_px`` = 0 keeps the frame's own pixels (no grid). Every stage draws from its own
 generator, seeded from ``rng`` in a fixed order, so switching one stage off leaves the
@@ -88,6 +89,7 @@ class CorruptionParams:
     drop_prob: float = 0.15
     swap_prob: float = 0.5
     swap_share: float = 0.03
+    swap_lr_share: float = 0.5
     swap_cell: float = 16.0
     encroach_prob: float = 0.2
     encroach_px: int = 2
@@ -194,35 +196,23 @@ def _label_errors(lab: np.ndarray, uv: np.ndarray, rngs: dict[str, np.random.Gen
     if r.random() < p.lr_swap_prob:
         parts = LIMB_PARTS[int(r.integers(len(LIMB_PARTS)))]
         table[parts] = LEFT_RIGHT[parts]
-    for part in HANDS_FEET + HEAD_HALVES:
+    for part in HANDS_FEET:
         if r.random() < p.drop_prob:
-            table[part] = LEFT_RIGHT[part] if part in HEAD_HALVES and r.random() < 0.5 else 0
+            table[part] = 0
+    if r.random() < p.drop_prob:  # one head half goes: into the other half, or into the background
+        half = HEAD_HALVES[int(r.integers(2))]
+        table[half] = LEFT_RIGHT[half] if r.random() < 0.5 else 0
     lab = table[lab]
     fg = lab > 0
     r = rngs["swap"]
     if r.random() < p.swap_prob:
-        share = r.uniform(0.0, 2.0 * p.swap_share)
-        partner = np.where(r.random(NUM_LABELS) < 0.5, FRONT_BACK, LEFT_RIGHT)
+        share = r.uniform(0.5, 1.5) * p.swap_share
+        pick = np.where(r.random(NUM_LABELS) < p.swap_lr_share, LEFT_RIGHT, FRONT_BACK)
+        other = np.where(pick == LEFT_RIGHT, FRONT_BACK, LEFT_RIGHT)
+        partner = np.where(pick == np.arange(NUM_LABELS), other, pick)  # the torso has no left/right partner
         blob = _blobs(r, lab.shape, share, p.swap_cell) & fg
         lab = np.where(blob, partner[lab], lab)
-    r = rngs["encroach"]
-    if p.encroach_prob > 0 and p.encroach_px > 0:
-        present = [int(q) for q in np.unique(lab) if q > 0]
-        grow = [q for q in r.permutation(present) if r.random() < p.encroach_prob]
-        for q in grow:  # a part grows by a disc of 1..encroach_px cells over the parts around it
-            rad = int(r.integers(1, p.encroach_px + 1))
-            k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rad + 1, 2 * rad + 1))
-            mine = lab == q
-            taken = (cv2.dilate(mine.astype(np.uint8), k) > 0) & (lab > 0) & ~mine
-            if taken.any():  # U, V of the taken cells: those of the part's nearest cell
-                _, near = cv2.distanceTransformWithLabels((~mine).astype(np.uint8), cv2.DIST_L2, 3,
-                                                          labelType=cv2.DIST_LABEL_PIXEL)  # fmt: skip
-                ys, xs = np.nonzero(mine)
-                src = np.zeros(int(near.max()) + 1, np.intp)
-                src[near[ys, xs]] = np.arange(len(ys))
-                k_src = src[near[taken]]
-                uv[taken] = uv[ys[k_src], xs[k_src]]
-                lab = np.where(taken, q, lab)
+    lab = _encroach(lab, uv, rngs["encroach"], p)
     r = rngs["holes"]
     if r.random() < p.hole_prob and p.hole_px > 0:
         mask = np.zeros(lab.shape, np.uint8)
@@ -232,6 +222,32 @@ def _label_errors(lab: np.ndarray, uv: np.ndarray, rngs: dict[str, np.random.Gen
             axes = tuple(max(1, int(round(v))) for v in r.uniform(0.5, 1.5, 2) * p.hole_px)
             cv2.ellipse(mask, (int(xs[at]), int(ys[at])), axes, float(r.uniform(0, 180)), 0, 360, 1, -1)
         lab = np.where(mask > 0, 0, lab)
+    return lab
+
+
+def _encroach(lab: np.ndarray, uv: np.ndarray, r: np.random.Generator, p: CorruptionParams) -> np.ndarray:
+    """Each part, with ``encroach_prob``, grows by a disc of 1..``encroach_px`` cells over the
+    parts around it (not over the background), with the U, V of its nearest cell."""
+    if p.encroach_prob <= 0 or p.encroach_px <= 0:
+        return lab
+    present = [int(q) for q in np.unique(lab) if q > 0]
+    for q in [q for q in r.permutation(present) if r.random() < p.encroach_prob]:
+        rad = int(r.integers(1, p.encroach_px + 1))
+        disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * rad + 1, 2 * rad + 1))
+        mine = lab == q
+        taken = (cv2.dilate(mine.astype(np.uint8), disc) > 0) & (lab > 0) & ~mine
+        if not taken.any():
+            continue
+        # every cell of the part is its own zero of the distance transform: the label of a
+        # taken cell names the part cell nearest to it
+        _, near = cv2.distanceTransformWithLabels((~mine).astype(np.uint8), cv2.DIST_L2, 3,
+                                                  labelType=cv2.DIST_LABEL_PIXEL)  # fmt: skip
+        ys, xs = np.nonzero(mine)
+        src = np.zeros(int(near.max()) + 1, np.intp)
+        src[near[ys, xs]] = np.arange(len(ys))
+        k = src[near[taken]]
+        uv[taken] = uv[ys[k], xs[k]]
+        lab = np.where(taken, q, lab)
     return lab
 
 
@@ -259,6 +275,8 @@ def corrupt_iuv(iuv: np.ndarray, rng: np.random.Generator, params: CorruptionPar
     r = rngs["box"]
     trunc = (int(r.integers(4)), float(r.uniform(0.05, p.truncate_max))) if r.random() < p.truncate_prob else None
     box = _box(fg, p.box_margin, trunc)  # the detector's box: from the person alone
+    if not p.box_px:  # no grid: whole pixels, so the box's pixels are the frame's
+        box = np.concatenate([np.floor(box[:2]), np.ceil(box[2:])])
     if rngs["second"].random() < p.second_prob:
         iuv = _second_person(iuv, rngs["second"], other)
     nx = p.box_px or max(1, int(round(box[2] - box[0])))

@@ -16,12 +16,19 @@ Augmentations (all applied consistently to the image and every target):
   beta through :func:`shape_flip_signs` (each principal component of a mirror-symmetric
   shape space is either symmetric, kept, or antisymmetric, negated; the real template has
   both kinds);
-* a random blacked-out rectangle (occlusion); correspondences under it are dropped.
+* a random blacked-out rectangle (occlusion); correspondences under it are dropped;
+* DensePose-like corruption of the IUV input (``augment.densepose``, :mod:`mocagen.train.corrupt`),
+  last, on the image alone: the targets, the part masks L_msk compares (``gt_parts``) and the
+  dense correspondences stay those of the clean frame.
+
+A dataset made with ``corrupt`` (``mocagen evaluate --corrupt densepose``) corrupts every frame
+with the given parameters from a generator seeded by ``(corrupt_seed, index)`` alone: the same
+corrupted frames whatever the checkpoint, its seed or the epoch.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -32,6 +39,7 @@ from mocagen.body.template import Template
 from mocagen.errors import MocagenError, first_line, require
 from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import Split
+from mocagen.train.corrupt import CorruptionParams, corrupt_iuv
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 
@@ -51,6 +59,10 @@ class AugmentConfig:
         translate: shift drawn from [-translate, translate] in normalised coordinates (2 = image width).
         occlusion_prob: probability of a blacked-out rectangle.
         occlusion_max: its largest side as a fraction of the image side (smallest 0.1).
+        densepose: DensePose-like corruption of the input: false (off), true (every frame) or
+            the probability that a frame is corrupted.
+        densepose_params: the corruption's parameters (:class:`CorruptionParams`; default the
+            calibrated ones, docs/predict.md).
     """
 
     enabled: bool = True
@@ -59,6 +71,20 @@ class AugmentConfig:
     translate: float = 0.1
     occlusion_prob: float = 0.3
     occlusion_max: float = 0.4
+    densepose: bool | float = False
+    densepose_params: CorruptionParams = field(default_factory=CorruptionParams)
+
+    @property
+    def densepose_prob(self) -> float:
+        """The probability that a frame is corrupted (``densepose`` as a number)."""
+        return float(self.densepose) if not isinstance(self.densepose, bool) else (1.0 if self.densepose else 0.0)
+
+    def check(self) -> str | None:
+        """The first bad value as 'augment.KEY: expected ..., found ...', or None."""
+        p = self.densepose
+        if not isinstance(p, bool) and not (isinstance(p, (int, float)) and 0.0 <= p <= 1.0):
+            return f"augment.densepose: expected true, false or a probability in [0, 1], found {p!r}"
+        return self.densepose_params.check("augment.densepose_params")
 
 
 def flip_pose(theta: np.ndarray, joint_flip: np.ndarray) -> np.ndarray:
@@ -141,10 +167,13 @@ class ShardDataset:
         num_correspondences: dense (face, barycentric) samples per item (0 when the shard
             has no face_id channel).
         augment: augmentation settings; ``seed`` makes the draws reproducible per index.
+        corrupt: when given, every frame's IUV is corrupted with these parameters, drawn from
+            ``np.random.default_rng([corrupt_seed, index])`` (fixed test-time corruption).
     """
 
     def __init__(self, split: Split, template: Template, input_res: int = 224, render_res: int = 56,
-                 num_correspondences: int = 256, augment: AugmentConfig | None = None, seed: int = 0) -> None:  # fmt: skip
+                 num_correspondences: int = 256, augment: AugmentConfig | None = None, seed: int = 0,
+                 corrupt: CorruptionParams | None = None, corrupt_seed: int = 0) -> None:  # fmt: skip
         self.split = split
         self.faces = np.asarray(template.faces, dtype=np.int64)
         self.part_flip = np.asarray(template.part_flip, dtype=np.uint8)
@@ -157,13 +186,14 @@ class ShardDataset:
         self.num_corr = num_correspondences if self.has_dense else 0
         self.augment = augment or AugmentConfig(enabled=False)
         self.seed = seed
+        self.corrupt, self.corrupt_seed = corrupt, int(corrupt_seed)
         self.epoch = 0
 
     def __len__(self) -> int:
         return len(self.split)
 
     def _rng(self, index: int, stream: int) -> np.random.Generator:
-        """Draws of one item: stream 0 picks correspondences, 1 the augmentation."""
+        """Draws of one item: stream 0 picks correspondences, 1 the augmentation, 2 the corruption."""
         return np.random.default_rng([self.seed, self.epoch, index, stream])
 
     @property
@@ -250,7 +280,18 @@ class ShardDataset:
             self.apply_flip(s)
         if cfg.enabled and rng.random() < cfg.occlusion_prob:
             self.apply_occlusion(s, rng)
+        if self.corrupt is not None:
+            self.apply_corruption(s, np.random.default_rng([self.corrupt_seed, index]), self.corrupt)
+        elif cfg.enabled and cfg.densepose_prob > 0:
+            r = self._rng(index, 2)
+            if r.random() < cfg.densepose_prob:
+                self.apply_corruption(s, r, cfg.densepose_params)
         return s
+
+    def apply_corruption(self, s: dict[str, np.ndarray], rng: np.random.Generator, params: CorruptionParams) -> None:
+        """DensePose-like IUV input, in place; ``labels`` keeps the clean part labels (the masks' target)."""
+        s["labels"] = s["iuv"][..., 0]
+        s["iuv"] = corrupt_iuv(s["iuv"], rng, params)
 
     def to_tensors(self, s: dict[str, np.ndarray]) -> dict[str, Any]:
         """Network input and targets; pixel quantities become normalised coordinates."""
@@ -258,7 +299,8 @@ class ShardDataset:
         size = np.array([W, H])
         inside = ((s["joints2d"] >= -0.5) & (s["joints2d"] <= size - 0.5)).all(1)
         out = {
-            "image": network_image(s["iuv"], self.input_res), "gt_parts": part_masks(s["iuv"][..., 0], self.render_res),
+            "image": network_image(s["iuv"], self.input_res),
+            "gt_parts": part_masks(s.get("labels", s["iuv"][..., 0]), self.render_res),
             "rotmat": axis_angle_to_matrix(s["pose"]), "pose": s["pose"], "beta": s["beta"], "cam": s["cam"],
             "joints3d": s["joints3d"], "joints2d": 2.0 * s["joints2d"] / size - 1.0, "vis": s["vis"] * inside,
             "has_smpl": np.ones(()), "has_3d": np.ones(()),

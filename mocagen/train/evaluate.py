@@ -30,6 +30,11 @@ Metrics (means over frames; a frame's value is the mean over its joints or entri
 ``max_frames`` evaluates ``round(linspace(0, n - 1, max_frames))``: frames evenly spread
 over the whole split (in shard order), not its first frames.
 
+``corrupt="densepose"`` evaluates on the split's frames corrupted by the DensePose-like model
+(:mod:`mocagen.train.corrupt`, its default parameters, from ``corrupt_seed`` and the frame index
+alone: the same frames for every checkpoint); the targets and the part labels the segmentation
+scores compare against stay the clean ones. The result names it: ``corrupt`` {model, seed, params}.
+
 The mean-pose baseline (``evaluate_mean``) predicts the regressor's mean parameters for
 every frame: the mean rotation of each joint (identity; the root upright and facing the
 camera), beta = 0, and the ground-truth camera, so that its segmentation scores measure
@@ -38,6 +43,7 @@ its pose and shape alone (the 3-D metrics do not depend on the camera).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -51,6 +57,7 @@ from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig, load_config
+from mocagen.train.corrupt import CorruptionParams
 from mocagen.train.data import worker_errors
 from mocagen.train.losses import posed
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, Regressor
@@ -153,9 +160,17 @@ def config_from_json(text: str, overrides: dict[str, Any] | None = None, source:
     return load_config(None, flat)
 
 
+# test-time corruptions of ``evaluate(corrupt=NAME)``: name -> parameters
+CORRUPTIONS: dict[str, CorruptionParams] = {"densepose": CorruptionParams()}
+
+
 def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", batch_size: int | None = None,
-             max_frames: int | None = None) -> dict[str, Any]:  # fmt: skip
-    """Metrics of checkpoint ``ckpt`` on ``dataset`` (default: the one it was trained on)."""
+             max_frames: int | None = None, corrupt: str | None = None, corrupt_seed: int = 0) -> dict[str, Any]:  # fmt: skip
+    """Metrics of checkpoint ``ckpt`` on ``dataset`` (default: the one it was trained on);
+    ``corrupt``: a name of CORRUPTIONS, the frames corrupted from ``corrupt_seed``."""
+    if corrupt is not None and corrupt not in CORRUPTIONS:
+        raise RecipeError(f"--corrupt: expected one of {', '.join(CORRUPTIONS)}, found {corrupt!r}")
+    params = CORRUPTIONS[corrupt] if corrupt is not None else None
     state = load_checkpoint(ckpt)
     overrides: dict[str, Any] = {}
     if dataset is not None:
@@ -163,12 +178,14 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
     if batch_size is not None:
         overrides["data.batch_size"] = batch_size
     cfg = config_from_json(state["config_json"], overrides, str(ckpt))
-    template, loader, ds, idx = _prepare(cfg, split, max_frames)
+    template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
     p = build_parts(cfg, template, ds.split.image_size[1])
     p.model.load_state_dict(state["model"])
     p.model.eval()
     out = _run(cfg, template, loader, p.body, p.device, lambda b: p.model(b["image"]))
     out.update(_extras(ds, idx), split=split, checkpoint=str(ckpt), step=int(state["step"]))
+    if params is not None:
+        out["corrupt"] = {"model": corrupt, "seed": int(corrupt_seed), "params": dataclasses.asdict(params)}
     return out
 
 
@@ -190,13 +207,14 @@ def evaluate_mean(cfg: TrainConfig, split: str = "test", max_frames: int | None 
     return out
 
 
-def _prepare(cfg: TrainConfig, split: str, max_frames: int | None) -> tuple[Any, Any, Any, np.ndarray]:
+def _prepare(cfg: TrainConfig, split: str, max_frames: int | None, corrupt: CorruptionParams | None = None,
+             corrupt_seed: int = 0) -> tuple[Any, Any, Any, np.ndarray]:  # fmt: skip
     """Template, loader over the evaluated frames, the dataset and the frame indices."""
     splits = open_dataset(cfg.data.dataset)
     if split not in splits.splits:
         raise ShardError(f"{cfg.data.dataset}: no split {split!r}; found {', '.join(splits.splits)}")
     template = load_run_template(cfg, splits[split])
-    loader, ds = make_loader(cfg, template, split, None, shuffle=False)
+    loader, ds = make_loader(cfg, template, split, None, shuffle=False, corrupt=corrupt, corrupt_seed=corrupt_seed)
     idx = sample_indices(len(ds), max_frames)
     if len(idx) < len(ds):
         loader = torch.utils.data.DataLoader(

@@ -33,6 +33,7 @@ from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig
+from mocagen.train.corrupt import CorruptionParams
 from mocagen.train.data import AugmentConfig, ShardDataset, worker_errors
 from mocagen.train.losses import TERMS, generator_losses, lsgan_discriminator
 from mocagen.train.model import DenseRaC, Discriminators
@@ -252,10 +253,11 @@ class _Logger:
 
 
 def make_loader(cfg: TrainConfig, template: Template, split_name: str, augment: AugmentConfig | None,
-                shuffle: bool) -> tuple[Any, ShardDataset]:  # fmt: skip
+                shuffle: bool, corrupt: CorruptionParams | None = None, corrupt_seed: int = 0) -> tuple[Any, ShardDataset]:  # fmt: skip
+    """DataLoader and dataset of one split; ``corrupt``: every frame corrupted (ShardDataset)."""
     split = open_dataset(cfg.data.dataset)[split_name]
     ds = ShardDataset(split, template, cfg.data.input_res, cfg.data.render_res, cfg.data.correspondences,
-                      augment, seed=cfg.optim.seed)  # fmt: skip
+                      augment, seed=cfg.optim.seed, corrupt=corrupt, corrupt_seed=corrupt_seed)  # fmt: skip
     gen = torch.Generator().manual_seed(cfg.optim.seed)
     loader = torch.utils.data.DataLoader(ds, batch_size=min(cfg.data.batch_size, len(ds)), shuffle=shuffle,
                                          drop_last=shuffle, num_workers=cfg.data.workers, generator=gen,
