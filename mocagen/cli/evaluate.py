@@ -66,7 +66,8 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
     if (config_path or sets) and not baseline:
         raise click.UsageError("--config and --set apply to --baseline mean only (a checkpoint carries its config)")
     if corrupt and (baseline or curve):
-        raise click.UsageError("--corrupt applies to a checkpoint (the mean pose does not read the frames)")
+        raise click.UsageError("--corrupt applies to one checkpoint, not to --curve or --baseline "
+                               "(the mean pose does not read the frames)")  # fmt: skip
     if curve:
         _curve(path, dataset, split, batch_size, max_frames, baseline is not None, json_path)
         return

@@ -433,7 +433,7 @@ def test_evaluate_cli_names_the_corruption(tiny_ckpt, fake_dataset):
     m = json.loads((tiny_ckpt.parent / "metrics-test-densepose.json").read_text())
     assert m["corrupt"]["seed"] == 2 and m["frames"] == 16
     res = CliRunner().invoke(cmd, ["--baseline", "mean", str(fake_dataset), "--corrupt", "densepose"])
-    assert res.exit_code != 0 and "--corrupt applies to a checkpoint" in res.output
+    assert res.exit_code != 0 and "--corrupt applies to one checkpoint" in res.output
 
 
 def test_corruption_stats_cli(fake_dataset, tmp_path):
