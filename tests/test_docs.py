@@ -263,7 +263,7 @@ def test_the_readme_picture_is_a_small_png() -> None:
 
 
 def test_the_docs_speak_of_the_product() -> None:
-    narration = re.compile(r"\bissue [0-9]+|\bthis session\b|\bthe issue'?s?\b|\bcommit [0-9a-f]{7,}\b", re.I)
+    narration = re.compile(r"\bissue [0-9]+|\bthis\ssession\b|\bthe issue'?s?\b|\bcommit [0-9a-f]{7,}\b", re.I)
     found = [f"{p.name}:{n}: {line.strip()}" for p in DOCS for n, line in enumerate(p.read_text().splitlines(), 1)
              if narration.search(line)]
     assert not found, "\n".join(found)
