@@ -93,7 +93,9 @@ def test_transfer_version_bump_re_retargets_and_refuses_the_old_dir(
     assert build(load_recipe(recipe), progress=False).manifest == first.manifest and len(calls) == 4
     assert load_clip(victim).num_frames > 0
 
-    monkeypatch.setattr(importlib.import_module("mocagen.retarget.transfer"), "TRANSFER_VERSION", "2")
+    transfer = importlib.import_module("mocagen.retarget.transfer")
+    old_version, new_version = transfer.TRANSFER_VERSION, str(int(transfer.TRANSFER_VERSION) + 1)
+    monkeypatch.setattr(transfer, "TRANSFER_VERSION", new_version)
     with pytest.raises(ShardError) as err:
         build(load_recipe(recipe), progress=False)
     assert len(calls) == 7  # retargeted again, not read from the old cache entries
@@ -101,16 +103,16 @@ def test_transfer_version_bump_re_retargets_and_refuses_the_old_dir(
     assert new_hash == old_hash  # the old plan stays in place
     new_hash = build(load_recipe(recipe), dry_run=True, progress=False).plan.plan_hash
     assert str(err.value) == (f"{out}: holds the build of another plan ({old_hash[:12]} != {new_hash[:12]}: retargeting "
-                              f"(TRANSFER_VERSION 1 -> 2) changed; {len(shards)} shards published); build into a new "
-                              "output.dir or delete this one")
+                              f"(TRANSFER_VERSION {old_version} -> {new_version}) changed; {len(shards)} shards "
+                              "published); build into a new output.dir or delete this one")
     # with the shards gone the new plan builds, from clips of the new version
     shutil.rmtree(out / "shards")
     res = build(load_recipe(recipe), progress=False)
     assert res.manifest is not None and res.manifest["plan_hash"] == new_hash != old_hash and len(calls) == 7
     plan = json.loads((out / "plan" / "plan.json").read_text())
-    assert plan["transfer_version"] == "2" and plan["plan_hash"] == new_hash
+    assert plan["transfer_version"] == new_version and plan["plan_hash"] == new_hash
     caches = sorted((out / "inputs" / "clips").glob("*.npz"))
-    assert len(caches) == 6 and sorted(load_clip(p).meta["transfer_version"] for p in caches) == ["1"] * 3 + ["2"] * 3
+    assert len(caches) == 6 and sorted(load_clip(p).meta["transfer_version"] for p in caches) == [old_version] * 3 + [new_version] * 3
     # the transfer itself did not change, so neither did a single shard byte
     assert {p.name: sha256_file(p) for p in (out / "shards").glob("*.h5")} == shards
 
