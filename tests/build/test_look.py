@@ -52,8 +52,9 @@ def test_validate_passes_then_catches_damage(built: Path) -> None:
     assert "FAIL hashes: train-00001.h5 sha256/size differs" in proc.stdout
 
 
-def test_validate_detects_inconsistent_gt(built: Path) -> None:
-    # rewrite the manifest hash so only the ground-truth check can catch the edit
+def test_validate_detects_inconsistent_gt(built: Path, rerecord_shards) -> None:
+    # rewrite the manifest's hash and metadata digest (the edit moves the chunk index) so
+    # that only the ground-truth check can catch the edit
     victim = built / "shards" / "test-00000.h5"
     with h5py.File(victim, "r+") as f:
         f["joints2d"][:] = f["joints2d"][:] + 2.0
@@ -64,9 +65,10 @@ def test_validate_detects_inconsistent_gt(built: Path) -> None:
         if s["name"] == victim.name:
             s["sha256"], s["bytes"] = sha256_file(victim), victim.stat().st_size
     (built / "manifest.json").write_text(json.dumps(m))
+    rerecord_shards(built)
     proc = _run("validate", str(built), "--sample", "200")
     assert proc.returncode == 1
-    assert "FAIL gt.joints2d_projection" in proc.stdout
+    assert "FAIL gt.joints2d_projection" in proc.stdout and "FAIL schema" not in proc.stdout
 
 
 def test_preview_sheet_and_gif(built: Path) -> None:

@@ -203,7 +203,7 @@ def test_flipped_shard_fails_validate_with_the_repair_and_the_rerun_repairs_it(
     failed = [f for f in validate_dataset(out, sample=4) if not f.ok]
     assert [f.check for f in failed] == ["hashes"]
     assert "train-00000.h5 sha256/size differs" in failed[0].detail
-    assert "repair: run 'mocagen build RECIPE --set output.dir=OUT' again" in failed[0].detail
+    assert f"repair: run 'mocagen build RECIPE --set output.dir={out}' again" in failed[0].detail
     build(load_recipe(path), progress=False)
     assert _hashes(out) == ref
     assert all(f.ok for f in validate_dataset(out, sample=4))
