@@ -191,17 +191,12 @@ def format_report(doc: dict[str, Any]) -> str:
                      f"crop {real['crop_size']} px")  # fmt: skip
         lines.append(f"{'person':28s} {'source':22s} {'fg_iou':>7s} {'part_iou':>8s} {'match':>6s} {'fit':>6s}")
         sources = list(real["summary"])
-        for p in real["people"]:
-            who = f"{p['image']}-{p['person']}"[-28:]
-            for k, s in enumerate(sources):
-                f = p[s]
-                lines.append(f"{who if k == 0 else '':28s} {label[s]:22s} {_fmt(f['fg_iou'], 7)} {_fmt(f['part_iou'], 8)} "
-                             f"{_fmt(f['match_share'], 6)} {_fmt(f['fit'], 6)}")  # fmt: skip
-        for stat in ("mean", "median"):
-            for k, s in enumerate(sources):
-                f = real["summary"][s][stat]
-                head = f"{stat} of {len(real['people'])}" if k == 0 else ""
-                lines.append(f"{head:28s} {label[s]:22s} {_fmt(f['fg_iou'], 7)} {_fmt(f['part_iou'], 8)} "
+        groups = [(f"{p['image']}-{p['person']}"[-28:], {s: p[s] for s in sources}) for p in real["people"]]
+        groups += [(f"{stat} of {len(real['people'])}", {s: real["summary"][s][stat] for s in sources})
+                   for stat in ("mean", "median")]  # fmt: skip
+        for head, fits in groups:  # one row per source, the group's name on its first
+            for k, (s, f) in enumerate(fits.items()):
+                lines.append(f"{head if k == 0 else '':28s} {label[s]:22s} {_fmt(f['fg_iou'], 7)} {_fmt(f['part_iou'], 8)} "
                              f"{_fmt(f['match_share'], 6)} {_fmt(f['fit'], 6)}")  # fmt: skip
     built = doc.get("built")
     if built is not None:
