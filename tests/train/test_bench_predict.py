@@ -15,7 +15,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
-import torch
+from train_fakes import train_one_thread
 
 from mocagen.shards.reader import open_dataset
 from mocagen.train.densepose_io import read_iuv_people
@@ -29,8 +29,6 @@ MAX_FRAMES, REFINE = 6, 3
 @pytest.fixture(scope="module")
 def ckpt(fake_dataset, template_file, tmp_path_factory):
     from mocagen.train.config import load_config
-    from mocagen.train.trainer import train
-
     out = tmp_path_factory.mktemp("bench_pred_run")
     cfg = load_config(None, {
         "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 8,
@@ -38,12 +36,7 @@ def ckpt(fake_dataset, template_file, tmp_path_factory):
         "model.hidden": 128, "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5,
         "optim.lr_generator": 1e-3, "optim.steps": 20, "output.dir": str(out), "output.checkpoint_every": 100,
     })  # fmt: skip
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return train(cfg)
-    finally:
-        torch.set_num_threads(threads)
+    return train_one_thread(cfg)
 
 
 @pytest.fixture(scope="module")

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from train_fakes import train_one_thread
 
 from mocagen.errors import RecipeError
 from mocagen.qa import iuv_stats
@@ -389,10 +390,7 @@ def test_fixed_corruption_does_not_depend_on_seed_or_epoch(fake_dataset, synth_t
 
 @pytest.fixture(scope="module")
 def tiny_ckpt(fake_dataset, template_file, tmp_path_factory):
-    import torch
-
     from mocagen.train.config import load_config
-    from mocagen.train.trainer import train
 
     out = tmp_path_factory.mktemp("dp_run")
     cfg = load_config(None, {
@@ -401,12 +399,7 @@ def tiny_ckpt(fake_dataset, template_file, tmp_path_factory):
         "model.hidden": 64, "render.samples": 512, "render.radius": 1, "render.sigma": 0.5, "optim.steps": 3,
         "optim.lr_generator": 1e-3, "output.dir": str(out), "output.checkpoint_every": 3, "output.log_every": 1,
     })  # fmt: skip
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return train(cfg)
-    finally:
-        torch.set_num_threads(threads)
+    return train_one_thread(cfg)
 
 
 def test_evaluate_on_corrupted_frames_differs_and_repeats(tiny_ckpt, fake_dataset):

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 from click.testing import CliRunner
+from train_fakes import train_one_thread
 
 from mocagen.body.skeleton import JOINT_INDEX, SMPL24_INDEX
 from mocagen.geometry.rotations import axis_angle_to_matrix
@@ -29,22 +30,13 @@ def _cfg(ds, tpl, out, steps, every, **extra):
                               "output.dir": str(out), "output.checkpoint_every": every, **extra})  # fmt: skip
 
 
-def _train(cfg):
-    from mocagen.train.trainer import train
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return train(cfg)
-    finally:
-        torch.set_num_threads(threads)
 
 
 @pytest.fixture(scope="module")
 def run4(fake_dataset, template_file, tmp_path_factory):
     """4 steps, checkpoint every 2: ckpt-0, -2, -4."""
     out = tmp_path_factory.mktemp("run4")
-    _train(_cfg(fake_dataset, template_file, out, 4, 2))
+    train_one_thread(_cfg(fake_dataset, template_file, out, 4, 2))
     return out
 
 
@@ -216,7 +208,7 @@ def test_baseline_mean_of_run_dir_and_usage_errors(run4):
 def test_step0_checkpoint_and_keep(fake_dataset, template_file, tmp_path):
     from mocagen.train.trainer import load_checkpoint, step_checkpoints
 
-    ckpt = _train(_cfg(fake_dataset, template_file, tmp_path, 7, 2, **{"output.keep": 2}))
+    ckpt = train_one_thread(_cfg(fake_dataset, template_file, tmp_path, 7, 2, **{"output.keep": 2}))
     assert [s for s, _ in step_checkpoints(tmp_path)] == [0, 6, 7]  # 2 and 4 pruned, step 0 kept, final step
     s0, s7 = (load_checkpoint(tmp_path / f"ckpt-000000{s}.pt") for s in (0, 7))
     assert s0["step"] == 0 and s7["step"] == 7 and "opt_g" not in s0

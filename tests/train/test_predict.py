@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import torch
 from scipy.stats import spearmanr
-from train_fakes import rasterize, surface_points
+from train_fakes import rasterize, surface_points, train_one_thread
 
 from mocagen.body.lbs import pose_body
 from mocagen.errors import InputFileError
@@ -60,8 +60,6 @@ def frames(synth_template):
 @pytest.fixture(scope="module")
 def ckpt(fake_dataset, template_file, tmp_path_factory):
     from mocagen.train.config import load_config
-    from mocagen.train.trainer import train
-
     out = tmp_path_factory.mktemp("pred_run")
     cfg = load_config(None, {
         "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 8,
@@ -69,12 +67,7 @@ def ckpt(fake_dataset, template_file, tmp_path_factory):
         "model.hidden": 128, "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5,
         "optim.lr_generator": 1e-3, "optim.steps": 30, "output.dir": str(out), "output.checkpoint_every": 100,
     })  # fmt: skip
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        return train(cfg)
-    finally:
-        torch.set_num_threads(threads)
+    return train_one_thread(cfg)
 
 
 def _coco(tmp_path, full, boxes, image_id=1):

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from train_fakes import train_one_thread
 
 from mocagen.errors import RenderError
 from mocagen.shards import open_dataset
@@ -85,11 +86,8 @@ def test_training_proof_on_smoke_shards(smoke, tmp_path):
     """200 CPU steps, tiny backbone, 56 train frames: total loss down >= 30%, every term finite."""
     import csv
 
-    import torch
-
     from mocagen.train.config import load_config
     from mocagen.train.evaluate import evaluate
-    from mocagen.train.trainer import train
 
     cfg = load_config(None, {
         "data.dataset": str(smoke), "data.batch_size": 8, "data.input_res": 64, "data.render_res": 56,
@@ -97,12 +95,7 @@ def test_training_proof_on_smoke_shards(smoke, tmp_path):
         "render.radius": 1, "render.sigma": 0.5, "optim.lr_generator": 1e-3, "optim.lr_discriminator": 1e-3,
         "optim.steps": 200, "augment.enabled": False, "output.dir": str(tmp_path), "output.log_every": 1,
     })  # fmt: skip
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        ckpt = train(cfg)
-    finally:
-        torch.set_num_threads(threads)
+    ckpt = train_one_thread(cfg)
     rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
     terms = ["rpj", "msk", "adv", "rec", "rgr", "total", "disc"]
     vals = np.array([[float(r[t]) for t in terms] for r in rows])

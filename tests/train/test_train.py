@@ -9,8 +9,8 @@ import math
 
 import numpy as np
 import pytest
-import torch
 from click.testing import CliRunner
+from train_fakes import train_one_thread
 
 from mocagen.errors import RecipeError
 from mocagen.train.config import load_config
@@ -29,17 +29,8 @@ def _overrides(ds, tpl, out, steps):
 
 @pytest.fixture(scope="module")
 def trained(fake_dataset, template_file, tmp_path_factory):
-    from mocagen.train.trainer import train
-
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # one thread: steady on a shared 2-core CI machine
     out = tmp_path_factory.mktemp("run")
-    cfg = load_config(None, _overrides(fake_dataset, template_file, out, STEPS))
-    try:
-        ckpt = train(cfg)
-    finally:
-        torch.set_num_threads(threads)
-    return ckpt, out
+    return train_one_thread(load_config(None, _overrides(fake_dataset, template_file, out, STEPS))), out
 
 
 def test_total_loss_drops_30_percent_all_terms_finite(trained):

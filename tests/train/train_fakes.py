@@ -310,3 +310,18 @@ def write_fake_dataset(root: Path, template: Template, clips: dict[str, int], fr
             entries.append({**info.__dict__, "split": split})
     (root / "manifest.json").write_text(json.dumps({"format": "mocagen-dataset", "schema_version": 1, "shards": entries}, indent=1))
     return root
+
+
+def train_one_thread(cfg):
+    """``mocagen.train.trainer.train(cfg)`` on one torch thread (steady on a shared 2-core CI
+    machine), the thread count restored afterwards; returns the last checkpoint's path."""
+    import torch
+
+    from mocagen.train.trainer import train
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return train(cfg)
+    finally:
+        torch.set_num_threads(threads)
