@@ -36,16 +36,17 @@ from typing import Any
 import cv2
 import numpy as np
 
+from mocagen.body.atlas import SEGMENTS
+
 NUM_LABELS = 25
 ROUGH_MIN_PX = 60
 ROUGH_SIGMA_PX = 1.5
-SMALL_PARTS = (3, 4, 5, 6, 23, 24)
+_SEGMENT_PARTS = {seg.name: seg.parts for seg in SEGMENTS}
+SMALL_PARTS = tuple(sorted(p for name, parts in _SEGMENT_PARTS.items() if name.endswith(("hand", "foot", "head")) for p in parts))
 MISSING_SHARE = 0.002
-# (upper, lower) limb parts of each side, DensePose numbering (mocagen.body.atlas_parts)
-_LIMBS = {
-    "right_arm": ((16, 18), (20, 22)), "left_arm": ((15, 17), (19, 21)),
-    "right_leg": ((7, 9), (11, 13)), "left_leg": ((8, 10), (12, 14)),
-}  # fmt: skip
+# (upper, lower) limb parts of each side, from the atlas's segments
+_LIMBS = {f"{side}_{limb}": (_SEGMENT_PARTS[f"{side}_upper_{limb}"], _SEGMENT_PARTS[f"{side}_lower_{limb}"])
+          for side in ("right", "left") for limb in ("arm", "leg")}  # fmt: skip
 _PAIRS = (("right_arm", "left_arm"), ("right_leg", "left_leg"))
 AREA_GROUPS = {
     "torso": (1, 2), "head": (23, 24), "upper arms": (15, 16, 17, 18), "lower arms": (19, 20, 21, 22),
