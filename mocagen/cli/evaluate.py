@@ -1,7 +1,7 @@
 """``mocagen evaluate``: metrics of a checkpoint, of the mean-pose baseline, or of every
 step checkpoint of a run (the learning curve); table + JSON (extra ``train``).
 
-    mocagen evaluate RUN/ckpt-last.pt [DATASET] --split test
+    mocagen evaluate RUN/ckpt-last.pt [DATASET] --split test [--per-joint]
     mocagen evaluate --baseline mean DATASET [--config CONFIG.yaml] [--set data.input_res=112]
     mocagen evaluate --baseline mean RUN/ [DATASET]          # the run's own data settings
     mocagen evaluate RUN/ --curve [DATASET] [--max-frames 512] [--baseline mean]
@@ -48,13 +48,15 @@ from mocagen.files import write_atomic
               help="--corruption-stats: a DensePose IUV PNG (its *_INDS.png beside it separates people).")
 @click.option("--min-pixels", type=click.IntRange(min=1), default=2000, show_default=True,
               help="--corruption-stats: people of the real PNG with at least this many pixels.")
+@click.option("--per-joint", is_flag=True, help="Also print the body-23 rotation error of each joint "
+              "(the JSON always has it: body23_rot_deg_by_joint).")  # fmt: skip
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
               help="Write the metrics here (default: metrics-SPLIT.json next to the checkpoint, "
                    "metrics-mean-SPLIT.json in a run directory).")  # fmt: skip
 def evaluate(target: str, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
              baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...], corrupt: str | None,
              corrupt_seed: int, corruption_stats: bool, real_path: str | None, min_pixels: int,
-             json_path: str | None) -> None:  # fmt: skip
+             per_joint: bool, json_path: str | None) -> None:  # fmt: skip
     """MPJPE (all, per joint group), PA-MPJPE, MPVPE (mm), rotation errors (deg), beta errors,
     MSE(theta, beta), part segmentation and foreground scores (docs/training.md, "Evaluation")."""
     from mocagen.train.evaluate import format_table
@@ -69,6 +71,9 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
         raise click.UsageError("--corrupt applies to one checkpoint, not to --curve or --baseline "
                                "(the mean pose does not read the frames)")  # fmt: skip
     if curve:
+        if per_joint:
+            raise click.UsageError("--per-joint applies to one checkpoint or --baseline mean; --curve writes "
+                                   "every joint to curve-SPLIT.json")  # fmt: skip
         _curve(path, dataset, split, batch_size, max_frames, baseline is not None, json_path)
         return
     if baseline:
@@ -88,7 +93,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
         if corrupt:
             name = f"{name} ({corrupt}-corrupted)"
             click.echo(f"frames: {res['frames']} of split {split}, corrupted by the {corrupt} model, seed {corrupt_seed}")
-    click.echo(format_table({name: res}))
+    click.echo(format_table({name: res}, per_joint=per_joint))
     if out is not None:
         write_atomic(out, json.dumps(res, indent=1))
         click.echo(f"metrics: {out}")

@@ -14,7 +14,9 @@ Metrics (means over frames; a frame's value is the mean over its joints or entri
   rotation matrix (relative to its parent): root orientation (joint 0, root rotation in
   camera axes); the 23 SMPL-24 body joints other than the pelvis (template.smpl24_index
   without the pelvis); the 28 finger joints (thumb, index, middle, ring, pinky); all 57
-  non-root joints.
+  non-root joints. ``body23_rot_deg_by_joint``: the body-23 error of each of those joints
+  (name -> degrees; their mean is ``body23_rot_deg``), where a model fails when it fails
+  on motion from another source.
 * Shape: mean squared error per coefficient of beta, over the first 10 and over all 50
   coefficients, ``mean_k (beta_pred_k - beta_gt_k)^2`` (unitless; the mean-shape
   prediction beta = 0 scores the mean square of the true coefficients, ~1 for unit-variance
@@ -248,7 +250,10 @@ def _run(cfg: TrainConfig, template: Any, loader: Any, body: Any, device: Any,
     out: dict[str, Any] = {k: v / max(n, 1) for k, v in sums.items()}
     for name, conf in confs.items():
         out[f"{name}_acc"], out[f"{name}_f1"] = seg_scores(conf)
-    return {k: out[k] for k in METRICS if k in out}
+    by_joint = out.get("body23_by_joint", np.zeros(len(groups["body23"])))
+    names = [template.joint_names[j] for j in groups["body23"]]
+    return {**{k: out[k] for k in METRICS if k in out},
+            "body23_rot_deg_by_joint": {n: float(v) for n, v in zip(names, by_joint)}}  # fmt: skip
 
 
 def _image_width(loader: Any) -> int:
@@ -289,6 +294,7 @@ def batch_metrics(pred: dict[str, Any], batch: dict[str, Any], body: Any, hard: 
         "body23_rot_deg": float(ang[:, sets["body23"]].mean(1).sum()),
         "finger_rot_deg": float(ang[:, sets["fingers"]].mean(1).sum()),
         "rot57_deg": float(ang[:, 1:].mean(1).sum()),
+        "body23_by_joint": ang[:, sets["body23"]].sum(0),  # (23,) sums: _run names them
         "beta10_mse": float(db2[:, :10].mean(1).sum()),
         "beta50_mse": float(db2.mean(1).sum()),
         "mse_theta_beta": float((dtheta + db2.sum(1)).sum()),
@@ -303,16 +309,22 @@ def batch_metrics(pred: dict[str, Any], batch: dict[str, Any], body: Any, hard: 
     return out
 
 
-def format_table(results: dict[str, dict[str, Any]]) -> str:
-    """Metrics of one or more runs side by side (columns = runs)."""
-    keys = [*METRICS, "frames"]
+def format_table(results: dict[str, dict[str, Any]], per_joint: bool = False) -> str:
+    """Metrics of one or more runs side by side (columns = runs); ``per_joint``: then the
+    body-23 rotation error of each joint (``body23_rot_deg_by_joint``), in degrees."""
     names = list(results)
+    rows = {k: {n: results[n].get(k, float("nan")) for n in names} for k in [*METRICS, "frames"]}
+    if per_joint:
+        joints = next((list(r["body23_rot_deg_by_joint"]) for r in results.values() if "body23_rot_deg_by_joint" in r), [])
+        for j in joints:
+            rows[f"{j}_deg"] = {n: results[n].get("body23_rot_deg_by_joint", {}).get(j, float("nan")) for n in names}
     width = max(12, *(len(n) for n in names))
-    lines = ["metric".ljust(16) + "".join(n.rjust(width + 1) for n in names)]
-    for k in keys:
+    key_w = max(16, *(len(k) + 1 for k in rows))
+    lines = ["metric".ljust(key_w) + "".join(n.rjust(width + 1) for n in names)]
+    for k, row in rows.items():
         cells = []
         for n in names:
-            v = results[n].get(k, float("nan"))
+            v = row[n]
             cells.append((f"{v:.1f}" if k.endswith(("_mm", "_deg")) else f"{v:.3f}" if isinstance(v, float) else str(v)).rjust(width + 1))
-        lines.append(k.ljust(16) + "".join(cells))
+        lines.append(k.ljust(key_w) + "".join(cells))
     return "\n".join(lines)

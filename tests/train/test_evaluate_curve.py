@@ -13,7 +13,7 @@ import torch
 from click.testing import CliRunner
 from train_fakes import train_one_thread
 
-from mocagen.body.skeleton import JOINT_INDEX, SMPL24_INDEX
+from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, SMPL24_INDEX
 from mocagen.geometry.rotations import axis_angle_to_matrix
 from mocagen.shards.reader import open_dataset
 from mocagen.train.config import load_config
@@ -97,6 +97,9 @@ def test_elbow_30_deg_lands_in_body_joints_and_arms(synth_template):
     m = _metrics(synth_template, gt, pred, np.zeros((2, 50)), np.zeros((2, 50)))
     assert m["root_orient_deg"] == pytest.approx(0.0, abs=1e-3)
     assert m["body23_rot_deg"] == pytest.approx(30.0 / 23, abs=1e-4)
+    by_joint = dict(zip([synth_template.joint_names[j] for j in body_joint_indices(synth_template)], m["body23_by_joint"]))
+    assert by_joint.pop("left_elbow") == pytest.approx(30.0, abs=1e-3)
+    assert max(by_joint.values()) == pytest.approx(0.0, abs=1e-3)  # the other 22 body joints
     assert m["finger_rot_deg"] == pytest.approx(0.0, abs=1e-4)
     assert m["rot57_deg"] == pytest.approx(30.0 / 57, abs=1e-4)
     # wrist and hand swing about the elbow's z axis: chord 2 sin(15 deg) |offset|
@@ -169,7 +172,8 @@ def test_baseline_mean_on_dataset_matches_hand_values(fake_dataset, template_fil
 
     out = tmp_path / "mean.json"
     args = ["--baseline", "mean", str(fake_dataset), "--split", "test", "--json", str(out), "--set",
-            f"data.template={template_file}", "--set", "data.input_res=64", "--set", "data.render_res=32"]  # fmt: skip
+            f"data.template={template_file}", "--set", "data.input_res=64", "--set", "data.render_res=32",
+            "--per-joint"]  # fmt: skip
     res = CliRunner().invoke(cmd, args)
     assert res.exit_code == 0, res.output
     assert "mean pose" in res.output and "body23_rot_deg" in res.output
@@ -180,7 +184,16 @@ def test_baseline_mean_on_dataset_matches_hand_values(fake_dataset, template_fil
     pose = np.stack([camera_pose(f["pose"], f["R"]) for f in fr])
     beta = np.stack([f["shape"] for f in fr]).astype(np.float64)
     # the 23 body joints are predicted as identity: the error is the angle |theta_j| of the truth
-    want_body = np.degrees(np.linalg.norm(pose[:, SMPL24_INDEX[1:]], axis=-1)).mean()
+    want_joint = np.degrees(np.linalg.norm(pose[:, SMPL24_INDEX[1:]], axis=-1)).mean(0)  # (23,)
+    want_body = want_joint.mean()
+    by_joint = m["body23_rot_deg_by_joint"]
+    assert list(by_joint) == [JOINT_NAMES[j] for j in SMPL24_INDEX[1:]]
+    assert list(by_joint.values()) == pytest.approx(want_joint.tolist(), rel=1e-4, abs=1e-4)
+    assert np.mean(list(by_joint.values())) == pytest.approx(m["body23_rot_deg"], rel=1e-6)
+    assert max(want_joint) > 1.0  # the fake frames bend some body joints
+    # --per-joint prints a row per joint, with the JSON's value
+    row = next(r for r in res.output.splitlines() if r.startswith("left_knee_deg"))
+    assert float(row.split()[1]) == pytest.approx(by_joint["left_knee"], abs=0.051)
     want_root = geodesic_deg(np.diag([1.0, -1.0, -1.0]), axis_angle_to_matrix(pose[:, 0])).mean()
     assert m["body23_rot_deg"] == pytest.approx(want_body, rel=1e-4)
     assert m["root_orient_deg"] == pytest.approx(want_root, rel=1e-4)
@@ -200,6 +213,8 @@ def test_baseline_mean_of_run_dir_and_usage_errors(run4):
     assert res.exit_code != 0 and "is a directory" in res.output
     res = CliRunner().invoke(cmd, [str(run4 / "ckpt-last.pt"), "--set", "data.input_res=32"])
     assert res.exit_code != 0 and "--baseline mean only" in res.output
+    res = CliRunner().invoke(cmd, [str(run4), "--curve", "--per-joint"])
+    assert res.exit_code != 0 and "--per-joint applies to one checkpoint" in res.output
 
 
 # ------------------------------------------------------------------ checkpoints, curve
