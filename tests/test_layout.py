@@ -169,8 +169,8 @@ def _plant(tmp_path: Path, files: dict[str, str]) -> Path:
         ({"bench/build.py": "def f():\n    from mocagen.cli.inspect import inspect_cmd\n"},
          ["mocagen/bench/build.py:2: bench imports mocagen.cli.inspect; bench may import "
           "['body', 'geometry', 'motion', 'pipeline', 'recipe', 'render', 'report', 'shards', 'train']"]),
-        ({"report/summary.py": "from mocagen.pipeline.build import build\n"},
-         ["mocagen/report/summary.py:1: report imports mocagen.pipeline.build; report may import ['shards']"]),
+        ({"report/summary.py": "from mocagen.pipeline.stages import build\n"},
+         ["mocagen/report/summary.py:1: report imports mocagen.pipeline.stages; report may import ['shards']"]),
         ({"extras/x.py": "from mocagen.geometry import rotations\n"},
          ["mocagen/extras/x.py:1: extras imports mocagen.geometry (unknown stage extras)"]),
     ],

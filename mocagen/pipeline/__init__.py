@@ -6,7 +6,7 @@ renders a few frames of the plan without building (``mocagen preview RECIPE``).
 
 Modules, in the order a build uses them:
 
-* ``build``: the stage order (``build``, ``prepare_plan``, ``shard_tasks``, ``recipe_frames``);
+* ``stages``: the stage order (``build``, ``prepare_plan``, ``shard_tasks``, ``recipe_frames``);
 * ``outdir``: what an output directory may hold, and whether a build may write it;
 * ``lock``: one build per output directory, workers that die with their driver;
 * ``inputs``: motion files, identity bank and template of a recipe;
@@ -22,7 +22,7 @@ Modules, in the order a build uses them:
 
 from __future__ import annotations
 
-from mocagen.pipeline.build import BuildResult, build, prepare_plan, recipe_frames, shard_tasks
+from mocagen.pipeline.stages import BuildResult, build, prepare_plan, recipe_frames, shard_tasks
 from mocagen.pipeline.progress import TIMELINE_NAME
 
 __all__ = ["TIMELINE_NAME", "BuildResult", "build", "prepare_plan", "recipe_frames", "shard_tasks"]

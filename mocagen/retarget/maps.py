@@ -96,8 +96,10 @@ def _mixamo() -> dict[str, str]:
 
 def _cmu_mb() -> dict[str, str]:
     # CMU's Neck and LeftFingerBase sit on their parents (zero offsets); the next joints carry the bones.
+    # Neck is the lower neck (the neck's base, as Mixamo's and Daz's Neck), Neck1 the upper neck,
+    # halfway to the head.
     joints = {"pelvis": "Hips", "spine1": "LowerBack", "spine3": "Spine", "spine5": "Spine1",
-              "neck": "Neck1", "head": "Head"}  # fmt: skip
+              "neck": "Neck", "neck3": "Neck1", "head": "Head"}  # fmt: skip
     joints.update(_sided({"hip": "{S}UpLeg", "knee": "{S}Leg", "ankle": "{S}Foot", "foot": "{S}ToeBase",
                           "collar": "{S}Shoulder", "shoulder": "{S}Arm", "elbow": "{S}ForeArm",
                           "wrist": "{S}Hand"}, "Left", "Right"))  # fmt: skip
@@ -106,8 +108,9 @@ def _cmu_mb() -> dict[str, str]:
 
 
 def _cmu_max() -> dict[str, str]:
+    # lowerneck is the neck's base, Neck the upper neck (halfway to the head), as in cmu_mb
     joints = {"pelvis": "Hips", "spine1": "lowerback", "spine3": "Chest", "spine5": "Chest2",
-              "neck": "Neck", "head": "Head"}  # fmt: skip
+              "neck": "lowerneck", "neck3": "Neck", "head": "Head"}  # fmt: skip
     joints.update(_sided({"hip": "{S}Hip", "knee": "{S}Knee", "ankle": "{S}Ankle", "foot": "{S}Toe",
                           "collar": "{S}Collar", "shoulder": "{S}Shoulder", "elbow": "{S}Elbow",
                           "wrist": "{S}Wrist"}, "Left", "Right"))  # fmt: skip

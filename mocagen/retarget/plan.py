@@ -4,8 +4,17 @@ For every mapped template joint the plan names a *primary* vector (matched exact
 every frame: the bone to the next mapped joint down its chain; for the pelvis the
 right-hip -> left-hip line) and a *secondary* reference that fixes the twist about
 it (the knee/elbow hinge normal for limbs, the shoulder line for the spine and head,
-the torso's up line for the pelvis and collars, the shin for the ankle). Vectors are
+the torso's up line for the pelvis, the shin for the ankle). Vectors are
 (from, to) pairs of template joint indices; the source side uses the mapped joints.
+
+The collars have no primary bone (``CALIBRATED``): like a joint without a bone they
+follow the source collar's rotation relative to its mapped parent, with the clip's mean
+relative rotation put at the template's rest. Where a rig puts the collar and shoulder
+joints is a property of the rig, not of the motion: the same CMU capture in the CMU
+library's Daz rig and in cgspeed's BVH conversion has collar bones 37-40 deg apart, and
+matching them made the collar and shoulder rotations differ by 40-43 deg between the two
+files (tests/retarget/test_same_capture.py). The shoulder's primary bone keeps the upper
+arm's direction exact.
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ from mocagen.body.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS
 _MIN_BONE_M = 1e-3
 _SPINE = ("spine1", "spine2", "spine3", "spine4", "spine5", "neck", "neck2", "neck3", "head", "head_top")
 _UP_TARGETS = ("neck", "spine5", "neck2", "neck3", "spine4", "head", "spine3")
+CALIBRATED = ("left_collar", "right_collar")  # no primary bone: see the module docstring
 
 
 @dataclass
@@ -86,7 +96,7 @@ def _secondary(name: str, t2s: dict[int, int]) -> tuple | None:  # type: ignore[
     up = _first_mapped(_UP_TARGETS, t2s)
     lateral = _pair("left_shoulder", "right_shoulder", t2s) or _pair("left_collar", "right_collar", t2s) \
         or _pair("left_hip", "right_hip", t2s)  # fmt: skip
-    if name == "pelvis" or name.endswith("_collar"):
+    if name == "pelvis":
         return ("vec", pelvis, up) if up is not None and pelvis in t2s else None
     if name in _SPINE:
         return ("vec", *lateral) if lateral else None
@@ -119,7 +129,7 @@ def make_plan(t2s: dict[int, int], src_parents: np.ndarray, rest: np.ndarray, sr
             hips = _pair("left_hip", "right_hip", t2s)
             if hips is not None and lengths(*hips) > _MIN_BONE_M:
                 plan.primary[j] = hips
-        else:
+        elif name not in CALIBRATED:
             k = _chain_target(j, t2s, src_parents, lengths)
             if k is not None:
                 plan.primary[j] = (j, k)

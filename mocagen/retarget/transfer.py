@@ -48,7 +48,7 @@ _FOOT_JOINTS = ("left_ankle", "left_foot", "right_ankle", "right_foot")
 _HELD_UP_M = 0.03
 _CONTACT_LIFT_M = 0.01  # a toe-less ankle this close to its lowest is planted
 _ANKLE_PITCH_DEG = 60.0  # search range of a toe-less ankle's calibration
-TRANSFER_VERSION = "2"
+TRANSFER_VERSION = "3"
 
 
 @dataclass

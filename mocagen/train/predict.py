@@ -62,13 +62,15 @@ class Predictor:
 
 
 def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size: int | None = None,
-                   person_px: float | None = None, k_px: float | None = None) -> Predictor:  # fmt: skip
+                   person_px: float | None = None, k_px: float | None = None,
+                   state: dict[str, Any] | None = None) -> Predictor:  # fmt: skip
     """The checkpoint's model on CPU, with the template it was trained on (or ``template_path``).
 
     crop_size: crop side (default: the network's input_res); person_px: the person's box side
-    in it (default: PERSON_SHARE of it); k_px: match_share radius in crop pixels (default 4%).
+    in it (default: PERSON_SHARE of it); k_px: match_share radius in crop pixels (default 4%);
+    state: ``load_checkpoint(ckpt)`` when the caller has it already.
     """
-    state = load_checkpoint(ckpt)
+    state = state if state is not None else load_checkpoint(ckpt)
     cfg = config_from_json(state["config_json"], {"device": "cpu"}, str(ckpt))
     template = load_template(template_path or cfg.data.template)
     want = str(state.get("template_hash", ""))
@@ -277,5 +279,5 @@ def eval_frames(ckpt: str | Path, dataset: str | Path, split: str = "test", max_
     cfg = config_from_json(state["config_json"], {"data.dataset": str(dataset), "data.workers": 0, "device": "cpu"},
                            str(ckpt))  # fmt: skip
     template, loader, ds, idx = _prepare(cfg, split, max_frames)
-    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]))
+    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]), state=state)
     return EvalFrames(pr, loader, ds, idx, _joint_sets(template))

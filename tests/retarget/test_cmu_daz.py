@@ -70,14 +70,16 @@ def test_daz_rig_retargets_like_the_cmu_bvh(body) -> None:  # type: ignore[no-un
     assert detect_map(daz.joint_names).name == "cmu_daz"
     ref, got = transfer(src, body), transfer(daz, body)
     row = check_transfer(got)
-    assert row.ok and row.angle_p95_deg < 0.01 and row.bones == 20, row  # 26 with index, ring and pinky fingers
+    assert row.ok and row.angle_p95_deg < 0.01 and row.bones == 18, row  # 24 with index, ring and pinky fingers
     covered = {n for n, j in JOINT_INDEX.items() if got.clip.coverage[j]}
     assert {"left_thumb2", "right_hand", "right_middle2", "left_hip", "left_ankle"} <= covered
     assert "left_foot" not in covered  # no toe joint in the rig
-    # every joint above the ankles moves as in the original (same source bones)
-    body_joints = [JOINT_INDEX[n] for n in ("left_hip", "right_knee", "spine1", "neck", "left_shoulder", "right_elbow")]
+    # the limbs and collars move as in the original (same source bones). This rig's neck joint is
+    # cgspeed's upper neck (Neck1), where cmu_mb takes the neck's base (Neck): the neck, and the
+    # spine through the pelvis' up reference (pelvis -> neck), follow where a rig puts its neck.
+    body_joints = [JOINT_INDEX[n] for n in ("left_hip", "right_knee", "left_collar", "left_shoulder", "right_elbow")]
     diff = np.abs(ref.clip.theta[:, body_joints] - got.clip.theta[:, body_joints]).max()
-    assert diff < 0.05, diff  # radians; spine3/spine5 split differs between the maps
+    assert diff < 0.05, diff  # radians
     # without a toe joint the foot is calibrated: the ball of the foot touches the floor and never sinks
     posed = _posed(got)
     for side in ("left", "right"):
