@@ -12,8 +12,8 @@ follow the source collar's rotation relative to its mapped parent, with the clip
 relative rotation put at the template's rest. Where a rig puts the collar and shoulder
 joints is a property of the rig, not of the motion: the same CMU capture in the CMU
 library's Daz rig and in cgspeed's BVH conversion has collar bones 37-40 deg apart, and
-matching them made the collar and shoulder rotations differ by 40-43 deg between the two
-files (tests/retarget/test_same_capture.py). The shoulder's primary bone keeps the upper
+matching them would put 40-43 deg between the two files' collar and shoulder rotations
+(3.6-6 deg calibrated; tests/retarget/test_same_capture.py). The shoulder's primary bone keeps the upper
 arm's direction exact.
 """
 

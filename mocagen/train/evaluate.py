@@ -15,7 +15,7 @@ Metrics (means over frames; a frame's value is the mean over its joints or entri
   camera axes); the 23 SMPL-24 body joints other than the pelvis (template.smpl24_index
   without the pelvis); the 28 finger joints (thumb, index, middle, ring, pinky); all 57
   non-root joints. ``body23_rot_deg_by_joint``: the body-23 error of each of those joints
-  (name -> degrees; their mean is ``body23_rot_deg``), where a model fails when it fails
+  (name -> degrees; their mean is ``body23_rot_deg``): which joints a model gets wrong, e.g.
   on motion from another source.
 * Shape: mean squared error per coefficient of beta, over the first 10 and over all 50
   coefficients, ``mean_k (beta_pred_k - beta_gt_k)^2`` (unitless; the mean-shape
