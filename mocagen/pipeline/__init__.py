@@ -22,7 +22,7 @@ Modules, in the order a build uses them:
 
 from __future__ import annotations
 
-from mocagen.pipeline.stages import BuildResult, build, prepare_plan, recipe_frames, shard_tasks
 from mocagen.pipeline.progress import TIMELINE_NAME
+from mocagen.pipeline.stages import BuildResult, build, prepare_plan, recipe_frames, shard_tasks
 
 __all__ = ["TIMELINE_NAME", "BuildResult", "build", "prepare_plan", "recipe_frames", "shard_tasks"]

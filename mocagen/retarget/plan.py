@@ -13,8 +13,8 @@ relative rotation put at the template's rest. Where a rig puts the collar and sh
 joints is a property of the rig, not of the motion: the same CMU capture in the CMU
 library's Daz rig and in cgspeed's BVH conversion has collar bones 37-40 deg apart, and
 matching them would put 40-43 deg between the two files' collar and shoulder rotations
-(3.6-6 deg calibrated; tests/retarget/test_same_capture.py). The shoulder's primary bone keeps the upper
-arm's direction exact.
+(3.6-6 deg calibrated; tests/retarget/test_same_capture.py). The shoulder's primary bone
+keeps the upper arm's direction exact.
 """
 
 from __future__ import annotations

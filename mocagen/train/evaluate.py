@@ -253,7 +253,7 @@ def _run(cfg: TrainConfig, template: Any, loader: Any, body: Any, device: Any,
     by_joint = out.get("body23_by_joint", np.zeros(len(groups["body23"])))
     names = [template.joint_names[j] for j in groups["body23"]]
     return {**{k: out[k] for k in METRICS if k in out},
-            "body23_rot_deg_by_joint": {n: float(v) for n, v in zip(names, by_joint)}}  # fmt: skip
+            "body23_rot_deg_by_joint": {n: float(v) for n, v in zip(names, by_joint, strict=True)}}  # fmt: skip
 
 
 def _image_width(loader: Any) -> int:

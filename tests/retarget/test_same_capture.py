@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from mocagen.body.skeleton import JOINT_NAMES, SMPL24_INDEX
-from mocagen.geometry.rotations import axis_angle_to_matrix
+from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.motion import load_motion
 from mocagen.motion.clip import SourceClip
 from mocagen.motion.kinematics import forward_kinematics
@@ -28,10 +28,9 @@ BODY23 = SMPL24_INDEX[1:]
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Geodesic angle (deg) between axis-angle rotations a, b (..., 3)."""
+    """Geodesic angle (deg) between axis-angle rotations a, b (..., 3): that of R_a^T R_b."""
     ra, rb = axis_angle_to_matrix(a.astype(np.float64)), axis_angle_to_matrix(b.astype(np.float64))
-    r = np.swapaxes(ra, -1, -2) @ rb
-    return np.degrees(np.arccos(np.clip((np.trace(r, axis1=-2, axis2=-1) - 1) / 2, -1, 1)))
+    return np.degrees(np.linalg.norm(matrix_to_axis_angle(np.swapaxes(ra, -1, -2) @ rb), axis=-1))
 
 
 def _moved_collars(src: SourceClip, shift: np.ndarray) -> SourceClip:
@@ -64,7 +63,7 @@ def test_moving_the_collar_joints_leaves_the_labels(body) -> None:  # type: igno
     assert np.linalg.norm(Pa[:, collars] - Pb[:, collars], axis=-1).min() > 0.03  # the collars did move
     a, b = transfer(src, body).clip.theta, transfer(moved, body).clip.theta
     diff = _angles(a[:, BODY23], b[:, BODY23])  # (T, 23) deg
-    per_joint = dict(zip([JOINT_NAMES[j] for j in BODY23], diff.max(0)))
+    per_joint = dict(zip([JOINT_NAMES[j] for j in BODY23], diff.max(0), strict=True))
     # a collar bone matched to the rig's collar -> shoulder line turns with the shift, and the
     # shoulder's local rotation with it: up to 10.0 deg here
     assert max(per_joint.values()) < 0.01, per_joint
@@ -77,7 +76,7 @@ def test_same_cmu_capture_in_two_conversions(body, trial: str, body23_max: float
     b = transfer(load_motion(DAZ / f"{trial}.fbx"), body).clip.theta
     n = min(len(a), len(b))  # both conversions resample to the same 30 fps frames (off by one at the end)
     diff = _angles(a[:n][:, BODY23], b[:n][:, BODY23]).mean(0)
-    per_joint = dict(zip([JOINT_NAMES[j] for j in BODY23], diff.round(1)))
+    per_joint = dict(zip([JOINT_NAMES[j] for j in BODY23], diff.round(1), strict=True))
     # measured: body-23 11.7 / 10.6 deg (collars and shoulders 3.6-6.0, neck 12.7-13.0); the rest is
     # the two conversions' own elbows (17 deg) and hands (32-49 deg), not the transfer
     assert diff.mean() < body23_max, per_joint

@@ -30,8 +30,6 @@ def _cfg(ds, tpl, out, steps, every, **extra):
                               "output.dir": str(out), "output.checkpoint_every": every, **extra})  # fmt: skip
 
 
-
-
 @pytest.fixture(scope="module")
 def run4(fake_dataset, template_file, tmp_path_factory):
     """4 steps, checkpoint every 2: ckpt-0, -2, -4."""
@@ -97,7 +95,7 @@ def test_elbow_30_deg_lands_in_body_joints_and_arms(synth_template):
     m = _metrics(synth_template, gt, pred, np.zeros((2, 50)), np.zeros((2, 50)))
     assert m["root_orient_deg"] == pytest.approx(0.0, abs=1e-3)
     assert m["body23_rot_deg"] == pytest.approx(30.0 / 23, abs=1e-4)
-    by_joint = dict(zip([synth_template.joint_names[j] for j in body_joint_indices(synth_template)], m["body23_by_joint"]))
+    by_joint = dict(zip([synth_template.joint_names[j] for j in body_joint_indices(synth_template)], m["body23_by_joint"], strict=True))
     assert by_joint.pop("left_elbow") == pytest.approx(30.0, abs=1e-3)
     assert max(by_joint.values()) == pytest.approx(0.0, abs=1e-3)  # the other 22 body joints
     assert m["finger_rot_deg"] == pytest.approx(0.0, abs=1e-4)
