@@ -12,6 +12,11 @@ B. Built frames: the ``--split`` frames of ``--dataset`` that ``evaluate`` reads
    the network, refined, the mean pose under the network's camera and under the true camera,
    with MPJPE and PA-MPJPE (``evaluate``'s metrics, mm) and seconds per person on CPU
    (prediction, match and fit score; with the refinement and its score).
+D. With ``--cut F``, table B again on the same frames cut as an occluded or boxed-in person is:
+   every pixel below ``F`` of the person's pixel height removed, then cropped as ``predict``
+   crops a DensePose estimate (``crop_person``: the visible pixels' box, its longer side
+   ``PERSON_SHARE`` of the crop). MPJPE and PA-MPJPE still compare the whole body; the mean pose
+   under the true camera is left out (the crop moved the camera).
 C. Ratios: real-input part IoU of the network over its built-frame part IoU (target >= 0.6)
    and over the mean pose's on the same people (target >= 2), the same for foreground IoU,
    and the Spearman correlation of fit and MPJPE over the built frames (negative: a low fit
@@ -86,21 +91,41 @@ def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, boo
             "people": people, "summary": summary}  # fmt: skip
 
 
-def built_frames(ckpt: str, dataset: str, split: str, max_frames: int | None, refine_steps: int) -> dict[str, Any]:
-    """Table B: the fit figures, MPJPE, PA-MPJPE and seconds per person on built frames."""
+def cut_frames(crops: np.ndarray, cut: float, person_px: float) -> np.ndarray:
+    """(B, S, S, 3) IUV frames with every row below ``cut`` of each person's pixel height
+    cleared, each cropped as ``predict`` crops (``crop_person``)."""
+    from mocagen.train.densepose_io import crop_person
+
+    out = np.zeros_like(crops)
+    for b, frame in enumerate(crops):
+        ys = np.nonzero(frame[..., 0].any(1))[0]
+        if not len(ys):
+            continue
+        kept = frame.copy()
+        kept[int(ys.min() + math.ceil(cut * (ys.max() - ys.min() + 1))) :] = 0
+        out[b] = crop_person(kept, crops.shape[1], person_px)[0]
+    return out
+
+
+def built_frames(ckpt: str, dataset: str, split: str, max_frames: int | None, refine_steps: int,
+                 cut: float | None = None) -> dict[str, Any]:  # fmt: skip
+    """Table B (table D with ``cut``): the fit figures, MPJPE, PA-MPJPE and seconds per person on built frames."""
     from mocagen.train.data import worker_errors
     from mocagen.train.predict import eval_frames
 
     ev = eval_frames(ckpt, dataset, split, max_frames)
     pr, ds, idx = ev.predictor, ev.dataset, ev.indices
-    sources = ["model", *(["refined"] if refine_steps > 0 else []), "mean_pose", "mean_pose_true_camera"]
+    sources = ["model", *(["refined"] if refine_steps > 0 else []), "mean_pose",
+               *(["mean_pose_true_camera"] if cut is None else [])]  # fmt: skip
     frames: dict[str, list[dict[str, Any]]] = {s: [] for s in sources}
     seconds = {"network": 0.0, "refined": 0.0}
     bs = int(ev.loader.batch_size)
     for k, batch in enumerate(worker_errors(ev.loader)):  # loader order = idx order, batches of bs
         chunk = idx[k * bs : k * bs + len(batch["image"])]
         crops = ds.split.read_many(chunk, ("iuv",))["iuv"]  # the shard frames: what evaluate's images are made of
-        for s, rows in _score_batch(pr, crops, chunk, batch, ev.joint_sets, refine_steps, seconds).items():
+        if cut is not None:
+            crops = cut_frames(crops, cut, pr.person_px)
+        for s, rows in _score_batch(pr, crops, chunk, batch, ev.joint_sets, refine_steps, seconds, cut is None).items():
             frames[s] += rows
     n = max(len(idx), 1)
     keys = (*FIT_KEYS, "mpjpe_mm", "pa_mpjpe_mm")
@@ -112,13 +137,15 @@ def built_frames(ckpt: str, dataset: str, split: str, max_frames: int | None, re
                 for s in sources if s in ("model", "refined")}  # fmt: skip
     out: dict[str, Any] = {"dataset": str(dataset), "split": split, "frames": len(idx), "split_frames": len(ds),
                            "crop_size": pr.crop_size, "rows": table, "spearman_fit_mpjpe": spearman}  # fmt: skip
+    if cut is not None:
+        out["cut"] = cut
     if len(idx) < len(ds):
         out["frame_indices"] = idx.tolist()
     return out
 
 
 def _score_batch(pr: Any, crops: np.ndarray, chunk: np.ndarray, batch: dict[str, Any], sets: dict[str, np.ndarray],
-                 refine_steps: int, seconds: dict[str, float]) -> dict[str, list[dict[str, Any]]]:  # fmt: skip
+                 refine_steps: int, seconds: dict[str, float], true_camera: bool = True) -> dict[str, list[dict[str, Any]]]:  # fmt: skip
     """Per source, one row per frame of the batch: fit figures, MPJPE, PA-MPJPE; adds to ``seconds``
     the time of the network (and the refinement) on these frames."""
     from mocagen.train.evaluate import batch_metrics
@@ -135,7 +162,8 @@ def _score_batch(pr: Any, crops: np.ndarray, chunk: np.ndarray, batch: dict[str,
     preds = {"model": (fc.network, fc.network_fits)}
     if refine_steps > 0:
         preds["refined"] = (fc.pred, fc.fits)
-    for s, cam in (("mean_pose", fc.network["cam"]), ("mean_pose_true_camera", batch["cam"])):
+    cams = [("mean_pose", fc.network["cam"]), *([("mean_pose_true_camera", batch["cam"])] if true_camera else [])]
+    for s, cam in cams:
         preds[s] = ({**mean, "cam": cam}, fit_scores(v_mean, cam, fc.target, pr.hard, pr.k_px))
     out: dict[str, list[dict[str, Any]]] = {}
     for s, (pred, fits) in preds.items():
@@ -198,11 +226,14 @@ def format_report(doc: dict[str, Any]) -> str:
             for k, (s, f) in enumerate(fits.items()):
                 lines.append(f"{head if k == 0 else '':28s} {label[s]:22s} {_fmt(f['fg_iou'], 7)} {_fmt(f['part_iou'], 8)} "
                              f"{_fmt(f['match_share'], 6)} {_fmt(f['fit'], 6)}")  # fmt: skip
-    built = doc.get("built")
-    if built is not None:
+    for key, title in (("built", "B. Built frames"), ("cut", "D. Built frames cut below {cut} of the person's height, "
+                                                                "cropped as predict crops")):  # fmt: skip
+        built = doc.get(key)
+        if built is None:
+            continue
         lines.append("")
-        lines.append(f"B. Built frames: {built['dataset']} {built['split']}, {built['frames']} of {built['split_frames']} "
-                     f"frames, {built['crop_size']} px")  # fmt: skip
+        lines.append(f"{title.format(cut=built.get('cut'))}: {built['dataset']} {built['split']}, {built['frames']} of "
+                     f"{built['split_frames']} frames, {built['crop_size']} px")  # fmt: skip
         lines.append(f"{'source':24s} {'fg_iou':>7s} {'part_iou':>8s} {'match':>6s} {'fit':>6s} {'mpjpe_mm':>9s} "
                      f"{'pa_mpjpe_mm':>11s} {'s/person':>9s}")  # fmt: skip
         for s, r in built["rows"].items():
@@ -230,19 +261,24 @@ def format_report(doc: dict[str, Any]) -> str:
 @click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True)
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--salient", is_flag=True, help="Only the most salient person of each input.")
+@click.option("--cut", type=click.FloatRange(0.05, 1.0), default=None,
+              help="Table D: the built frames cut below this share of the person's height, cropped as predict crops.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None, help="Also write the tables as JSON here.")
 def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, max_frames: int, refine_steps: int,
-          min_score: float, min_pixels: int, salient: bool, json_path: str | None) -> None:  # fmt: skip
+          min_score: float, min_pixels: int, salient: bool, cut: float | None, json_path: str | None) -> None:  # fmt: skip
     """Fit of CKPT's predictions on real DensePose output (table A) and on built frames
     (table B), against the mean pose, and their ratios (table C)."""
     if not inputs and dataset is None:
         raise click.UsageError("expected --densepose FILE (table A), --dataset SHARDS (table B) or both")
+    if cut is not None and dataset is None:
+        raise click.UsageError("--cut: expected --dataset SHARDS (table D cuts its frames)")
     from mocagen.errors import require
 
     require("torch", "train", "mocagen bench predict")
     real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps) if inputs else None
     built = built_frames(ckpt, dataset, split, max_frames, refine_steps) if dataset is not None else None
     doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "real": real, "built": built,
+           "cut": built_frames(ckpt, dataset, split, max_frames, refine_steps, cut) if cut and dataset else None,
            "ratios": ratios(real, built, refine_steps)}  # fmt: skip
     click.echo(format_report(doc))
     if json_path:

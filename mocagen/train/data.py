@@ -19,7 +19,12 @@ Augmentations (all applied consistently to the image and every target):
 * a random blacked-out rectangle (occlusion); correspondences under it are dropped;
 * DensePose-like corruption of the IUV input (``augment.densepose``, :mod:`mocagen.train.corrupt`),
   last, on the image alone: the targets, the part masks L_msk compares (``gt_parts``) and the
-  dense correspondences stay those of the clean frame.
+  dense correspondences stay those of the clean frame;
+* the crop of ``mocagen predict`` (``augment.recrop``), after all of these: a scale and shift
+  that put the *visible* person's pixel box at the crop centre, its longer side ``PERSON_SHARE``
+  of the crop, as predict crops a DensePose estimate. A person cut by a box or hidden by an
+  object fills the crop then, as in predict's crops (without it, a body truncated at the hips
+  and cropped this way is read far worse than the mean pose: docs/results.md).
 
 A dataset made with ``corrupt`` (``mocagen evaluate --corrupt densepose``) corrupts every frame
 with the given parameters from a generator seeded by ``(corrupt_seed, index)`` alone: the same
@@ -40,6 +45,7 @@ from mocagen.errors import MocagenError, first_line, require
 from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import SplitReader
 from mocagen.train.corrupt import CorruptionParams, corrupt_iuv
+from mocagen.train.densepose_io import PERSON_SHARE
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 
@@ -63,6 +69,8 @@ class AugmentConfig:
             the probability that a frame is corrupted.
         densepose_params: the corruption's parameters (:class:`CorruptionParams`; default the
             calibrated ones, docs/predict.md).
+        recrop: the probability that a frame is cropped last as ``mocagen predict`` crops, on
+            the visible person's box.
     """
 
     enabled: bool = True
@@ -73,6 +81,7 @@ class AugmentConfig:
     occlusion_max: float = 0.4
     densepose: bool | float = False
     densepose_params: CorruptionParams = field(default_factory=CorruptionParams)
+    recrop: float = 0.0
 
     @property
     def densepose_prob(self) -> float:
@@ -84,6 +93,9 @@ class AugmentConfig:
         p = self.densepose
         if not isinstance(p, bool) and not (isinstance(p, (int, float)) and 0.0 <= p <= 1.0):
             return f"augment.densepose: expected true, false or a probability in [0, 1], found {p!r}"
+        r = self.recrop
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not 0.0 <= r <= 1.0:
+            return f"augment.recrop: expected a probability in [0, 1], found {r!r}"
         return self.densepose_params.check("augment.densepose_params")
 
 
@@ -234,11 +246,26 @@ class ShardDataset:
         size = np.array([W, H])
         b = size / 2.0 * (1.0 - a + d)  # pixel offset: u' = a u + b
         M = np.array([[a, 0, b[0]], [0, a, b[1]]], np.float64)
-        s["iuv"] = cv2.warpAffine(s["iuv"], M, (int(W), int(H)), flags=cv2.INTER_NEAREST, borderValue=0)
+        for key in ("iuv", "labels"):  # labels: the clean part labels of a corrupted frame
+            if key in s:
+                s[key] = cv2.warpAffine(s[key], M, (int(W), int(H)), flags=cv2.INTER_NEAREST, borderValue=0)
         s["joints2d"] = a * s["joints2d"] + b
         if "corr_px" in s:
             s["corr_px"] = a * s["corr_px"] + b
         s["cam"] = np.concatenate([[a * s["cam"][0]], a * s["cam"][1:] + d])
+
+    def apply_recrop(self, s: dict[str, np.ndarray]) -> None:
+        """``mocagen predict``'s crop of the visible person (``crop_person``), in place: the pixel box
+        of the foreground centred (at pixel (W - 1) / 2), its longer side PERSON_SHARE of W."""
+        ys, xs = np.nonzero(s["iuv"][..., 0] > 0)
+        if not len(xs):
+            return
+        W, H = (float(v) for v in s["size"])
+        a = PERSON_SHARE * W / float(max(xs.max() - xs.min(), ys.max() - ys.min()) + 1)
+        c = np.array([(xs.min() + xs.max()) / 2.0, (ys.min() + ys.max()) / 2.0])
+        size = np.array([W, H])
+        # x = 2 u / W - 1; the centre goes to u' = (W - 1) / 2, i.e. x' = -1 / W
+        self.apply_affine(s, a, -1.0 / size - a * (2.0 * c / size - 1.0))
 
     def apply_flip(self, s: dict[str, np.ndarray]) -> None:
         """Horizontal reflection u -> W - 1 - u of image and targets, in place."""
@@ -286,6 +313,8 @@ class ShardDataset:
             r = self._rng(index, 2)
             if r.random() < cfg.densepose_prob:
                 self.apply_corruption(s, r, cfg.densepose_params)
+        if cfg.enabled and cfg.recrop > 0 and self._rng(index, 3).random() < cfg.recrop:
+            self.apply_recrop(s)
         return s
 
     def apply_corruption(self, s: dict[str, np.ndarray], rng: np.random.Generator, params: CorruptionParams) -> None:

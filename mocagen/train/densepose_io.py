@@ -33,6 +33,8 @@ import numpy as np
 from mocagen.errors import InputFileError
 from mocagen.geometry.projection import crop_affine, person_boxes
 
+PERSON_SHARE = 165.0 / 224.0  # the person's box side in the crop: the centre of the builder's default person_px range
+
 
 @dataclass
 class Person:

@@ -10,7 +10,10 @@ Fit score (each in [0, 1], higher is better; ``fit`` is their mean):
 * ``match_share``: the share of ``match``'s correspondences (input pixel -> template vertex)
   whose vertex the predicted body projects within ``k_px`` crop pixels of the pixel.
 
-Refinement starts from the network's prediction and minimises, over the 58 rotations (6-D
+The camera scored and written is ``correspondence_cameras``': the one that puts the predicted
+body on the input's dense correspondences (the network's own camera is kept beside it).
+
+Refinement starts from the network's prediction (with that camera) and minimises, over the 58 rotations (6-D
 form), beta and the camera, the fit loss = the trainer's part-mask term ``L_msk`` (soft
 render vs the input's part masks) + the L1 distance, in normalised crop units, of the
 projected matched vertices to their pixels; kept plausible by the checkpoint's
@@ -84,6 +87,40 @@ def fit_scores(verts: Any, cam: Any, target: Target, renderer: Any, k_px: float)
         else:
             share = 0.0
         out.append({"fg_iou": fg, "part_iou": part, "match_share": share, "fit": float(np.mean([fg, part, share]))})
+    return out
+
+
+def correspondence_cameras(verts: Any, cam: Any, target: Target, min_pairs: int = 20, rounds: int = 5,
+                           trim: float = 2.0) -> Any:  # fmt: skip
+    """The weak-perspective camera of each crop that puts its body on the input's dense
+    correspondences: (B, 3) ``(s, tx, ty)``.
+
+    The network predicts the camera from the crop alone, and the crop's scale says little
+    about the body's when part of the person is hidden. With the pose and shape predicted,
+    the camera is linear in the correspondences (``match``: pixel -> template vertex), so it is
+    solved exactly (``geometry.projection.fit_weak_perspective``), then solved again on the
+    pairs within ``trim`` times the median residual (labels that ``match`` took from a
+    swapped or stray part), ``rounds`` solves in all (with a third of the pairs on random
+    vertices, 5 solves at 2x leave the scale within 0.3%, 3 at 2.5x 7% off: tests/train/test_predict.py). A crop with fewer than ``min_pairs``
+    pairs, or whose solution is not a positive scale, keeps its camera from ``cam``.
+    """
+    from mocagen.geometry.projection import fit_weak_perspective
+
+    out = cam.detach().clone()
+    V = verts.detach().cpu().double().numpy()
+    for b in range(len(V)):
+        idx, xy = target.corr_vertex[b], target.corr_xy[b].astype(np.float64)
+        if len(idx) < min_pairs:
+            continue
+        X, keep = V[b, idx], np.ones(len(idx), bool)
+        for _ in range(rounds):
+            sol, _ = fit_weak_perspective(X[keep], xy[keep])
+            r = np.linalg.norm(sol[0] * X[:, :2] + sol[1:] - xy, axis=1)
+            keep = r <= trim * np.median(r) + 1e-9
+            if keep.sum() < min_pairs:
+                break
+        if np.isfinite(sol).all() and sol[0] > 0:
+            out[b] = torch.as_tensor(sol, dtype=out.dtype, device=out.device)
     return out
 
 

@@ -29,9 +29,9 @@ from mocagen.body.template import Template, load_template
 from mocagen.errors import ShardError, require
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.train.data import network_image
-from mocagen.train.densepose_io import Person, crop_person
+from mocagen.train.densepose_io import PERSON_SHARE, Person, crop_person
 from mocagen.train.evaluate import _joint_sets, _prepare, config_from_json
-from mocagen.train.fit import Target, fit_scores, make_target, refine_crops
+from mocagen.train.fit import Target, correspondence_cameras, fit_scores, make_target, refine_crops
 from mocagen.train.losses import posed
 from mocagen.train.match import Matcher
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, DenseRaC, Discriminators, Regressor
@@ -40,8 +40,6 @@ from mocagen.train.rotations_torch import rot6d_to_matrix
 from mocagen.train.trainer import load_checkpoint
 
 torch: Any = require("torch", "train", "mocagen predict")
-
-PERSON_SHARE = 165.0 / 224.0  # the centre of the builder's default person_px range, as a share of the crop
 
 
 @dataclass
@@ -158,7 +156,9 @@ class CropFit:
     """Predictions of B crops and how they fit them.
 
     Attributes:
-        network: the network's rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3) tensors;
+        network: the network's rotmat (B, 58, 3, 3), beta (B, 50) tensors, cam (B, 3) the camera
+        that puts that body on the input's correspondences (``correspondence_cameras``) and
+        cam_network (B, 3) the network's own;
         pred: the same after ``refine_steps`` (the network's when 0); vertices (B, V, 3),
         joints (B, 58, 3) tensors of ``pred``; target: what both were compared with;
         network_fits, fits: ``fit_scores`` of each crop for ``network`` and ``pred``;
@@ -184,6 +184,8 @@ def fit_crops(pr: Predictor, crops: np.ndarray, refine_steps: int = 0) -> CropFi
     net = predict_crops(pr, crops)
     target = target_of(pr, crops)
     v, j = posed(pr.body, net["rotmat"], net["beta"])
+    net["cam_network"] = net["cam"]
+    net["cam"] = correspondence_cameras(v, net["cam"], target)
     net_fits = fit_scores(v, net["cam"], target, pr.hard, pr.k_px)
     t_net = time.perf_counter() - t0
     pred, fits, losses = net, net_fits, None
@@ -238,6 +240,7 @@ def predict_people(pr: Predictor, people: list[Person], refine_steps: int = 0) -
     records = []
     for b, q in enumerate(people):
         rec = person_record(pr, q, boxes[b], fc.pred, b, V[b], J[b])
+        rec["camera"]["network"] = [float(x) for x in fc.network["cam_network"][b]]
         rec["fit"] = {k: round(x, 4) for k, x in fc.fits[b].items()}
         if fc.losses is not None:
             rec["fit_network"] = {k: round(x, 4) for k, x in fc.network_fits[b].items()}

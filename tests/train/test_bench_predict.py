@@ -187,3 +187,35 @@ def test_bad_input_is_one_line(ckpt, tmp_path, fake_dataset):
     assert proc.returncode != 0 and proc.stderr.strip().count("\n") == 0 and "no split 'val'" in proc.stderr
     proc = _bench(bad, "--dataset", fake_dataset)
     assert proc.returncode != 0 and proc.stderr.strip().count("\n") == 0 and "x.png: expected a checkpoint" in proc.stderr
+
+
+def test_cut_frames_keep_the_top_and_fill_predicts_crop(fake_dataset):
+    from mocagen.bench.predict import cut_frames
+    from mocagen.train.densepose_io import PERSON_SHARE
+
+    frames = open_dataset(fake_dataset)["test"].read_many([0, 9], ("iuv",))["iuv"]
+    S = frames.shape[1]
+    cut = cut_frames(frames, 0.5, PERSON_SHARE * S)
+    for full, c in zip(frames, cut, strict=True):
+        ys, xs = np.nonzero(c[..., 0])
+        extent = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
+        assert abs(extent - PERSON_SHARE * S) <= 1.0  # the visible half fills predict's box
+        rows = np.nonzero(full[..., 0].any(1))[0]
+        top = full[rows.min() : rows.min() + math.ceil(0.5 * (rows.max() - rows.min() + 1))]
+        assert set(np.unique(c[..., 0])) == set(np.unique(top[..., 0]))  # the parts of the top half, only
+
+
+def test_cut_table(ckpt, fake_dataset, tmp_path):
+    path = tmp_path / "cut.json"
+    proc = _bench(ckpt, "--dataset", fake_dataset, "--max-frames", MAX_FRAMES, "--cut", 0.5, "--json", path)
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(path.read_text())
+    cut, built = doc["cut"], doc["built"]
+    assert cut["cut"] == 0.5 and cut["frames"] == built["frames"] == MAX_FRAMES
+    assert list(cut["rows"]) == ["model", "mean_pose"]
+    # the whole body's 3-D error of the mean pose is the same; the network reads another image
+    assert cut["rows"]["mean_pose"]["mpjpe_mm"] == pytest.approx(built["rows"]["mean_pose"]["mpjpe_mm"], abs=0.05)
+    assert cut["rows"]["model"]["part_iou"] != built["rows"]["model"]["part_iou"]
+    assert "D. Built frames cut below 0.5 of the person's height" in proc.stdout
+    proc = _bench(ckpt, "--densepose", tmp_path / "none.png", "--cut", 0.5)
+    assert proc.returncode == 2 and "--cut: expected --dataset SHARDS" in proc.stderr

@@ -127,3 +127,43 @@ def test_occlusion_blacks_out_and_drops_correspondences(fake_dataset, synth_temp
     px = np.rint(s["corr_px"]).astype(int)
     kept = s["corr_w"] > 0
     assert (s["iuv"][px[kept, 1], px[kept, 0], 0] > 0).all()  # kept correspondences sit on visible pixels
+
+
+def test_recrop_is_predicts_crop_of_the_visible_person(fake_dataset, synth_template):
+    """A frame cut below the hips, recropped, equals ``crop_person`` of the same cut frame (predict's
+    crop), and the camera and 2-D joints moved with it: the projected joints land on the new pixels."""
+    from mocagen.train.densepose_io import PERSON_SHARE, crop_person
+
+    ds, body, _ = _setup(synth_template, fake_dataset)
+    s = ds.raw(4)
+    ys = np.nonzero(s["iuv"][..., 0].any(1))[0]
+    cut = int(ys.min() + 0.5 * (ys.max() - ys.min()))
+    s["iuv"] = s["iuv"].copy()
+    s["iuv"][cut:] = 0
+    want, _ = crop_person(s["iuv"], SIZE, PERSON_SHARE * SIZE)
+    cam0 = s["cam"].copy()
+    ys, xs = np.nonzero(s["iuv"][..., 0] > 0)
+    extent0 = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
+    ds.apply_recrop(s)
+    fg_a, fg_b = s["iuv"][..., 0] > 0, want[..., 0] > 0
+    assert fg_a.sum() > 0.9 * fg_b.sum() > 100
+    assert (fg_a & fg_b).sum() / (fg_a | fg_b).sum() > 0.9  # the same crop up to sub-pixel rounding
+    ys, xs = np.nonzero(fg_a)
+    extent = max(xs.max() - xs.min(), ys.max() - ys.min()) + 1
+    assert abs(extent - PERSON_SHARE * SIZE) <= 1.5
+    assert abs(s["cam"][0] / cam0[0] - PERSON_SHARE * SIZE / extent0) < 1e-6  # the body scaled with the box
+    t = ds.to_tensors(s)
+    _, j = posed(body, t["rotmat"][None], t["beta"][None])
+    err = (weak_perspective(j, t["cam"][None])[0] - t["joints2d"]).norm(dim=-1) * SIZE / 2
+    assert err[t["vis"] > 0].max() < 1.5
+
+
+def test_recrop_probability_and_check(fake_dataset, synth_template):
+    split = open_dataset(fake_dataset)["train"]
+    base = dict(flip_prob=0.0, scale=0.0, translate=0.0, occlusion_prob=0.0)
+    plain = ShardDataset(split, synth_template, SIZE, 32, 16, AugmentConfig(**base), seed=1)
+    half = ShardDataset(split, synth_template, SIZE, 32, 16, AugmentConfig(**base, recrop=0.5), seed=1)
+    hit = sum(not np.array_equal(half[i]["cam"].numpy(), plain[i]["cam"].numpy()) for i in range(len(split)))
+    assert 0.25 * len(split) < hit < 0.75 * len(split)
+    assert AugmentConfig(recrop=1.5).check() == "augment.recrop: expected a probability in [0, 1], found 1.5"
+    assert AugmentConfig(recrop=0.5).check() is None

@@ -145,7 +145,7 @@ def test_prediction_on_exported_frames_equals_the_shard_frame(frames, ckpt, tmp_
             _, j_ref = posed(pr.body, ref["rotmat"][k : k + 1], ref["beta"][k : k + 1])
             err_mm = np.linalg.norm(np.asarray(rec["joints3d"]) - j_ref[0].numpy(), axis=1).mean() * 1000
             assert err_mm < 15.0, err_mm
-            assert np.allclose(rec["camera"]["weak_perspective"], ref["cam"][k].numpy(), atol=0.05)
+            assert np.allclose(rec["camera"]["network"], ref["cam"][k].numpy(), atol=0.05)
 
 
 def test_outputs_shapes_names_and_files(frames, ckpt, tmp_path, synth_template):
@@ -202,6 +202,48 @@ def test_fit_score_ranks_bad_predictions_below_good(frames, ckpt):
     rho = spearmanr(fits, errs).statistic
     assert rho < -0.6, (rho, fits, errs)
     assert max(fits[0::6]) > 0.5  # the true body fits its own frame
+
+
+def test_correspondence_camera_recovers_the_true_camera(frames, ckpt):
+    """The true body on its own frame: the camera solved on the correspondences is the builder's,
+    from a wrong start, with a third of the pairs pointing at random vertices, and on the top half
+    of the frame cropped as predict crops it (the scale a cut person's crop hides)."""
+    from mocagen.geometry.rotations import axis_angle_to_matrix
+    from mocagen.train.fit import correspondence_cameras
+
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    rng = np.random.default_rng(1)
+    for crop, _, gt in frames:
+        rot = torch.as_tensor(axis_angle_to_matrix(gt["rotmat"]), dtype=torch.float32)[None]
+        v, _ = posed(pr.body, rot, torch.as_tensor(gt["beta"], dtype=torch.float32)[None])
+        true = torch.as_tensor(gt["cam"], dtype=torch.float32)[None]
+        wrong = true * torch.tensor([0.6, 1.0, 1.0]) + torch.tensor([0.0, 0.3, -0.2])
+        target = target_of(pr, crop[None])
+        assert len(target.corr_vertex[0]) > 100
+        got = correspondence_cameras(v, wrong, target)[0].numpy()
+        px = 2.0 / CROP  # one crop pixel in normalised units
+        assert abs(got[0] / gt["cam"][0] - 1) < 0.02 and np.abs(got[1:] - gt["cam"][1:]).max() < px, (got, gt["cam"])
+        n = len(target.corr_vertex[0])
+        bad = rng.choice(n, n // 3, replace=False)
+        target.corr_vertex[0][bad] = rng.integers(0, v.shape[1], len(bad))
+        got = correspondence_cameras(v, wrong, target)[0].numpy()
+        one = correspondence_cameras(v, wrong, target, rounds=1)[0].numpy()
+        assert abs(got[0] / gt["cam"][0] - 1) < 0.03 and np.abs(got[1:] - gt["cam"][1:]).max() < 1.5 * px, (got, gt["cam"])
+        assert np.abs(one - gt["cam"]).max() > 2 * np.abs(got - gt["cam"]).max()  # the trimmed solves matter
+        few = target_of(pr, crop[None])
+        few.corr_vertex[0], few.corr_xy[0] = few.corr_vertex[0][:5], few.corr_xy[0][:5]
+        assert np.array_equal(correspondence_cameras(v, wrong, few).numpy(), wrong.numpy())  # too few pairs: kept
+    # a person cut at half their height, cropped on what is left: the crop is 2x, the camera follows
+    crop, _, gt = frames[1]
+    half = crop.copy()
+    ys = np.nonzero(half[..., 0].any(1))[0]
+    half[(ys.min() + ys.max()) // 2 :] = 0
+    cut, box = crop_person(half, CROP, PX)
+    k = CROP / (box[2] - box[0])  # crop pixels per frame pixel
+    rot = torch.as_tensor(axis_angle_to_matrix(gt["rotmat"]), dtype=torch.float32)[None]
+    v, _ = posed(pr.body, rot, torch.as_tensor(gt["beta"], dtype=torch.float32)[None])
+    got = correspondence_cameras(v, torch.tensor([[0.8, 0.0, 0.0]]), target_of(pr, cut[None]))[0].numpy()
+    assert abs(got[0] / (gt["cam"][0] * k) - 1) < 0.04, (got, gt["cam"], k)
 
 
 def test_refine_lowers_the_fit_loss(frames, ckpt):
