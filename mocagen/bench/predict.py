@@ -258,7 +258,7 @@ def format_report(doc: dict[str, Any]) -> str:
               help="Built frames, spread evenly over the split.")
 @click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=0, show_default=True,
               help="Test-time optimisation steps (a second row per table).")
-@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True)
+@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True)
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--salient", is_flag=True, help="Only the most salient person of each input.")
 @click.option("--cut", type=click.FloatRange(0.05, 1.0), default=None,

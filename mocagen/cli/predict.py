@@ -13,8 +13,8 @@ from mocagen.report.jsonout import JsonOutput
 @click.argument("ckpt", type=click.Path(exists=True, dir_okay=False))
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Write NAME-K.json/.obj, NAME-overlay.png here.")
-@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.0, show_default=True,
-              help="Skip detections scoring lower (COCO results JSON).")
+@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True,
+              help="Skip detections scoring lower (COCO results JSON; DensePose's apply_net shows from 0.8).")
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True,
               help="Skip people with fewer foreground pixels.")
 @click.option("--salient", is_flag=True, help="Only the most salient person of each image (match's rule).")

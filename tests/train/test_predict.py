@@ -286,6 +286,21 @@ def test_bad_inputs_name_the_file(tmp_path, frames):
         read_people(tmp_path / "s_IUV.png")
 
 
+def test_cli_skips_detections_below_the_score_densepose_shows(tmp_path, frames, ckpt):
+    full = frames[0][1]
+    path = _coco(tmp_path, full, [_fg_box(full)] * 2)
+    dets = json.loads(path.read_text())
+    dets[0]["score"], dets[1]["score"] = 0.95, 0.3  # a confident detection and a weak one of the same person
+    path.write_text(json.dumps(dets))
+    for extra, people in (([], [0]), (["--min-score", "0"], [0, 1])):
+        out = tmp_path / f"out{len(extra)}"
+        proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(path), "--out", str(out),
+                               "--json", *extra], capture_output=True, text=True)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+        recs = [json.loads(line) for line in proc.stdout.splitlines()]
+        assert [r["person"] for r in recs] == people and recs[0]["score"] == 0.95
+
+
 def test_cli_bad_input_is_one_line(tmp_path, ckpt):
     bad = tmp_path / "x.png"
     bad.write_bytes(b"nope")
