@@ -320,11 +320,12 @@ def test_config_accepts_bool_probability_and_overrides(tmp_path):
     assert again.augment == cfg.augment and again.augment.densepose_params.native_px == (100.0, 200.0)
 
 
-def test_shipped_densepose_config_is_the_cpu_proof_with_the_corruption_and_predicts_crop_on():
+@pytest.mark.parametrize("name", ["train-cpu", "train-cpu-real"])
+def test_shipped_densepose_config_is_the_cpu_proof_with_the_corruption_and_predicts_crop_on(name):
     from mocagen.train.config import load_config
 
     root = Path(__file__).resolve().parents[2] / "recipes"
-    base, dp = load_config(root / "train-cpu.yaml").to_dict(), load_config(root / "train-cpu-densepose.yaml").to_dict()
+    base, dp = load_config(root / f"{name}.yaml").to_dict(), load_config(root / f"{name}-densepose.yaml").to_dict()
     assert dp["augment"]["densepose"] not in (False, 0.0) and base["augment"]["densepose"] is False
     assert dp["augment"]["recrop"] == 0.5 and base["augment"]["recrop"] == 0.0
     assert dp["output"]["dir"] != base["output"]["dir"]

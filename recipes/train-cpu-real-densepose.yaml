@@ -1,0 +1,47 @@
+# The real-motion CPU proof (recipes/train-cpu-real.yaml: same data, same settings, the
+# reasons are there) trained for mocagen predict, as recipes/train-cpu-densepose.yaml is
+# for the synthetic-motion proof: half the training frames get the DensePose-like
+# corruption (augment.densepose), half are cropped as predict crops, on the visible person
+# (augment.recrop). On its test sources it reads clean frames as well as train-cpu-real
+# (PA-MPJPE 91.1 / 91.5 mm), corrupted and cut ones better, and real DensePose output best
+# of the shipped checkpoints (docs/results.md, "Predicting on DensePose output").
+#   mocagen build recipes/train-cpu-real-data.yaml     # out/train-cpu-real
+#   mocagen train recipes/train-cpu-real-densepose.yaml  # runs/train-cpu-real-densepose
+data:
+  dataset: out/train-cpu-real
+  batch_size: 32
+  workers: 1
+  input_res: 128
+  render_res: 64
+  correspondences: 256
+augment:
+  densepose: 0.5
+  recrop: 0.5
+model:
+  backbone: small
+  encoding: onehot
+  dropout: 0.1
+  part_stats: true
+render:
+  samples: 8192
+loss:
+  rpj: 1.0
+  msk: 0.05
+  adv: 0.1
+  rec: 10.0
+  rgr: 1.0
+  rgr_pose: 20.0
+  rgr_shape: 50.0
+optim:
+  lr_generator: 1.0e-3
+  lr_discriminator: 1.0e-3
+  schedule: cosine
+  warmup_steps: 50
+  disc_r1: 1.0
+  steps: 2000
+  seed: 0
+output:
+  dir: runs/train-cpu-real-densepose
+  checkpoint_every: 250
+  log_every: 25
+device: cpu
