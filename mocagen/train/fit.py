@@ -10,11 +10,11 @@ Fit score (each in [0, 1], higher is better; ``fit`` is their mean):
 * ``match_share``: the share of ``match``'s correspondences (input pixel -> template vertex)
   whose vertex the predicted body projects within ``k_px`` crop pixels of the pixel.
 
-The camera scored and written is ``correspondence_cameras``': the one that puts the predicted
+The camera scored and written is ``correspondence_cameras``, the one that puts the predicted
 body on the input's dense correspondences (the network's own camera is kept beside it).
 
-Refinement starts from the network's prediction (with that camera) and minimises, over the 58 rotations (6-D
-form), beta and the camera, the fit loss = the trainer's part-mask term ``L_msk`` (soft
+Refinement starts from the network's prediction with that camera and minimises, over the 58
+rotations (6-D form), beta and the camera, the fit loss = the trainer's part-mask term ``L_msk`` (soft
 render vs the input's part masks) + the L1 distance, in normalised crop units, of the
 projected matched vertices to their pixels; kept plausible by the checkpoint's
 discriminators (LSGAN generator term) and a pull to the starting beta.
@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import require
+from mocagen.geometry.projection import fit_weak_perspective
 from mocagen.train.data import part_masks
 from mocagen.train.losses import lsgan_generator, mask_loss, posed
 from mocagen.train.match import Matcher
@@ -100,12 +101,11 @@ def correspondence_cameras(verts: Any, cam: Any, target: Target, min_pairs: int 
     the camera is linear in the correspondences (``match``: pixel -> template vertex), so it is
     solved exactly (``geometry.projection.fit_weak_perspective``), then solved again on the
     pairs within ``trim`` times the median residual (labels that ``match`` took from a
-    swapped or stray part), ``rounds`` solves in all (with a third of the pairs on random
-    vertices, 5 solves at 2x leave the scale within 0.3%, 3 at 2.5x 7% off: tests/train/test_predict.py). A crop with fewer than ``min_pairs``
-    pairs, or whose solution is not a positive scale, keeps its camera from ``cam``.
+    swapped or stray part), ``rounds`` solves in all. With a third of the pairs on random
+    vertices, 5 solves at 2x left the scale of tests/train/test_predict.py's bodies within
+    0.3%, 3 solves at 2.5x 7% off. A crop with fewer than ``min_pairs`` pairs, or whose
+    solution is not a positive scale, keeps its camera from ``cam``.
     """
-    from mocagen.geometry.projection import fit_weak_perspective
-
     out = cam.detach().clone()
     V = verts.detach().cpu().double().numpy()
     for b in range(len(V)):
