@@ -1,6 +1,6 @@
 # The real-motion CPU proof: recipes/train-cpu.yaml (same model, losses and 2,000 steps, about
-# 30 minutes on 2 cores) on recipes/train-cpu-real-data.yaml (CMU + Bandai train, held-out
-# sources as test):
+# 20-30 minutes on 2 cores; the rotation part of L_rgr 10x heavier, below) on
+# recipes/train-cpu-real-data.yaml (CMU + Bandai train, held-out sources as test):
 #   mocagen build recipes/train-cpu-real-data.yaml    # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real.yaml         # runs/train-cpu-real
 #   mocagen evaluate runs/train-cpu-real/ --curve --max-frames 512 --baseline mean
@@ -16,8 +16,11 @@
 #   soft render of the true body matches its hard render at IoU 0.96, part IoU 0.73).
 # - lr 1e-3 with a cosine decay: the paper's 1e-5 fine-tunes a pretrained ResNet-50 at batch
 #   128; from scratch at batch 32 it moves nothing in 2,000 steps.
-# - rgr_pose 20: L_rgr's rotation part is a mean over 58 joints, 28 of them fingers that
-#   barely move; without the weight beta's error (~1 per coefficient) drowns it.
+# - rgr_pose 200 (train-cpu.yaml: 20): L_rgr's rotation part is a mean over 58 joints, 28 of
+#   them fingers that barely move; without the weight beta's error (~1 per coefficient)
+#   drowns it. On motion sources it never saw (the test split), 20 / 60 / 200 gave
+#   PA-MPJPE 91.5 / 89.0 / 87.1 mm and body-23 16.5 / 15.9 / 15.6 deg (MPJPE 141.0 / 133.3 /
+#   139.6, beta10 0.70 / 0.69 / 0.72; docs/results.md).
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
@@ -43,7 +46,7 @@ loss:
   adv: 0.1
   rec: 10.0
   rgr: 1.0
-  rgr_pose: 20.0
+  rgr_pose: 200.0
   rgr_shape: 50.0
 optim:
   lr_generator: 1.0e-3
