@@ -5,11 +5,11 @@ A. Real input: every person of each ``--densepose`` file as ``predict`` selects 
    (``--min-score``, ``--min-pixels``, ``--salient``), cropped and scored as ``predict``
    does (``predict_people``): foreground IoU, mean part IoU, match share and fit (their
    mean) of (a) the network, (b) the network refined ``--refine`` steps, (c) the mean pose
-   (``evaluate --baseline mean``'s rotations, beta 0) under the network's camera for that
-   person; per person, and as mean and median over people.
+   (``evaluate --baseline mean``'s rotations, beta 0) under the camera predict writes for
+   the network's body (``fit.correspondence_cameras``); per person, and as mean and median over people.
 B. Built frames: the ``--split`` frames of ``--dataset`` that ``evaluate`` reads
    (``--max-frames`` spread evenly), each shard frame the crop itself: the same figures for
-   the network, refined, the mean pose under the network's camera and under the true camera,
+   the network, refined, the mean pose under that camera and under the true camera,
    with MPJPE and PA-MPJPE (``evaluate``'s metrics, mm) and seconds per person on CPU
    (prediction, match and fit score; with the refinement and its score).
 D. With ``--cut F``, table B again on the same frames cut as an occluded or boxed-in person is:
@@ -107,16 +107,15 @@ def cut_frames(crops: np.ndarray, cut: float, person_px: float) -> np.ndarray:
     return out
 
 
-def built_frames(ckpt: str, dataset: str, split: str, max_frames: int | None, refine_steps: int,
-                 cut: float | None = None) -> dict[str, Any]:  # fmt: skip
-    """Table B (table D with ``cut``): the fit figures, MPJPE, PA-MPJPE and seconds per person on built frames."""
+def built_frames(ev: Any, dataset: str, split: str, refine_steps: int, cut: float | None = None) -> dict[str, Any]:
+    """Table B (table D with ``cut``): the fit figures, MPJPE, PA-MPJPE and seconds per person on
+    the built frames of ``ev`` (``train.predict.eval_frames(CKPT, dataset, split, max_frames)``)."""
     from mocagen.train.data import worker_errors
-    from mocagen.train.predict import eval_frames
 
-    ev = eval_frames(ckpt, dataset, split, max_frames)
     pr, ds, idx = ev.predictor, ev.dataset, ev.indices
+    true_camera = cut is None  # a cut frame's crop moved the camera
     sources = ["model", *(["refined"] if refine_steps > 0 else []), "mean_pose",
-               *(["mean_pose_true_camera"] if cut is None else [])]  # fmt: skip
+               *(["mean_pose_true_camera"] if true_camera else [])]  # fmt: skip
     frames: dict[str, list[dict[str, Any]]] = {s: [] for s in sources}
     seconds = {"network": 0.0, "refined": 0.0}
     bs = int(ev.loader.batch_size)
@@ -125,7 +124,7 @@ def built_frames(ckpt: str, dataset: str, split: str, max_frames: int | None, re
         crops = ds.split.read_many(chunk, ("iuv",))["iuv"]  # the shard frames: what evaluate's images are made of
         if cut is not None:
             crops = cut_frames(crops, cut, pr.person_px)
-        for s, rows in _score_batch(pr, crops, chunk, batch, ev.joint_sets, refine_steps, seconds, cut is None).items():
+        for s, rows in _score_batch(pr, crops, chunk, batch, ev.joint_sets, refine_steps, seconds, true_camera).items():
             frames[s] += rows
     n = max(len(idx), 1)
     keys = (*FIT_KEYS, "mpjpe_mm", "pa_mpjpe_mm")
@@ -275,10 +274,13 @@ def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, m
     from mocagen.errors import require
 
     require("torch", "train", "mocagen bench predict")
+    from mocagen.train.predict import eval_frames
+
     real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps) if inputs else None
-    built = built_frames(ckpt, dataset, split, max_frames, refine_steps) if dataset is not None else None
+    ev = eval_frames(ckpt, dataset, split, max_frames) if dataset is not None else None  # tables B and D
+    built = built_frames(ev, str(dataset), split, refine_steps) if ev is not None else None
     doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "real": real, "built": built,
-           "cut": built_frames(ckpt, dataset, split, max_frames, refine_steps, cut) if cut and dataset else None,
+           "cut": built_frames(ev, str(dataset), split, refine_steps, cut) if ev is not None and cut is not None else None,
            "ratios": ratios(real, built, refine_steps)}  # fmt: skip
     click.echo(format_report(doc))
     if json_path:
