@@ -57,14 +57,15 @@ def _summary(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> dict[str, dic
     return out
 
 
-def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, bool], refine_steps: int) -> dict[str, Any]:
+def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, bool], refine_steps: int,
+               flip_test: bool | None = None) -> dict[str, Any]:  # fmt: skip
     """Table A: per person and summarised, the fit of the network, refined and mean pose."""
     from mocagen.train.densepose_io import read_people, select_people
     from mocagen.train.fit import fit_scores
     from mocagen.train.losses import posed
     from mocagen.train.predict import load_predictor, mean_pose, predict_people
 
-    pr = load_predictor(ckpt)
+    pr = load_predictor(ckpt, flip_test=flip_test)
     per_input = [(name, select_people(read_people(name), *select)) for name in inputs]  # all read before work
     people: list[dict[str, Any]] = []
     for name, chosen in per_input:
@@ -88,7 +89,7 @@ def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, boo
     sources = ["model", *(["refined"] if refine_steps > 0 else []), "mean_pose"]
     summary = {s: _summary([p[s] for p in people], FIT_KEYS) for s in sources}
     return {"inputs": [str(n) for n in inputs], "crop_size": pr.crop_size, "person_px": pr.person_px,
-            "people": people, "summary": summary}  # fmt: skip
+            "flip_test": pr.flip_test, "people": people, "summary": summary}  # fmt: skip
 
 
 def cut_frames(crops: np.ndarray, cut: float, person_px: float) -> np.ndarray:
@@ -209,7 +210,7 @@ def _fmt(v: float | None, width: int, nd: int = 3) -> str:
 def format_report(doc: dict[str, Any]) -> str:
     """The three tables as text."""
     N = doc["refine_steps"]
-    label = {"model": "model", "refined": f"model + refine {N}", "mean_pose": "mean pose",
+    label = {"model": "model, flip test" if doc.get("flip_test") else "model", "refined": f"model + refine {N}", "mean_pose": "mean pose",
              "mean_pose_true_camera": "mean pose, true camera"}  # fmt: skip
     lines: list[str] = []
     real = doc.get("real")
@@ -262,9 +263,12 @@ def format_report(doc: dict[str, Any]) -> str:
 @click.option("--salient", is_flag=True, help="Only the most salient person of each input.")
 @click.option("--cut", type=click.FloatRange(0.05, 1.0), default=None,
               help="Table D: the built frames cut below this share of the person's height, cropped as predict crops.")
+@click.option("--flip-test/--no-flip-test", default=None,
+              help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None, help="Also write the tables as JSON here.")
 def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, max_frames: int, refine_steps: int,
-          min_score: float, min_pixels: int, salient: bool, cut: float | None, json_path: str | None) -> None:  # fmt: skip
+          min_score: float, min_pixels: int, salient: bool, cut: float | None, flip_test: bool | None,
+          json_path: str | None) -> None:  # fmt: skip
     """Fit of CKPT's predictions on real DensePose output (table A) and on built frames
     (table B), against the mean pose, and their ratios (table C)."""
     if not inputs and dataset is None:
@@ -276,10 +280,11 @@ def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, m
     require("torch", "train", "mocagen bench predict")
     from mocagen.train.predict import eval_frames
 
-    real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps) if inputs else None
-    ev = eval_frames(ckpt, dataset, split, max_frames) if dataset is not None else None  # tables B and D
+    real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps, flip_test) if inputs else None
+    ev = eval_frames(ckpt, dataset, split, max_frames, flip_test) if dataset is not None else None  # tables B and D
     built = built_frames(ev, str(dataset), split, refine_steps) if ev is not None else None
-    doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "real": real, "built": built,
+    flip = ev.predictor.flip_test if ev is not None else real is not None and real["flip_test"]
+    doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "flip_test": flip, "real": real, "built": built,
            "cut": built_frames(ev, str(dataset), split, refine_steps, cut) if ev is not None and cut is not None else None,
            "ratios": ratios(real, built, refine_steps)}  # fmt: skip
     click.echo(format_report(doc))

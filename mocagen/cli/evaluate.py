@@ -48,6 +48,9 @@ from mocagen.files import write_atomic
               help="--corruption-stats: a DensePose IUV PNG (its *_INDS.png beside it separates people).")
 @click.option("--min-pixels", type=click.IntRange(min=1), default=2000, show_default=True,
               help="--corruption-stats: people of the real PNG with at least this many pixels.")
+@click.option("--flip-test/--no-flip-test", default=None,
+              help="Average each prediction with the mirrored prediction on the mirrored frame "
+                   "(default: the checkpoint's model.flip_test).")  # fmt: skip
 @click.option("--per-joint", is_flag=True, help="Also print the body-23 rotation error of each joint "
               "(the JSON always has it: body23_rot_deg_by_joint).")  # fmt: skip
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
@@ -56,7 +59,7 @@ from mocagen.files import write_atomic
 def evaluate(target: str, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
              baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...], corrupt: str | None,
              corrupt_seed: int, corruption_stats: bool, real_path: str | None, min_pixels: int,
-             per_joint: bool, json_path: str | None) -> None:  # fmt: skip
+             flip_test: bool | None, per_joint: bool, json_path: str | None) -> None:  # fmt: skip
     """MPJPE (all, per joint group), PA-MPJPE, MPVPE (mm), rotation errors (deg), beta errors,
     MSE(theta, beta), part segmentation and foreground scores (docs/training.md, "Evaluation")."""
     from mocagen.train.evaluate import format_table
@@ -70,11 +73,13 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
     if corrupt and (baseline or curve):
         raise click.UsageError("--corrupt applies to one checkpoint, not to --curve or --baseline "
                                "(the mean pose does not read the frames)")  # fmt: skip
+    if flip_test is not None and baseline and not curve:
+        raise click.UsageError("--flip-test applies to a checkpoint (the mean pose does not read the frames)")
     if curve:
         if per_joint:
             raise click.UsageError("--per-joint applies to one checkpoint or --baseline mean; --curve writes "
                                    "every joint to curve-SPLIT.json")  # fmt: skip
-        _curve(path, dataset, split, batch_size, max_frames, baseline is not None, json_path)
+        _curve(path, dataset, split, batch_size, max_frames, baseline is not None, json_path, flip_test)
         return
     if baseline:
         res = _baseline(path, dataset, split, batch_size, max_frames, config_path, sets)
@@ -86,8 +91,10 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
                                    "its ckpt-STEP.pt files, or --baseline mean")  # fmt: skip
         from mocagen.train.evaluate import evaluate as run
 
-        res = run(path, dataset, split, batch_size, max_frames, corrupt, corrupt_seed)
+        res = run(path, dataset, split, batch_size, max_frames, corrupt, corrupt_seed, flip_test)
         name = path.parent.name or "run"
+        if res["flip_test"]:
+            click.echo("flip test: each prediction averaged with the mirrored one on the mirrored frame")
         suffix = f"-{corrupt}" if corrupt else ""
         out = Path(json_path) if json_path else path.with_name(f"metrics-{split}{suffix}.json")
         if corrupt:
@@ -129,7 +136,7 @@ def _baseline(path: Path, dataset: str | None, split: str, batch_size: int | Non
 
 
 def _curve(path: Path, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
-           baseline: bool, json_path: str | None) -> None:  # fmt: skip
+           baseline: bool, json_path: str | None, flip_test: bool | None) -> None:  # fmt: skip
     from mocagen.train.curves import evaluate_curve
     from mocagen.train.evaluate import format_table
 
@@ -138,7 +145,7 @@ def _curve(path: Path, dataset: str | None, split: str, batch_size: int | None, 
     if json_path:
         raise click.UsageError("--json: --curve writes curve-SPLIT.json in the run directory")
     res = evaluate_curve(path, dataset, split, batch_size, max_frames, baseline,
-                         progress=lambda s: click.echo(f"== step {s}", err=True))  # fmt: skip
+                         progress=lambda s: click.echo(f"== step {s}", err=True), flip_test=flip_test)  # fmt: skip
     table = {f"step {r['step']}": r for r in res["rows"]}
     if res["baseline"] is not None:
         table = {"mean pose": res["baseline"], **table}

@@ -46,7 +46,9 @@ class ModelConfig:
     cache, never downloaded) | PATH (a local backbone state dict with torchvision parameter
     names); channels_last: NHWC memory layout for the backbone (auto: on CUDA); part_stats:
     also feed the regressor each part's (U, V) -> image affine fit, area, centroid and spread
-    (model.part_stats; what makes body shape learnable at 128 px, docs/training.md, "Why these settings")."""
+    (model.part_stats; what makes body shape learnable at 128 px, docs/training.md, "Why these settings");
+    flip_test: ``evaluate`` and ``predict`` average each prediction with the mirrored prediction
+    on the mirrored image (mocagen.train.fliptest); training is unchanged."""
 
     backbone: Literal["resnet50", "resnet18", "small", "tiny"] = "resnet50"
     iterations: int = 3
@@ -56,6 +58,7 @@ class ModelConfig:
     pretrained: str = "none"
     channels_last: Literal["auto"] | bool = "auto"
     part_stats: bool = False
+    flip_test: bool = False
 
 
 @dataclass

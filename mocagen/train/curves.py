@@ -41,8 +41,8 @@ _NOT_LOSSES = ("step", "epoch", "seconds")
 
 def evaluate_curve(run_dir: str | Path, dataset: str | None = None, split: str = "test", batch_size: int | None = None,
                    max_frames: int | None = None, baseline: bool = False,
-                   progress: Callable[[int], Any] | None = None) -> dict[str, Any]:  # fmt: skip
-    """Evaluate each ``ckpt-STEP.pt`` of ``run_dir``; write the CSV, JSON and PNGs; returns
+                   progress: Callable[[int], Any] | None = None, flip_test: bool | None = None) -> dict[str, Any]:  # fmt: skip
+    """Evaluate each ``ckpt-STEP.pt`` of ``run_dir`` (``flip_test``: as ``evaluate``'s); write the CSV, JSON and PNGs; returns
     ``{"rows": [metrics by step], "baseline": metrics or None, "files": [paths written]}``."""
     run_dir = Path(run_dir)
     ckpts = step_checkpoints(run_dir)
@@ -52,7 +52,7 @@ def evaluate_curve(run_dir: str | Path, dataset: str | None = None, split: str =
     for step, path in ckpts:
         if progress is not None:
             progress(step)
-        rows.append(evaluate(path, dataset, split, batch_size, max_frames))
+        rows.append(evaluate(path, dataset, split, batch_size, max_frames, flip_test=flip_test))
     base = None
     if baseline:
         overrides: dict[str, Any] = {"data.dataset": str(dataset)} if dataset is not None else {}

@@ -61,6 +61,7 @@ from mocagen.train.body_torch import BodyModel
 from mocagen.train.config import TrainConfig, load_config
 from mocagen.train.corrupt import CorruptionParams
 from mocagen.train.data import worker_errors
+from mocagen.train.fliptest import predictor
 from mocagen.train.losses import posed
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, Regressor
 from mocagen.train.render_torch import SoftRenderer
@@ -167,9 +168,12 @@ CORRUPTIONS: dict[str, CorruptionParams] = {"densepose": CorruptionParams()}
 
 
 def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", batch_size: int | None = None,
-             max_frames: int | None = None, corrupt: str | None = None, corrupt_seed: int = 0) -> dict[str, Any]:  # fmt: skip
+             max_frames: int | None = None, corrupt: str | None = None, corrupt_seed: int = 0,
+             flip_test: bool | None = None) -> dict[str, Any]:  # fmt: skip
     """Metrics of checkpoint ``ckpt`` on ``dataset`` (default: the one it was trained on);
-    ``corrupt``: a name of CORRUPTIONS, the frames corrupted from ``corrupt_seed``."""
+    ``corrupt``: a name of CORRUPTIONS, the frames corrupted from ``corrupt_seed``;
+    ``flip_test``: average with the mirrored prediction (default: the checkpoint's
+    ``model.flip_test``)."""
     if corrupt is not None and corrupt not in CORRUPTIONS:
         raise RecipeError(f"--corrupt: expected one of {', '.join(CORRUPTIONS)}, found {corrupt!r}")
     params = CORRUPTIONS[corrupt] if corrupt is not None else None
@@ -179,13 +183,18 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
         overrides["data.dataset"] = str(dataset)
     if batch_size is not None:
         overrides["data.batch_size"] = batch_size
+    if flip_test is not None:
+        overrides["model.flip_test"] = bool(flip_test)
     cfg = config_from_json(state["config_json"], overrides, str(ckpt))
     template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
-    p = build_parts(cfg, template, ds.split.image_size[1])
+    width = ds.split.image_size[1]
+    p = build_parts(cfg, template, width)
     p.model.load_state_dict(state["model"])
     p.model.eval()
-    out = _run(cfg, template, loader, p.body, p.device, lambda b: p.model(b["image"]))
-    out.update(_extras(ds, idx), split=split, checkpoint=str(ckpt), step=int(state["step"]))
+    net = predictor(p.model, template, width, cfg.model.flip_test)
+    out = _run(cfg, template, loader, p.body, p.device, lambda b: net(b["image"]))
+    out.update(_extras(ds, idx), split=split, checkpoint=str(ckpt), step=int(state["step"]),
+               flip_test=bool(cfg.model.flip_test))  # fmt: skip
     if params is not None:
         out["corrupt"] = {"model": corrupt, "seed": int(corrupt_seed), "params": dataclasses.asdict(params)}
     return out

@@ -32,6 +32,7 @@ from mocagen.train.data import network_image
 from mocagen.train.densepose_io import PERSON_SHARE, Person, crop_person
 from mocagen.train.evaluate import _joint_sets, _prepare, config_from_json
 from mocagen.train.fit import Target, correspondence_cameras, fit_scores, make_target, refine_crops
+from mocagen.train.fliptest import predictor
 from mocagen.train.losses import posed
 from mocagen.train.match import Matcher
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, DenseRaC, Discriminators, Regressor
@@ -57,16 +58,18 @@ class Predictor:
     crop_size: int
     person_px: float
     k_px: float
+    flip_test: bool = False
 
 
 def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size: int | None = None,
                    person_px: float | None = None, k_px: float | None = None,
-                   state: dict[str, Any] | None = None) -> Predictor:  # fmt: skip
+                   state: dict[str, Any] | None = None, flip_test: bool | None = None) -> Predictor:  # fmt: skip
     """The checkpoint's model on CPU, with the template it was trained on (or ``template_path``).
 
     crop_size: crop side (default: the network's input_res); person_px: the person's box side
     in it (default: PERSON_SHARE of it); k_px: match_share radius in crop pixels (default 4%);
-    state: ``load_checkpoint(ckpt)`` when the caller has it already.
+    state: ``load_checkpoint(ckpt)`` when the caller has it already; flip_test: average with the
+    mirrored prediction on the mirrored crop (default: the checkpoint's ``model.flip_test``).
     """
     state = state if state is not None else load_checkpoint(ckpt)
     cfg = config_from_json(state["config_json"], {"device": "cpu"}, str(ckpt))
@@ -96,14 +99,16 @@ def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size
     soft = SoftRenderer(template, res, S, r.samples, r.sigma, r.radius, r.gamma, kernel=r.kernel, ramp=r.ramp)
     return Predictor(template, model, disc, BodyModel(template), hard, soft, Matcher(template, min_pairs=0),
                      cfg.data.input_res, S, float(person_px or PERSON_SHARE * S),
-                     float(k_px if k_px is not None else 0.04 * S))  # fmt: skip
+                     float(k_px if k_px is not None else 0.04 * S),
+                     bool(cfg.model.flip_test if flip_test is None else flip_test))  # fmt: skip
 
 
 def predict_crops(pr: Predictor, crops: np.ndarray) -> dict[str, Any]:
     """crops (B, S, S, 3) uint8 IUV -> rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3) tensors."""
     image = torch.as_tensor(np.stack([network_image(c, pr.input_res) for c in crops]))
+    net = predictor(pr.model, pr.template, pr.crop_size, pr.flip_test)
     with torch.no_grad():
-        return {k: v.float() for k, v in pr.model(image).items()}
+        return {k: v.float() for k, v in net(image).items()}
 
 
 def crop_cameras(cam: np.ndarray, box: np.ndarray, S: int) -> dict[str, list[float]]:
@@ -141,6 +146,7 @@ def person_record(pr: Predictor, person: Person, box: np.ndarray, pred: dict[str
     return {
         "image": person.name, "person": person.index, "score": person.score, "pixels": person.pixels,
         "crop_box": [round(float(v), 3) for v in box], "crop_size": S, "person_px": pr.person_px,
+        "flip_test": pr.flip_test,
         "pose": np.round(matrix_to_axis_angle(pred["rotmat"][b].cpu().numpy().astype(np.float64)), 6).tolist(),
         "betas": np.round(pred["beta"][b].cpu().numpy().astype(np.float64), 6).tolist(),
         "camera": {"weak_perspective": [float(v) for v in cam], **crop_cameras(cam, box, S)},
@@ -276,11 +282,12 @@ class EvalFrames:
     joint_sets: dict[str, np.ndarray]
 
 
-def eval_frames(ckpt: str | Path, dataset: str | Path, split: str = "test", max_frames: int | None = None) -> EvalFrames:
+def eval_frames(ckpt: str | Path, dataset: str | Path, split: str = "test", max_frames: int | None = None,
+                flip_test: bool | None = None) -> EvalFrames:  # fmt: skip
     """The ``split`` frames of ``dataset`` that ``evaluate ckpt`` scores, on CPU in this process."""
     state = load_checkpoint(ckpt)
     cfg = config_from_json(state["config_json"], {"data.dataset": str(dataset), "data.workers": 0, "device": "cpu"},
                            str(ckpt))  # fmt: skip
     template, loader, ds, idx = _prepare(cfg, split, max_frames)
-    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]), state=state)
+    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]), state=state, flip_test=flip_test)
     return EvalFrames(pr, loader, ds, idx, _joint_sets(template))

@@ -215,6 +215,27 @@ def test_baseline_mean_of_run_dir_and_usage_errors(run4):
     assert res.exit_code != 0 and "--per-joint applies to one checkpoint" in res.output
 
 
+def test_flip_test_follows_the_checkpoint_and_the_flag(run4, fake_dataset, template_file, tmp_path):
+    from mocagen.cli.evaluate import evaluate as cmd
+
+    def metrics(ckpt, *flags):
+        out = tmp_path / f"m{len(list(tmp_path.iterdir()))}.json"
+        res = CliRunner().invoke(cmd, [str(ckpt), "--max-frames", "4", "--json", str(out), *flags])
+        assert res.exit_code == 0, res.output
+        return json.loads(out.read_text()), res.output
+
+    plain, _ = metrics(run4 / "ckpt-last.pt")
+    flipped, text = metrics(run4 / "ckpt-last.pt", "--flip-test")
+    assert plain["flip_test"] is False and flipped["flip_test"] is True and "flip test" in text
+    assert abs(plain["mpjpe_mm"] - flipped["mpjpe_mm"]) > 0.01  # a second, mirrored forward pass was averaged in
+    on = tmp_path / "on"
+    train_one_thread(_cfg(fake_dataset, template_file, on, 1, 1, **{"model.flip_test": True}))
+    assert metrics(on / "ckpt-last.pt")[0]["flip_test"] is True
+    assert metrics(on / "ckpt-last.pt", "--no-flip-test")[0]["flip_test"] is False
+    res = CliRunner().invoke(cmd, ["--baseline", "mean", str(run4), "--flip-test"])
+    assert res.exit_code != 0 and "--flip-test applies to a checkpoint" in res.output
+
+
 # ------------------------------------------------------------------ checkpoints, curve
 
 

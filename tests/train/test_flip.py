@@ -167,3 +167,51 @@ def test_recrop_probability_and_check(fake_dataset, synth_template):
     assert 0.25 * len(split) < hit < 0.75 * len(split)
     assert AugmentConfig(recrop=1.5).check() == "augment.recrop: expected a probability in [0, 1], found 1.5"
     assert AugmentConfig(recrop=0.5).check() is None
+
+
+def _oracle_setup(template, root, split, indices):
+    """The dataset's frames and their mirror images, and a 'network' that knows each one's labels."""
+    ds = ShardDataset(open_dataset(root)[split], template, input_res=SIZE, render_res=32, augment=AugmentConfig(enabled=False))
+    table = {}
+
+    def key(image):
+        return np.rint(image.numpy() * np.array([24.0, 255.0, 255.0])[:, None, None]).astype(np.uint8).tobytes()
+
+    plain, mirrored = [], []
+    for i in indices:
+        for flip, out in ((False, plain), (True, mirrored)):
+            t = ds.to_tensors(ds.augmented(i, flip=flip))
+            table[key(t["image"])] = t
+            out.append(t)
+
+    def oracle(image):
+        rows = [table[key(im)] for im in image]
+        return {k: torch.stack([r[k].float() for r in rows]) for k in ("rotmat", "beta", "cam")}
+
+    return plain, mirrored, oracle
+
+
+@pytest.mark.parametrize("which", ["synthetic", "real"])
+def test_flip_test_of_an_oracle_returns_each_frames_own_labels(which, request):
+    """FlipTest mirrors the image as augment.flip does (the oracle finds the mirrored frame) and
+    mirrors its prediction back exactly: pose, beta (antisymmetric components on the real
+    template) and the camera's half-pixel offset."""
+    from mocagen.train.fliptest import FlipTest
+
+    if which == "synthetic":
+        template, root, split, indices = request.getfixturevalue("synth_template"), request.getfixturevalue("fake_dataset"), "train", (0, 13, 30)
+    else:
+        template, root, split, indices = request.getfixturevalue("template"), request.getfixturevalue("real_dataset"), "train", (0, 1)
+    plain, mirrored, oracle = _oracle_setup(template, root, split, indices)
+    image = torch.stack([t["image"] for t in plain])
+    ft = FlipTest(template, SIZE)
+    np.testing.assert_array_equal(ft.mirror_image(image).numpy(), torch.stack([t["image"] for t in mirrored]).numpy())
+    back = ft.mirror_prediction(oracle(ft.mirror_image(image)))
+    out = ft(oracle, image)
+    for k in ("rotmat", "beta", "cam"):
+        want = torch.stack([t[k].float() for t in plain])
+        assert (back[k] - want).abs().max() < 1e-5, k
+        assert (out[k] - want).abs().max() < 1e-5, k
+    # the mirrored camera is not the plain one (tx moves), so the comparison above could fail
+    tx = torch.stack([t["cam"][1] for t in mirrored]) - torch.stack([t["cam"][1] for t in plain])
+    assert tx.abs().min() > 1.0 / SIZE

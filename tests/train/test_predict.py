@@ -309,3 +309,27 @@ def test_cli_bad_input_is_one_line(tmp_path, ckpt):
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "x.png" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_flip_test_prediction_is_mirror_equivariant(frames, ckpt, synth_template, tmp_path):
+    """With the flip test, the prediction on a mirrored crop is the mirror of the prediction on
+    the crop (to float precision); the network alone is not. The choice reaches the JSON."""
+    from mocagen.body.atlas import flip_iuv
+    from mocagen.train.fliptest import FlipTest
+
+    crops = np.stack([c for c, _, _ in frames])
+    mirrored = flip_iuv(crops, np.asarray(synth_template.uv_flip))
+    ft = FlipTest(synth_template, CROP)
+    gaps = {}
+    for flip in (False, True):
+        pr = load_predictor(ckpt, crop_size=CROP, person_px=PX, flip_test=flip)
+        a, b = predict_crops(pr, crops), ft.mirror_prediction(predict_crops(pr, mirrored))
+        gaps[flip] = max(float((a[k] - b[k]).abs().max()) for k in ("rotmat", "beta", "cam"))
+        (person,) = read_iuv_people(_write(tmp_path / f"f{int(flip)}_IUV.png", crops[0]))
+        assert predict_people(pr, [person]).records[0]["flip_test"] is flip
+    assert gaps[True] < 1e-4 and gaps[False] > 1e-2, gaps
+
+
+def _write(path, iuv):
+    cv2.imwrite(str(path), iuv)
+    return path
