@@ -29,6 +29,7 @@ model:
   iterations: 3
   hidden: 1024
   channels_last: auto   # NHWC convolutions on CUDA
+  flip_test: true       # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192
   sigma: 0.6
