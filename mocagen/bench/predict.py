@@ -283,7 +283,7 @@ def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, m
     real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps, flip_test) if inputs else None
     ev = eval_frames(ckpt, dataset, split, max_frames, flip_test) if dataset is not None else None  # tables B and D
     built = built_frames(ev, str(dataset), split, refine_steps) if ev is not None else None
-    flip = ev.predictor.flip_test if ev is not None else real is not None and real["flip_test"]
+    flip = ev.predictor.flip_test if ev is not None else bool(real and real["flip_test"])
     doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "flip_test": flip, "real": real, "built": built,
            "cut": built_frames(ev, str(dataset), split, refine_steps, cut) if ev is not None and cut is not None else None,
            "ratios": ratios(real, built, refine_steps)}  # fmt: skip

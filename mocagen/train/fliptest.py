@@ -1,5 +1,5 @@
 """Flip test: a prediction averaged with the mirrored prediction on the mirrored image
-(``model.flip_test``; mmpose's ``flip_test``, HMR-style test-time reflection).
+(``model.flip_test``, as mmpose's ``flip_test``).
 
 The network image (B, 3, H, W), channels I / 24, U / 255, V / 255, is mirrored exactly as the
 trainer's ``augment.flip`` mirrors a frame (mocagen.train.data): x -> W - 1 - x, parts through
