@@ -31,7 +31,7 @@ loss:
   adv: 0.1
   rec: 10.0
   rgr: 1.0
-  rgr_pose: 20.0
+  rgr_pose: 200.0
   rgr_shape: 50.0
 optim:
   lr_generator: 1.0e-3

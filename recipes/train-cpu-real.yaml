@@ -1,5 +1,5 @@
 # The real-motion CPU proof: recipes/train-cpu.yaml (same model, losses and 2,000 steps, about
-# 20-30 minutes on 2 cores; the rotation part of L_rgr 10x heavier, below) on
+# 20-30 minutes on 2 cores) on
 # recipes/train-cpu-real-data.yaml (CMU + Bandai train, held-out sources as test):
 #   mocagen build recipes/train-cpu-real-data.yaml    # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real.yaml         # runs/train-cpu-real
@@ -16,7 +16,7 @@
 #   soft render of the true body matches its hard render at IoU 0.96, part IoU 0.73).
 # - lr 1e-3 with a cosine decay: the paper's 1e-5 fine-tunes a pretrained ResNet-50 at batch
 #   128; from scratch at batch 32 it moves nothing in 2,000 steps.
-# - rgr_pose 200 (train-cpu.yaml: 20): L_rgr's rotation part is a mean over 58 joints, 28 of
+# - rgr_pose 200: L_rgr's rotation part is a mean over 58 joints, 28 of
 #   them fingers that barely move; without the weight beta's error (~1 per coefficient)
 #   drowns it. On motion sources it never saw (the test split), 20 / 60 / 200 / 600 gave
 #   PA-MPJPE 91.5 / 89.0 / 87.1 / 87.3 mm and body-23 16.5 / 15.9 / 15.6 / 15.5 deg (MPJPE

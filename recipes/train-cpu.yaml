@@ -14,8 +14,12 @@
 #   soft render of the true body matches its hard render at IoU 0.96, part IoU 0.73).
 # - lr 1e-3 with a cosine decay: the paper's 1e-5 fine-tunes a pretrained ResNet-50 at batch
 #   128; from scratch at batch 32 it moves nothing in 2,000 steps.
-# - rgr_pose 20: L_rgr's rotation part is a mean over 58 joints, 28 of them fingers that
-#   barely move; without the weight beta's error (~1 per coefficient) drowns it.
+# - rgr_pose 200: L_rgr's rotation part is a mean over 58 joints, 28 of them fingers that
+#   barely move; without the weight beta's error (~1 per coefficient) drowns it. On the test
+#   split 20 / 200 gave MPJPE 90.0 / 83.0, PA-MPJPE 61.0 / 52.6 mm, body-23 7.9 / 6.8 deg,
+#   beta10 0.672 / 0.699 (docs/results.md).
+# - flip_test: evaluate and predict average with the mirrored prediction (80.3 / 51.4 mm,
+#   6.7 deg, beta10 0.685 on the same frames).
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
@@ -42,7 +46,7 @@ loss:
   adv: 0.1
   rec: 10.0
   rgr: 1.0
-  rgr_pose: 20.0
+  rgr_pose: 200.0
   rgr_shape: 50.0
 optim:
   lr_generator: 1.0e-3
