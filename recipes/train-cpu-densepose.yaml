@@ -2,8 +2,8 @@
 # there) trained on DensePose-like input: half the training frames go through the
 # DensePose-like corruption (augment.densepose, docs/predict.md), the other half stay clean;
 # half of all frames are then cropped as mocagen predict crops, on the visible person
-# (augment.recrop: a person cut below the hips, read 146 -> 99 mm PA-MPJPE; clean and
-# corrupted frames unchanged, docs/results.md).
+# (augment.recrop: a person cut below the hips read 146 -> 99 mm PA-MPJPE at rgr_pose 20,
+# clean and corrupted frames unchanged; 86 mm with the shipped settings, docs/results.md).
 #   mocagen build recipes/train-cpu-data.yaml                # out/train-cpu, ~4 min
 #   mocagen train recipes/train-cpu-densepose.yaml           # runs/train-cpu-densepose
 #   mocagen evaluate runs/train-cpu-densepose/ckpt-last.pt --corrupt densepose
