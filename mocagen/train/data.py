@@ -45,7 +45,7 @@ from mocagen.errors import MocagenError, first_line, require
 from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import SplitReader
 from mocagen.train.corrupt import CorruptionParams, corrupt_iuv
-from mocagen.train.densepose_io import PERSON_SHARE
+from mocagen.train.densepose_io import PERSON_SHARE, person_box
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 
@@ -257,12 +257,11 @@ class ShardDataset:
     def apply_recrop(self, s: dict[str, np.ndarray]) -> None:
         """``mocagen predict``'s crop of the visible person (``crop_person``), in place: the pixel box
         of the foreground centred (at pixel (W - 1) / 2), its longer side PERSON_SHARE of W."""
-        ys, xs = np.nonzero(s["iuv"][..., 0] > 0)
-        if not len(xs):
+        if not (s["iuv"][..., 0] > 0).any():
             return
         W, H = (float(v) for v in s["size"])
-        a = PERSON_SHARE * W / float(max(xs.max() - xs.min(), ys.max() - ys.min()) + 1)
-        c = np.array([(xs.min() + xs.max()) / 2.0, (ys.min() + ys.max()) / 2.0])
+        box = person_box(s["iuv"], int(W), PERSON_SHARE * W)  # predict's crop box, in this frame's pixels
+        a, c = W / float(box[2] - box[0]), (box[:2] + box[2:]) / 2.0
         size = np.array([W, H])
         # x = 2 u / W - 1; the centre goes to u' = (W - 1) / 2, i.e. x' = -1 / W
         self.apply_affine(s, a, -1.0 / size - a * (2.0 * c / size - 1.0))
