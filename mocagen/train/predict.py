@@ -32,7 +32,7 @@ from mocagen.train.data import network_image
 from mocagen.train.densepose_io import PERSON_SHARE, Person, crop_person
 from mocagen.train.evaluate import _joint_sets, _prepare, config_from_json
 from mocagen.train.fit import Target, correspondence_cameras, fit_scores, make_target, refine_crops
-from mocagen.train.fliptest import predictor
+from mocagen.train.fliptest import FlipTest
 from mocagen.train.losses import posed
 from mocagen.train.match import Matcher
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, DenseRaC, Discriminators, Regressor
@@ -58,7 +58,11 @@ class Predictor:
     crop_size: int
     person_px: float
     k_px: float
-    flip_test: bool = False
+    flip: FlipTest | None = None  # the flip test, when on
+
+    @property
+    def flip_test(self) -> bool:
+        return self.flip is not None
 
 
 def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size: int | None = None,
@@ -100,15 +104,15 @@ def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size
     return Predictor(template, model, disc, BodyModel(template), hard, soft, Matcher(template, min_pairs=0),
                      cfg.data.input_res, S, float(person_px or PERSON_SHARE * S),
                      float(k_px if k_px is not None else 0.04 * S),
-                     bool(cfg.model.flip_test if flip_test is None else flip_test))  # fmt: skip
+                     FlipTest(template, S) if (cfg.model.flip_test if flip_test is None else flip_test) else None)  # fmt: skip
 
 
 def predict_crops(pr: Predictor, crops: np.ndarray) -> dict[str, Any]:
     """crops (B, S, S, 3) uint8 IUV -> rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3) tensors."""
     image = torch.as_tensor(np.stack([network_image(c, pr.input_res) for c in crops]))
-    net = predictor(pr.model, pr.template, pr.crop_size, pr.flip_test)
     with torch.no_grad():
-        return {k: v.float() for k, v in net(image).items()}
+        pred = pr.flip(pr.model, image) if pr.flip is not None else pr.model(image)
+        return {k: v.float() for k, v in pred.items()}
 
 
 def crop_cameras(cam: np.ndarray, box: np.ndarray, S: int) -> dict[str, list[float]]:
