@@ -39,6 +39,7 @@ from mocagen.render.frames import (
 from mocagen.retarget.cache import load_clip
 from mocagen.sampling.camera import camera_rng, sample_clip_camera
 from mocagen.sampling.frames import frame_indices
+from mocagen.sampling.offsets import apply_pose_offsets
 from mocagen.shards.integrity import metadata_digest
 from mocagen.shards.schema import SHARD_DIR, Compression
 from mocagen.shards.writer import ShardWriter
@@ -193,11 +194,14 @@ def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None
 def prepare_recipe_clip(template: Any, recipe: Recipe, clip: ClipInput, motion: ClipMotion) -> ClipState:
     """The recipe's frames of ``clip`` (sampling.frames) and its camera (sampling.camera),
     handed to the renderer's ``prepare_clip``. The camera is drawn from the clip as
-    retargeted, so every body of a sequence shares it (``sampling.camera.per``)."""
+    retargeted, so every body of a sequence shares it (``sampling.camera.per``). A train-split
+    clip gets its body's joint offsets (``sampling.pose_offsets``) after the camera is drawn."""
     s = recipe.sampling
     frames = frame_indices(motion.num_frames, s.frame_stride, s.max_frames)
     rng = camera_rng(recipe.seed, s.camera, clip.sequence_id, clip.identity_id)
     camera = sample_clip_camera(rng, s.camera, motion.root_translation[frames], recipe.render.resolution[0])
+    if clip.split == "train":
+        motion = apply_pose_offsets(motion, template, s.pose_offsets, recipe.seed, clip.sequence_id, clip.identity_id)
     return prepare_clip(template, clip, motion, frames, camera)
 
 

@@ -149,7 +149,7 @@ def shard_tasks(plan: BuildPlan, driver: DriverLink | None = None) -> list[Shard
         clips = tuple(
             ClipInput(c.sequence_index, c.identity_index, seqs[c.sequence_index].id, plan.identity_ids[c.identity_index],
                       seqs[c.sequence_index].cache, plan.betas[c.identity_index], seqs[c.sequence_index].source_fps,
-                      None if plan.tolerances is None else plan.tolerances[c.identity_index])
+                      None if plan.tolerances is None else plan.tolerances[c.identity_index], job.split)
             for c in job.clips
         )
         tasks.append(ShardTask(out, job.name, job.split, job.index, clips, plan.recipe, plan.recipe_hash,

@@ -70,6 +70,9 @@ class Sampling:
     max_frames: cap per sequence after striding (None: all).
     min_clip_s / min_motion_deg: clips shorter (at 30 fps) or whose joints turn less than this
         (a T-pose-only file) are skipped, one line each.
+    pose_offsets: scale of the constant joint offsets added to each train-split body at the
+        joints rigs disagree on (neck, head, collars, shoulder twist, wrists, hands;
+        mocagen.sampling.offsets); 0: none.
     camera: mocagen.sampling.camera.CameraSpec."""
 
     shapes_per_sequence: int = 8
@@ -77,6 +80,7 @@ class Sampling:
     max_frames: int | None = None
     min_clip_s: float = 0.0
     min_motion_deg: float = 0.0
+    pose_offsets: float = 0.0
     camera: CameraSpec = field(default_factory=CameraSpec)
 
 
@@ -222,6 +226,7 @@ LIMITS: dict[str, Bound] = {
     "sampling.max_frames": Bound(1, MAX_CLIP_FRAMES),
     "sampling.min_clip_s": Bound(0.0, 600.0),
     "sampling.min_motion_deg": Bound(0.0, 180.0),
+    "sampling.pose_offsets": Bound(0.0, 2.0),
     "sampling.camera.azimuth_deg": Bound(-360.0, 360.0),
     "sampling.camera.elevation_deg": Bound(-90.0, 90.0),
     "sampling.camera.distance_m": Bound(MIN_DEPTH_M, 1000.0, open_lo=True),
@@ -256,4 +261,5 @@ NON_CONTENT_KEYS: tuple[str, ...] = (
 # Keys left out of the recipe hash while at these values: the split they give is the
 # split without them, so recipes that do not use them keep their hash.
 NEUTRAL_DEFAULTS: dict[str, object] = {"split.group_by": "none", "split.test_groups": [],
-                                       "sampling.min_clip_s": 0.0, "sampling.min_motion_deg": 0.0}
+                                       "sampling.min_clip_s": 0.0, "sampling.min_motion_deg": 0.0,
+                                       "sampling.pose_offsets": 0.0}

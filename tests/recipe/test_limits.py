@@ -41,7 +41,7 @@ def _numeric_keys(tp: type, prefix: str = "") -> list[str]:
 def test_every_number_key_is_bounded() -> None:
     keys = _numeric_keys(Recipe)
     assert "sampling.camera.fov_deg" in keys and "sources.identities.random" in keys and "seed" in keys
-    assert len(keys) == 25
+    assert len(keys) == 26
     assert sorted(keys) == sorted(LIMITS)
     assert IdentitySource.__dataclass_fields__["random"].default is None
 
