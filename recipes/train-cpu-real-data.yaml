@@ -27,6 +27,7 @@ sampling:
   max_frames: 22
   min_clip_s: 1.0
   min_motion_deg: 1.0
+  pose_offsets: 1.0            # train bodies only: rig habits at neck, shoulders, wrists (docs/retarget.md)
   camera: {per: clip}
 split:
   train_fraction: 0.8          # of the bodies; the sequences follow test_groups

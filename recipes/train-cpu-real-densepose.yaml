@@ -3,8 +3,8 @@
 # for the synthetic-motion proof: half the training frames get the DensePose-like
 # corruption (augment.densepose), half are cropped as predict crops, on the visible person
 # (augment.recrop). On its test sources it reads clean frames a little worse than
-# train-cpu-real (PA-MPJPE 91.2 / 87.1 mm), corrupted and cut ones better, and real DensePose
-# output best of the shipped checkpoints (docs/results.md, "Predicting on DensePose output").
+# train-cpu-real (PA-MPJPE 87.9 / 85.7 mm), corrupted and cut ones better, and real DensePose
+# output about as well as train-cpu-densepose (docs/results.md, "Predicting on DensePose output").
 #   mocagen build recipes/train-cpu-real-data.yaml     # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real-densepose.yaml  # runs/train-cpu-real-densepose
 data:

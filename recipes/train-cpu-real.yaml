@@ -20,9 +20,11 @@
 #   them fingers that barely move; without the weight beta's error (~1 per coefficient)
 #   drowns it. On motion sources it never saw (the test split), 20 / 60 / 200 / 600 gave
 #   PA-MPJPE 91.5 / 89.0 / 87.1 / 87.3 mm and body-23 16.5 / 15.9 / 15.6 / 15.5 deg (MPJPE
-#   141.0 / 133.3 / 139.6 / 146.8, beta10 0.70 / 0.69 / 0.72 / 0.81; docs/results.md).
+#   141.0 / 133.3 / 139.6 / 146.8, beta10 0.70 / 0.69 / 0.72 / 0.81; docs/results.md; train
+#   bodies as retargeted).
 # - flip_test: evaluate and predict average with the mirrored prediction: 136.3 / 85.3 mm
-#   MPJPE / PA-MPJPE, body-23 15.5 deg on the same frames.
+#   MPJPE / PA-MPJPE, body-23 15.5 deg on the same frames; 138.5 / 84.6 mm, 15.2 deg on the
+#   data's joint offsets (sampling.pose_offsets: 1, docs/retarget.md), as shipped.
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
