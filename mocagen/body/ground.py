@@ -12,7 +12,10 @@ fixes the root height of one (clip, body) pair:
 3. the interpolation can bring a frame between two contacts near enough to the floor
    to count as a contact itself (a body whose step lay just above CONTACT_HEIGHT_M):
    contacts are detected again on the corrected clip and step 2 repeats with them,
-   until every frame that is a contact of the result is one that was snapped.
+   until every frame that is a contact of the result is one that was snapped;
+4. in every round, a frame that the interpolation leaves with its lowest sole point under
+   the floor (a foot too fast to be a contact, e.g. in a clip's first frames) is raised
+   onto it, so no body's sole is below y = 0 on any frame.
 
 ``sole_heights`` and ``contact_frames`` are also what ``mocagen validate`` uses to
 check grounding from a shard's stored pose, shape and root translation.
@@ -28,6 +31,9 @@ from mocagen.body.skeleton import JOINT_INDEX
 SOLE_REST_MAX_M = 0.015  # sole vertices: foot-skinned, at most this high in the rest pose
 CONTACT_HEIGHT_M = 0.03  # a contact: the lowest sole point at most this high ...
 CONTACT_SPEED_M_S = 0.35  # ... and moving at most this fast (3-D, metres a second)
+# A change of what ground_clip gives for the same clip and body bumps it (docs/shards.md,
+# "Versions"); the plan hash holds it, so a build made with another grounding is not resumed.
+GROUND_VERSION = 2
 _FOOT_JOINTS = tuple(JOINT_INDEX[f"{s}_{n}"] for s in ("left", "right") for n in ("ankle", "foot"))
 
 
@@ -73,11 +79,13 @@ def ground_clip(body: ShapedBody, mean: ShapedBody, soles: np.ndarray, theta: np
     frames = np.arange(len(trans))
     snapped = contact_frames(h, fps)
     correction = np.zeros(len(trans))
-    for _ in range(len(trans)):  # the snapped set only grows: at most T rounds
-        if not snapped.any():
-            break
-        idx = np.flatnonzero(snapped)
-        correction = np.interp(frames, idx, h[idx, 1])
+    for _ in range(len(trans) + 1):  # the snapped set only grows: at most T + 1 rounds
+        interp = np.zeros(len(trans))
+        if snapped.any():
+            idx = np.flatnonzero(snapped)
+            interp = np.interp(frames, idx, h[idx, 1])
+        # step 4: a frame left under the floor is raised onto it (snapped frames are at 0)
+        correction = interp + np.minimum(h[:, 1] - interp, 0.0)
         grounded = h - np.stack([np.zeros_like(correction), correction, np.zeros_like(correction)], axis=1)
         new = contact_frames(grounded, fps) & ~snapped
         if not new.any():

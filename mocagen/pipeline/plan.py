@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from mocagen.body.ground import GROUND_VERSION
 from mocagen.errors import InputFileError, ShardError
 from mocagen.files import atomic_path, write_atomic
 from mocagen.motion.corpus import sequence_group
@@ -108,6 +109,7 @@ class BuildPlan:
     tolerances: np.ndarray | None = None
     transfer_version: str = field(default_factory=transfer_version)
     reader_version: str = field(default_factory=reader_version)
+    ground_version: str = field(default_factory=lambda: str(GROUND_VERSION))
 
     def frames(self, split: str | None = None) -> int:
         return sum(s.num_frames for s in self.shards if split is None or s.split == split)
@@ -128,13 +130,13 @@ class BuildPlan:
         """The parts of ``plan_hash``, as stored in plan.json."""
         return {"recipe_hash": self.recipe_hash, "template_hash": self.template_hash,
                 "transfer_version": self.transfer_version, "reader_version": self.reader_version,
-                "inputs_hash": self.inputs_hash}
+                "ground_version": self.ground_version, "inputs_hash": self.inputs_hash}
 
     @property
     def plan_hash(self) -> str:
         """sha256 of everything that decides the shards' content: recipe, template,
-        retargeting (``TRANSFER_VERSION``), the motion readers (``READER_VERSION``) and the
-        planned inputs."""
+        retargeting (``TRANSFER_VERSION``), the motion readers (``READER_VERSION``), the
+        grounding of each body (``GROUND_VERSION``) and the planned inputs."""
         return hashlib.sha256(json.dumps(self.hash_parts(), sort_keys=True).encode()).hexdigest()
 
 
@@ -307,6 +309,8 @@ def _changes(stored: dict[str, Any], parts: dict[str, str]) -> str:
             found.append(f"retargeting (TRANSFER_VERSION {old or 'unrecorded'} -> {new})")
         elif key == "reader_version" and old != new:
             found.append(f"motion readers (READER_VERSION {old or 'unrecorded'} -> {new})")
+        elif key == "ground_version" and old != new:
+            found.append(f"grounding (GROUND_VERSION {old or '1'} -> {new})")
         elif old is not None and old != new:
             found.append(_PART_NAMES.get(key, key))
     return ", ".join(found) or "recipe, inputs or template"

@@ -88,13 +88,15 @@ def _many_bodies(template) -> list[ShapedBody]:  # type: ignore[no-untyped-def]
 
 def _worst_contact(template, clips) -> tuple[float, int, str]:  # type: ignore[no-untyped-def]
     """Largest |sole height| over every contact frame of every (clip, body), counted by
-    each grounded body's own soles as `validate` counts them; the contact count; where."""
+    each grounded body's own soles as `validate` counts them; the contact count; where.
+    Asserts that no frame of any grounded body has its sole under the floor (> 0.01 mm)."""
     soles, mean = sole_vertices(template), ShapedBody(template, None)
     worst, n, where = 0.0, 0, ""
     for name, clip in clips.items():
         th, tr = clip.theta, clip.root_translation
         for k, body in enumerate(_many_bodies(template)):
             p = sole_points(body, soles, th, ground_clip(body, mean, soles, th, tr, 30.0))
+            assert p[:, 1].min() > -1e-5, (name, k, int(np.argmin(p[:, 1])), float(p[:, 1].min()))
             on = contact_frames(p, 30.0)
             n += int(on.sum())
             if on.any() and np.abs(p[on, 1]).max() > worst:

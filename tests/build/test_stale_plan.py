@@ -123,3 +123,14 @@ def test_a_reader_version_change_is_named() -> None:
     parts = {"recipe_hash": "r", "template_hash": "t", "transfer_version": "1", "reader_version": "2", "inputs_hash": "i"}
     assert _changes(dict(parts, reader_version="1"), parts) == "motion readers (READER_VERSION 1 -> 2)"
     assert _changes({k: v for k, v in parts.items() if k != "reader_version"}, parts) == "motion readers (READER_VERSION unrecorded -> 2)"
+
+
+def test_a_ground_version_change_is_named() -> None:
+    from mocagen.body.ground import GROUND_VERSION
+    from mocagen.pipeline.plan import _changes
+
+    parts = {"recipe_hash": "r", "template_hash": "t", "transfer_version": "1", "reader_version": "1",
+             "ground_version": str(GROUND_VERSION), "inputs_hash": "i"}
+    assert _changes({k: v for k, v in parts.items() if k != "ground_version"}, parts) == \
+        f"grounding (GROUND_VERSION 1 -> {GROUND_VERSION})"
+    assert _changes(parts, parts) == "recipe, inputs or template"
