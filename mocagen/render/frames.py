@@ -56,7 +56,7 @@ class ClipInput:
     beta: np.ndarray
     source_fps: float
     tolerance: np.ndarray | None = None  # (58,) joint depth tolerance, metres (from the plan)
-    split: str = "train"  # the clip's split (sampling.pose_offsets applies to train only)
+    split: str = ""  # the clip's split: sampling.pose_offsets applies to "train" clips only
 
 
 def identity_tolerance(template: Any, beta: np.ndarray) -> np.ndarray:
