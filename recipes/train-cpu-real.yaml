@@ -23,7 +23,7 @@
 #   141.0 / 133.3 / 139.6 / 146.8, beta10 0.70 / 0.69 / 0.72 / 0.81; docs/results.md; train
 #   bodies as retargeted).
 # - flip_test: evaluate and predict average with the mirrored prediction: 136.3 / 85.3 mm
-#   MPJPE / PA-MPJPE, body-23 15.5 deg on the same frames; 138.5 / 84.6 mm, 15.2 deg on the
+#   MPJPE / PA-MPJPE, body-23 15.5 deg on the same frames; 135.4 / 84.9 mm, 15.3 deg on the
 #   data's joint offsets (sampling.pose_offsets: 1, docs/retarget.md), as shipped.
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
