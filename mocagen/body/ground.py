@@ -78,7 +78,6 @@ def ground_clip(body: ShapedBody, mean: ShapedBody, soles: np.ndarray, theta: np
     h = sole_points(body, soles, theta, trans)
     frames = np.arange(len(trans))
     snapped = contact_frames(h, fps)
-    correction = np.zeros(len(trans))
     for _ in range(len(trans) + 1):  # the snapped set only grows: at most T + 1 rounds
         interp = np.zeros(len(trans))
         if snapped.any():

@@ -23,6 +23,7 @@ from typing import Any
 
 from mocagen.errors import InputFileError, RenderError, ShardError, first_line
 from mocagen.files import sha256_file, write_atomic
+from mocagen.motion.clip import RetargetedClip
 from mocagen.pipeline.disk_full import disk_full_error, keep_broken_file, mute_freed_h5py_errors
 from mocagen.pipeline.lock import DriverLink, ensure_driver, guard_driver, release_driver
 from mocagen.pipeline.progress import PROGRESS_DIR, ProgressFile
@@ -30,7 +31,6 @@ from mocagen.pipeline.worker import prepare_render_worker, rss_mb, worker_templa
 from mocagen.recipe.schema import Recipe
 from mocagen.render.frames import (
     ClipInput,
-    ClipMotion,
     ClipState,
     prepare_clip,
     render_clip,
@@ -191,7 +191,7 @@ def _write_shard(task: ShardTask, final: Path, before_publish: Callable[[], None
             "peak_rss_mb": max(progress.peak_rss_mb, rss_mb())}
 
 
-def prepare_recipe_clip(template: Any, recipe: Recipe, clip: ClipInput, motion: ClipMotion) -> ClipState:
+def prepare_recipe_clip(template: Any, recipe: Recipe, clip: ClipInput, motion: RetargetedClip) -> ClipState:
     """The recipe's frames of ``clip`` (sampling.frames) and its camera (sampling.camera),
     handed to the renderer's ``prepare_clip``. The camera is drawn from the clip as
     retargeted, so every body of a sequence shares it (``sampling.camera.per``). A train-split

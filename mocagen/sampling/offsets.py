@@ -19,7 +19,7 @@ grounding is the clip's.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -80,23 +80,13 @@ def offset_theta(theta: np.ndarray, offsets: dict[int, np.ndarray]) -> np.ndarra
     return out.astype(theta.dtype)
 
 
-@dataclass(frozen=True)
-class OffsetMotion:
-    """A ClipMotion (mocagen.render.frames) whose theta carries the offsets."""
-
-    theta: np.ndarray
-    root_translation: np.ndarray
-    fps: float
-    num_frames: int
-
-
 def apply_pose_offsets(motion: Any, template: Any, scale: float, seed: int, sequence_id: str,
                        identity_id: str) -> Any:  # fmt: skip
-    """``motion`` with one (sequence, body)'s offsets; ``motion`` itself when scale is 0."""
+    """``motion`` (a mocagen.motion.clip.RetargetedClip) with one (sequence, body)'s offsets, a
+    copy with only its theta changed; ``motion`` itself when scale is 0."""
     if scale <= 0.0:
         return motion
-    theta = offset_theta(motion.theta, draw_offsets(template, scale, seed, sequence_id, identity_id))
-    return OffsetMotion(theta, motion.root_translation, motion.fps, motion.num_frames)
+    return replace(motion, theta=offset_theta(motion.theta, draw_offsets(template, scale, seed, sequence_id, identity_id)))
 
 
-__all__ = ["OFFSET_JOINTS", "OffsetMotion", "apply_pose_offsets", "draw_offsets", "offset_theta"]
+__all__ = ["OFFSET_JOINTS", "apply_pose_offsets", "draw_offsets", "offset_theta"]

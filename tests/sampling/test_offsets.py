@@ -6,12 +6,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from mocagen.body.lbs import ShapedBody
+from mocagen.motion.clip import RetargetedClip
 from mocagen.sampling.offsets import OFFSET_JOINTS, apply_pose_offsets, draw_offsets, offset_theta
-
-
-class _Motion:
-    def __init__(self, theta: np.ndarray) -> None:
-        self.theta, self.root_translation, self.fps, self.num_frames = theta, np.zeros((len(theta), 3), np.float32), 30.0, len(theta)
 
 
 def _bent_arms(template, n: int = 4) -> np.ndarray:
@@ -41,15 +37,18 @@ def test_offsets_are_seeded_bounded_and_only_at_their_joints(template) -> None:
     for j, rv in a.items():
         rel = Rotation.from_rotvec(theta[:, j].astype(np.float64)).inv() * Rotation.from_rotvec(out[:, j].astype(np.float64))
         np.testing.assert_allclose(rel.as_rotvec(), np.broadcast_to(rv, (len(theta), 3)), atol=1e-5)
-    m = _Motion(theta)
+    m = RetargetedClip(theta, np.zeros((len(theta), 3), np.float32), 30.0, np.ones(len(names), bool), "", "", 30.0, "")
     assert apply_pose_offsets(m, template, 0.0, 7, "seq", "id") is m
+    moved = apply_pose_offsets(m, template, 1.0, 7, "seq", "id")
+    np.testing.assert_array_equal(moved.theta, out)
+    assert moved.root_translation is m.root_translation and moved.fps == m.fps and moved.num_frames == len(theta)
 
 
 def test_a_twist_keeps_the_bone_and_turns_what_hangs_from_it(template) -> None:
     """A shoulder twist leaves the elbow where it was and swings the bent forearm about the
     upper arm; a wrist offset leaves the wrist and moves the hand."""
     names = list(template.joint_names)
-    J = {n: names.index(n) for n in ("left_shoulder", "left_elbow", "left_wrist", "left_hand", "left_knee", "head_top")}
+    J = {n: names.index(n) for n in ("left_shoulder", "left_elbow", "left_wrist", "left_hand", "left_knee")}
     theta = _bent_arms(template)
     rest = np.asarray(template.rest_joints(None))
     body = ShapedBody(template)
