@@ -233,11 +233,22 @@ class SoftRenderer(nn.Module):
         way, then the majority label of each k x k block (ties to the lower label, background
         first), i.e. the block reduction the input part masks get; ``uv`` is the mean over the
         block's sub-pixels of the winning label. Needs about k^2 times the samples of k = 1.
-        ``None``: the largest k <= image_size / res (at most 4) that leaves >= 4 samples of one
-        surface layer per fine pixel at the batch's median camera scale.
+        ``None``: per body, the largest k <= image_size / res (at most 4) that leaves >= 4
+        samples of one surface layer per fine pixel at its camera scale, so a body's labels do
+        not depend on the other bodies of the batch.
         """
         if supersample is None:
-            supersample = self.auto_supersample(cam)
+            ks = [self.auto_supersample(cam[b : b + 1]) for b in range(cam.shape[0])]
+            if len(set(ks)) > 1:
+                R = self.res
+                out = {"I": torch.zeros(len(ks), R, R, dtype=torch.int64, device=vertices.device),
+                       "uv": torch.zeros(len(ks), R, R, 2, dtype=vertices.dtype, device=vertices.device)}  # fmt: skip
+                for k in set(ks):
+                    sel = [b for b, kb in enumerate(ks) if kb == k]
+                    part = self.hard(vertices[sel], cam[sel], k)
+                    out["I"][sel], out["uv"][sel] = part["I"], part["uv"].to(vertices.dtype)
+                return out
+            supersample = ks[0] if ks else 1
         if supersample <= 1:
             return self._hard(vertices, cam, self.res)
         B, R, k = vertices.shape[0], self.res, int(supersample)
@@ -265,7 +276,7 @@ class SoftRenderer(nn.Module):
         c = torch.round(grid).long()
         ok = (c >= 0).all(-1) & (c < R).all(-1)
         flat = (torch.arange(B, device=c.device)[:, None] * R * R + c[..., 1].clamp(0, R - 1) * R + c[..., 0].clamp(0, R - 1))
-        zq = ((pts[..., 2] - pts[..., 2].min()) * 1e5).long()
+        zq = ((pts[..., 2] - pts[..., 2].amin(1, keepdim=True)) * 1e5).long()  # per body: batch-independent
         key = zq * M + torch.arange(M, device=c.device)[None]
         big = torch.iinfo(torch.int64).max
         best = torch.full((B * R * R,), big, dtype=torch.int64, device=c.device)

@@ -53,6 +53,20 @@ def test_hard_supersampled_is_the_block_majority(fake_dataset, synth_template):
     assert r.auto_supersample(b["cam"]) == 4 and fine.auto_supersample(b["cam"]) == 1
 
 
+def test_hard_labels_of_a_body_do_not_depend_on_its_batch(fake_dataset, synth_template):
+    b, v = _batch(fake_dataset, synth_template, 16, n=2)
+    r = SoftRenderer(synth_template, res=16, image_size=64, samples=20000)
+    cam = b["cam"].clone()
+    cam[1, 0] *= 3.0  # a body drawn 3x larger needs a lower supersampling than the other
+    alone = [r.hard(v[i : i + 1], cam[i : i + 1]) for i in range(2)]
+    assert r.auto_supersample(cam[:1]) == 4 and r.auto_supersample(cam[1:]) < 4
+    both = r.hard(v, cam)
+    for i in range(2):
+        np.testing.assert_array_equal(both["I"][i].numpy(), alone[i]["I"][0].numpy())
+        np.testing.assert_allclose(both["uv"][i].numpy(), alone[i]["uv"][0].numpy(), atol=1e-6)
+    assert int((both["I"][1] > 0).sum()) > 3 * int((both["I"][0] > 0).sum())
+
+
 def test_off_grid_bodies_render_empty(synth_template, fake_dataset):
     b, v = _batch(fake_dataset, synth_template, 32, n=2)
     r = SoftRenderer(synth_template, res=32, image_size=64, samples=2048, radius=2)
