@@ -58,7 +58,7 @@ def _summary(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> dict[str, dic
 
 
 def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, bool], refine_steps: int,
-               flip_test: bool | None = None) -> dict[str, Any]:  # fmt: skip
+               flip_test: bool | None = None, merge: bool = True) -> dict[str, Any]:  # fmt: skip
     """Table A: per person and summarised, the fit of the network, refined and mean pose."""
     from mocagen.train.densepose_io import read_people, select_people
     from mocagen.train.fit import fit_scores
@@ -66,7 +66,7 @@ def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, boo
     from mocagen.train.predict import load_predictor, mean_pose, predict_people
 
     pr = load_predictor(ckpt, flip_test=flip_test)
-    per_input = [(name, select_people(read_people(name), *select)) for name in inputs]  # all read before work
+    per_input = [(name, select_people(read_people(name, merge), *select)) for name in inputs]  # all read before work
     people: list[dict[str, Any]] = []
     for name, chosen in per_input:
         if not chosen:
@@ -261,13 +261,14 @@ def format_report(doc: dict[str, Any]) -> str:
 @click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True)
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--salient", is_flag=True, help="Only the most salient person of each input.")
+@click.option("--keep-fragments", is_flag=True, help="Every instance of an *_INDS.png is a person (as predict's flag).")
 @click.option("--cut", type=click.FloatRange(0.05, 1.0), default=None,
               help="Table D: the built frames cut below this share of the person's height, cropped as predict crops.")
 @click.option("--flip-test/--no-flip-test", default=None,
               help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None, help="Also write the tables as JSON here.")
 def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, max_frames: int, refine_steps: int,
-          min_score: float, min_pixels: int, salient: bool, cut: float | None, flip_test: bool | None,
+          min_score: float, min_pixels: int, salient: bool, keep_fragments: bool, cut: float | None, flip_test: bool | None,
           json_path: str | None) -> None:  # fmt: skip
     """Fit of CKPT's predictions on real DensePose output (table A) and on built frames
     (table B), against the mean pose, and their ratios (table C)."""
@@ -280,7 +281,7 @@ def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, m
     require("torch", "train", "mocagen bench predict")
     from mocagen.train.predict import eval_frames
 
-    real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps, flip_test) if inputs else None
+    real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps, flip_test, not keep_fragments) if inputs else None
     ev = eval_frames(ckpt, dataset, split, max_frames, flip_test) if dataset is not None else None  # tables B and D
     built = built_frames(ev, str(dataset), split, refine_steps) if ev is not None else None
     flip = ev.predictor.flip_test if ev is not None else bool(real and real["flip_test"])

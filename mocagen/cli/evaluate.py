@@ -177,7 +177,7 @@ def _corruption_stats(path: Path, real_path: str | None, split: str, max_frames:
     frames = open_dataset(path)[split]
     size = int(frames.image_size[1])
     person_px = float(np.mean(person_px_default(size)))
-    people = select_people(read_iuv_people(real_path), min_pixels=min_pixels)
+    people = select_people(read_iuv_people(real_path, merge=False), min_pixels=min_pixels)  # instances as written
     if not people:
         raise click.UsageError(f"{real_path}: no person with at least {min_pixels} pixels (--min-pixels)")
     real = [crop_person(q.iuv, size, person_px)[0] for q in people]

@@ -18,6 +18,8 @@ from mocagen.report.jsonout import JsonOutput
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True,
               help="Skip people with fewer foreground pixels.")
 @click.option("--salient", is_flag=True, help="Only the most salient person of each image (match's rule).")
+@click.option("--keep-fragments", is_flag=True,
+              help="Every instance of an *_INDS.png is a person (default: one person's fragments are joined).")
 @click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=0, show_default=True,
               help="Test-time optimisation steps against the input.")
 @click.option("--flip-test/--no-flip-test", default=None,
@@ -33,7 +35,7 @@ from mocagen.report.jsonout import JsonOutput
 @click.option("--mesh", "mesh_ext", type=click.Choice(["obj", "ply"]), default="obj", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="JSON lines on stdout: one object per person.")
 def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, min_pixels: int, salient: bool,
-            refine_steps: int, flip_test: bool | None, crop_size: int | None, person_px: float | None, photo: str | None,
+            keep_fragments: bool, refine_steps: int, flip_test: bool | None, crop_size: int | None, person_px: float | None, photo: str | None,
             template_path: str | None, mesh_ext: str, as_json: bool) -> None:  # fmt: skip
     """Pose, shape, camera, joints and a fit score per person of each DensePose IUV PNG
     (with *_INDS.png beside it) or COCO DensePose results JSON (docs/predict.md)."""
@@ -43,19 +45,19 @@ def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, 
         raise click.UsageError(f"--person-px {person_px}: expected at most --crop-size {crop_size}")
     with JsonOutput(as_json) as out:
         _predict(ckpt, inputs, Path(out_dir), (min_score, min_pixels, salient), refine_steps, crop_size, person_px,
-                 photo, template_path, mesh_ext, out, flip_test)  # fmt: skip
+                 photo, template_path, mesh_ext, out, flip_test, not keep_fragments)  # fmt: skip
 
 
 def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[float, int, bool], refine_steps: int,
              crop_size: int | None, person_px: float | None, photo: str | None, template_path: str | None,
-             mesh_ext: str, out: JsonOutput, flip_test: bool | None = None) -> None:  # fmt: skip
+             mesh_ext: str, out: JsonOutput, flip_test: bool | None = None, merge: bool = True) -> None:  # fmt: skip
     from mocagen.train.densepose_io import read_people, read_png, select_people
     from mocagen.train.predict import load_predictor, predict_people
     from mocagen.train.predict_out import write_prediction
 
     pr = load_predictor(ckpt, template_path, crop_size, person_px, flip_test=flip_test)
     base = read_png(photo, 1) if photo else None
-    people_per_input = [(name, select_people(read_people(name), *select)) for name in inputs]  # read all before writing
+    people_per_input = [(name, select_people(read_people(name, merge), *select)) for name in inputs]  # read all before writing
     if base is not None and people_per_input[0][1] and base.shape[:2] != people_per_input[0][1][0].iuv.shape[:2]:
         shape = people_per_input[0][1][0].iuv.shape
         raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "

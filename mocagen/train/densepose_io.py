@@ -5,7 +5,10 @@ Two formats (docs/predict.md, "Inputs"):
 * an IUV PNG as DensePose's inference script writes it (``cv2.imwrite``: array channel 0 = I,
   1 = U * 255, 2 = V * 255), with an optional instance PNG ``*_INDS.png`` beside it (same
   size, one value per person, 0 background); without it, people are the connected
-  foreground components (8-connectivity, as ``match``);
+  foreground components (8-connectivity, as ``match``). ``infer_simple.py`` paints the
+  detections in ascending score order and gives each pixel to the first that claims it, so a
+  second, partial detection of one person takes part of that person's pixels: instances
+  that are such fragments are joined again (``merge_fragments``);
 * the COCO DensePose results JSON: a list of detections ``{image_id, bbox [x, y, w, h],
   score, uv_shape [3, h, w], uv_data}``, ``uv_data`` a base64 PNG of the box's (I, U, V)
   written as RGB, so ``cv2.imdecode`` returns (V, U, I): the channels are reversed here.
@@ -45,6 +48,7 @@ class Person:
         iuv: (H, W, 3) uint8 (I, U * 255, V * 255) of the whole image, this person's pixels only.
         score: detector score (1.0 for PNG input); pixels: foreground pixel count.
         saliency: ``match``'s s = |m| / ||m_c - I_c|| (area over centroid distance to the image centre).
+        instances: the instance-PNG values of its pixels (several when fragments were joined).
     """
 
     name: str
@@ -53,6 +57,7 @@ class Person:
     score: float
     pixels: int
     saliency: float
+    instances: tuple[int, ...] = ()
 
 
 def _saliency(mask: np.ndarray) -> float:
@@ -64,9 +69,78 @@ def _saliency(mask: np.ndarray) -> float:
     return float(len(ys)) / max(d, 1.0)
 
 
-def _person(name: str, index: int, iuv: np.ndarray, mask: np.ndarray, score: float) -> Person:
+def _person(name: str, index: int, iuv: np.ndarray, mask: np.ndarray, score: float,
+            instances: tuple[int, ...] = ()) -> Person:  # fmt: skip
     out = np.where(mask[..., None], iuv, 0).astype(np.uint8)
-    return Person(name, index, out, float(score), int(mask.sum()), _saliency(mask))
+    return Person(name, index, out, float(score), int(mask.sum()), _saliency(mask), instances)
+
+
+_TOUCH_PX = 2  # pixels of two pieces this close touch
+_BORDER_MIN_PX = 8  # a cut, not a corner: this many of the smaller piece's pixels touch the other
+_APART_PX = 5  # a part both show, farther apart than this: two people
+_PART_MIN_PX = 20
+
+
+def _near(a: np.ndarray, b: np.ndarray, px: int) -> int:
+    """How many pixels of mask b lie within ``px`` pixels (Chebyshev) of a pixel of mask a."""
+    k = np.ones((2 * px + 1, 2 * px + 1), np.uint8)
+    return int((cv2.dilate(a.astype(np.uint8), k) > 0)[b].sum())
+
+
+def _pair_box(a: np.ndarray, b: np.ndarray) -> tuple[slice, slice] | None:
+    """The region holding masks a and b (their pixel boxes' union, grown by _APART_PX + 1), or
+    None when their boxes, so grown, do not meet (they cannot touch)."""
+    boxes = []
+    for m in (a, b):
+        ys, xs = np.nonzero(m)
+        if not len(ys):
+            return None
+        boxes.append((ys.min(), xs.min(), ys.max(), xs.max()))
+    g = _APART_PX + 1
+    (ay0, ax0, ay1, ax1), (by0, bx0, by1, bx1) = boxes
+    if ay0 - g > by1 or by0 - g > ay1 or ax0 - g > bx1 or bx0 - g > ax1:
+        return None
+    return (slice(max(min(ay0, by0) - g, 0), max(ay1, by1) + g + 1), slice(max(min(ax0, bx0) - g, 0), max(ax1, bx1) + g + 1))
+
+
+def _same_person(frag: np.ndarray, whole: np.ndarray, labels: np.ndarray) -> bool:
+    """frag and whole (H, W) bool masks of two instances are one person split by the painting
+    order: they share a border (>= _BORDER_MIN_PX of frag's pixels touch whole's), and every
+    part both show (>= _PART_MIN_PX pixels each) has its two pieces next to each other (two
+    heads apart are two people: a child in front of a parent, people side by side)."""
+    box = _pair_box(frag, whole)
+    if box is None:
+        return False
+    frag, whole, labels = (x[box] for x in (frag, whole, labels))  # the pair's region only
+    if _near(whole, frag, _TOUCH_PX) < _BORDER_MIN_PX:
+        return False
+    for part in np.unique(labels[frag]):
+        a, b = frag & (labels == part), whole & (labels == part)
+        if a.sum() >= _PART_MIN_PX and b.sum() >= _PART_MIN_PX and not _near(a, b, _APART_PX):
+            return False
+    return True
+
+
+def merge_fragments(labels: np.ndarray, masks: list[np.ndarray]) -> list[list[int]]:
+    """Groups of instance indices that are one person (``_same_person``), from the part labels
+    (H, W) and the instances' masks: the smallest instance joins the largest that takes it,
+    until none does."""
+    groups = [[k] for k in range(len(masks))]
+    union = [m.copy() for m in masks]
+    joined = True
+    while joined:
+        joined = False
+        for a in sorted(range(len(groups)), key=lambda g: union[g].sum()):
+            takers = [b for b in range(len(groups)) if b != a and union[b].sum() >= union[a].sum()
+                      and _same_person(union[a], union[b], labels)]  # fmt: skip
+            if takers:
+                b = max(takers, key=lambda g: union[g].sum())
+                groups[b] += groups[a]
+                union[b] |= union[a]
+                del groups[a], union[a]
+                joined = True
+                break
+    return groups
 
 
 def check_iuv(iuv: np.ndarray, path: str | os.PathLike[str], where: str | None = None) -> np.ndarray:
@@ -94,9 +168,11 @@ def instance_path(path: Path) -> Path | None:
     return cand if cand.is_file() else None
 
 
-def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] | None = None) -> list[Person]:
+def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] | None = None,
+                    merge: bool = True) -> list[Person]:  # fmt: skip
     """People of a DensePose IUV PNG: by the instance PNG ``inds`` (default: ``instance_path``),
-    else by connected foreground components."""
+    fragments of one person joined unless ``merge`` is False (``merge_fragments``), else by
+    connected foreground components."""
     p = Path(path)
     iuv = check_iuv(read_png(p), p)
     fg = iuv[..., 0] > 0
@@ -110,7 +186,11 @@ def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] |
             raise InputFileError(ipath, None, f"an instance image of {fg.shape[1]} x {fg.shape[0]} px (as {p.name})",
                                  f"{ids.shape[1]} x {ids.shape[0]} px")  # fmt: skip
         values = [int(v) for v in np.unique(ids[fg]) if v > 0]
-        return [_person(name, k, iuv, fg & (ids == v), 1.0) for k, v in enumerate(values)]
+        masks = [fg & (ids == v) for v in values]
+        groups = merge_fragments(iuv[..., 0], masks) if merge else [[k] for k in range(len(values))]
+        groups.sort(key=lambda g: values[min(g)])
+        return [_person(name, k, iuv, np.logical_or.reduce([masks[i] for i in g]), 1.0, tuple(sorted(values[i] for i in g)))
+                for k, g in enumerate(groups)]  # fmt: skip
     count, comp = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
     return [_person(name, k, iuv, comp == k + 1, 1.0) for k in range(count - 1)]
 
@@ -189,14 +269,15 @@ CONVERSION_HINT = ("convert detectron2's results to an IUV PNG or the COCO resul
                    "(docs/predict.md, 'Inputs'); pickles are not read")  # fmt: skip
 
 
-def read_people(path: str | os.PathLike[str]) -> list[Person]:
-    """People of one input file, by suffix (``READERS``)."""
+def read_people(path: str | os.PathLike[str], merge: bool = True) -> list[Person]:
+    """People of one input file, by suffix (``READERS``); ``merge``: join the fragments of an
+    instance PNG (``merge_fragments``)."""
     p = Path(path)
     reader = READERS.get(p.suffix.lower())
     if reader is None:
         raise InputFileError(p, None, f"one of {', '.join(READERS)}", f"'{p.suffix}'",
                              CONVERSION_HINT if p.suffix.lower() in (".pkl", ".pickle") else None)  # fmt: skip
-    return reader(p)
+    return read_iuv_people(p, merge=merge) if reader is read_iuv_people else reader(p)
 
 
 def select_people(people: list[Person], min_score: float = 0.0, min_pixels: int = 0, salient: bool = False) -> list[Person]:

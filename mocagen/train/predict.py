@@ -149,6 +149,7 @@ def person_record(pr: Predictor, person: Person, box: np.ndarray, pred: dict[str
     coco = image_xy(np.asarray(t.coco17_regressor @ verts))
     return {
         "image": person.name, "person": person.index, "score": person.score, "pixels": person.pixels,
+        **({"instances": list(person.instances)} if person.instances else {}),
         "crop_box": [round(float(v), 3) for v in box], "crop_size": S, "person_px": pr.person_px,
         "flip_test": pr.flip_test,
         "pose": np.round(matrix_to_axis_angle(pred["rotmat"][b].cpu().numpy().astype(np.float64)), 6).tolist(),

@@ -10,6 +10,7 @@ import base64
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -21,6 +22,7 @@ from train_fakes import rasterize, surface_points, train_one_thread
 from mocagen.body.lbs import pose_body
 from mocagen.errors import InputFileError
 from mocagen.geometry.projection import frame_camera, make_camera
+from mocagen.train import densepose_io
 from mocagen.train.data import camera_pose
 from mocagen.train.densepose_io import crop_person, read_coco_people, read_iuv_people, read_people
 from mocagen.train.fit import fit_scores, refine
@@ -28,6 +30,7 @@ from mocagen.train.losses import posed
 from mocagen.train.predict import load_predictor, predict_crops, predict_people, target_of
 
 CROP, PX, FULL = 64, 48.0, 160
+DEMO = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "densepose" / "demo_im_IUV.png"
 
 
 def _body(template, rng):
@@ -117,6 +120,53 @@ def test_instance_png_separates_touching_people(frames, tmp_path):
     assert len(people) == 2
     assert [q.pixels for q in people] == [int((ids == 7).sum()), int((ids == 12).sum())]
     assert sum(q.pixels for q in people) == int((canvas[..., 0] > 0).sum())
+
+
+def test_instance_png_joins_the_fragments_of_one_person(frames, tmp_path):
+    full = frames[0][1]
+    fg = full[..., 0] > 0
+    ys, xs = np.nonzero(fg)
+    top = ys.min() + (ys.max() - ys.min()) * 2 // 5  # a partial detection of the head and shoulders
+    ids = np.where(fg, 9, 0).astype(np.uint8)
+    ids[: top + 1][fg[: top + 1]] = 3  # painted first, it took those pixels from the whole detection
+    cv2.imwrite(str(tmp_path / "one_IUV.png"), full)
+    cv2.imwrite(str(tmp_path / "one_INDS.png"), ids)
+    (person,) = read_iuv_people(tmp_path / "one_IUV.png")
+    assert person.instances == (3, 9) and person.pixels == int(fg.sum())
+    assert np.array_equal(person.iuv, full)
+    kept = read_iuv_people(tmp_path / "one_IUV.png", merge=False)
+    assert [q.instances for q in kept] == [(3,), (9,)]
+    assert [q.pixels for q in kept] == [int((ids == 3).sum()), int((ids == 9).sum())]
+
+
+def test_a_small_person_in_front_of_another_is_not_joined(frames, tmp_path):
+    big = frames[1][1]
+    ys, xs = np.nonzero(big[..., 0])
+    small = cv2.resize(frames[2][1], None, fx=0.5, fy=0.5, interpolation=cv2.INTER_NEAREST)
+    sy, sx = np.nonzero(small[..., 0])
+    canvas = big.copy()
+    oy = ys.max() - sy.max()  # standing on the same floor, in front of the legs
+    ox = (xs.min() + xs.max()) // 2 - (sx.min() + sx.max()) // 2
+    region = canvas[oy : oy + small.shape[0], ox : ox + small.shape[1]]
+    m = small[: region.shape[0], : region.shape[1], 0] > 0
+    region[m] = small[: region.shape[0], : region.shape[1]][m]
+    ids = np.where(big[..., 0] > 0, 5, 0).astype(np.uint8)
+    ids[oy : oy + small.shape[0], ox : ox + small.shape[1]][m] = 2
+    cv2.imwrite(str(tmp_path / "two_IUV.png"), canvas)
+    cv2.imwrite(str(tmp_path / "two_INDS.png"), ids)
+    people = read_iuv_people(tmp_path / "two_IUV.png")
+    assert densepose_io._near(ids == 5, ids == 2, 2) > 50  # they touch along the small one's outline
+    # but each shows its own head
+    assert [q.instances for q in people] == [(2,), (5,)]
+    assert [q.pixels for q in people] == [int((ids == 2).sum()), int((ids == 5).sum())]
+
+
+@pytest.mark.skipif(not DEMO.is_file(), reason=f"DensePose's demo estimate absent: {DEMO}")
+def test_fragments_of_densepose_demo_estimate_are_joined():
+    people = read_iuv_people(DEMO)
+    assert [q.instances for q in people if len(q.instances) > 1] == [(7, 13), (8, 15), (10, 12), (14, 16)]
+    assert len(people) == 9 and len(read_iuv_people(DEMO, merge=False)) == 13
+    assert sum(q.pixels for q in people) == int((cv2.imread(str(DEMO))[..., 0] > 0).sum())
 
 
 def test_crop_of_the_full_frame_is_the_builders_crop(frames):
