@@ -79,6 +79,8 @@ _TOUCH_PX = 2  # pixels of two pieces this close touch
 _BORDER_MIN_PX = 8  # a cut, not a corner: this many of the smaller piece's pixels touch the other
 _APART_PX = 5  # a part both show, farther apart than this: two people
 _PART_MIN_PX = 20
+MAX_MERGE_INSTANCES = 100  # Detectron's detections per image; more are read as they are (bounded work)
+MAX_INSTANCES = 1000  # people of one instance PNG
 
 
 def _near(a: np.ndarray, b: np.ndarray, px: int) -> int:
@@ -87,31 +89,28 @@ def _near(a: np.ndarray, b: np.ndarray, px: int) -> int:
     return int((cv2.dilate(a.astype(np.uint8), k) > 0)[b].sum())
 
 
-def _pair_box(a: np.ndarray, b: np.ndarray) -> tuple[slice, slice] | None:
-    """The region holding masks a and b (their pixel boxes' union, grown by _APART_PX + 1), or
-    None when their boxes, so grown, do not meet (they cannot touch)."""
-    boxes = []
-    for m in (a, b):
-        ys, xs = np.nonzero(m)
-        if not len(ys):
-            return None
-        boxes.append((ys.min(), xs.min(), ys.max(), xs.max()))
+def _box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(y0, x0, y1, x1) inclusive pixel bounds of a non-empty mask."""
+    ys, xs = np.nonzero(mask)
+    return int(ys.min()), int(xs.min()), int(ys.max()), int(xs.max())
+
+
+def _pair_region(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> tuple[slice, slice] | None:
+    """The region holding two pieces of pixel boxes a and b (their union, grown by
+    _APART_PX + 1), or None when the grown boxes do not meet (the pieces cannot touch)."""
     g = _APART_PX + 1
-    (ay0, ax0, ay1, ax1), (by0, bx0, by1, bx1) = boxes
-    if ay0 - g > by1 or by0 - g > ay1 or ax0 - g > bx1 or bx0 - g > ax1:
+    if a[0] - g > b[2] or b[0] - g > a[2] or a[1] - g > b[3] or b[1] - g > a[3]:
         return None
-    return (slice(max(min(ay0, by0) - g, 0), max(ay1, by1) + g + 1), slice(max(min(ax0, bx0) - g, 0), max(ax1, bx1) + g + 1))
+    return (slice(max(min(a[0], b[0]) - g, 0), max(a[2], b[2]) + g + 1),
+            slice(max(min(a[1], b[1]) - g, 0), max(a[3], b[3]) + g + 1))  # fmt: skip
 
 
 def _same_person(frag: np.ndarray, whole: np.ndarray, labels: np.ndarray) -> bool:
-    """frag and whole (H, W) bool masks of two instances are one person split by the painting
-    order: they share a border (>= _BORDER_MIN_PX of frag's pixels touch whole's), and every
-    part both show (>= _PART_MIN_PX pixels each) has its two pieces next to each other (two
-    heads apart are two people: a child in front of a parent, people side by side)."""
-    box = _pair_box(frag, whole)
-    if box is None:
-        return False
-    frag, whole, labels = (x[box] for x in (frag, whole, labels))  # the pair's region only
+    """frag and whole (bool masks of two instances, over their pair's region) are one person
+    split by the painting order: they share a border (>= _BORDER_MIN_PX of frag's pixels touch
+    whole's), and every part both show (>= _PART_MIN_PX pixels each) has its two pieces next
+    to each other (two heads apart are two people: a child in front of a parent, people side
+    by side)."""
     if _near(whole, frag, _TOUCH_PX) < _BORDER_MIN_PX:
         return False
     for part in np.unique(labels[frag]):
@@ -123,24 +122,34 @@ def _same_person(frag: np.ndarray, whole: np.ndarray, labels: np.ndarray) -> boo
 
 def merge_fragments(labels: np.ndarray, masks: list[np.ndarray]) -> list[list[int]]:
     """Groups of instance indices that are one person (``_same_person``), from the part labels
-    (H, W) and the instances' masks: the smallest instance joins the largest that takes it,
-    until none does."""
+    (H, W) and the instances' non-empty masks: the smallest piece joins the largest that takes
+    it, until none does. Over MAX_MERGE_INSTANCES instances, every one stays alone."""
     groups = [[k] for k in range(len(masks))]
+    if len(masks) > MAX_MERGE_INSTANCES:
+        return groups
     union = [m.copy() for m in masks]
-    joined = True
-    while joined:
-        joined = False
-        for a in sorted(range(len(groups)), key=lambda g: union[g].sum()):
-            takers = [b for b in range(len(groups)) if b != a and union[b].sum() >= union[a].sum()
-                      and _same_person(union[a], union[b], labels)]  # fmt: skip
+    size = [int(m.sum()) for m in masks]
+    box = [_box(m) for m in masks]
+    while True:
+        pair = None
+        for a in sorted(range(len(groups)), key=size.__getitem__):
+            takers = []
+            for b in range(len(groups)):
+                region = _pair_region(box[a], box[b]) if b != a and size[b] >= size[a] else None
+                if region is not None and _same_person(union[a][region], union[b][region], labels[region]):
+                    takers.append(b)
             if takers:
-                b = max(takers, key=lambda g: union[g].sum())
-                groups[b] += groups[a]
-                union[b] |= union[a]
-                del groups[a], union[a]
-                joined = True
+                pair = (a, max(takers, key=size.__getitem__))
                 break
-    return groups
+        if pair is None:
+            return groups
+        a, b = pair
+        groups[b] += groups[a]
+        union[b] |= union[a]
+        size[b] += size[a]
+        box[b] = (min(box[a][0], box[b][0]), min(box[a][1], box[b][1]), max(box[a][2], box[b][2]), max(box[a][3], box[b][3]))
+        for lst in (groups, union, size, box):
+            del lst[a]
 
 
 def check_iuv(iuv: np.ndarray, path: str | os.PathLike[str], where: str | None = None) -> np.ndarray:
@@ -186,6 +195,8 @@ def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] |
             raise InputFileError(ipath, None, f"an instance image of {fg.shape[1]} x {fg.shape[0]} px (as {p.name})",
                                  f"{ids.shape[1]} x {ids.shape[0]} px")  # fmt: skip
         values = [int(v) for v in np.unique(ids[fg]) if v > 0]
+        if len(values) > MAX_INSTANCES:  # each person holds a whole-image IUV: bound what a file can make
+            raise InputFileError(ipath, None, f"at most {MAX_INSTANCES} people (instance values)", f"{len(values)}")
         masks = [fg & (ids == v) for v in values]
         groups = merge_fragments(iuv[..., 0], masks) if merge else [[k] for k in range(len(values))]
         groups.sort(key=lambda g: values[min(g)])

@@ -139,6 +139,16 @@ def test_instance_png_joins_the_fragments_of_one_person(frames, tmp_path):
     assert [q.pixels for q in kept] == [int((ids == 3).sum()), int((ids == 9).sum())]
 
 
+def test_instance_png_with_more_people_than_allowed_is_refused(tmp_path):
+    iuv = np.zeros((40, 40, 3), np.uint8)
+    iuv[..., 0] = 1
+    ids = np.arange(1, 1601, dtype=np.uint16).reshape(40, 40)  # 1,600 one-pixel "people"
+    cv2.imwrite(str(tmp_path / "many_IUV.png"), iuv)
+    cv2.imwrite(str(tmp_path / "many_INDS.png"), ids)
+    with pytest.raises(InputFileError, match="at most 1000 people"):
+        read_iuv_people(tmp_path / "many_IUV.png")
+
+
 def test_a_small_person_in_front_of_another_is_not_joined(frames, tmp_path):
     big = frames[1][1]
     ys, xs = np.nonzero(big[..., 0])
