@@ -4,7 +4,8 @@ Two formats (docs/predict.md, "Inputs"):
 
 * an IUV PNG as DensePose's inference script writes it (``cv2.imwrite``: array channel 0 = I,
   1 = U * 255, 2 = V * 255), with an optional instance PNG ``*_INDS.png`` beside it (same
-  size, one value per person, 0 background); without it, people are the connected
+  size, one value per person; infer_simple.py numbers from 0, so foreground at 0 is the first
+  detection it painted); without it, people are the connected
   foreground components (8-connectivity, as ``match``). ``infer_simple.py`` paints the
   detections in ascending score order and gives each pixel to the first that claims it, so a
   second, partial detection of one person takes part of that person's pixels: instances
@@ -48,7 +49,8 @@ class Person:
         iuv: (H, W, 3) uint8 (I, U * 255, V * 255) of the whole image, this person's pixels only.
         score: detector score (1.0 for PNG input); pixels: foreground pixel count.
         saliency: ``match``'s s = |m| / ||m_c - I_c|| (area over centroid distance to the image centre).
-        instances: the instance-PNG values of its pixels (several when fragments were joined).
+        instances: the instance-PNG values of its pixels (several when fragments were joined; 0
+            for foreground the instance image leaves at 0, i.e. the first detection painted).
     """
 
     name: str
@@ -195,11 +197,16 @@ def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] |
             raise InputFileError(ipath, None, f"an instance image of {fg.shape[1]} x {fg.shape[0]} px (as {p.name})",
                                  f"{ids.shape[1]} x {ids.shape[0]} px")  # fmt: skip
         values = [int(v) for v in np.unique(ids[fg]) if v > 0]
-        if len(values) > MAX_INSTANCES:  # each person holds a whole-image IUV: bound what a file can make
-            raise InputFileError(ipath, None, f"at most {MAX_INSTANCES} people (instance values)", f"{len(values)}")
-        masks = [fg & (ids == v) for v in values]
+        # infer_simple.py numbers the detections from 0, so the first one it paints writes 0 into
+        # the instance image: foreground pixels at 0 are people too, one per connected component
+        count, comp = cv2.connectedComponents((fg & (ids == 0)).astype(np.uint8), connectivity=8)
+        if len(values) + count - 1 > MAX_INSTANCES:  # each person holds a whole-image IUV: bound what a file can make
+            raise InputFileError(ipath, None, f"at most {MAX_INSTANCES} people (instance values and unnumbered pieces)",
+                                 f"{len(values) + count - 1}")  # fmt: skip
+        masks = [fg & (ids == v) for v in values] + [comp == k for k in range(1, count)]
+        values += [0] * (count - 1)
         groups = merge_fragments(iuv[..., 0], masks) if merge else [[k] for k in range(len(values))]
-        groups.sort(key=lambda g: values[min(g)])
+        groups.sort(key=lambda g: (values[min(g)], min(g)))
         return [_person(name, k, iuv, np.logical_or.reduce([masks[i] for i in g]), 1.0, tuple(sorted(values[i] for i in g)))
                 for k, g in enumerate(groups)]  # fmt: skip
     count, comp = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)

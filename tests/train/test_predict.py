@@ -139,6 +139,21 @@ def test_instance_png_joins_the_fragments_of_one_person(frames, tmp_path):
     assert [q.pixels for q in kept] == [int((ids == 3).sum()), int((ids == 9).sum())]
 
 
+def test_foreground_the_instance_png_leaves_at_zero_is_a_person(frames, tmp_path):
+    a, b = frames[0][0], frames[1][0]
+    canvas = np.zeros((CROP, 2 * CROP, 3), np.uint8)
+    canvas[:, :CROP], canvas[:, CROP:] = a, b
+    ids = np.zeros(canvas.shape[:2], np.uint8)  # infer_simple numbers its first detection 0
+    ids[:, CROP:][b[..., 0] > 0] = 4
+    cv2.imwrite(str(tmp_path / "z_IUV.png"), canvas)
+    cv2.imwrite(str(tmp_path / "z_INDS.png"), ids)
+    people = read_iuv_people(tmp_path / "z_IUV.png")
+    assert [q.instances for q in people] == [(0,), (4,)]
+    assert [q.pixels for q in people] == [int((a[..., 0] > 0).sum()), int((b[..., 0] > 0).sum())]
+    cv2.imwrite(str(tmp_path / "z_INDS.png"), np.zeros_like(ids))  # a lone person at 0: not "no person"
+    assert [q.pixels for q in read_iuv_people(tmp_path / "z_IUV.png")] == [int((a[..., 0] > 0).sum()), int((b[..., 0] > 0).sum())]
+
+
 def test_instance_png_with_more_people_than_allowed_is_refused(tmp_path):
     iuv = np.zeros((40, 40, 3), np.uint8)
     iuv[..., 0] = 1
