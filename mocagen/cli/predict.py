@@ -57,7 +57,8 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
 
     pr = load_predictor(ckpt, template_path, crop_size, person_px, flip_test=flip_test)
     base = read_png(photo, 1) if photo else None
-    people_per_input = [(name, select_people(read_people(name, merge), *select)) for name in inputs]  # read all before writing
+    size = (base.shape[1], base.shape[0]) if base is not None else None  # a results JSON takes the photograph's size
+    people_per_input = [(name, select_people(read_people(name, merge, size), *select)) for name in inputs]  # read all before writing
     if base is not None and people_per_input[0][1] and base.shape[:2] != people_per_input[0][1][0].iuv.shape[:2]:
         shape = people_per_input[0][1][0].iuv.shape
         raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "

@@ -266,6 +266,9 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
         score = _field(det, "score", p, where)
         if not isinstance(score, (int, float)):
             raise InputFileError(p, f"{where}.score", "a number", score)
+        if image_size is not None and (x >= image_size[0] or y >= image_size[1]):
+            raise InputFileError(p, f"{where}.bbox", f"a box starting inside the {image_size[0]} x {image_size[1]} px image",
+                                 [x, y])  # fmt: skip
         decoded.append((det.get("image_id", 0), x, y, iuv, float(score)))
     images = list(dict.fromkeys(d[0] for d in decoded))
     people = []
@@ -287,15 +290,18 @@ CONVERSION_HINT = ("convert detectron2's results to an IUV PNG or the COCO resul
                    "(docs/predict.md, 'Inputs'); pickles are not read")  # fmt: skip
 
 
-def read_people(path: str | os.PathLike[str], merge: bool = True) -> list[Person]:
+def read_people(path: str | os.PathLike[str], merge: bool = True, image_size: tuple[int, int] | None = None) -> list[Person]:
     """People of one input file, by suffix (``READERS``); ``merge``: join the fragments of an
-    instance PNG (``merge_fragments``)."""
+    instance PNG (``merge_fragments``); ``image_size`` (W, H): the photograph's, for a COCO
+    results JSON (which does not record it)."""
     p = Path(path)
     reader = READERS.get(p.suffix.lower())
     if reader is None:
         raise InputFileError(p, None, f"one of {', '.join(READERS)}", f"'{p.suffix}'",
                              CONVERSION_HINT if p.suffix.lower() in (".pkl", ".pickle") else None)  # fmt: skip
-    return read_iuv_people(p, merge=merge) if reader is read_iuv_people else reader(p)
+    if reader is read_iuv_people:
+        return read_iuv_people(p, merge=merge)
+    return read_coco_people(p, image_size)
 
 
 def select_people(people: list[Person], min_score: float = 0.0, min_pixels: int = 0, salient: bool = False) -> list[Person]:

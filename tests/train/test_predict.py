@@ -102,6 +102,19 @@ def test_png_and_json_give_the_same_person_channel_order_reversed(frames, tmp_pa
     assert p_json.score == pytest.approx(0.9) and p_png.score == 1.0
 
 
+def test_results_json_takes_the_photographs_size(frames, tmp_path):
+    full = frames[0][1]
+    path = _coco(tmp_path, full, [_fg_box(full)])
+    (inferred,) = read_people(path)  # the JSON does not record the image size: the box's extent
+    x, y, w, h = _fg_box(full)
+    assert inferred.iuv.shape[:2] == (y + h, x + w)
+    (sized,) = read_people(path, image_size=(FULL + 40, FULL + 10))  # as predict --image gives it
+    assert sized.iuv.shape[:2] == (FULL + 10, FULL + 40) and sized.pixels == inferred.pixels
+    assert np.array_equal(sized.iuv[:FULL, :FULL], full)
+    with pytest.raises(InputFileError, match=r"\[0\]\.bbox.*inside the 20 x 20 px image"):
+        read_people(path, image_size=(20, 20))
+
+
 def test_instance_png_separates_touching_people(frames, tmp_path):
     a, b = frames[0][0], frames[1][0]
     shift = 14
