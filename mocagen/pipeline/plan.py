@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.body.ground import GROUND_VERSION
+from mocagen.body import ground
 from mocagen.errors import InputFileError, ShardError
 from mocagen.files import atomic_path, write_atomic
 from mocagen.motion.corpus import sequence_group
@@ -109,7 +109,7 @@ class BuildPlan:
     tolerances: np.ndarray | None = None
     transfer_version: str = field(default_factory=transfer_version)
     reader_version: str = field(default_factory=reader_version)
-    ground_version: str = field(default_factory=lambda: str(GROUND_VERSION))
+    ground_version: str = field(default_factory=lambda: str(ground.GROUND_VERSION))  # read when made (a test may bump it)
 
     def frames(self, split: str | None = None) -> int:
         return sum(s.num_frames for s in self.shards if split is None or s.split == split)

@@ -134,3 +134,14 @@ def test_a_ground_version_change_is_named() -> None:
     assert _changes({k: v for k, v in parts.items() if k != "ground_version"}, parts) == \
         f"grounding (GROUND_VERSION 1 -> {GROUND_VERSION})"
     assert _changes(parts, parts) == "recipe, inputs or template"
+
+
+def test_a_plan_reads_the_ground_version_when_it_is_made(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from dataclasses import fields
+
+    from mocagen.body import ground
+    from mocagen.pipeline.plan import BuildPlan
+
+    factory = next(f.default_factory for f in fields(BuildPlan) if f.name == "ground_version")
+    monkeypatch.setattr(ground, "GROUND_VERSION", 99)
+    assert factory() == "99"  # type: ignore[misc]
