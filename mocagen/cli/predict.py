@@ -63,8 +63,7 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
         shape = people_per_input[0][1][0].iuv.shape
         raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "
                                f"{shape[1]} x {shape[0]} px")  # fmt: skip
-    if not out.enabled:
-        click.echo(f"{'person':32s} {'fg_iou':>7s} {'part_iou':>8s} {'match':>6s} {'fit':>6s}")
+    header = not out.enabled
     for name, people in people_per_input:
         if not people:
             click.echo(f"{name}: no person above --min-score / --min-pixels", err=True)
@@ -75,6 +74,9 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
             if out.enabled:
                 out.emit(rec)
             else:
+                if header:
+                    click.echo(f"{'person':32s} {'fg_iou':>7s} {'part_iou':>8s} {'match':>6s} {'fit':>6s}")
+                    header = False
                 f = rec["fit"]
                 who = f"{rec['image']}-{rec['person']}"
                 click.echo(f"{who[-32:]:32s} {f['fg_iou']:7.3f} {f['part_iou']:8.3f} {f['match_share']:6.3f} {f['fit']:6.3f}")
