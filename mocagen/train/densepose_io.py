@@ -83,6 +83,7 @@ _APART_PX = 5  # a part both show, farther apart than this: two people
 _PART_MIN_PX = 20
 MAX_MERGE_INSTANCES = 100  # Detectron's detections per image; more are read as they are (bounded work)
 MAX_INSTANCES = 1000  # people of one instance PNG
+MERGE_WORK_IMAGES = 50  # pixels the pair tests of one image may look at, in images
 
 
 def _near(a: np.ndarray, b: np.ndarray, px: int) -> int:
@@ -125,27 +126,44 @@ def _same_person(frag: np.ndarray, whole: np.ndarray, labels: np.ndarray) -> boo
 def merge_fragments(labels: np.ndarray, masks: list[np.ndarray]) -> list[list[int]]:
     """Groups of instance indices that are one person (``_same_person``), from the part labels
     (H, W) and the instances' non-empty masks: the smallest piece joins the largest that takes
-    it, until none does. Over MAX_MERGE_INSTANCES instances, every one stays alone."""
+    it, until none does. Every instance stays alone over MAX_MERGE_INSTANCES instances, or when
+    the pair tests would look at more than MERGE_WORK_IMAGES images' worth of pixels (pieces
+    spread over the whole image: nothing a painting order makes)."""
     groups = [[k] for k in range(len(masks))]
-    if len(masks) > MAX_MERGE_INSTANCES:
+    if len(masks) > MAX_MERGE_INSTANCES or not masks:
         return groups
     union = [m.copy() for m in masks]
     size = [int(m.sum()) for m in masks]
     box = [_box(m) for m in masks]
+    budget = MERGE_WORK_IMAGES * labels.size
+    known: dict[tuple[int, int], bool] = {}  # (piece, taker) by first instance index: unchanged since tested
+
+    def takes(a: int, b: int) -> bool:
+        nonlocal budget
+        key = (groups[a][0], groups[b][0])
+        if key not in known:
+            region = _pair_region(box[a], box[b])
+            if region is None:
+                known[key] = False
+            else:
+                budget -= labels[region].size
+                known[key] = budget >= 0 and _same_person(union[a][region], union[b][region], labels[region])
+        return known[key]
+
     while True:
         pair = None
         for a in sorted(range(len(groups)), key=size.__getitem__):
-            takers = []
-            for b in range(len(groups)):
-                region = _pair_region(box[a], box[b]) if b != a and size[b] >= size[a] else None
-                if region is not None and _same_person(union[a][region], union[b][region], labels[region]):
-                    takers.append(b)
+            takers = [b for b in range(len(groups)) if b != a and size[b] >= size[a] and takes(a, b)]
+            if budget < 0:
+                return [[k] for k in range(len(masks))]
             if takers:
                 pair = (a, max(takers, key=size.__getitem__))
                 break
         if pair is None:
             return groups
         a, b = pair
+        changed = groups[b][0]
+        known = {k: v for k, v in known.items() if changed not in k}
         groups[b] += groups[a]
         union[b] |= union[a]
         size[b] += size[a]

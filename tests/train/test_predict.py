@@ -177,6 +177,19 @@ def test_instance_png_with_more_people_than_allowed_is_refused(tmp_path):
         read_iuv_people(tmp_path / "many_IUV.png")
 
 
+def test_instances_spread_over_the_whole_image_are_read_as_they_are(tmp_path):
+    rng = np.random.default_rng(0)
+    iuv = np.zeros((120, 160, 3), np.uint8)
+    iuv[..., 0] = rng.integers(1, 25, iuv.shape[:2])
+    ids = rng.integers(1, 61, iuv.shape[:2]).astype(np.uint8)  # 60 "people" of scattered pixels, all touching
+    cv2.imwrite(str(tmp_path / "noise_IUV.png"), iuv)
+    cv2.imwrite(str(tmp_path / "noise_INDS.png"), ids)
+    people = read_iuv_people(tmp_path / "noise_IUV.png")
+    # every pair touches and shares parts: the tests would read the image 60 x 59 times over
+    # (MERGE_WORK_IMAGES bounds it); nothing a painting order makes, so nothing is joined
+    assert [q.instances for q in people] == [(v,) for v in range(1, 61)]
+
+
 def test_a_small_person_in_front_of_another_is_not_joined(frames, tmp_path):
     big = frames[1][1]
     ys, xs = np.nonzero(big[..., 0])
