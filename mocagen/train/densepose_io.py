@@ -183,11 +183,58 @@ def check_iuv(iuv: np.ndarray, path: str | os.PathLike[str], where: str | None =
     return iuv
 
 
+MAX_IMAGE_PIXELS = 100_000_000  # a PNG header asking for more is refused before decoding (a 100 MP photograph)
+MAX_PEOPLE_BYTES = 4 << 30  # every person holds a whole-image IUV: bound what one input can make
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def png_size(head: bytes) -> tuple[int, int] | None:
+    """(W, H) from the first 24 bytes of a PNG (its IHDR chunk), None when not a PNG."""
+    if len(head) < 24 or head[:8] != _PNG_MAGIC or head[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+
+
+def check_png_size(head: bytes, path: str | os.PathLike[str], where: str | None = None) -> None:
+    """InputFileError when a PNG header asks for more than MAX_IMAGE_PIXELS."""
+    size = png_size(head)
+    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
+        raise InputFileError(path, where, f"an image of at most {MAX_IMAGE_PIXELS:,} pixels",
+                             f"a PNG header of {size[0]} x {size[1]} px")  # fmt: skip
+
+
+def check_people_bytes(count: int, shape: tuple[int, ...], path: str | os.PathLike[str]) -> None:
+    """InputFileError when ``count`` people of whole-image IUVs of ``shape`` (H, W) would pass MAX_PEOPLE_BYTES."""
+    if count * shape[0] * shape[1] * 3 > MAX_PEOPLE_BYTES:
+        raise InputFileError(path, None, f"at most {MAX_PEOPLE_BYTES // (shape[0] * shape[1] * 3)} people of {shape[1]} x {shape[0]} px "
+                             f"({MAX_PEOPLE_BYTES >> 30} GiB of person images)", f"{count}")  # fmt: skip
+
+
 def read_png(path: str | os.PathLike[str], flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    try:
+        with open(path, "rb") as fh:
+            check_png_size(fh.read(24), path)
+    except OSError as exc:
+        raise InputFileError(path, None, "a readable image file", f"{type(exc).__name__}: {exc}") from None
     img = cv2.imread(str(path), flags)
     if img is None:
         raise InputFileError(path, None, "a PNG image", "an unreadable file")
     return img
+
+
+SPECK_PX = 20  # a connected piece this small is a speck of the estimate, not a person
+
+
+def _components(mask: np.ndarray, path: str | os.PathLike[str], others: int = 0) -> list[np.ndarray]:
+    """Masks of the 8-connected pieces of ``mask`` of at least SPECK_PX pixels, after checking
+    that they and ``others`` people more fit MAX_INSTANCES and MAX_PEOPLE_BYTES."""
+    count, comp, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    keep = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= SPECK_PX]
+    if len(keep) + others > MAX_INSTANCES:
+        raise InputFileError(path, None, f"at most {MAX_INSTANCES} people (instance values and connected pieces)",
+                             f"{len(keep) + others}")  # fmt: skip
+    check_people_bytes(len(keep) + others, mask.shape, path)
+    return [comp == k for k in keep]
 
 
 def instance_path(path: Path) -> Path | None:
@@ -217,18 +264,15 @@ def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] |
         values = [int(v) for v in np.unique(ids[fg]) if v > 0]
         # infer_simple.py numbers the detections from 0, so the first one it paints writes 0 into
         # the instance image: foreground pixels at 0 are people too, one per connected component
-        count, comp = cv2.connectedComponents((fg & (ids == 0)).astype(np.uint8), connectivity=8)
-        if len(values) + count - 1 > MAX_INSTANCES:  # each person holds a whole-image IUV: bound what a file can make
-            raise InputFileError(ipath, None, f"at most {MAX_INSTANCES} people (instance values and unnumbered pieces)",
-                                 f"{len(values) + count - 1}")  # fmt: skip
-        masks = [fg & (ids == v) for v in values] + [comp == k for k in range(1, count)]
-        values += [0] * (count - 1)
+        pieces = _components(fg & (ids == 0), ipath, len(values))  # each person holds a whole-image IUV: bounded
+        masks = [fg & (ids == v) for v in values] + pieces
+        values += [0] * len(pieces)
         groups = merge_fragments(iuv[..., 0], masks) if merge else [[k] for k in range(len(values))]
         groups.sort(key=lambda g: (values[min(g)], min(g)))
         return [_person(name, k, iuv, np.logical_or.reduce([masks[i] for i in g]), 1.0, tuple(sorted(values[i] for i in g)))
                 for k, g in enumerate(groups)]  # fmt: skip
-    count, comp = cv2.connectedComponents(fg.astype(np.uint8), connectivity=8)
-    return [_person(name, k, iuv, comp == k + 1, 1.0) for k in range(count - 1)]
+    pieces = _components(fg, p)
+    return [_person(name, k, iuv, m, 1.0) for k, m in enumerate(pieces)]
 
 
 def _field(det: Any, key: str, path: Path, where: str) -> Any:
@@ -244,6 +288,7 @@ def decode_uv_data(det: Any, path: Path, where: str) -> np.ndarray:
         raw = base64.b64decode(str(_field(det, "uv_data", path, where)), validate=True)
     except (binascii.Error, ValueError):
         raise InputFileError(path, f"{where}.uv_data", "base64 text of a PNG", "text that is not base64") from None
+    check_png_size(raw[:24], path, f"{where}.uv_data")
     img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputFileError(path, f"{where}.uv_data", "a base64 PNG", f"{len(raw)} bytes that do not decode as an image")
@@ -277,9 +322,14 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
     if not isinstance(dets, list):
         raise InputFileError(p, None, "a JSON list of detections", type(dets).__name__)
     decoded = []
+    held = 0
     for k, det in enumerate(dets):
         where = f"[{k}]"
         iuv = decode_uv_data(det, p, where)
+        held += iuv.nbytes
+        if held > MAX_PEOPLE_BYTES:
+            raise InputFileError(p, where, f"detections of at most {MAX_PEOPLE_BYTES >> 30} GiB of decoded IUV in all",
+                                 f"{held >> 20} MiB by this one")  # fmt: skip
         x, y = _bbox(det, p, where)
         score = _field(det, "score", p, where)
         if not isinstance(score, (int, float)):
@@ -289,12 +339,13 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
                                  [x, y])  # fmt: skip
         decoded.append((det.get("image_id", 0), x, y, iuv, float(score)))
     images = list(dict.fromkeys(d[0] for d in decoded))
-    people = []
+    people: list[Person] = []
     for image_id in images:
         mine = [d for d in decoded if d[0] == image_id]
         W = max(x + iuv.shape[1] for _, x, _, iuv, _ in mine) if image_size is None else image_size[0]
         H = max(y + iuv.shape[0] for _, _, y, iuv, _ in mine) if image_size is None else image_size[1]
         name = p.stem if len(images) == 1 else f"{p.stem}-{image_id}"
+        check_people_bytes(len(people) + len(mine), (H, W), p)
         for k, (_, x, y, iuv, score) in enumerate(mine):
             full = np.zeros((H, W, 3), np.uint8)
             h, w = min(iuv.shape[0], H - y), min(iuv.shape[1], W - x)

@@ -190,6 +190,39 @@ def test_instances_spread_over_the_whole_image_are_read_as_they_are(tmp_path):
     assert [q.instances for q in people] == [(v,) for v in range(1, 61)]
 
 
+def _png_header(w: int, h: int) -> bytes:
+    """A PNG that is only a header asking for w x h RGB pixels (a decompression bomb's start)."""
+    import struct
+    import zlib
+
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    chunk = struct.pack(">I", len(ihdr)) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    return b"\x89PNG\r\n\x1a\n" + chunk + struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))
+
+
+def test_png_headers_asking_for_huge_images_are_refused_before_decoding(tmp_path):
+    (tmp_path / "huge_IUV.png").write_bytes(_png_header(200_000, 150_000))
+    with pytest.raises(InputFileError, match="at most 100,000,000 pixels, found a PNG header of 200000 x 150000 px"):
+        read_people(tmp_path / "huge_IUV.png")
+    det = {"image_id": 1, "bbox": [0, 0, 10, 10], "score": 0.9, "uv_shape": [3, 150_000, 200_000],
+           "uv_data": base64.b64encode(_png_header(200_000, 150_000)).decode()}  # fmt: skip
+    (tmp_path / "huge.json").write_text(json.dumps([det]))
+    with pytest.raises(InputFileError, match=r"\[0\]\.uv_data: expected an image of at most 100,000,000 pixels"):
+        read_people(tmp_path / "huge.json")
+
+
+def test_people_of_one_input_are_bounded_in_memory_and_specks_are_not_people(tmp_path, monkeypatch):
+    iuv = np.zeros((60, 60, 3), np.uint8)
+    for k in range(4):
+        iuv[5 + 12 * k : 15 + 12 * k, 5:15, 0] = 1  # four 10 x 10 people
+    iuv[55, 55, 0] = iuv[2, 50, 0] = 2  # two one-pixel specks
+    cv2.imwrite(str(tmp_path / "few_IUV.png"), iuv)
+    assert [q.pixels for q in read_iuv_people(tmp_path / "few_IUV.png")] == [100] * 4
+    monkeypatch.setattr(densepose_io, "MAX_PEOPLE_BYTES", 3 * 60 * 60 * 3)  # room for three
+    with pytest.raises(InputFileError, match="at most 3 people of 60 x 60 px .* found 4"):
+        read_iuv_people(tmp_path / "few_IUV.png")
+
+
 def test_a_small_person_in_front_of_another_is_not_joined(frames, tmp_path):
     big = frames[1][1]
     ys, xs = np.nonzero(big[..., 0])
