@@ -49,8 +49,9 @@ class Person:
         iuv: (H, W, 3) uint8 (I, U * 255, V * 255) of the whole image, this person's pixels only.
         score: detector score (1.0 for PNG input); pixels: foreground pixel count.
         saliency: ``match``'s s = |m| / ||m_c - I_c|| (area over centroid distance to the image centre).
-        instances: the instance-PNG values of its pixels (several when fragments were joined; 0
-            for foreground the instance image leaves at 0, i.e. the first detection painted).
+        instances: PNG: the instance-PNG values of its pixels (several when fragments were joined;
+            0 for foreground the instance image leaves at 0, i.e. the first detection painted).
+            JSON: the positions in the list of its detection and of the duplicates left out.
     """
 
     name: str
@@ -311,9 +312,48 @@ def _bbox(det: Any, path: Path, where: str) -> tuple[int, int]:
     return int(box[0]), int(box[1])
 
 
-def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] | None = None) -> list[Person]:
+DUPLICATE_SHARE = 0.8  # of a detection's pixels that a larger detection also claims ...
+DUPLICATE_AGREE = 0.5  # ... with the same part on at least this share of them: one person twice
+
+
+def coco_duplicates(patches: list[tuple[int, int, np.ndarray]], scores: list[float]) -> list[list[int]]:
+    """Groups of detections of one image that estimate one person: ``patches`` (x, y, IUV of the
+    box). A detection whose pixels lie for DUPLICATE_SHARE inside a larger detection's (or an
+    as large one's of higher score), with the same part on DUPLICATE_AGREE of them (a partial
+    box inside a whole one, which box NMS keeps; the same person twice), joins the largest
+    such; each group lists the kept detection first."""
+    size = [int((iuv[..., 0] > 0).sum()) for _, _, iuv in patches]
+    rank = [(size[k], scores[k], -k) for k in range(len(patches))]
+    groups = {k: [k] for k in range(len(patches))}
+    if len(patches) > MAX_MERGE_INSTANCES:
+        return list(groups.values())
+    for a in sorted(range(len(patches)), key=rank.__getitem__):
+        xa, ya, ia = patches[a]
+        best = None
+        for b in groups:
+            xb, yb, ib = patches[b]
+            if b == a or rank[b] < rank[a] or size[a] == 0:
+                continue
+            x0, y0 = max(xa, xb), max(ya, yb)
+            x1, y1 = min(xa + ia.shape[1], xb + ib.shape[1]), min(ya + ia.shape[0], yb + ib.shape[0])
+            if x1 <= x0 or y1 <= y0:
+                continue
+            pa, pb = ia[y0 - ya : y1 - ya, x0 - xa : x1 - xa, 0], ib[y0 - yb : y1 - yb, x0 - xb : x1 - xb, 0]
+            shared = (pa > 0) & (pb > 0)
+            n = int(shared.sum())
+            if n >= DUPLICATE_SHARE * size[a] and (pa == pb)[shared].mean() >= DUPLICATE_AGREE and (best is None or rank[b] > rank[best]):
+                best = b
+        if best is not None and a in groups:
+            groups[best] += groups.pop(a)
+    return list(groups.values())
+
+
+def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] | None = None,
+                     merge: bool = True) -> list[Person]:  # fmt: skip
     """People of a COCO DensePose results JSON, one per detection, each pasted at its box into
-    an image of ``image_size`` (W, H) (default: the smallest that holds every box of its image)."""
+    an image of ``image_size`` (W, H) (default: the smallest that holds every box of its image);
+    unless ``merge`` is False, a detection that repeats part of a larger one is left out
+    (``coco_duplicates``). ``instances``: the detections' positions in the list."""
     p = Path(path)
     try:
         dets = json.loads(p.read_text())
@@ -337,20 +377,25 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
         if image_size is not None and (x >= image_size[0] or y >= image_size[1]):
             raise InputFileError(p, f"{where}.bbox", f"a box starting inside the {image_size[0]} x {image_size[1]} px image",
                                  [x, y])  # fmt: skip
-        decoded.append((det.get("image_id", 0), x, y, iuv, float(score)))
+        decoded.append((det.get("image_id", 0), x, y, iuv, float(score), k))
     images = list(dict.fromkeys(d[0] for d in decoded))
     people: list[Person] = []
     for image_id in images:
         mine = [d for d in decoded if d[0] == image_id]
-        W = max(x + iuv.shape[1] for _, x, _, iuv, _ in mine) if image_size is None else image_size[0]
-        H = max(y + iuv.shape[0] for _, _, y, iuv, _ in mine) if image_size is None else image_size[1]
+        W = max(x + iuv.shape[1] for _, x, _, iuv, _, _ in mine) if image_size is None else image_size[0]
+        H = max(y + iuv.shape[0] for _, _, y, iuv, _, _ in mine) if image_size is None else image_size[1]
         name = p.stem if len(images) == 1 else f"{p.stem}-{image_id}"
-        check_people_bytes(len(people) + len(mine), (H, W), p)
-        for k, (_, x, y, iuv, score) in enumerate(mine):
+        groups = [[k] for k in range(len(mine))]
+        if merge:
+            groups = coco_duplicates([(x, y, iuv) for _, x, y, iuv, _, _ in mine], [d[4] for d in mine])
+        check_people_bytes(len(people) + len(groups), (H, W), p)
+        for k, g in enumerate(sorted(groups)):
+            _, x, y, iuv, _, _ = mine[g[0]]
+            score = max(mine[i][4] for i in g)  # the detector's confidence that this person is there
             full = np.zeros((H, W, 3), np.uint8)
             h, w = min(iuv.shape[0], H - y), min(iuv.shape[1], W - x)
             full[y : y + h, x : x + w] = iuv[:h, :w]
-            people.append(_person(name, k, full, full[..., 0] > 0, score))
+            people.append(_person(name, k, full, full[..., 0] > 0, score, tuple(mine[i][5] for i in g)))
     return people
 
 
@@ -370,7 +415,7 @@ def read_people(path: str | os.PathLike[str], merge: bool = True, image_size: tu
                              CONVERSION_HINT if p.suffix.lower() in (".pkl", ".pickle") else None)  # fmt: skip
     if reader is read_iuv_people:
         return read_iuv_people(p, merge=merge)
-    return read_coco_people(p, image_size)
+    return read_coco_people(p, image_size, merge)
 
 
 def select_people(people: list[Person], min_score: float = 0.0, min_pixels: int = 0, salient: bool = False) -> list[Person]:

@@ -115,6 +115,20 @@ def test_results_json_takes_the_photographs_size(frames, tmp_path):
         read_people(path, image_size=(20, 20))
 
 
+def test_results_json_leaves_out_a_partial_detection_of_a_person(frames, tmp_path):
+    a, b = frames[0][0], frames[1][0]
+    full = np.zeros((CROP, 2 * CROP + 8, 3), np.uint8)
+    full[:, :CROP], full[:, CROP + 8 :] = a, b
+    x, y, w, h = _fg_box(a)
+    whole_a, upper_a, whole_b = (x, y, w, h), (x, y, w, h // 2), _fg_box(full[:, CROP + 8 :])
+    whole_b = (whole_b[0] + CROP + 8, *whole_b[1:])
+    path = _coco(tmp_path, full, [whole_a, upper_a, whole_b])  # the upper half of a, detected again
+    people = read_people(path)
+    assert [q.instances for q in people] == [(0, 1), (2,)]
+    assert [q.pixels for q in people] == [int((a[..., 0] > 0).sum()), int((b[..., 0] > 0).sum())]
+    assert [q.instances for q in read_people(path, merge=False)] == [(0,), (1,), (2,)]
+
+
 def test_instance_png_separates_touching_people(frames, tmp_path):
     a, b = frames[0][0], frames[1][0]
     shift = 14
@@ -424,15 +438,18 @@ def test_cli_skips_detections_below_the_score_densepose_shows(tmp_path, frames, 
     full = frames[0][1]
     path = _coco(tmp_path, full, [_fg_box(full)] * 2)
     dets = json.loads(path.read_text())
-    dets[0]["score"], dets[1]["score"] = 0.95, 0.3  # a confident detection and a weak one of the same person
+    dets[0]["score"], dets[1]["score"] = 0.3, 0.95  # a weak detection and a confident one of the same person
     path.write_text(json.dumps(dets))
-    for extra, people in (([], [0]), (["--min-score", "0"], [0, 1])):
+    for extra, people in (([], [0]), (["--min-score", "0"], [0]), (["--min-score", "0", "--keep-fragments"], [0, 1]),
+                          (["--keep-fragments"], [1])):  # fmt: skip
         out = tmp_path / f"out{len(extra)}"
         proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(path), "--out", str(out),
                                "--json", *extra], capture_output=True, text=True)  # fmt: skip
         assert proc.returncode == 0, proc.stderr
         recs = [json.loads(line) for line in proc.stdout.splitlines()]
-        assert [r["person"] for r in recs] == people and recs[0]["score"] == 0.95
+        assert [r["person"] for r in recs] == people, (extra, recs)
+        if "--keep-fragments" not in extra:  # one person, the confident detection's score
+            assert recs[0]["score"] == 0.95 and recs[0]["instances"] == [1, 0]
 
 
 def test_cli_bad_input_is_one_line(tmp_path, ckpt):
