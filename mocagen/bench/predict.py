@@ -261,7 +261,7 @@ def format_report(doc: dict[str, Any]) -> str:
 @click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True)
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--salient", is_flag=True, help="Only the most salient person of each input.")
-@click.option("--keep-fragments", is_flag=True, help="Every instance of an *_INDS.png is a person (as predict's flag).")
+@click.option("--keep-fragments", is_flag=True, help="Every instance of an *_INDS.png and every JSON detection is a person (as predict's flag).")
 @click.option("--cut", type=click.FloatRange(0.05, 1.0), default=None,
               help="Table D: the built frames cut below this share of the person's height, cropped as predict crops.")
 @click.option("--flip-test/--no-flip-test", default=None,

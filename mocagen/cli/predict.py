@@ -19,7 +19,8 @@ from mocagen.report.jsonout import JsonOutput
               help="Skip people with fewer foreground pixels.")
 @click.option("--salient", is_flag=True, help="Only the most salient person of each image (match's rule).")
 @click.option("--keep-fragments", is_flag=True,
-              help="Every instance of an *_INDS.png is a person (default: one person's fragments are joined).")
+              help="Every instance of an *_INDS.png and every JSON detection is a person (default: one person's "
+                   "fragments are joined, duplicate detections left out).")
 @click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=0, show_default=True,
               help="Test-time optimisation steps against the input.")
 @click.option("--flip-test/--no-flip-test", default=None,
