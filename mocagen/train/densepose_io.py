@@ -38,6 +38,15 @@ from mocagen.errors import InputFileError
 from mocagen.geometry.projection import crop_affine, person_boxes
 
 PERSON_SHARE = 165.0 / 224.0  # the person's box side in the crop: the centre of the builder's default person_px range
+MAX_IMAGE_PIXELS = 100_000_000  # a PNG header asking for more is refused before decoding (a 100 MP photograph)
+MAX_PEOPLE_BYTES = 4 << 30  # every person holds a whole-image IUV: bound what one input can make
+MAX_INSTANCES = 1000  # people of one instance PNG
+SPECK_PX = 20  # a connected piece this small is a speck of the estimate, not a person
+MAX_MERGE_INSTANCES = 100  # Detectron's detections per image; more are read as they are (bounded work)
+MERGE_WORK_IMAGES = 50  # pixels the pair tests of one image may look at, in images
+DUPLICATE_SHARE = 0.8  # of a detection's pixels that a larger detection also claims ...
+DUPLICATE_AGREE = 0.5  # ... with the same part on at least this share of them: one person twice
+_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @dataclass
@@ -82,9 +91,6 @@ _TOUCH_PX = 2  # pixels of two pieces this close touch
 _BORDER_MIN_PX = 8  # a cut, not a corner: this many of the smaller piece's pixels touch the other
 _APART_PX = 5  # a part both show, farther apart than this: two people
 _PART_MIN_PX = 20
-MAX_MERGE_INSTANCES = 100  # Detectron's detections per image; more are read as they are (bounded work)
-MAX_INSTANCES = 1000  # people of one instance PNG
-MERGE_WORK_IMAGES = 50  # pixels the pair tests of one image may look at, in images
 
 
 def _near(a: np.ndarray, b: np.ndarray, px: int) -> int:
@@ -184,11 +190,6 @@ def check_iuv(iuv: np.ndarray, path: str | os.PathLike[str], where: str | None =
     return iuv
 
 
-MAX_IMAGE_PIXELS = 100_000_000  # a PNG header asking for more is refused before decoding (a 100 MP photograph)
-MAX_PEOPLE_BYTES = 4 << 30  # every person holds a whole-image IUV: bound what one input can make
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
 def png_size(head: bytes) -> tuple[int, int] | None:
     """(W, H) from the first 24 bytes of a PNG (its IHDR chunk), None when not a PNG."""
     if len(head) < 24 or head[:8] != _PNG_MAGIC or head[12:16] != b"IHDR":
@@ -221,9 +222,6 @@ def read_png(path: str | os.PathLike[str], flags: int = cv2.IMREAD_UNCHANGED) ->
     if img is None:
         raise InputFileError(path, None, "a PNG image", "an unreadable file")
     return img
-
-
-SPECK_PX = 20  # a connected piece this small is a speck of the estimate, not a person
 
 
 def _components(mask: np.ndarray, path: str | os.PathLike[str], others: int = 0) -> list[np.ndarray]:
@@ -310,10 +308,6 @@ def _bbox(det: Any, path: Path, where: str) -> tuple[int, int]:
     if box[0] < 0 or box[1] < 0:
         raise InputFileError(path, f"{where}.bbox", "x, y >= 0", box[:2])
     return int(box[0]), int(box[1])
-
-
-DUPLICATE_SHARE = 0.8  # of a detection's pixels that a larger detection also claims ...
-DUPLICATE_AGREE = 0.5  # ... with the same part on at least this share of them: one person twice
 
 
 def coco_duplicates(patches: list[tuple[int, int, np.ndarray]], scores: list[float]) -> list[list[int]]:
