@@ -22,8 +22,9 @@ import cv2
 import numpy as np
 
 from mocagen.body.template import Template
-from mocagen.errors import InputFileError, TemplateError
+from mocagen.errors import TemplateError
 from mocagen.files import atomic_path
+from mocagen.train.densepose_io import check_iuv, read_png
 
 PART_SPACING = 10.0  # I scaled so that points of different parts are never within tau
 MIN_PAIRS = 200
@@ -100,16 +101,9 @@ class Matcher:
 
 
 def read_iuv_png(path: str | os.PathLike[str]) -> np.ndarray:
-    """A DensePose IUV PNG -> (H, W, 3) uint8 (I, U*255, V*255); InputFileError when unreadable."""
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputFileError(path, None, "a PNG image", "an unreadable file")
-    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-        raise InputFileError(path, None, "an 8-bit 3-channel IUV image (H, W, 3)", f"{img.dtype} {img.shape}")
-    if int(img[..., 0].max()) > 24:
-        raise InputFileError(path, "channel 0 (I)", "part labels 0..24", f"values up to {int(img[..., 0].max())}",
-                             "DensePose IUV PNGs store I in the first array channel (cv2 order B)")  # fmt: skip
-    return img
+    """A DensePose IUV PNG -> (H, W, 3) uint8 (I, U*255, V*255); InputFileError when unreadable
+    (``densepose_io``'s reader and checks, as predict reads it)."""
+    return check_iuv(read_png(path), path)
 
 
 def save_matches(path: Path, res: MatchResult) -> None:
