@@ -4,12 +4,12 @@ Two formats (docs/predict.md, "Inputs"):
 
 * an IUV PNG as DensePose's inference script writes it (``cv2.imwrite``: array channel 0 = I,
   1 = U * 255, 2 = V * 255), with an optional instance PNG ``*_INDS.png`` beside it (same
-  size, one value per person; infer_simple.py numbers from 0, so foreground at 0 is the first
-  detection it painted); without it, people are the connected
-  foreground components (8-connectivity, as ``match``). ``infer_simple.py`` paints the
-  detections in ascending score order and gives each pixel to the first that claims it, so a
-  second, partial detection of one person takes part of that person's pixels: instances
-  that are such fragments are joined again (``merge_fragments``);
+  size, one value per person); without it, people are the connected foreground components
+  (8-connectivity, as ``match``). ``infer_simple.py`` numbers its detections from 0, so
+  foreground at 0 is the first detection it painted; it paints them in ascending score order
+  and gives each pixel to the first that claims it, so a second, partial detection of one
+  person takes part of that person's pixels: such fragments are joined again
+  (``merge_fragments``);
 * the COCO DensePose results JSON: a list of detections ``{image_id, bbox [x, y, w, h],
   score, uv_shape [3, h, w], uv_data}``, ``uv_data`` a base64 PNG of the box's (I, U, V)
   written as RGB, so ``cv2.imdecode`` returns (V, U, I): the channels are reversed here.
@@ -322,11 +322,13 @@ def coco_duplicates(patches: list[tuple[int, int, np.ndarray]], scores: list[flo
     if len(patches) > MAX_MERGE_INSTANCES:
         return list(groups.values())
     for a in sorted(range(len(patches)), key=rank.__getitem__):
+        if size[a] == 0:
+            continue
         xa, ya, ia = patches[a]
         best = None
         for b in groups:
             xb, yb, ib = patches[b]
-            if b == a or rank[b] < rank[a] or size[a] == 0:
+            if b == a or rank[b] < rank[a]:
                 continue
             x0, y0 = max(xa, xb), max(ya, yb)
             x1, y1 = min(xa + ia.shape[1], xb + ib.shape[1]), min(ya + ia.shape[0], yb + ib.shape[0])
@@ -337,7 +339,7 @@ def coco_duplicates(patches: list[tuple[int, int, np.ndarray]], scores: list[flo
             n = int(shared.sum())
             if n >= DUPLICATE_SHARE * size[a] and (pa == pb)[shared].mean() >= DUPLICATE_AGREE and (best is None or rank[b] > rank[best]):
                 best = b
-        if best is not None and a in groups:
+        if best is not None:
             groups[best] += groups.pop(a)
     return list(groups.values())
 
