@@ -55,7 +55,8 @@ from mocagen.files import write_atomic
               "(the JSON always has it: body23_rot_deg_by_joint).")  # fmt: skip
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
               help="Write the metrics here (default: metrics-SPLIT.json next to the checkpoint, "
-                   "metrics-mean-SPLIT.json in a run directory).")  # fmt: skip
+                   "metrics-mean-SPLIT.json in a run directory; metrics-SPLIT-on-NAME.json for "
+                   "a DATASET other than the run's own).")  # fmt: skip
 def evaluate(target: str, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
              baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...], corrupt: str | None,
              corrupt_seed: int, corruption_stats: bool, real_path: str | None, min_pixels: int,
@@ -84,7 +85,8 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
     if baseline:
         res = _baseline(path, dataset, split, batch_size, max_frames, config_path, sets)
         name = "mean pose"
-        out = Path(json_path) if json_path else (path / f"metrics-mean-{split}.json" if _is_run(path) else None)
+        tag = _dataset_tag(dataset, json.loads((path / "config.json").read_text())["data"]["dataset"]) if _is_run(path) else ""
+        out = Path(json_path) if json_path else (path / f"metrics-mean-{split}{tag}.json" if _is_run(path) else None)
     else:
         if path.is_dir():
             raise click.UsageError(f"{path}: is a directory; give a checkpoint file, or --curve to evaluate "
@@ -95,7 +97,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
         name = path.parent.name or "run"
         if res["flip_test"]:
             click.echo("flip test: each prediction averaged with the mirrored one on the mirrored frame")
-        suffix = f"-{corrupt}" if corrupt else ""
+        suffix = _dataset_tag(dataset, res.get("trained_on")) + (f"-{corrupt}" if corrupt else "")
         out = Path(json_path) if json_path else path.with_name(f"metrics-{split}{suffix}.json")
         if corrupt:
             name = f"{name} ({corrupt}-corrupted)"
@@ -104,6 +106,14 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
     if out is not None:
         write_atomic(out, json.dumps(res, indent=1))
         click.echo(f"metrics: {out}")
+
+
+def _dataset_tag(dataset: str | None, trained_on: str | None) -> str:
+    """``-on-NAME`` for a dataset other than the one the run trained on, so that evaluating a
+    run on other data does not overwrite its own metrics file; "" otherwise."""
+    if dataset is None or (trained_on is not None and Path(dataset).resolve() == Path(trained_on).resolve()):
+        return ""
+    return f"-on-{Path(dataset).resolve().name}"
 
 
 def _is_run(path: Path) -> bool:

@@ -185,6 +185,7 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
         overrides["data.batch_size"] = batch_size
     if flip_test is not None:
         overrides["model.flip_test"] = bool(flip_test)
+    trained_on = json.loads(state["config_json"]).get("data", {}).get("dataset")
     cfg = config_from_json(state["config_json"], overrides, str(ckpt))
     template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
     width = ds.split.image_size[1]
@@ -194,7 +195,7 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
     net = predictor(p.model, template, width, cfg.model.flip_test)
     out = _run(cfg, template, loader, p.body, p.device, lambda b: net(b["image"]))
     out.update(_extras(ds, idx), split=split, checkpoint=str(ckpt), step=int(state["step"]),
-               flip_test=bool(cfg.model.flip_test))  # fmt: skip
+               flip_test=bool(cfg.model.flip_test), dataset=str(cfg.data.dataset), trained_on=trained_on)  # fmt: skip
     if params is not None:
         out["corrupt"] = {"model": corrupt, "seed": int(corrupt_seed), "params": dataclasses.asdict(params)}
     return out

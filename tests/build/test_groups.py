@@ -83,6 +83,19 @@ def test_test_groups_and_errors(tmp_path: Path, corpus: Path, tiny_template_path
         build(load_recipe(one), progress=False, dry_run=True)
 
 
+def test_every_group_in_test_is_an_evaluation_set(tmp_path: Path, corpus: Path, tiny_template_path: Path) -> None:
+    from mocagen.shards import open_dataset
+
+    over = {"sources.motions": str(corpus / "cmu" / "**" / "*.npz"), "split.group_by": "source",
+            "split.test_groups": ["*"]}  # fmt: skip
+    build(load_recipe(smoke_recipe(tmp_path, corpus, tiny_template_path, **over)), progress=False)
+    rows = _rows(tmp_path / "out")
+    assert len(rows) == 6 and {r["split"] for r in rows} == {"test"}
+    ds = open_dataset(tmp_path / "out")
+    assert ds.splits == ["test"] and len(ds["test"]) > 0  # no train split at all
+    assert {f.check for f in validate_dataset(tmp_path / "out") if not f.ok} == set()
+
+
 def test_hash_without_groups_is_unchanged(tmp_path: Path, corpus: Path, tiny_template_path: Path) -> None:
     plain = load_recipe(smoke_recipe(tmp_path, corpus, tiny_template_path))
     none = load_recipe(smoke_recipe(tmp_path, corpus, tiny_template_path, **{"split.group_by": "none"}))

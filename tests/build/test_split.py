@@ -77,10 +77,11 @@ def test_group_errors() -> None:
 
     with pytest.raises(RecipeError, match="split.group_by: expected at least 2 groups to split, found 1 \\('cmu' holds all 3"):
         split_groups(["cmu"] * 3, 2, "given", derive_rng(0, "x"))
-    with pytest.raises(RecipeError, match="split.test_groups: expected patterns matching some but not all of the 2 groups"):
+    with pytest.raises(RecipeError, match="split.test_groups: expected patterns matching at least one of the 2 groups"):
         split_groups(["a", "b"], 1, "given", derive_rng(0, "x"), test_groups=("c*",))
-    with pytest.raises(RecipeError, match="found every group matched"):
-        split_groups(["a", "b"], 1, "given", derive_rng(0, "x"), test_groups=("*",))
+    # every group matched: an evaluation set, one group or several
+    assert split_groups(["a", "b", "a"], 1, "given", derive_rng(0, "x"), test_groups=("*",)) == ["test"] * 3
+    assert split_groups(["a", "a"], 1, "given", derive_rng(0, "x"), test_groups=("a",)) == ["test"] * 2
 
 
 def test_singleton_groups_split_as_sequences() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -96,3 +97,23 @@ def test_yaml_syntax_error_names_line(tmp_path: Path) -> None:
 def test_identities_exactly_one() -> None:
     with pytest.raises(RecipeError, match="sources.identities: expected exactly one"):
         recipe_from_dict({"sources": {"motions": "x", "identities": {"sample": 3, "random": 3}}})
+
+
+def test_eval_recipe_renders_with_the_real_proofs_test_bodies() -> None:
+    from mocagen.sampling.split import make_split
+
+    root = Path(__file__).resolve().parents[2] / "recipes"
+    ev, tr = load_recipe(root / "eval-motion.yaml"), load_recipe(root / "train-cpu-real-data.yaml")
+    assert ev.split.test_groups == ("*",) and ev.sources.identities == tr.sources.identities
+    ids = [f"id{i:04d}" for i in range(ev.sources.identities.sample or 0)]
+    seqs = ["a", "b", "c"]
+
+    def test_bodies(r: Any) -> set[str]:
+        plan = make_split(seqs, ids, r.split.train_fraction, 1, r.seed, r.split.train_sequences,
+                          r.split.train_identities, r.split.order)  # fmt: skip
+        return {i for i, s in zip(ids, plan.identity_split, strict=True) if s == "test"}
+
+    assert len(ids) == 2000 and len(test_bodies(ev)) == 400
+    assert test_bodies(ev) == test_bodies(tr)
+    assert ev.render.resolution == tr.render.resolution and ev.render.channels == tr.render.channels
+    assert (ev.sampling.frame_stride, ev.sampling.max_frames) == (tr.sampling.frame_stride, tr.sampling.max_frames)

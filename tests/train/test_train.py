@@ -65,6 +65,27 @@ def test_evaluate_on_checkpoint(trained, fake_dataset):
     assert math.isfinite(m["mse_theta_beta"]) and m["mse_theta_beta"] > 0
     assert 0.5 < m["fg_acc"] <= 1.0 and 0.0 < m["fg_f1"] <= 1.0
     assert 0.0 < m["coarse14_f1"] <= 1.0 and 0.0 < m["up6_acc"] <= 1.0
+    assert m["dataset"] == m["trained_on"] == str(fake_dataset)
+
+
+def test_evaluate_on_other_data_keeps_the_runs_own_metrics(trained, fake_dataset, tmp_path):
+    import shutil
+
+    from mocagen.cli.evaluate import evaluate as cmd
+
+    ckpt, out = trained
+    other = tmp_path / "held-out"
+    shutil.copytree(fake_dataset, other)
+    own = ckpt.parent / "metrics-test.json"
+    assert CliRunner().invoke(cmd, [str(ckpt), str(fake_dataset), "--max-frames", "4"]).exit_code == 0
+    res = CliRunner().invoke(cmd, [str(ckpt), str(other), "--max-frames", "3"])
+    assert res.exit_code == 0, res.output
+    theirs = json.loads((ckpt.parent / "metrics-test-on-held-out.json").read_text())
+    assert theirs["frames"] == 3 and theirs["dataset"] == str(other)
+    assert json.loads(own.read_text())["frames"] == 4  # not overwritten
+    res = CliRunner().invoke(cmd, ["--baseline", "mean", str(out), str(other), "--max-frames", "2"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((out / "metrics-mean-test-on-held-out.json").read_text())["frames"] == 2
 
 
 def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path):
