@@ -18,7 +18,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "mocagen"
 
-BASE = "base"  # mocagen/__init__.py, errors.py, files.py: below every stage
+BASE = "base"  # mocagen/__init__.py, errors.py, files.py, images.py: below every stage
 TOP = {"cli"}  # the entry point: may import any stage
 # stage -> the stages it may import (besides itself and BASE)
 ALLOWED: dict[str, set[str]] = {
@@ -46,9 +46,9 @@ def module_name(path: Path, root: Path) -> str:
 
 
 def stage_of(module: str) -> str:
-    """'mocagen.render.frames' -> 'render'; the root, errors and files -> BASE; __main__ -> cli."""
+    """'mocagen.render.frames' -> 'render'; the root, errors, files and images -> BASE; __main__ -> cli."""
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in ("errors", "files"):
+    if len(parts) == 1 or parts[1] in ("errors", "files", "images"):
         return BASE
     return "cli" if parts[1] == "__main__" else parts[1]
 

@@ -52,12 +52,13 @@ def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, 
 def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[float, int, bool], refine_steps: int,
              crop_size: int | None, person_px: float | None, photo: str | None, template_path: str | None,
              mesh_ext: str, out: JsonOutput, flip_test: bool | None = None, merge: bool = True) -> None:  # fmt: skip
-    from mocagen.train.densepose_io import read_people, read_png, select_people
+    from mocagen.images import read_image
+    from mocagen.train.densepose_io import read_people, select_people
     from mocagen.train.predict import load_predictor, predict_people
     from mocagen.train.predict_out import write_prediction
 
     pr = load_predictor(ckpt, template_path, crop_size, person_px, flip_test=flip_test)
-    base = read_png(photo, 1) if photo else None
+    base = read_image(photo, 1, "a photograph (PNG, JPEG)") if photo else None
     size = (base.shape[1], base.shape[0]) if base is not None else None  # a results JSON takes the photograph's size
     people_per_input = [(name, select_people(read_people(name, merge, size), *select)) for name in inputs]  # read all before writing
     if base is not None and people_per_input[0][1] and base.shape[:2] != people_per_input[0][1][0].iuv.shape[:2]:

@@ -159,27 +159,18 @@ REFERENCE_PATH = Path(__file__).with_name("chart_reference.json")
 DENSEPOSE_FILES = {"real": ("demo_im_IUV.png", "demo_im_INDS.png"), "synth": ("synth_UV_example.png", None)}
 
 
-def _read_png(path: Path, flags: int) -> np.ndarray:
-    import cv2
-
-    from mocagen.errors import InputFileError
-
-    img = cv2.imread(str(path), flags) if path.is_file() else None
-    if img is None:
-        raise InputFileError(path, None, "a readable PNG", "no file" if not path.is_file() else "undecodable data")
-    return img
-
-
 def measure_densepose(folder: str | Path) -> dict[str, dict[int, dict[str, Any]]]:
     """Summaries of DensePose's real estimate (split into people by its INDS image) and of
     its exact synthetic example, read from ``folder`` (../shared/data/densepose)."""
     import cv2
 
+    from mocagen.images import read_image
+
     folder = Path(folder)
     out = {}
     for source, (iuv_name, inds_name) in DENSEPOSE_FILES.items():
-        iuv = _read_png(folder / iuv_name, cv2.IMREAD_COLOR)
-        inds = _read_png(folder / inds_name, cv2.IMREAD_UNCHANGED) if inds_name else None
+        iuv = read_image(folder / iuv_name, cv2.IMREAD_COLOR)
+        inds = read_image(folder / inds_name, cv2.IMREAD_UNCHANGED) if inds_name else None
         out[source] = summarize(image_stats(iuv, inds))
     return out
 

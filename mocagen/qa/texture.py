@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from mocagen.errors import InputFileError
+from mocagen.images import read_image
 
 ROWS, COLS = 6, 4
 
@@ -22,10 +23,7 @@ def load_texture_atlas(path: str | Path) -> np.ndarray:
     """(6c, 4c, 3) uint8 BGR atlas image, or InputFileError naming the file."""
     import cv2
 
-    path = Path(path)
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
-    if img is None:
-        raise InputFileError(path, None, "a readable image (PNG, JPEG)", "no file" if not path.is_file() else "undecodable data")
+    img = read_image(path, cv2.IMREAD_COLOR, "an image (PNG, JPEG)")
     h, w = img.shape[:2]
     if h % ROWS or w % COLS or h // ROWS != w // COLS:
         raise InputFileError(path, None, f"a {ROWS} x {COLS} grid of square charts (height 6c, width 4c)",

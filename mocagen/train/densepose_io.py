@@ -36,9 +36,9 @@ import numpy as np
 
 from mocagen.errors import InputFileError
 from mocagen.geometry.projection import crop_affine, person_boxes
+from mocagen.images import HEADER_BYTES, check_header_size, read_image
 
 PERSON_SHARE = 165.0 / 224.0  # the person's box side in the crop: the centre of the builder's default person_px range
-MAX_IMAGE_PIXELS = 100_000_000  # a PNG header asking for more is refused before decoding (a 100 MP photograph)
 MAX_PEOPLE_BYTES = 4 << 30  # every person holds a whole-image IUV: bound what one input can make
 MAX_INSTANCES = 1000  # people of one instance PNG
 SPECK_PX = 20  # a connected piece this small is a speck of the estimate, not a person
@@ -46,7 +46,6 @@ MAX_MERGE_INSTANCES = 100  # Detectron's detections per image; more are read as 
 MERGE_WORK_IMAGES = 50  # pixels the pair tests of one image may look at, in images
 DUPLICATE_SHARE = 0.8  # of a detection's pixels that a larger detection also claims ...
 DUPLICATE_AGREE = 0.5  # ... with the same part on at least this share of them: one person twice
-_PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 @dataclass
@@ -190,38 +189,11 @@ def check_iuv(iuv: np.ndarray, path: str | os.PathLike[str], where: str | None =
     return iuv
 
 
-def png_size(head: bytes) -> tuple[int, int] | None:
-    """(W, H) from the first 24 bytes of a PNG (its IHDR chunk), None when not a PNG."""
-    if len(head) < 24 or head[:8] != _PNG_MAGIC or head[12:16] != b"IHDR":
-        return None
-    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
-
-
-def check_png_size(head: bytes, path: str | os.PathLike[str], where: str | None = None) -> None:
-    """InputFileError when a PNG header asks for more than MAX_IMAGE_PIXELS."""
-    size = png_size(head)
-    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
-        raise InputFileError(path, where, f"an image of at most {MAX_IMAGE_PIXELS:,} pixels",
-                             f"a PNG header of {size[0]} x {size[1]} px")  # fmt: skip
-
-
 def check_people_bytes(count: int, shape: tuple[int, ...], path: str | os.PathLike[str]) -> None:
     """InputFileError when ``count`` people of whole-image IUVs of ``shape`` (H, W) would pass MAX_PEOPLE_BYTES."""
     if count * shape[0] * shape[1] * 3 > MAX_PEOPLE_BYTES:
         raise InputFileError(path, None, f"at most {MAX_PEOPLE_BYTES // (shape[0] * shape[1] * 3)} people of {shape[1]} x {shape[0]} px "
                              f"({MAX_PEOPLE_BYTES >> 30} GiB of person images)", f"{count}")  # fmt: skip
-
-
-def read_png(path: str | os.PathLike[str], flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
-    try:
-        with open(path, "rb") as fh:
-            check_png_size(fh.read(24), path)
-    except OSError as exc:
-        raise InputFileError(path, None, "a readable image file", f"{type(exc).__name__}: {exc}") from None
-    img = cv2.imread(str(path), flags)
-    if img is None:
-        raise InputFileError(path, None, "a PNG image", "an unreadable file")
-    return img
 
 
 def _components(mask: np.ndarray, path: str | os.PathLike[str], others: int = 0) -> list[np.ndarray]:
@@ -249,12 +221,12 @@ def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] |
     fragments of one person joined unless ``merge`` is False (``merge_fragments``), else by
     connected foreground components."""
     p = Path(path)
-    iuv = check_iuv(read_png(p), p)
+    iuv = check_iuv(read_image(p), p)
     fg = iuv[..., 0] > 0
     ipath = Path(inds) if inds is not None else instance_path(p)
     name = p.stem[: -len("_IUV")] if p.stem.endswith("_IUV") else p.stem
     if ipath is not None:
-        ids = read_png(ipath, cv2.IMREAD_UNCHANGED)
+        ids = read_image(ipath)
         if ids.ndim == 3:
             ids = ids[..., 0]
         if ids.shape != fg.shape:
@@ -287,7 +259,7 @@ def decode_uv_data(det: Any, path: Path, where: str) -> np.ndarray:
         raw = base64.b64decode(str(_field(det, "uv_data", path, where)), validate=True)
     except (binascii.Error, ValueError):
         raise InputFileError(path, f"{where}.uv_data", "base64 text of a PNG", "text that is not base64") from None
-    check_png_size(raw[:24], path, f"{where}.uv_data")
+    check_header_size(raw[:HEADER_BYTES], path, f"{where}.uv_data")
     img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise InputFileError(path, f"{where}.uv_data", "a base64 PNG", f"{len(raw)} bytes that do not decode as an image")

@@ -216,7 +216,7 @@ def _png_header(w: int, h: int) -> bytes:
 
 def test_png_headers_asking_for_huge_images_are_refused_before_decoding(tmp_path):
     (tmp_path / "huge_IUV.png").write_bytes(_png_header(200_000, 150_000))
-    with pytest.raises(InputFileError, match="at most 100,000,000 pixels, found a PNG header of 200000 x 150000 px"):
+    with pytest.raises(InputFileError, match="at most 100,000,000 pixels, found a header of 200000 x 150000 px"):
         read_people(tmp_path / "huge_IUV.png")
     det = {"image_id": 1, "bbox": [0, 0, 10, 10], "score": 0.9, "uv_shape": [3, 150_000, 200_000],
            "uv_data": base64.b64encode(_png_header(200_000, 150_000)).decode()}  # fmt: skip
@@ -406,7 +406,7 @@ def test_refine_lowers_the_fit_loss(frames, ckpt):
 def test_bad_inputs_name_the_file(tmp_path, frames):
     bad = tmp_path / "x.png"
     bad.write_bytes(b"not a png")
-    with pytest.raises(InputFileError, match="x.png: expected a PNG image, found an unreadable file"):
+    with pytest.raises(InputFileError, match="x.png: expected a PNG image, found a file that does not decode as an image"):
         read_people(bad)
     big = frames[0][0].copy()
     big[0, 0, 0] = 200

@@ -1,0 +1,91 @@
+"""mocagen.images: the size a PNG or JPEG header asks for, bounded before anything decodes,
+in every reader of user images (DensePose files, the photograph, texture atlases)."""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mocagen.errors import InputFileError
+from mocagen.images import (
+    HEADER_BYTES,
+    MAX_IMAGE_PIXELS,
+    check_header_size,
+    header_size,
+    read_image,
+)
+
+SHARED_PHOTO = Path(__file__).resolve().parents[2] / "shared" / "data" / "densepose" / "demo_im.jpg"
+
+
+def png_header(w: int, h: int) -> bytes:
+    """A PNG that is only a header asking for w x h RGB pixels (a decompression bomb's start)."""
+    ihdr = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    chunk = struct.pack(">I", len(ihdr)) + b"IHDR" + ihdr + struct.pack(">I", zlib.crc32(b"IHDR" + ihdr))
+    return b"\x89PNG\r\n\x1a\n" + chunk + struct.pack(">I", 0) + b"IEND" + struct.pack(">I", zlib.crc32(b"IEND"))
+
+
+def jpeg_header(w: int, h: int, app_bytes: int = 16) -> bytes:
+    """SOI, one APP1 segment of ``app_bytes`` payload (EXIF's place), then a baseline SOF0 asking for w x h."""
+    app = b"\xff\xe1" + struct.pack(">H", app_bytes + 2) + b"\0" * app_bytes
+    sof = b"\xff\xc0" + struct.pack(">HBHHB", 17, 8, h, w, 3) + b"\x01\x22\x00\x02\x11\x01\x03\x11\x01"
+    return b"\xff\xd8" + app + sof + b"\xff\xd9"
+
+
+@pytest.mark.parametrize("ext", [".png", ".jpg"])
+def test_header_size_of_real_files(tmp_path, ext):
+    img = np.random.default_rng(0).integers(0, 255, (37, 53, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / f"a{ext}"), img)
+    assert header_size((tmp_path / f"a{ext}").read_bytes()[:HEADER_BYTES]) == (53, 37)
+    assert read_image(tmp_path / f"a{ext}").shape == (37, 53, 3)
+
+
+@pytest.mark.skipif(not SHARED_PHOTO.is_file(), reason="../shared/data/densepose/demo_im.jpg not present")
+def test_header_size_of_densepose_demo_photograph():
+    img = read_image(SHARED_PHOTO)
+    assert header_size(SHARED_PHOTO.read_bytes()[:HEADER_BYTES]) == (img.shape[1], img.shape[0]) == (1116, 600)
+
+
+def test_headers_asking_for_more_than_the_bound_are_refused(tmp_path):
+    assert header_size(png_header(200_000, 150_000)) == (200_000, 150_000)
+    assert header_size(jpeg_header(20_000, 10_000)) == (20_000, 10_000)
+    assert header_size(jpeg_header(20_000, 10_000, app_bytes=60_000)) == (20_000, 10_000)  # past a large EXIF block
+    assert header_size(b"GIF89a") is None and header_size(b"\xff\xd8\xff") is None
+    check_header_size(jpeg_header(10_000, 10_000), "x.jpg")  # exactly the bound: allowed
+    assert 10_000 * 10_000 == MAX_IMAGE_PIXELS
+    for name, data, found in (("a.png", png_header(200_000, 150_000), "200000 x 150000"),
+                              ("b.jpg", jpeg_header(20_000, 10_000, 60_000), "20000 x 10000")):  # fmt: skip
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(InputFileError, match=rf"{name}: expected an image of at most 100,000,000 pixels, found a header of {found} px"):
+            read_image(tmp_path / name)
+
+
+def test_unreadable_and_missing_files_name_the_file(tmp_path):
+    (tmp_path / "junk.png").write_bytes(b"not an image")
+    with pytest.raises(InputFileError, match="junk.png: expected a PNG image, found a file that does not decode as an image"):
+        read_image(tmp_path / "junk.png")
+    with pytest.raises(InputFileError, match="gone.png: expected a readable image file, found FileNotFoundError"):
+        read_image(tmp_path / "gone.png")
+
+
+def test_every_reader_of_user_images_checks_the_header(tmp_path):
+    from mocagen.qa.chart_stats import measure_densepose
+    from mocagen.qa.texture import load_texture_atlas
+
+    (tmp_path / "atlas.jpg").write_bytes(jpeg_header(20_000, 30_000))
+    with pytest.raises(InputFileError, match="atlas.jpg: expected an image of at most 100,000,000 pixels"):
+        load_texture_atlas(tmp_path / "atlas.jpg")
+    (tmp_path / "demo_im_IUV.png").write_bytes(png_header(200_000, 150_000))
+    with pytest.raises(InputFileError, match="demo_im_IUV.png: expected an image of at most 100,000,000 pixels"):
+        measure_densepose(tmp_path)
+
+
+def test_no_reader_decodes_a_user_image_without_the_check():
+    root = Path(__file__).resolve().parents[1] / "mocagen"
+    calls = [f"{p.relative_to(root)}" for p in root.rglob("*.py") if "cv2.imread(" in p.read_text()]
+    assert calls == ["images.py"], calls
