@@ -22,6 +22,8 @@ discriminators (LSGAN generator term) and a pull to the starting beta.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -156,6 +158,25 @@ def refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], targ
     after the last. Every term of the objective is a sum over crops of a term of one crop, so
     a crop refines as it would alone."""
     dev = pred["beta"].device
+    with _deterministic(dev.type == "cpu"):
+        return _refine_crops(body, renderer, disc, pred, target, steps, lr, prior, dev)
+
+
+@contextmanager
+def _deterministic(on: bool) -> Iterator[None]:
+    """torch's deterministic kernels while ``on``: on a CPU with several threads the gradient
+    of the vertex gathers otherwise adds in thread order, and 20 Adam steps turn its 1e-8
+    differences into 0.1 rad. Results still differ between thread counts."""
+    prev = torch.are_deterministic_algorithms_enabled()
+    torch.use_deterministic_algorithms(on or prev)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(prev)
+
+
+def _refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,
+                  lr: float, prior: float, dev: Any) -> tuple[dict[str, Any], np.ndarray]:  # fmt: skip
     rot6 = matrix_to_rot6d(pred["rotmat"].detach()).clone().requires_grad_(True)
     beta0 = pred["beta"].detach()
     beta = beta0.clone().requires_grad_(True)

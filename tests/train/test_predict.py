@@ -27,7 +27,13 @@ from mocagen.train.data import camera_pose
 from mocagen.train.densepose_io import crop_person, read_coco_people, read_iuv_people, read_people
 from mocagen.train.fit import fit_scores, refine
 from mocagen.train.losses import posed
-from mocagen.train.predict import load_predictor, predict_crops, predict_people, target_of
+from mocagen.train.predict import (
+    fit_crops,
+    load_predictor,
+    predict_crops,
+    predict_people,
+    target_of,
+)
 
 CROP, PX, FULL = 64, 48.0, 160
 DEMO = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "densepose" / "demo_im_IUV.png"
@@ -392,6 +398,22 @@ def test_correspondence_camera_recovers_the_true_camera(frames, ckpt):
     v, _ = posed(pr.body, rot, torch.as_tensor(gt["beta"], dtype=torch.float32)[None])
     got = correspondence_cameras(v, torch.tensor([[0.8, 0.0, 0.0]]), target_of(pr, cut[None]))[0].numpy()
     assert abs(got[0] / (gt["cam"][0] * k) - 1) < 0.04, (got, gt["cam"], k)
+
+
+def test_refine_repeats_exactly_with_several_threads(frames, ckpt):
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    crops = np.stack([c for c, _, _ in frames[:4]])
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        runs = [fit_crops(pr, crops, 15) for _ in range(3)]
+    finally:
+        torch.set_num_threads(threads)
+    for run in runs[1:]:
+        for k in ("rotmat", "beta", "cam"):
+            assert torch.equal(run.pred[k], runs[0].pred[k]), k
+        assert np.array_equal(run.losses, runs[0].losses)
+    assert not torch.are_deterministic_algorithms_enabled()  # the setting is put back
 
 
 def test_refine_lowers_the_fit_loss(frames, ckpt):
