@@ -191,7 +191,7 @@ def _source_files(spec: str) -> tuple[str, list[str]]:
     if pattern.startswith("builtin:synth:"):
         from mocagen.pipeline.inputs import generated_motions
 
-        files = [str(p) for p in generated_motions(pattern, "motions stats")]
+        files = [str(p) for p in generated_motions(pattern, "motions stats")[1]]
     else:
         from mocagen.pipeline.inputs import MOTION_SUFFIXES
 

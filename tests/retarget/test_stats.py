@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from mocagen.body.skeleton import JOINT_INDEX
@@ -49,3 +50,17 @@ def test_cli_source_without_files(tmp_path: Path) -> None:
     res = CliRunner().invoke(cli, ["motions", "stats", f"none={tmp_path}/*.bvh", "--out", str(tmp_path / "s.png")])
     assert res.exit_code == 2 and f"{tmp_path}/*.bvh: expected motion files (.bvh, .fbx, .npz), found none" in res.output
     assert not (tmp_path / "s.png").exists()
+
+
+def test_cli_generated_set(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import json
+
+    from mocagen.cli import cli
+
+    monkeypatch.setenv("MOCAGEN_CACHE", str(tmp_path / "cache"))
+    res = CliRunner().invoke(cli, ["motions", "stats", "gen=builtin:synth:3:7", "--out", str(tmp_path / "s.png"), "--json"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.stdout)
+    (gen,) = doc["sources"] if isinstance(doc, dict) else doc
+    assert gen["source"] == "gen" and gen["clips"] == 3 and gen["failed"] == 0
+    assert sorted(p.name for p in (tmp_path / "cache" / "synth").glob("*/*.bvh")) == [f"synth-7-0000{i}.bvh" for i in range(3)]
