@@ -255,11 +255,12 @@ def test_the_minimal_recipe_loads(tmp_path: Path) -> None:
     assert "mocagen build mine.yaml --dry-run" in section
 
 
-def test_the_readme_picture_is_a_small_png() -> None:
-    (src,) = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README.read_text())
-    png = ROOT / src
-    data = png.read_bytes()
-    assert src == "docs/img/preview.png" and data[:8] == b"\x89PNG\r\n\x1a\n" and 50_000 < len(data) < 300_000
+def test_the_readme_pictures_are_small_pngs() -> None:
+    srcs = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", README.read_text())
+    assert srcs == ["docs/img/preview.png", "docs/img/motion-stats.png"]
+    for src in srcs:
+        data = (ROOT / src).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and 50_000 < len(data) < 300_000, src
 
 
 def test_the_docs_speak_of_the_product() -> None:
