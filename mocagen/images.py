@@ -3,72 +3,105 @@
 A PNG or JPEG header of a few bytes can ask for gigapixels; OpenCV's own bound
 (``CV_IO_MAX_IMAGE_PIXELS``, 2**30 pixels) still lets one file allocate 3 GiB. Every image
 mocagen reads from a user (DensePose IUV and instance PNGs, a detection's ``uv_data``, the
-photograph under an overlay, a texture atlas) goes through ``check_header_size`` first.
+photograph under an overlay, a texture atlas) is a PNG or a JPEG whose size is read from its
+header first (``check_header_size``); any other data is refused, since OpenCV would decode
+formats whose size is not checked here.
 """
 
 from __future__ import annotations
 
+import io
 import os
-from typing import Any
+from typing import IO, Any
 
 from mocagen.errors import InputFileError
 
 MAX_IMAGE_PIXELS = 100_000_000  # a header asking for more is refused before decoding (a 100 MP photograph)
-HEADER_BYTES = 1 << 18  # how far into a JPEG its frame header is looked for (past EXIF and thumbnails)
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 _JPEG_SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
+_CHUNK = 1 << 16
 
 
-def _jpeg_size(head: bytes) -> tuple[int, int] | None:
-    """(W, H) from the first start-of-frame segment of a JPEG, None when not found in ``head``."""
-    pos = 2
-    while pos + 4 <= len(head):
-        if head[pos] != 0xFF:
+def _next_ff(fh: IO[bytes]) -> bool:
+    """Move ``fh`` just past the next 0xFF byte; False at the end. Bytes between segments are
+    skipped, as libjpeg skips them (with a warning), so the walk sees the segments it decodes."""
+    while True:
+        chunk = fh.read(_CHUNK)
+        if not chunk:
+            return False
+        k = chunk.find(b"\xff")
+        if k >= 0:
+            fh.seek(k + 1 - len(chunk), os.SEEK_CUR)
+            return True
+
+
+def _jpeg_size(fh: IO[bytes]) -> tuple[int, int] | None:
+    """(W, H) of the first start-of-frame segment of the JPEG ``fh`` (positioned after its SOI
+    marker), walking the segments by their lengths; None when there is none before the scan."""
+    while _next_ff(fh):
+        marker = fh.read(1)
+        while marker == b"\xff":  # fill bytes
+            marker = fh.read(1)
+        if not marker:
             return None
-        marker = head[pos + 1]
-        if marker == 0xFF:  # fill byte
-            pos += 1
+        m = marker[0]
+        if m in (0x00, 0x01) or 0xD0 <= m <= 0xD8:  # no length field
             continue
-        if marker == 0x01 or 0xD0 <= marker <= 0xD8:  # no length field
-            pos += 2
-            continue
-        length = int.from_bytes(head[pos + 2:pos + 4], "big")
-        if marker in _JPEG_SOF:
-            if pos + 9 > len(head):
-                return None
-            return int.from_bytes(head[pos + 7:pos + 9], "big"), int.from_bytes(head[pos + 5:pos + 7], "big")
-        if marker == 0xDA or length < 2:  # scan data before any frame header: not a valid JPEG
+        if m in (0xD9, 0xDA):  # end of image, or scan data before any frame header
             return None
-        pos += 2 + length
+        head = fh.read(7 if m in _JPEG_SOF else 2)
+        if len(head) < 2 or (m in _JPEG_SOF and len(head) < 7):
+            return None
+        if m in _JPEG_SOF:
+            return int.from_bytes(head[5:7], "big"), int.from_bytes(head[3:5], "big")
+        length = int.from_bytes(head[:2], "big")
+        if length < 2:
+            return None
+        fh.seek(length - 2, os.SEEK_CUR)
     return None
 
 
-def header_size(head: bytes) -> tuple[int, int] | None:
-    """(W, H) that a PNG (its IHDR chunk) or JPEG (its frame header) header asks for, None
-    when ``head`` is neither or too short to tell."""
-    if len(head) >= 24 and head[:8] == _PNG_MAGIC and head[12:16] == b"IHDR":
-        return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+def header_size(data: bytes | IO[bytes]) -> tuple[str, tuple[int, int] | None] | None:
+    """The format and (W, H) that a PNG (its IHDR chunk) or JPEG (its frame header) asks for:
+    ``("png", (W, H))``, ``("jpeg", (W, H))``, ``(format, None)`` when the header is cut short
+    or the JPEG has no frame header, None when ``data`` (bytes or a binary file at its start)
+    is neither format."""
+    fh = io.BytesIO(data) if isinstance(data, bytes) else data
+    head = fh.read(24)
+    if head[:8] == _PNG_MAGIC:
+        if len(head) < 24 or head[12:16] != b"IHDR":
+            return "png", None
+        return "png", (int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"))
     if head[:2] == b"\xff\xd8":
-        return _jpeg_size(head)
+        fh.seek(2 - len(head), os.SEEK_CUR)
+        return "jpeg", _jpeg_size(fh)
     return None
 
 
-def check_header_size(head: bytes, path: str | os.PathLike[str], where: str | None = None) -> None:
-    """InputFileError when an image header asks for more than MAX_IMAGE_PIXELS."""
-    size = header_size(head)
-    if size is not None and size[0] * size[1] > MAX_IMAGE_PIXELS:
+def check_header_size(data: bytes | IO[bytes], path: str | os.PathLike[str], where: str | None = None,
+                      what: str = "a PNG or JPEG image") -> None:  # fmt: skip
+    """InputFileError unless ``data`` is a PNG or JPEG whose header asks for at most
+    MAX_IMAGE_PIXELS."""
+    found = header_size(data)
+    if found is None:
+        raise InputFileError(path, where, what, "data that is neither a PNG nor a JPEG")
+    fmt, size = found
+    if size is None:
+        raise InputFileError(path, where, what, f"a {fmt.upper()} without a readable size in its header")
+    if size[0] * size[1] > MAX_IMAGE_PIXELS:
         raise InputFileError(path, where, f"an image of at most {MAX_IMAGE_PIXELS:,} pixels",
                              f"a header of {size[0]} x {size[1]} px")  # fmt: skip
 
 
 def read_image(path: str | os.PathLike[str], flags: int = -1, what: str = "a PNG image") -> Any:
-    """The decoded image (``cv2.imread`` with ``flags``, default unchanged) of a file whose
-    header passed ``check_header_size``; InputFileError naming the file otherwise."""
+    """The decoded image of a PNG or JPEG file whose header passed ``check_header_size``:
+    ``cv2.imread(path, flags)`` (default unchanged: (H, W) or (H, W, C) uint8/uint16, BGR
+    order); InputFileError naming the file otherwise."""
     import cv2
 
     try:
         with open(path, "rb") as fh:
-            check_header_size(fh.read(HEADER_BYTES), path)
+            check_header_size(fh, path, what=what)
     except OSError as exc:
         raise InputFileError(path, None, "a readable image file", f"{type(exc).__name__}: {exc}") from None
     img = cv2.imread(str(path), flags)

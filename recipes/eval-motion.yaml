@@ -6,11 +6,12 @@
 #       --set output.dir=out/eval-mine
 #   mocagen evaluate runs/train-cpu-real/ckpt-last.pt out/eval-mine --per-joint
 #   mocagen evaluate --baseline mean runs/train-cpu-real/ out/eval-mine
-# The default motions are the files of ../shared/data/motion.
+# The default motions are the files of ../shared/data/motion that are neither CMU nor Bandai
+# clips: the build is then, array for array, the test split of recipes/train-cpu-real-data.yaml.
 name: eval-motion
 seed: 11
 sources:
-  motions: ["../shared/data/motion/**/*.bvh", "../shared/data/motion/**/*.fbx"]
+  motions: ["../shared/data/motion/*/misc/*.bvh", "../shared/data/motion/*/edge/*.bvh", "../shared/data/motion/**/*.fbx"]
   identities: {sample: 2000, seed: 11}
 sampling:
   shapes_per_sequence: 4

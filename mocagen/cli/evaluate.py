@@ -55,7 +55,7 @@ from mocagen.files import write_atomic
               "(the JSON always has it: body23_rot_deg_by_joint).")  # fmt: skip
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
               help="Write the metrics here (default: metrics-SPLIT.json next to the checkpoint, "
-                   "metrics-mean-SPLIT.json in a run directory; metrics-SPLIT-on-NAME.json for "
+                   "metrics-mean-SPLIT.json in a run directory; metrics-SPLIT-on-NAME-HASH.json for "
                    "a DATASET other than the run's own).")  # fmt: skip
 def evaluate(target: str, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
              baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...], corrupt: str | None,
@@ -63,7 +63,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
              flip_test: bool | None, per_joint: bool, json_path: str | None) -> None:  # fmt: skip
     """MPJPE (all, per joint group), PA-MPJPE, MPVPE (mm), rotation errors (deg), beta errors,
     MSE(theta, beta), part segmentation and foreground scores (docs/training.md, "Evaluation")."""
-    from mocagen.train.evaluate import format_table
+    from mocagen.train.evaluate import dataset_tag, format_table
 
     path = Path(target)
     if corruption_stats:
@@ -85,7 +85,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
     if baseline:
         res = _baseline(path, dataset, split, batch_size, max_frames, config_path, sets)
         name = "mean pose"
-        tag = _dataset_tag(dataset, json.loads((path / "config.json").read_text())["data"]["dataset"]) if _is_run(path) else ""
+        tag = dataset_tag(dataset, res.get("trained_on")) if _is_run(path) else ""
         out = Path(json_path) if json_path else (path / f"metrics-mean-{split}{tag}.json" if _is_run(path) else None)
     else:
         if path.is_dir():
@@ -97,7 +97,7 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
         name = path.parent.name or "run"
         if res["flip_test"]:
             click.echo("flip test: each prediction averaged with the mirrored one on the mirrored frame")
-        suffix = _dataset_tag(dataset, res.get("trained_on")) + (f"-{corrupt}" if corrupt else "")
+        suffix = dataset_tag(dataset, res.get("trained_on")) + (f"-{corrupt}" if corrupt else "")
         out = Path(json_path) if json_path else path.with_name(f"metrics-{split}{suffix}.json")
         if corrupt:
             name = f"{name} ({corrupt}-corrupted)"
@@ -108,14 +108,6 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
         click.echo(f"metrics: {out}")
 
 
-def _dataset_tag(dataset: str | None, trained_on: str | None) -> str:
-    """``-on-NAME`` for a dataset other than the one the run trained on, so that evaluating a
-    run on other data does not overwrite its own metrics file; "" otherwise."""
-    if dataset is None or (trained_on is not None and Path(dataset).resolve() == Path(trained_on).resolve()):
-        return ""
-    return f"-on-{Path(dataset).resolve().name}"
-
-
 def _is_run(path: Path) -> bool:
     return path.is_dir() and (path / "config.json").is_file()
 
@@ -123,9 +115,10 @@ def _is_run(path: Path) -> bool:
 def _baseline(path: Path, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
               config_path: str | None, sets: tuple[str, ...]) -> dict[str, Any]:  # fmt: skip
     from mocagen.train.config import load_config
-    from mocagen.train.evaluate import config_from_json, evaluate_mean
+    from mocagen.train.evaluate import config_from_json, evaluate_mean, trained_dataset
 
     overrides = _overrides(sets)
+    trained_on = None
     if batch_size is not None:
         overrides["data.batch_size"] = batch_size
     if _is_run(path):
@@ -133,7 +126,9 @@ def _baseline(path: Path, dataset: str | None, split: str, batch_size: int | Non
             raise click.UsageError(f"{path}: a run directory carries its config.json; --config applies to a dataset")
         if dataset is not None:
             overrides["data.dataset"] = dataset
-        cfg = config_from_json((path / "config.json").read_text(), overrides, str(path / "config.json"))
+        text = (path / "config.json").read_text()
+        trained_on = trained_dataset(text)
+        cfg = config_from_json(text, overrides, str(path / "config.json"))
     elif path.is_dir() and (path / "manifest.json").is_file():
         if dataset is not None:
             raise click.UsageError(f"{path}: a dataset; the second DATASET argument applies to a run directory")
@@ -142,7 +137,9 @@ def _baseline(path: Path, dataset: str | None, split: str, batch_size: int | Non
     else:
         raise click.UsageError(f"{path}: --baseline mean expects a dataset directory (manifest.json) or a run "
                                "directory (config.json)")  # fmt: skip
-    return evaluate_mean(cfg, split, max_frames)
+    res = evaluate_mean(cfg, split, max_frames)
+    res.update(dataset=str(cfg.data.dataset), trained_on=trained_on)
+    return res
 
 
 def _curve(path: Path, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,

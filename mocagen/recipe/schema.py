@@ -97,7 +97,8 @@ class SplitSpec:
         "subject" (CMU subject, Bandai dataset + content), "content" (CMU subject, Bandai
         action whatever the style) or "none" (every sequence its own group).
     test_groups: fnmatch patterns of group names (as in plan/sequences.csv) that form the
-        test split, the rest train; overrides the fraction and train_sequences.
+        test split, the rest train; overrides the fraction and train_sequences. Matching
+        every group (``["*"]``) makes an evaluation set: no train split.
     """
 
     train_fraction: float = 0.9

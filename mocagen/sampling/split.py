@@ -85,17 +85,15 @@ def split_groups(groups: list[str], n_train: int, order: str, rng: np.random.Gen
     from fnmatch import fnmatchcase
 
     names = sorted(set(groups))
-    if test_groups and all(any(fnmatchcase(g, pat) for pat in test_groups) for g in names):
-        return ["test"] * len(groups)
-    if len(names) < 2 and len(groups) >= 2:
-        raise RecipeError(f"split.group_by: expected at least 2 groups to split, found {len(names)} "
-                          f"({names[0]!r} holds all {len(groups)} sequences); group by subject or content, or none")  # fmt: skip
     if test_groups:
         test = {g for g in names if any(fnmatchcase(g, pat) for pat in test_groups)}
         if not test:
             raise RecipeError(f"split.test_groups: expected patterns matching at least one of the {len(names)} "
                               f"groups ({', '.join(names[:6])}{' ...' if len(names) > 6 else ''}), found none matched")  # fmt: skip
         return ["test" if g in test else "train" for g in groups]
+    if len(names) < 2 and len(groups) >= 2:
+        raise RecipeError(f"split.group_by: expected at least 2 groups to split, found {len(names)} "
+                          f"({names[0]!r} holds all {len(groups)} sequences); group by subject or content, or none")  # fmt: skip
     size = {g: 0 for g in names}
     for g in groups:
         size[g] += 1

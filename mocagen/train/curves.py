@@ -27,7 +27,7 @@ import numpy as np
 
 from mocagen.errors import ShardError, require
 from mocagen.files import write_atomic
-from mocagen.train.evaluate import METRICS, config_from_json, evaluate, evaluate_mean
+from mocagen.train.evaluate import METRICS, config_from_json, dataset_tag, evaluate, evaluate_mean
 from mocagen.train.trainer import load_checkpoint, step_checkpoints
 
 PANELS = [
@@ -60,7 +60,7 @@ def evaluate_curve(run_dir: str | Path, dataset: str | None = None, split: str =
             overrides["data.batch_size"] = batch_size
         cfg = config_from_json(load_checkpoint(ckpts[0][1])["config_json"], overrides, str(ckpts[0][1]))
         base = evaluate_mean(cfg, split, max_frames)
-    stem = run_dir / f"curve-{split}"
+    stem = run_dir / f"curve-{split}{dataset_tag(dataset, rows[0]['trained_on'])}"
     files = [stem.with_suffix(".csv"), stem.with_suffix(".json"), stem.with_suffix(".png")]
     buf = io.StringIO(newline="")
     w = csv.DictWriter(buf, fieldnames=["step", *METRICS, "frames"], extrasaction="ignore")

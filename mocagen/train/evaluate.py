@@ -163,6 +163,36 @@ def config_from_json(text: str, overrides: dict[str, Any] | None = None, source:
     return load_config(None, flat)
 
 
+def _plan_hash(dataset: str | Path) -> str | None:
+    try:
+        doc = json.loads((Path(dataset) / "manifest.json").read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    h = doc.get("plan_hash") if isinstance(doc, dict) else None
+    return h if isinstance(h, str) else None
+
+
+def dataset_tag(dataset: str | Path | None, trained_on: str | Path | None) -> str:
+    """The suffix of a run's metrics and curve files evaluated on ``dataset``: "" for the data
+    the run trained on (the same plan hash in its manifest, or the same folder when a hash is
+    missing), else ``-on-NAME-HASH`` (the folder's name, the first 8 digits of its plan hash),
+    so that evaluating a run on other data neither overwrites its own files nor those of
+    another dataset of the same name."""
+    if dataset is None:
+        return ""
+    mine, theirs = _plan_hash(dataset), _plan_hash(trained_on) if trained_on is not None else None
+    if (mine is not None and mine == theirs) or (
+            trained_on is not None and (mine is None or theirs is None) and Path(dataset).resolve() == Path(trained_on).resolve()):  # fmt: skip
+        return ""
+    return f"-on-{Path(dataset).resolve().name}" + (f"-{mine[:8]}" if mine else "")
+
+
+def trained_dataset(config_json: str) -> str | None:
+    """The ``data.dataset`` a run's config names (as written at training time)."""
+    data = json.loads(config_json).get("data", {})
+    return data.get("dataset") if isinstance(data, dict) else None
+
+
 # test-time corruptions of ``evaluate(corrupt=NAME)``: name -> parameters
 CORRUPTIONS: dict[str, CorruptionParams] = {"densepose": CorruptionParams()}
 
@@ -185,7 +215,7 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
         overrides["data.batch_size"] = batch_size
     if flip_test is not None:
         overrides["model.flip_test"] = bool(flip_test)
-    trained_on = json.loads(state["config_json"]).get("data", {}).get("dataset")
+    trained_on = trained_dataset(state["config_json"])
     cfg = config_from_json(state["config_json"], overrides, str(ckpt))
     template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
     width = ds.split.image_size[1]

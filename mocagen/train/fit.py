@@ -167,12 +167,15 @@ def _deterministic(on: bool) -> Iterator[None]:
     """torch's deterministic kernels while ``on``: on a CPU with several threads the gradient
     of the vertex gathers otherwise adds in thread order, and 20 Adam steps turn its 1e-8
     differences into 0.1 rad. Results still differ between thread counts."""
-    prev = torch.are_deterministic_algorithms_enabled()
-    torch.use_deterministic_algorithms(on or prev)
+    if not on:
+        yield
+        return
+    prev, warn_only = torch.are_deterministic_algorithms_enabled(), torch.is_deterministic_algorithms_warn_only_enabled()
+    torch.use_deterministic_algorithms(True)
     try:
         yield
     finally:
-        torch.use_deterministic_algorithms(prev)
+        torch.use_deterministic_algorithms(prev, warn_only=warn_only)
 
 
 def _refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,

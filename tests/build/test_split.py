@@ -79,6 +79,8 @@ def test_group_errors() -> None:
         split_groups(["cmu"] * 3, 2, "given", derive_rng(0, "x"))
     with pytest.raises(RecipeError, match="split.test_groups: expected patterns matching at least one of the 2 groups"):
         split_groups(["a", "b"], 1, "given", derive_rng(0, "x"), test_groups=("c*",))
+    with pytest.raises(RecipeError, match="split.test_groups: expected patterns matching at least one of the 1 groups \\(cmu\\)"):
+        split_groups(["cmu"] * 3, 2, "given", derive_rng(0, "x"), test_groups=("bandai",))
     # every group matched: an evaluation set, one group or several
     assert split_groups(["a", "b", "a"], 1, "given", derive_rng(0, "x"), test_groups=("*",)) == ["test"] * 3
     assert split_groups(["a", "a"], 1, "given", derive_rng(0, "x"), test_groups=("a",)) == ["test"] * 2

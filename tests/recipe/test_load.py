@@ -117,3 +117,19 @@ def test_eval_recipe_renders_with_the_real_proofs_test_bodies() -> None:
     assert test_bodies(ev) == test_bodies(tr)
     assert ev.render.resolution == tr.render.resolution and ev.render.channels == tr.render.channels
     assert (ev.sampling.frame_stride, ev.sampling.max_frames) == (tr.sampling.frame_stride, tr.sampling.max_frames)
+
+
+@pytest.mark.skipif(not (Path(__file__).resolve().parents[3] / "shared" / "data" / "motion").is_dir(),
+                    reason="../shared/data/motion not present")  # fmt: skip
+def test_eval_recipe_defaults_to_the_real_proofs_test_sequences(tmp_path: Path) -> None:
+    from mocagen.motion.corpus import sequence_group
+    from mocagen.pipeline.inputs import resolve_motions
+
+    root = Path(__file__).resolve().parents[2] / "recipes"
+    ev = load_recipe(root / "eval-motion.yaml")
+    tr = load_recipe(root / "train-cpu-real-data.yaml", ["sources.optional_motions=[]", "sources.fallback_motions=[]"])
+    tested = {m.id for m in resolve_motions(tr, tmp_path)
+              if sequence_group(tr.split.group_by, m.id, m.path).startswith("other")}  # fmt: skip
+    got = {m.id for m in resolve_motions(ev, tmp_path)}
+    assert got == tested and len(got) >= 10, sorted(got ^ tested)  # the same ids: the same cameras and frames
+    assert all(sequence_group("source", m.id, m.path).startswith("other") for m in resolve_motions(ev, tmp_path))

@@ -298,3 +298,13 @@ def test_curve_csv_png_and_losses_png(run4, fake_dataset):
         assert img.shape[0] > 300 and img.shape[1] > 500, name
         assert img[..., :3].std() > 0.05, name  # something drawn, not a blank canvas
     assert "step 4" in res.output and "mean pose" in res.output
+    # on other data: files of their own, the run's curve kept
+    import shutil
+
+    other = run4.parent / "other-data"
+    shutil.copytree(fake_dataset, other)
+    (other / "manifest.json").write_text(json.dumps({**json.loads((other / "manifest.json").read_text()), "plan_hash": "9f" * 32}))
+    res = CliRunner().invoke(cmd, [str(run4), str(other), "--curve", "--max-frames", "2"])
+    assert res.exit_code == 0, res.output
+    assert all(int(r["frames"]) == 2 for r in csv.DictReader(open(run4 / "curve-test-on-other-data-9f9f9f9f.csv")))
+    assert all(int(r["frames"]) == 4 for r in csv.DictReader(open(run4 / "curve-test.csv")))

@@ -413,7 +413,13 @@ def test_refine_repeats_exactly_with_several_threads(frames, ckpt):
         for k in ("rotmat", "beta", "cam"):
             assert torch.equal(run.pred[k], runs[0].pred[k]), k
         assert np.array_equal(run.losses, runs[0].losses)
-    assert not torch.are_deterministic_algorithms_enabled()  # the setting is put back
+    assert not torch.are_deterministic_algorithms_enabled()  # the setting is put back ...
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    try:
+        fit_crops(pr, crops[:1], 2)
+        assert torch.are_deterministic_algorithms_enabled() and torch.is_deterministic_algorithms_warn_only_enabled()
+    finally:
+        torch.use_deterministic_algorithms(False)
 
 
 def test_refine_lowers_the_fit_loss(frames, ckpt):
@@ -428,7 +434,7 @@ def test_refine_lowers_the_fit_loss(frames, ckpt):
 def test_bad_inputs_name_the_file(tmp_path, frames):
     bad = tmp_path / "x.png"
     bad.write_bytes(b"not a png")
-    with pytest.raises(InputFileError, match="x.png: expected a PNG image, found a file that does not decode as an image"):
+    with pytest.raises(InputFileError, match="x.png: expected a PNG image, found data that is neither a PNG nor a JPEG"):
         read_people(bad)
     big = frames[0][0].copy()
     big[0, 0, 0] = 200
@@ -444,6 +450,10 @@ def test_bad_inputs_name_the_file(tmp_path, frames):
     (tmp_path / "b.json").write_text(json.dumps([{"bbox": [0, 0, 2, 2], "score": 1, "uv_shape": [3, 2, 2], "uv_data": "@@"}]))
     with pytest.raises(InputFileError, match=r"b.json:\[0\].uv_data: expected base64"):
         read_people(tmp_path / "b.json")
+    bmp = base64.b64encode(cv2.imencode(".bmp", np.zeros((2, 2, 3), np.uint8))[1].tobytes()).decode()
+    (tmp_path / "m.json").write_text(json.dumps([{"bbox": [0, 0, 2, 2], "score": 1, "uv_shape": [3, 2, 2], "uv_data": bmp}]))
+    with pytest.raises(InputFileError, match=r"m.json:\[0\].uv_data: expected a base64 PNG, found data that is neither a PNG nor a JPEG"):
+        read_people(tmp_path / "m.json")
     path = _coco(tmp_path, frames[0][1], [_fg_box(frames[0][1])])
     dets = json.loads(path.read_text())
     dets[0]["uv_shape"] = [3, 5, 5]

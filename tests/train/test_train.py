@@ -76,16 +76,36 @@ def test_evaluate_on_other_data_keeps_the_runs_own_metrics(trained, fake_dataset
     ckpt, out = trained
     other = tmp_path / "held-out"
     shutil.copytree(fake_dataset, other)
+    manifest = json.loads((other / "manifest.json").read_text())
+    manifest["plan_hash"] = "ab12cd34" * 8  # a plan of its own, as another build has
+    (other / "manifest.json").write_text(json.dumps(manifest))
     own = ckpt.parent / "metrics-test.json"
-    assert CliRunner().invoke(cmd, [str(ckpt), str(fake_dataset), "--max-frames", "4"]).exit_code == 0
-    res = CliRunner().invoke(cmd, [str(ckpt), str(other), "--max-frames", "3"])
+    assert CliRunner().invoke(cmd, [str(ckpt), str(fake_dataset) + "/", "--max-frames", "5"]).exit_code == 0
+    assert json.loads(own.read_text())["frames"] == 5
+    res = CliRunner().invoke(cmd, [str(ckpt), str(other) + "/", "--max-frames", "3"])
     assert res.exit_code == 0, res.output
-    theirs = json.loads((ckpt.parent / "metrics-test-on-held-out.json").read_text())
-    assert theirs["frames"] == 3 and theirs["dataset"] == str(other)
-    assert json.loads(own.read_text())["frames"] == 4  # not overwritten
+    theirs = json.loads((ckpt.parent / "metrics-test-on-held-out-ab12cd34.json").read_text())
+    assert theirs["frames"] == 3 and theirs["dataset"] == str(other) + "/" and theirs["trained_on"] == str(fake_dataset)
+    assert json.loads(own.read_text())["frames"] == 5  # not overwritten
     res = CliRunner().invoke(cmd, ["--baseline", "mean", str(out), str(other), "--max-frames", "2"])
     assert res.exit_code == 0, res.output
-    assert json.loads((out / "metrics-mean-test-on-held-out.json").read_text())["frames"] == 2
+    mean = json.loads((out / "metrics-mean-test-on-held-out-ab12cd34.json").read_text())
+    assert mean["frames"] == 2 and mean["dataset"] == str(other) and mean["trained_on"] == str(fake_dataset)
+
+
+def test_dataset_tag_names_other_data_by_folder_and_plan(tmp_path, monkeypatch):
+    from mocagen.train.evaluate import dataset_tag
+
+    for name, plan in (("a", "11" * 32), ("b/eval", "11" * 32), ("c/eval", "22" * 32), ("bare", None)):
+        (tmp_path / name).mkdir(parents=True)
+        (tmp_path / name / "manifest.json").write_text(json.dumps({"plan_hash": plan} if plan else {}))
+    monkeypatch.chdir(tmp_path)
+    assert dataset_tag(None, "a") == ""
+    assert dataset_tag(str(tmp_path / "b" / "eval"), "a") == ""  # the same plan, elsewhere
+    assert dataset_tag("c/eval", "a") == "-on-eval-22222222" != dataset_tag("x/eval", "a")  # same name, other plan
+    assert dataset_tag("bare/", str(tmp_path / "bare")) == ""  # no plan hash: the same folder
+    assert dataset_tag("bare", "a") == "-on-bare"
+    assert dataset_tag("a", "gone") == "-on-a-11111111"  # the training data is no longer there
 
 
 def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path):
