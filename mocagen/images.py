@@ -6,15 +6,27 @@ mocagen reads from a user (DensePose IUV and instance PNGs, a detection's ``uv_d
 photograph under an overlay, a texture atlas) is a PNG or a JPEG whose size is read from its
 header first (``check_header_size``); any other data is refused, since OpenCV would decode
 formats whose size is not checked here.
+
+libpng and libjpeg print their messages on the process's stderr, below Python; while OpenCV
+decodes, file descriptor 2 is captured (``_codec_messages``), so that a file that does not
+decode is one error line that quotes the codec, and one that decodes with a complaint (a JPEG
+cut short decodes as far as it goes) one warning naming the file.
 """
 
 from __future__ import annotations
 
 import io
+import logging
 import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import IO, Any
 
 from mocagen.errors import InputFileError
+
+log = logging.getLogger(__name__)
 
 MAX_IMAGE_PIXELS = 100_000_000  # a header asking for more is refused before decoding (a 100 MP photograph)
 _PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -93,18 +105,65 @@ def check_header_size(data: bytes | IO[bytes], path: str | os.PathLike[str], whe
                              f"a header of {size[0]} x {size[1]} px")  # fmt: skip
 
 
+@contextmanager
+def _codec_messages() -> Iterator[list[str]]:
+    """The lines written to file descriptor 2 inside the block (by C libraries: libpng,
+    libjpeg), collected into the yielded list at its end instead of reaching stderr. Lines that
+    other threads write meanwhile are collected too; decoding one image is short."""
+    found: list[str] = []
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable fd 2: nothing to capture
+        yield found
+        return
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield found
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            found += [ln.strip() for ln in tmp.read(1 << 16).decode("utf-8", "replace").splitlines() if ln.strip()]
+
+
+def _decoded(decode: Any, path: str | os.PathLike[str], where: str | None, what: str, size: int) -> Any:
+    with _codec_messages() as messages:
+        img = decode()
+    if img is None:
+        said = f" ({'; '.join(messages[-2:])})" if messages else ""
+        raise InputFileError(path, where, what, f"{size} bytes that do not decode as an image{said}")
+    if messages:
+        name = f"{path}:{where}" if where else str(path)
+        log.warning("warning: %s: %s (decoded as far as it goes)", name, "; ".join(messages[-2:]))
+    return img
+
+
+def decode_image(data: bytes, path: str | os.PathLike[str], where: str | None = None, flags: int = -1,
+                 what: str = "a PNG image") -> Any:  # fmt: skip
+    """The decoded image of PNG or JPEG bytes whose header passed ``check_header_size``:
+    ``cv2.imdecode(data, flags)`` (default unchanged: (H, W) or (H, W, C) uint8/uint16, BGR
+    order). InputFileError naming ``path`` (and ``where`` inside it) when the data does not
+    decode, quoting the codec's message; the codec's complaints about data it did decode
+    are logged as one warning."""
+    import cv2
+    import numpy as np
+
+    check_header_size(data, path, where, what)
+    return _decoded(lambda: cv2.imdecode(np.frombuffer(data, np.uint8), flags), path, where, what, len(data))
+
+
 def read_image(path: str | os.PathLike[str], flags: int = -1, what: str = "a PNG image") -> Any:
-    """The decoded image of a PNG or JPEG file whose header passed ``check_header_size``:
-    ``cv2.imread(path, flags)`` (default unchanged: (H, W) or (H, W, C) uint8/uint16, BGR
-    order); InputFileError naming the file otherwise."""
+    """``cv2.imread(path, flags)`` of a PNG or JPEG file whose header passed
+    ``check_header_size``, with the codec's messages as in ``decode_image`` (a JPEG cut short
+    decodes as far as it goes, with a warning); InputFileError naming the file otherwise."""
     import cv2
 
     try:
         with open(path, "rb") as fh:
             check_header_size(fh, path, what=what)
+        size = os.path.getsize(path)
     except OSError as exc:
         raise InputFileError(path, None, "a readable image file", f"{type(exc).__name__}: {exc}") from None
-    img = cv2.imread(str(path), flags)
-    if img is None:
-        raise InputFileError(path, None, what, "a file that does not decode as an image")
-    return img
+    return _decoded(lambda: cv2.imread(str(path), flags), path, None, what, size)

@@ -12,7 +12,13 @@ import numpy as np
 import pytest
 
 from mocagen.errors import InputFileError
-from mocagen.images import MAX_IMAGE_PIXELS, check_header_size, header_size, read_image
+from mocagen.images import (
+    MAX_IMAGE_PIXELS,
+    check_header_size,
+    decode_image,
+    header_size,
+    read_image,
+)
 
 SHARED_PHOTO = Path(__file__).resolve().parents[2] / "shared" / "data" / "densepose" / "demo_im.jpg"
 
@@ -104,4 +110,35 @@ def test_no_reader_decodes_a_user_image_without_the_check():
     root = Path(__file__).resolve().parents[1] / "mocagen"
     calls = sorted(f"{p.relative_to(root)}:{call}" for p in root.rglob("*.py") for call in ("imread", "imdecode")
                    if f"cv2.{call}(" in p.read_text())  # fmt: skip
-    assert calls == ["images.py:imread", "train/densepose_io.py:imdecode"], calls  # uv_data: checked before its decode
+    assert calls == ["images.py:imdecode", "images.py:imread"], calls
+
+
+def test_a_damaged_png_is_one_error_quoting_the_codec_and_nothing_else_on_stderr(tmp_path, capfd):
+    img = np.random.default_rng(1).integers(0, 255, (64, 80, 3), dtype=np.uint8)
+    ok, png = cv2.imencode(".png", img)
+    data = png.tobytes()
+    (tmp_path / "cut.png").write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputFileError, match=r"cut.png: expected a PNG image, found \d+ bytes that do not decode as "
+                                             r"an image"):  # fmt: skip
+        read_image(tmp_path / "cut.png")
+    flipped = bytearray(data)
+    flipped[200:260] = bytes(b ^ 0x55 for b in flipped[200:260])  # inside IDAT: filter bytes and CRC broken
+    with pytest.raises(InputFileError, match=r"det.json:\[0\].uv_data: expected a PNG image, found \d+ bytes that do "
+                                             r"not decode as an image \(libpng error: IDAT: CRC error\)"):  # fmt: skip
+        decode_image(bytes(flipped), "det.json", "[0].uv_data")
+    assert capfd.readouterr().err == ""
+
+
+def test_a_jpeg_cut_short_decodes_as_far_as_it_goes_with_one_warning(tmp_path, capfd, caplog):
+    yy, xx = np.mgrid[:96, :128]
+    img = np.dstack([xx * 2, yy * 2, (xx + yy)]).astype(np.uint8)
+    ok, jpg = cv2.imencode(".jpg", img)
+    data = jpg.tobytes()
+    (tmp_path / "cut.jpg").write_bytes(data[: len(data) // 2])
+    with caplog.at_level("WARNING", logger="mocagen.images"):
+        out = read_image(tmp_path / "cut.jpg", cv2.IMREAD_COLOR)
+    assert out.shape == (96, 128, 3)
+    assert np.abs(out[:20].astype(int) - img[:20]).mean() < 4  # the rows before the cut decode
+    assert [r.getMessage() for r in caplog.records] == [f"warning: {tmp_path / 'cut.jpg'}: Premature end of JPEG file "
+                                                        "(decoded as far as it goes)"]  # fmt: skip
+    assert capfd.readouterr().err == ""

@@ -36,7 +36,7 @@ import numpy as np
 
 from mocagen.errors import InputFileError
 from mocagen.geometry.projection import crop_affine, person_boxes
-from mocagen.images import check_header_size, read_image
+from mocagen.images import decode_image, read_image
 
 PERSON_SHARE = 165.0 / 224.0  # the person's box side in the crop: the centre of the builder's default person_px range
 MAX_PEOPLE_BYTES = 4 << 30  # every person holds a whole-image IUV: bound what one input can make
@@ -259,10 +259,7 @@ def decode_uv_data(det: Any, path: Path, where: str) -> np.ndarray:
         raw = base64.b64decode(str(_field(det, "uv_data", path, where)), validate=True)
     except (binascii.Error, ValueError):
         raise InputFileError(path, f"{where}.uv_data", "base64 text of a PNG", "text that is not base64") from None
-    check_header_size(raw, path, f"{where}.uv_data", "a base64 PNG")
-    img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputFileError(path, f"{where}.uv_data", "a base64 PNG", f"{len(raw)} bytes that do not decode as an image")
+    img = decode_image(raw, path, f"{where}.uv_data", cv2.IMREAD_UNCHANGED, "a base64 PNG")
     if img.ndim != 3 or img.shape[2] != 3:
         raise InputFileError(path, f"{where}.uv_data", "an RGB PNG of (I, U, V)", f"an image of shape {img.shape}")
     iuv = np.ascontiguousarray(img[..., ::-1])
