@@ -128,7 +128,7 @@ def built_frames(ev: Any, dataset: str, split: str, refine_steps: int, cut: floa
         for s, rows in _score_batch(pr, crops, chunk, batch, ev.joint_sets, refine_steps, seconds, true_camera).items():
             frames[s] += rows
     n = max(len(idx), 1)
-    keys = (*FIT_KEYS, "mpjpe_mm", "pa_mpjpe_mm")
+    keys = (*FIT_KEYS, "mpjpe_mm", "pa_mpjpe_mm", "body23_rot_deg")
     table = {s: _summary(frames[s], keys)["mean"] for s in sources}
     table["model"]["seconds_per_person"] = _round(seconds["network"] / n, 5)
     if refine_steps > 0:
@@ -171,7 +171,8 @@ def _score_batch(pr: Any, crops: np.ndarray, chunk: np.ndarray, batch: dict[str,
         for b in range(B):  # batch_metrics sums over its frames: one frame at a time gives each frame's value
             one = batch_metrics({n: t[b : b + 1] for n, t in pred.items()}, {n: t[b : b + 1] for n, t in batch.items()},
                                 pr.body, None, sets)  # fmt: skip
-            out[s].append({"index": int(chunk[b]), **fits[b], "mpjpe_mm": one["mpjpe_mm"], "pa_mpjpe_mm": one["pa_mpjpe_mm"]})
+            out[s].append({"index": int(chunk[b]), **fits[b], "mpjpe_mm": one["mpjpe_mm"], "pa_mpjpe_mm": one["pa_mpjpe_mm"],
+                           "body23_rot_deg": one["body23_rot_deg"]})  # fmt: skip
     return out
 
 
@@ -235,11 +236,11 @@ def format_report(doc: dict[str, Any]) -> str:
         lines.append(f"{title.format(cut=built.get('cut'))}: {built['dataset']} {built['split']}, {built['frames']} of "
                      f"{built['split_frames']} frames, {built['crop_size']} px")  # fmt: skip
         lines.append(f"{'source':24s} {'fg_iou':>7s} {'part_iou':>8s} {'match':>6s} {'fit':>6s} {'mpjpe_mm':>9s} "
-                     f"{'pa_mpjpe_mm':>11s} {'s/person':>9s}")  # fmt: skip
+                     f"{'pa_mpjpe_mm':>11s} {'body23_deg':>10s} {'s/person':>9s}")  # fmt: skip
         for s, r in built["rows"].items():
             lines.append(f"{label[s]:24s} {_fmt(r['fg_iou'], 7)} {_fmt(r['part_iou'], 8)} {_fmt(r['match_share'], 6)} "
                          f"{_fmt(r['fit'], 6)} {_fmt(r['mpjpe_mm'], 9, 1)} {_fmt(r['pa_mpjpe_mm'], 11, 1)} "
-                         f"{_fmt(r.get('seconds_per_person'), 9, 4)}")  # fmt: skip
+                         f"{_fmt(r.get('body23_rot_deg'), 10, 2)} {_fmt(r.get('seconds_per_person'), 9, 4)}")  # fmt: skip
     lines.append("")
     lines.append(f"C. Ratios {'':38s} {'value':>7s} {'target':>7s}")
     for k, v in doc["ratios"].items():

@@ -133,9 +133,11 @@ def test_built_frames_table(report, ckpt, fake_dataset, template_file):
     ev = evaluate(ckpt, fake_dataset, "test", max_frames=MAX_FRAMES)
     assert rows["model"]["mpjpe_mm"] == pytest.approx(ev["mpjpe_mm"], abs=0.05)
     assert rows["model"]["pa_mpjpe_mm"] == pytest.approx(ev["pa_mpjpe_mm"], abs=0.05)
+    assert rows["model"]["body23_rot_deg"] == pytest.approx(ev["body23_rot_deg"], abs=0.01)
     cfg = load_config(None, {"data.dataset": str(fake_dataset), "data.template": str(template_file), "device": "cpu"})
     mean = evaluate_mean(cfg, "test", MAX_FRAMES)
     assert rows["mean_pose"]["mpjpe_mm"] == pytest.approx(mean["mpjpe_mm"], abs=0.05)
+    assert rows["mean_pose"]["body23_rot_deg"] == pytest.approx(mean["body23_rot_deg"], abs=0.01)
     for s in ("model", "refined"):
         rho = built["spearman_fit_mpjpe"][s]
         assert rho is None or -1.0 <= rho <= 1.0
@@ -158,7 +160,8 @@ def test_ratios_and_printed_tables_hold_the_json_numbers(report):
     model_b = next(ln for ln in lines if ln.startswith("model ") and ln.split()[1] != "+")
     b = built["model"]
     assert model_b.split()[1:] == [*(f"{b[k]:.3f}" for k in ("fg_iou", "part_iou", "match_share", "fit")),
-                                   f"{b['mpjpe_mm']:.1f}", f"{b['pa_mpjpe_mm']:.1f}", f"{b['seconds_per_person']:.4f}"]  # fmt: skip
+                                   f"{b['mpjpe_mm']:.1f}", f"{b['pa_mpjpe_mm']:.1f}", f"{b['body23_rot_deg']:.2f}",
+                                   f"{b['seconds_per_person']:.4f}"]  # fmt: skip
     ratio_line = next(ln for ln in lines if ln.startswith("part_iou_real_over_built "))
     assert ratio_line.split()[1:] == [f"{ratios['part_iou_real_over_built']:.3f}", ">=", "0.6"]
 
