@@ -17,7 +17,12 @@ Refinement starts from the network's prediction with that camera and minimises, 
 rotations (6-D form), beta and the camera, the fit loss = the trainer's part-mask term ``L_msk`` (soft
 render vs the input's part masks) + the L1 distance, in normalised crop units, of the
 projected matched vertices to their pixels; kept plausible by the checkpoint's
-discriminators (LSGAN generator term) and a pull to the starting beta.
+discriminators (LSGAN generator term), a pull to the starting beta and a pull to the
+starting rotations (``ROT_PULL``). Adam steps every parameter by about ``lr`` whatever the
+size of its gradient, so without the rotation pull the joints the input barely shows (hand,
+foot and wrist twist) drift as far as the ones it shows: on motion sources the network never
+saw, 20 steps without it raised the hands' rotation error from 15-16 to 25 deg and the feet's
+from 4-5 to 9-12 (docs/results.md, "Refinement and the joints the input does not show").
 """
 
 from __future__ import annotations
@@ -141,25 +146,28 @@ def fit_loss(verts: Any, cam: Any, target: Target, renderer: Any, gt_parts: Any)
     return msk + torch.stack(corr)
 
 
+ROT_PULL = 1.0  # weight of sum over joints of |rot6 - rot6 at the start|^2, per crop
+
+
 def refine(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,
-           lr: float = 0.01, prior: float = 0.1) -> tuple[dict[str, Any], list[float]]:  # fmt: skip
+           lr: float = 0.01, prior: float = 0.1, rot_pull: float = ROT_PULL) -> tuple[dict[str, Any], list[float]]:  # fmt: skip
     """``steps`` Adam steps on rotations, beta and camera from ``pred`` (rotmat, beta, cam).
 
     Returns the refined prediction and the mean fit loss over the crops before each step and
     after the last (``steps + 1`` values); ``refine_crops`` gives each crop's own.
     """
-    out, losses = refine_crops(body, renderer, disc, pred, target, steps, lr, prior)
+    out, losses = refine_crops(body, renderer, disc, pred, target, steps, lr, prior, rot_pull)
     return out, [float(x) for x in losses.mean(1)]
 
 
 def refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,
-                 lr: float = 0.01, prior: float = 0.1) -> tuple[dict[str, Any], np.ndarray]:  # fmt: skip
+                 lr: float = 0.01, prior: float = 0.1, rot_pull: float = ROT_PULL) -> tuple[dict[str, Any], np.ndarray]:  # fmt: skip
     """``refine``, with the fit loss of each crop: (steps + 1, B) float64, before each step and
     after the last. Every term of the objective is a sum over crops of a term of one crop, so
     a crop refines as it would alone."""
     dev = pred["beta"].device
     with _deterministic(dev.type == "cpu"):
-        return _refine_crops(body, renderer, disc, pred, target, steps, lr, prior, dev)
+        return _refine_crops(body, renderer, disc, pred, target, steps, lr, prior, rot_pull, dev)
 
 
 @contextmanager
@@ -179,8 +187,9 @@ def _deterministic(on: bool) -> Iterator[None]:
 
 
 def _refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], target: Target, steps: int,
-                  lr: float, prior: float, dev: Any) -> tuple[dict[str, Any], np.ndarray]:  # fmt: skip
-    rot6 = matrix_to_rot6d(pred["rotmat"].detach()).clone().requires_grad_(True)
+                  lr: float, prior: float, rot_pull: float, dev: Any) -> tuple[dict[str, Any], np.ndarray]:  # fmt: skip
+    rot0 = matrix_to_rot6d(pred["rotmat"].detach())
+    rot6 = rot0.clone().requires_grad_(True)
     beta0 = pred["beta"].detach()
     beta = beta0.clone().requires_grad_(True)
     cam = pred["cam"].detach().clone().requires_grad_(True)
@@ -198,6 +207,8 @@ def _refine_crops(body: Any, renderer: Any, disc: Any, pred: dict[str, Any], tar
         if disc is not None and prior > 0:
             loss = loss + prior * len(v) * lsgan_generator(disc(rot, beta))
         loss = loss + prior * ((beta - beta0) ** 2).mean(1).sum()
+        if rot_pull > 0:
+            loss = loss + rot_pull * ((rot6 - rot0) ** 2).sum()
         opt.zero_grad()
         loss.backward()
         opt.step()

@@ -431,6 +431,31 @@ def test_refine_lowers_the_fit_loss(frames, ckpt):
     assert history[-1] < 0.9 * history[0], history
 
 
+def _turn_deg(a, b):
+    """(B, J) angle in degrees between rotation matrices a and b (B, J, 3, 3)."""
+    cos = ((a.transpose(-1, -2) @ b).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
+    return torch.rad2deg(torch.arccos(cos.clamp(-1.0, 1.0)))
+
+
+def test_refine_holds_the_joints_the_input_does_not_show(frames, ckpt):
+    from mocagen.body.skeleton import JOINT_INDEX
+
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    crops = np.stack([c for c, _, _ in frames[:2]])
+    pred = predict_crops(pr, crops)
+    target = target_of(pr, crops)
+    fingers = [j for n, j in JOINT_INDEX.items() if n[:-1].endswith(("thumb", "index", "middle", "ring", "pinky"))]
+    assert len(fingers) == 28
+    turned, fit = {}, {}
+    for pull in (0.0, 1.0):
+        out, history = refine(pr.body, pr.soft, pr.disc, pred, target, steps=12, rot_pull=pull)
+        turned[pull] = float(_turn_deg(pred["rotmat"], out["rotmat"])[:, fingers].mean())
+        fit[pull] = history
+    # finger rotations barely change the render: without the pull Adam moves them anyway
+    assert turned[0.0] > 3.0 and turned[1.0] < 0.1 * turned[0.0], turned  # measured: 12.3 and 0.14 deg
+    assert fit[1.0][-1] < 0.9 * fit[1.0][0], fit[1.0]  # the fit still improves
+
+
 def test_bad_inputs_name_the_file(tmp_path, frames):
     bad = tmp_path / "x.png"
     bad.write_bytes(b"not a png")
