@@ -21,8 +21,8 @@ from mocagen.report.jsonout import JsonOutput
 @click.option("--keep-fragments", is_flag=True,
               help="Every instance of an *_INDS.png and every JSON detection is a person (default: one person's "
                    "fragments are joined, duplicate detections left out).")
-@click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=0, show_default=True,
-              help="Test-time optimisation steps against the input.")
+@click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=20, show_default=True,
+              help="Test-time optimisation steps against the input (0: the network's prediction alone).")
 @click.option("--flip-test/--no-flip-test", default=None,
               help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")
 @click.option("--crop-size", type=click.IntRange(16, 1024), default=None,

@@ -322,6 +322,9 @@ def test_outputs_shapes_names_and_files(frames, ckpt, tmp_path, synth_template):
     assert len(rec["lsp14"]) == 14 and "head_top" in rec["lsp14"]
     assert len(rec["coco17"]) == 17 and "nose" in rec["coco17"]
     assert set(rec["fit"]) == {"fg_iou", "part_iou", "match_share", "fit"} and 0 <= rec["fit"]["fit"] <= 1
+    # the body written is refined for 20 steps unless told otherwise
+    assert rec["refine"]["steps"] == 20 and rec["refine"]["fit_loss_end"] < rec["refine"]["fit_loss_start"]
+    assert set(rec["fit_network"]) == set(rec["fit"])
     # the image-pixel camera puts the pelvis-relative joints where joints2d says
     s, tx, ty = rec["camera"]["image_px"]
     J = np.asarray(rec["joints3d"])
@@ -334,6 +337,13 @@ def test_outputs_shapes_names_and_files(frames, ckpt, tmp_path, synth_template):
     assert len(mesh.vertices) == len(np.unique(synth_template.faces)) and len(mesh.faces) == len(synth_template.faces)
     sheet = cv2.imread(str(out / "demo-overlay.png"))
     assert sheet.shape == (FULL, 2 * FULL, 3)
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(png), "--out", str(tmp_path / "net"),
+                           "--crop-size", str(CROP), "--person-px", str(PX), "--min-pixels", "50", "--json", "--refine", "0"],
+                          capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    net = json.loads(proc.stdout)
+    assert "refine" not in net and "fit_network" not in net
+    assert net["fit"] == rec["fit_network"]  # the network's own prediction, scored the same way
 
 
 def test_fit_score_ranks_bad_predictions_below_good(frames, ckpt):
