@@ -10,7 +10,7 @@ formats whose size is not checked here.
 libpng and libjpeg print their messages on the process's stderr, below Python; while OpenCV
 decodes, file descriptor 2 is captured (``_codec_messages``), so that a file that does not
 decode is one error line that quotes the codec, and one that decodes with a complaint (a JPEG
-cut short decodes as far as it goes) one warning naming the file.
+cut short decodes as far as it goes: "Premature end of JPEG file") one warning naming the file.
 """
 
 from __future__ import annotations
@@ -136,7 +136,7 @@ def _decoded(decode: Any, path: str | os.PathLike[str], where: str | None, what:
         raise InputFileError(path, where, what, f"{size} bytes that do not decode as an image{said}")
     if messages:
         name = f"{path}:{where}" if where else str(path)
-        log.warning("warning: %s: %s (decoded as far as it goes)", name, "; ".join(messages[-2:]))
+        log.warning("warning: %s: %s", name, "; ".join(messages[-2:]))
     return img
 
 

@@ -139,6 +139,5 @@ def test_a_jpeg_cut_short_decodes_as_far_as_it_goes_with_one_warning(tmp_path, c
         out = read_image(tmp_path / "cut.jpg", cv2.IMREAD_COLOR)
     assert out.shape == (96, 128, 3)
     assert np.abs(out[:20].astype(int) - img[:20]).mean() < 4  # the rows before the cut decode
-    assert [r.getMessage() for r in caplog.records] == [f"warning: {tmp_path / 'cut.jpg'}: Premature end of JPEG file "
-                                                        "(decoded as far as it goes)"]  # fmt: skip
+    assert [r.getMessage() for r in caplog.records] == [f"warning: {tmp_path / 'cut.jpg'}: Premature end of JPEG file"]
     assert capfd.readouterr().err == ""
