@@ -20,7 +20,7 @@ import logging
 import os
 import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import IO, Any
 
@@ -128,7 +128,7 @@ def _codec_messages() -> Iterator[list[str]]:
             found += [ln.strip() for ln in tmp.read(1 << 16).decode("utf-8", "replace").splitlines() if ln.strip()]
 
 
-def _decoded(decode: Any, path: str | os.PathLike[str], where: str | None, what: str, size: int) -> Any:
+def _decoded(decode: Callable[[], Any], path: str | os.PathLike[str], where: str | None, what: str, size: int) -> Any:
     with _codec_messages() as messages:
         img = decode()
     if img is None:
@@ -166,4 +166,5 @@ def read_image(path: str | os.PathLike[str], flags: int = -1, what: str = "a PNG
         size = os.path.getsize(path)
     except OSError as exc:
         raise InputFileError(path, None, "a readable image file", f"{type(exc).__name__}: {exc}") from None
+    # imread, not imdecode of the bytes: OpenCV's imdecode refuses a JPEG cut short that imread decodes
     return _decoded(lambda: cv2.imread(str(path), flags), path, None, what, size)

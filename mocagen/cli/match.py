@@ -29,7 +29,8 @@ def match(images: tuple[str, ...], tau: float, min_pairs: int, template_path: st
 def _match(images: tuple[str, ...], tau: float, min_pairs: int, template_path: str | None, out_dir: str | None,
            as_json: bool, out: JsonOutput) -> None:  # fmt: skip
     from mocagen.body.template import load_template
-    from mocagen.train.match import Matcher, read_iuv_png, save_matches
+    from mocagen.train.densepose_io import read_iuv_png
+    from mocagen.train.match import Matcher, save_matches
 
     matcher = Matcher(load_template(template_path), tau=tau, min_pairs=min_pairs)
     if not as_json:

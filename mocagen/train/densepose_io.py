@@ -215,13 +215,19 @@ def instance_path(path: Path) -> Path | None:
     return cand if cand.is_file() else None
 
 
+def read_iuv_png(path: str | os.PathLike[str]) -> np.ndarray:
+    """A DensePose IUV PNG -> (H, W, 3) uint8 (I, U*255, V*255), checked (``check_iuv``);
+    InputFileError naming the file otherwise. ``match`` and ``predict`` read it so."""
+    return check_iuv(read_image(path), path)
+
+
 def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] | None = None,
                     merge: bool = True) -> list[Person]:  # fmt: skip
     """People of a DensePose IUV PNG: by the instance PNG ``inds`` (default: ``instance_path``),
     fragments of one person joined unless ``merge`` is False (``merge_fragments``), else by
     connected foreground components."""
     p = Path(path)
-    iuv = check_iuv(read_image(p), p)
+    iuv = read_iuv_png(p)
     fg = iuv[..., 0] > 0
     ipath = Path(inds) if inds is not None else instance_path(p)
     name = p.stem[: -len("_IUV")] if p.stem.endswith("_IUV") else p.stem

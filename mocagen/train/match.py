@@ -14,7 +14,6 @@ numpy + scipy + OpenCV only (no torch), so it lives beside the trainer that uses
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,8 +23,6 @@ import numpy as np
 from mocagen.body.template import Template
 from mocagen.errors import TemplateError
 from mocagen.files import atomic_path
-from mocagen.images import read_image
-from mocagen.train.densepose_io import check_iuv
 
 PART_SPACING = 10.0  # I scaled so that points of different parts are never within tau
 MIN_PAIRS = 200
@@ -99,12 +96,6 @@ class Matcher:
             distances=d[ok].astype(np.float32), people=count - 1, saliency=sal, kept=kept,
             accepted=int(ok.sum()) >= self.min_pairs,
         )  # fmt: skip
-
-
-def read_iuv_png(path: str | os.PathLike[str]) -> np.ndarray:
-    """A DensePose IUV PNG -> (H, W, 3) uint8 (I, U*255, V*255); InputFileError when unreadable
-    (``densepose_io``'s reader and checks, as predict reads it)."""
-    return check_iuv(read_image(path), path)
 
 
 def save_matches(path: Path, res: MatchResult) -> None:
