@@ -33,11 +33,11 @@ def _match(images: tuple[str, ...], tau: float, min_pairs: int, template_path: s
     from mocagen.train.match import Matcher, save_matches
 
     matcher = Matcher(load_template(template_path), tau=tau, min_pairs=min_pairs)
-    if not as_json:
-        click.echo(f"{'image':40s} {'people':>6s} {'saliency':>9s} {'pairs':>7s}  status")
     rejected = 0
-    for name in images:
+    for k, name in enumerate(images):
         res = matcher.match(read_iuv_png(name))
+        if k == 0 and not as_json:  # after the first read: a bad first image is one line alone
+            click.echo(f"{'image':40s} {'people':>6s} {'saliency':>9s} {'pairs':>7s}  status")
         rejected += not res.accepted
         s = float(res.saliency[res.kept]) if res.kept >= 0 else 0.0
         if out_dir:

@@ -85,6 +85,10 @@ def test_cli_match(fake_dataset, synth_template, tmp_path):
     cv2.imwrite(str(bad), np.full((8, 8, 3), 200, np.uint8))
     res = CliRunner().invoke(match, [str(bad), "--template", str(tpl)])
     assert res.exit_code != 0 and "part labels 0..24" in str(res.exception)
+    assert res.stdout == ""  # the table's header comes after the first image is read
+    res = CliRunner().invoke(match, [str(png), str(bad), "--template", str(tpl)])
+    assert res.stdout.splitlines()[0].split() == ["image", "people", "saliency", "pairs", "status"]
+    assert len(res.stdout.splitlines()) == 2 and "part labels 0..24" in str(res.exception)
 
 
 def test_a_template_of_atlas_version_1_is_refused(synth_template):
