@@ -15,6 +15,13 @@ import click
 EXIT_SKIPPED = 3
 
 
+def skip_line(s: dict) -> str:
+    """One stderr line for a skipped input, naming its file once: a reader's reason already
+    starts with the file."""
+    inp, why = str(s.get("input")), str(s.get("reason"))
+    return f"skipped: {why}" if why.startswith(inp) else f"skipped: {inp}: {why}"
+
+
 def _print_plan(summary: dict, out_dir: str) -> None:
     click.echo(f"plan for {out_dir}  (plan {summary['plan_hash'][:12]}, recipe {summary['recipe_hash'][:12]})")
     click.echo(f"  identities: {summary['identity_source']}")
@@ -85,6 +92,6 @@ def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: b
                    f"({log.get('frames_per_s', 0):.0f} frames/s while rendering); "
                    f"worker memory up to {max(log.get('max_rss_mb_per_worker', {}).values(), default=0):.0f} MB")
         for s in res.skipped:
-            click.echo(f"skipped: {s.get('input')}: {s.get('reason')}", err=True)
+            click.echo(skip_line(s), err=True)
     if res.skipped:
         raise click.exceptions.Exit(EXIT_SKIPPED)

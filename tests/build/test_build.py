@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from stand_ins import smoke_recipe
 
+from mocagen.cli.build import skip_line
 from mocagen.errors import InputFileError, ShardError
 from mocagen.files import sha256_file
 from mocagen.pipeline import build
@@ -153,6 +154,13 @@ def test_split_lists(tmp_path: Path, motion_dir: Path, tiny_template_path: Path)
     assert ref.plan_hash != plan.plan_hash
 
 
+def test_a_skip_line_names_its_file_once() -> None:
+    short = {"input": "/m/a.bvh", "reason": "/m/a.bvh: expected a clip of at least 1 s (sampling.min_clip_s), found 0.17 s"}
+    assert skip_line(short) == f"skipped: {short['reason']}"
+    frame = {"input": "/m/a.bvh", "reason": "the camera cannot frame the body"}
+    assert skip_line(frame) == "skipped: /m/a.bvh: the camera cannot frame the body"
+
+
 def test_unframeable_clips_are_skipped_or_fatal(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:
     # a camera 0.2 m from the pelvis cannot frame the body: every clip is skipped at render time
     path = smoke_recipe(tmp_path, motion_dir, tiny_template_path, **{"sampling.camera": {"distance_m": 0.2}})
@@ -161,6 +169,8 @@ def test_unframeable_clips_are_skipped_or_fatal(tmp_path: Path, motion_dir: Path
     m = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert m["frames"] == 0 and len(m["skipped"]) == 10  # 5 sequences x 2 identities
     assert {s["stage"] for s in m["skipped"]} == {"render"} and all("cannot frame" in s["reason"] for s in m["skipped"])
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("skipped: ")]
+    assert len(lines) == 10 and all(ln.count(s["input"]) == 1 for ln, s in zip(lines, m["skipped"], strict=True))
     strict_out = tmp_path / "strict"
     proc = subprocess.run([MOCAGEN, "build", str(path), "--strict", "--no-progress", "--set", f"output.dir={strict_out}"],
                           capture_output=True, text=True)
