@@ -5,8 +5,8 @@ Fit score (each in [0, 1], higher is better; ``fit`` is their mean):
 
 * ``fg_iou``: foreground IoU of the predicted body's hard render and the input's
   foreground, on the ``res`` x ``res`` grid (the input reduced by block majority, as the
-  trainer's part masks);
-* ``part_iou``: mean IoU over the DensePose parts present in either;
+  trainer's part masks), inside the box of the input's foreground (``evidence``);
+* ``part_iou``: mean IoU over the DensePose parts present in either, inside that box;
 * ``match_share``: the share of ``match``'s correspondences (input pixel -> template vertex)
   whose vertex the predicted body projects within ``k_px`` crop pixels of the pixel.
 
@@ -15,7 +15,7 @@ body on the input's dense correspondences (the network's own camera is kept besi
 
 Refinement starts from the network's prediction with that camera and minimises, over the 58
 rotations (6-D form), beta and the camera, the fit loss = the trainer's part-mask term ``L_msk`` (soft
-render vs the input's part masks) + the L1 distance, in normalised crop units, of the
+render vs the input's part masks, inside the same box) + the L1 distance, in normalised crop units, of the
 projected matched vertices to their pixels; kept plausible by the checkpoint's
 discriminators (LSGAN generator term), a pull to the starting beta and a pull to the
 starting rotations (``ROT_PULL``). Adam steps every parameter by about ``lr`` whatever the
@@ -52,7 +52,9 @@ class Target:
     Attributes:
         labels: (B, res, res) int64 input part labels (block majority); parts: (B, 25, res, res)
             float32 their fractions; corr_xy: list of (N_b, 2) float32 matched pixels in normalised
-            crop coordinates; corr_vertex: list of (N_b,) int64 their template vertices; size: S.
+            crop coordinates; corr_vertex: list of (N_b,) int64 their template vertices; size: S;
+        valid: (B, res, res) bool, the blocks inside the person's box (``evidence``), or None
+            for every block.
     """
 
     labels: np.ndarray
@@ -60,18 +62,37 @@ class Target:
     corr_xy: list[np.ndarray]
     corr_vertex: list[np.ndarray]
     size: int
+    valid: np.ndarray | None = None
+
+
+def evidence(labels: np.ndarray, res: int) -> np.ndarray:
+    """labels (S, S) of one crop -> (res, res) bool: the blocks at least half inside the box
+    of its foreground.
+
+    DensePose labels pixels inside a person's detection box only, and that box ends where the
+    person stops being visible: at the image's edge, the detector's box or an occluder. A
+    body part rendered beyond the box is neither confirmed nor contradicted by the input, so
+    the fit score and refinement compare inside the box alone. Built crops follow the same
+    rule, so their scores compare with real input's.
+    """
+    ys, xs = np.nonzero(labels > 0)
+    inside = np.zeros(labels.shape, np.uint8)
+    if len(ys):
+        inside[ys.min() : ys.max() + 1, xs.min() : xs.max() + 1] = 1
+    return part_masks(inside, res)[1] >= 0.5
 
 
 def make_target(crops: np.ndarray, matcher: Matcher, res: int) -> Target:
     """crops (B, S, S, 3) uint8 IUV -> the Target of each."""
     S = crops.shape[1]
     parts = np.stack([part_masks(c[..., 0], res) for c in crops])
+    valid = np.stack([evidence(c[..., 0], res) for c in crops]) if len(crops) else np.zeros((0, res, res), bool)
     xy, vert = [], []
     for c in crops:
         m = matcher.match(c)
         xy.append((2.0 * m.pixels.astype(np.float32) / S - 1.0).astype(np.float32))
         vert.append(m.vertices.astype(np.int64))
-    return Target(parts.argmax(1), parts, xy, vert, S)
+    return Target(parts.argmax(1), parts, xy, vert, S, valid)
 
 
 def fit_scores(verts: Any, cam: Any, target: Target, renderer: Any, k_px: float) -> list[dict[str, float]]:
@@ -83,6 +104,8 @@ def fit_scores(verts: Any, cam: Any, target: Target, renderer: Any, k_px: float)
     out = []
     for b in range(len(pred)):
         p, g = pred[b], target.labels[b]
+        if target.valid is not None:
+            p, g = p[target.valid[b]], g[target.valid[b]]
         fg_union = ((p > 0) | (g > 0)).sum()
         fg = float(((p > 0) & (g > 0)).sum() / fg_union) if fg_union else 0.0
         ious = [((p == k) & (g == k)).sum() / ((p == k) | (g == k)).sum() for k in range(1, 25)
@@ -134,6 +157,9 @@ def correspondence_cameras(verts: Any, cam: Any, target: Target, min_pairs: int 
 def fit_loss(verts: Any, cam: Any, target: Target, renderer: Any, gt_parts: Any) -> Any:
     """(B,) part-mask term + correspondence L1 (normalised crop units) of each crop."""
     parts = renderer(verts, cam)["parts"]
+    if target.valid is not None:
+        inside = torch.as_tensor(target.valid, dtype=parts.dtype, device=parts.device)[:, None]
+        parts, gt_parts = parts * inside, gt_parts * inside
     msk = torch.stack([mask_loss(parts[b : b + 1], gt_parts[b : b + 1]) for b in range(len(verts))])
     proj = weak_perspective(verts, cam)
     corr = []

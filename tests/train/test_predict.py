@@ -410,6 +410,47 @@ def test_correspondence_camera_recovers_the_true_camera(frames, ckpt):
     assert abs(got[0] / (gt["cam"][0] * k) - 1) < 0.04, (got, gt["cam"], k)
 
 
+def test_the_fit_compares_inside_the_persons_box(frames, ckpt):
+    """A person cut at half their height: the true body, whose legs the crop's box does not
+    show, scores as on the whole frame; scored on the whole crop, the legs it rightly renders
+    below the box would count as wrong."""
+    from mocagen.geometry.rotations import axis_angle_to_matrix
+    from mocagen.train.fit import evidence, fit_loss
+
+    pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
+    crop, _, gt = frames[1]
+    half = crop.copy()
+    ys = np.nonzero(half[..., 0].any(1))[0]
+    half[(ys.min() + ys.max()) // 2 :] = 0
+    cut, box = crop_person(half, CROP, PX)
+    k = CROP / (box[2] - box[0])
+    target = target_of(pr, cut[None])
+    res = target.valid.shape[-1]
+    cy, cx = np.nonzero(cut[..., 0])
+    rows, cols = np.nonzero(target.valid[0].any(1))[0], np.nonzero(target.valid[0].any(0))[0]
+    step = CROP / res  # crop pixels per block
+    assert abs(rows.min() * step - cy.min()) <= step and abs((rows.max() + 1) * step - (cy.max() + 1)) <= step
+    assert abs(cols.min() * step - cx.min()) <= step and abs((cols.max() + 1) * step - (cx.max() + 1)) <= step
+    assert np.array_equal(evidence(np.zeros((CROP, CROP), np.uint8), res), np.zeros((res, res), bool))
+    rot = torch.as_tensor(axis_angle_to_matrix(gt["rotmat"]), dtype=torch.float32)[None]
+    v, _ = posed(pr.body, rot, torch.as_tensor(gt["beta"], dtype=torch.float32)[None])
+    # the builder's camera moved onto the cut crop: the frame's centre and scale, k times
+    full_box = np.array([0.0, 0.0, CROP, CROP])
+    c_full, c_cut = (full_box[:2] + full_box[2:]) / 2, (box[:2] + box[2:]) / 2
+    cam = torch.tensor([[gt["cam"][0] * k, *((gt["cam"][1:] * CROP / 2 + c_full - c_cut) * k * 2 / CROP)]], dtype=torch.float32)
+    whole = fit_scores(v, torch.as_tensor(gt["cam"], dtype=torch.float32)[None], target_of(pr, crop[None]), pr.hard, pr.k_px)[0]
+    inside = fit_scores(v, cam, target, pr.hard, pr.k_px)[0]
+    gt_parts = torch.as_tensor(target.parts)
+    loss_inside = float(fit_loss(v, cam, target, pr.soft, gt_parts)[0])
+    target.valid = None
+    everywhere = fit_scores(v, cam, target, pr.hard, pr.k_px)[0]
+    loss_everywhere = float(fit_loss(v, cam, target, pr.soft, gt_parts)[0])
+    assert loss_inside < 0.7 * loss_everywhere, (loss_inside, loss_everywhere)  # refinement sees the same
+    assert inside["fg_iou"] > 0.75 and inside["fg_iou"] > whole["fg_iou"] - 0.05, (inside, whole)
+    assert everywhere["fg_iou"] < inside["fg_iou"] - 0.2, (everywhere, inside)
+    assert everywhere["part_iou"] < inside["part_iou"] - 0.1, (everywhere, inside)
+
+
 def test_refine_repeats_exactly_with_several_threads(frames, ckpt):
     pr = load_predictor(ckpt, crop_size=CROP, person_px=PX)
     crops = np.stack([c for c, _, _ in frames[:4]])
