@@ -13,6 +13,10 @@ half-written file under its final name, even after a crash or power loss:
 On an exception nothing is published: the temporary file is removed and a file
 already under ``NAME`` is left as it was.
 
+``NAME`` a symbolic link: the file it points to is replaced and the link is kept. ``NAME``
+a device, pipe or socket (``--json /dev/stdout``): written in place, as there is no file to
+replace. ``NAME`` a directory: ``IsADirectoryError``.
+
 ``write_atomic(path, data)`` writes bytes or text; ``atomic_path(path)`` yields the
 temporary path for writers that need a file name (``torch.save``, ``np.savez``,
 h5py); ``publish(tmp, path)`` is steps 2-4 for a file written elsewhere (the shard
@@ -25,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import os
 import secrets
+import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -78,16 +83,47 @@ def publish(tmp: str | os.PathLike[str], path: str | os.PathLike[str]) -> None:
     fsync_dir(Path(path).parent)
 
 
+def destination(path: str | os.PathLike[str]) -> tuple[Path, bool]:
+    """Where a write of ``path`` goes, and whether it is a file to publish atomically
+    (False: a device, pipe or socket, written in place). A symbolic link is followed to
+    its file; a directory raises ``IsADirectoryError``."""
+    p = Path(path)
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        mode = None
+    if mode is not None and stat.S_ISDIR(mode):
+        raise IsADirectoryError(21, "expected a file name to write, found a directory", os.fspath(path))
+    if mode is not None and not stat.S_ISREG(mode):
+        return p, False  # /dev/stdout through a pipe: its link leads nowhere to rename
+    return (Path(os.path.realpath(p)) if p.is_symlink() else p), True
+
+
 @contextmanager
 def atomic_path(path: str | os.PathLike[str], suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path next to ``path``; after a clean ``with`` block the file
     written there is published as ``path`` (see :func:`publish`). On an exception it
     is removed and ``path`` is untouched. ``suffix`` ends the temporary name, for
-    writers that append an extension otherwise (``np.savez`` and ``.npz``)."""
+    writers that append an extension otherwise (``np.savez`` and ``.npz``). Links,
+    devices and directories: see :func:`destination`."""
+    path, is_file = destination(path)
+    if not is_file:
+        try:
+            yield path
+        except OSError as exc:
+            if exc.filename is None:  # a write to /dev/full names no file
+                raise OSError(exc.errno, exc.strerror, os.fspath(path)) from exc
+            raise
+        return
     tmp = temp_path(path, suffix)
     try:
         yield tmp
         publish(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        if exc.filename is None or os.fspath(exc.filename) == os.fspath(tmp):  # name the file asked for
+            raise OSError(exc.errno, exc.strerror, os.fspath(path)) from exc
+        raise
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise

@@ -187,3 +187,31 @@ def test_with_block_closing_inside_publishes_once(tmp_path: Path) -> None:
         info = w.close()
     assert info.num_frames == 0 and info.sha256 == sha256_file(path)
     assert [q.name for q in tmp_path.iterdir()] == ["train-00000.h5"]
+
+
+def test_a_link_is_kept_and_its_file_replaced(tmp_path: Path) -> None:
+    (tmp_path / "real.json").write_text("old")
+    (tmp_path / "link.json").symlink_to("real.json")
+    write_atomic(tmp_path / "link.json", "new")
+    assert (tmp_path / "link.json").is_symlink() and (tmp_path / "real.json").read_text() == "new"
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["link.json", "real.json"]
+
+
+def test_a_directory_or_a_missing_folder_is_named(tmp_path: Path) -> None:
+    (tmp_path / "d").mkdir()
+    with pytest.raises(IsADirectoryError) as exc:
+        write_atomic(tmp_path / "d", "x")
+    assert exc.value.filename == str(tmp_path / "d") and "found a directory" in exc.value.strerror
+    with pytest.raises(FileNotFoundError) as missing:
+        write_atomic(tmp_path / "no" / "x.json", "x")
+    assert missing.value.filename == str(tmp_path / "no" / "x.json")  # the name asked for, not the temporary one
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["d"]
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists() or not Path("/dev/null").exists(), reason="no /dev/full or /dev/null here")
+def test_a_device_is_written_in_place_and_stays_a_device() -> None:
+    write_atomic("/dev/null", "x" * 100)
+    assert stat.S_ISCHR(os.stat("/dev/null").st_mode)
+    with pytest.raises(OSError) as full:
+        write_atomic("/dev/full", "x" * 100)
+    assert full.value.filename == "/dev/full" and stat.S_ISCHR(os.stat("/dev/full").st_mode)

@@ -34,6 +34,8 @@ from typing import Any
 import click
 import numpy as np
 
+from mocagen.cli.types import FiniteRange
+
 FIT_KEYS = ("fg_iou", "part_iou", "match_share", "fit")
 TARGETS = {"part_iou_real_over_built": 0.6, "part_iou_model_over_mean_pose": 2.0}
 
@@ -259,11 +261,11 @@ def format_report(doc: dict[str, Any]) -> str:
               help="Built frames, spread evenly over the split.")
 @click.option("--refine", "refine_steps", type=click.IntRange(0, 1000), default=0, show_default=True,
               help="Test-time optimisation steps (a second row per table).")
-@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True)
+@click.option("--min-score", type=FiniteRange(0.0, 1.0), default=0.8, show_default=True)
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True)
 @click.option("--salient", is_flag=True, help="Only the most salient person of each input.")
 @click.option("--keep-fragments", is_flag=True, help="Every instance of an *_INDS.png and every JSON detection is a person (as predict's flag).")
-@click.option("--cut", type=click.FloatRange(0.05, 1.0), default=None,
+@click.option("--cut", type=FiniteRange(0.05, 1.0), default=None,
               help="Table D: the built frames cut below this share of the person's height, cropped as predict crops.")
 @click.option("--flip-test/--no-flip-test", default=None,
               help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")

@@ -38,7 +38,7 @@ def run(repeats: int = 20) -> dict[str, float]:
 
 @click.command("skinning")
 @click.option("--json", "as_json", is_flag=True)
-@click.option("--repeats", type=int, default=20, show_default=True)
+@click.option("--repeats", type=click.IntRange(min=1), default=20, show_default=True)
 def bench(as_json: bool = False, repeats: int = 20) -> None:
     """FK + linear blend skinning of the template: ms per frame."""
     from mocagen.report.jsonout import JsonOutput

@@ -11,6 +11,7 @@ from typing import Any
 
 import click
 
+from mocagen.cli.types import FiniteRange
 from mocagen.errors import ShardError
 from mocagen.pipeline import TIMELINE_NAME
 
@@ -51,7 +52,7 @@ def rates(rows: list[tuple[float, int, int]], bin_s: float) -> list[dict[str, An
 
 @click.command("timeline")
 @click.argument("out_dir", type=click.Path(file_okay=False))
-@click.option("--bin", "bin_s", default=300.0, show_default=True, type=click.FloatRange(10, 86400), help="Seconds a bin.")
+@click.option("--bin", "bin_s", default=300.0, show_default=True, type=FiniteRange(10, 86400), help="Seconds a bin.")
 @click.option("--json", "as_json", is_flag=True, help="Print the bins as JSON.")
 def bench(out_dir: str, bin_s: float, as_json: bool) -> None:
     """Frames/s against time of the build in OUT_DIR (from its build_timeline.csv)."""

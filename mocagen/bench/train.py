@@ -170,7 +170,7 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
 @click.option("--render-res", default=56, show_default=True)
 @click.option("--repeat", default=3, show_default=True)
 @click.option("--device", default="auto", show_default=True)
-@click.option("--samples", type=int, default=None, help="Soft-renderer surface samples (default: the config's).")
+@click.option("--samples", type=click.IntRange(min=1), default=None, help="Soft-renderer surface samples (default: the config's).")
 @click.option("--data", type=click.Path(file_okay=False), default=None,
               help="Dataset for the loader timing (default: out/smoke when it exists; none: no loader timing).")
 @click.option("--workers", default=0, show_default=True, help="DataLoader worker processes of the loader timing.")

@@ -97,8 +97,13 @@ def write_atlas_png(
 ) -> Path:
     """Write the atlas picture (front/back views coloured by part, the 24 UV charts) to ``path``."""
     import cv2
+
+    from mocagen.files import write_atomic
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if not cv2.imwrite(str(path), atlas_image(vertices, faces, face_parts, corner_uv)):
-        raise OSError(f"{path}: cv2.imwrite could not write the PNG")
-    return path
+    # PNG bytes whatever the name's extension (cv2.imwrite picks its encoder from it)
+    ok, buf = cv2.imencode(".png", atlas_image(vertices, faces, face_parts, corner_uv))
+    if not ok:
+        raise OSError(f"{path}: the PNG encoder refused the atlas picture")
+    return write_atomic(path, buf.tobytes())

@@ -101,6 +101,25 @@ def main(argv: list[str] | None = None) -> Any:
             raise
         click.echo(f"error: {exc}", err=True)
         sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        click.echo("Aborted.", err=True)
+        sys.exit(130)
+    except OSError as exc:
+        # a path the system refuses (an --out under a file, a full disk, no permission):
+        # every writer publishes atomically, so nothing half-written is left behind
+        if debug:
+            raise
+        click.echo(f"error: {os_error_line(exc)}", err=True)
+        sys.exit(2)
+
+
+def os_error_line(exc: OSError) -> str:
+    """``PATH: reason`` of an OSError (``PATH -> PATH2: reason`` for a rename)."""
+    reason = exc.strerror or str(exc)
+    if exc.filename is None:
+        return reason
+    where = str(exc.filename) if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}"
+    return f"{where}: {reason}"
 
 
 if __name__ == "__main__":  # pragma: no cover

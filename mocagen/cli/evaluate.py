@@ -26,7 +26,7 @@ from mocagen.files import write_atomic
 @click.argument("target", type=click.Path(exists=True))
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False), required=False)
 @click.option("--split", default="test", show_default=True)
-@click.option("--batch-size", type=int, default=None, help="Default: the training batch size.")
+@click.option("--batch-size", type=click.IntRange(min=1), default=None, help="Default: the training batch size.")
 @click.option("--max-frames", type=click.IntRange(min=1), default=None,
               help="Evaluate this many frames spread evenly over the split (default: all).")
 @click.option("--baseline", type=click.Choice(["mean"]), default=None,
@@ -40,7 +40,7 @@ from mocagen.files import write_atomic
 @click.option("--corrupt", type=click.Choice(["densepose"]), default=None,
               help="A checkpoint on test frames corrupted like DensePose output (docs/predict.md); "
                    "default JSON metrics-SPLIT-densepose.json.")  # fmt: skip
-@click.option("--corrupt-seed", type=int, default=0, show_default=True,
+@click.option("--corrupt-seed", type=click.IntRange(min=0), default=0, show_default=True,
               help="--corrupt, --corruption-stats: seed of the corruption (with the frame index).")
 @click.option("--corruption-stats", is_flag=True, help="TARGET is a dataset: statistics of real DensePose "
               "output (--real), of the split's frames and of the same frames corrupted (docs/predict.md).")  # fmt: skip

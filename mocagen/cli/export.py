@@ -17,7 +17,7 @@ def export() -> None:
 @click.option("--split", default="test", show_default=True)
 @click.option("--dest", type=click.Path(file_okay=False), default=None,
               help="Output directory (default: DATASET/export/spin).")
-@click.option("--limit", type=int, default=None, help="Export at most this many frames.")
+@click.option("--limit", type=click.IntRange(min=1), default=None, help="Export at most this many frames.")
 def spin(dataset: str, split: str, dest: str | None, limit: int | None) -> None:
     """Write DEST/SPLIT.npz (SPIN keys: docs/shards.md) and DEST/iuv/SPLIT/*.png."""
     from mocagen.shards.export import export_spin

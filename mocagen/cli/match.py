@@ -6,14 +6,15 @@ from pathlib import Path
 
 import click
 
+from mocagen.cli.types import FiniteRange
 from mocagen.report.jsonout import JsonOutput
 
 
 @click.command("match")
 @click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
-@click.option("--tau", type=click.FloatRange(0.01, 0.1), default=0.05, show_default=True,
+@click.option("--tau", type=FiniteRange(0.01, 0.1), default=0.05, show_default=True,
               help="Largest (U, V) distance of a match.")
-@click.option("--min-pairs", type=int, default=200, show_default=True, help="Reject images with fewer pairs.")
+@click.option("--min-pairs", type=click.IntRange(min=1), default=200, show_default=True, help="Reject images with fewer pairs.")
 @click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False), default=None,
               help="Template .npz (default: the cached one).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,

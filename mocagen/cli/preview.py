@@ -48,11 +48,11 @@ def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[
 
 @click.command("preview")
 @click.argument("target", metavar="OUT|RECIPE", type=click.Path(exists=True))
-@click.option("--n", "n", default=16, show_default=True, help="Frames on the sheet.")
+@click.option("--n", "n", type=click.IntRange(1, 4096), default=16, show_default=True, help="Frames on the sheet.")
 @click.option("--clip", "clip_id", default=None, help="Only this clip: SEQUENCE_ID, SEQUENCE_ID:IDENTITY_ID or SEQ:ID indices.")
 @click.option("--gif", is_flag=True, help="Also write an animated GIF of the clip (--clip, or the first one).")
 @click.option("--out", "out_path", default=None, type=click.Path(dir_okay=False), help="PNG path (default OUT/preview.png).")
-@click.option("--cols", default=4, show_default=True, help="Tiles per row.")
+@click.option("--cols", type=click.IntRange(1, 64), default=4, show_default=True, help="Tiles per row.")
 @click.option("--no-shaded", is_flag=True, help="Leave out the shaded view beside each IUV tile.")
 @click.option("--texture", "texture_path", default=None, type=click.Path(dir_okay=False),
               help="Also paint each frame with this DensePose-layout atlas image (6 x 4 charts).")

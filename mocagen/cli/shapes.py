@@ -15,7 +15,7 @@ def shapes() -> None:
 
 @shapes.command("sample")
 @click.option("--n", "n", type=click.IntRange(1, 1_000_000), default=2781, show_default=True, help="Identities.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--anny", "from_anny", is_flag=True,
               help="Sample new bodies from anny (extra 'template') instead of drawing from the shipped population.")
 @click.option("--ages", type=click.Choice(["adult", "child", "elder"]), default="adult", show_default=True,
@@ -42,7 +42,7 @@ def sample_cmd(n: int, seed: int, from_anny: bool, ages: str, out: Path, templat
 @shapes.command("population")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Population .npz to write.")
 @click.option("--n", "n", type=click.IntRange(1, 200_000), default=20_000, show_default=True, help="Bodies.")
-@click.option("--seed", type=int, default=20191027, show_default=True)
+@click.option("--seed", type=click.IntRange(min=0), default=20191027, show_default=True)
 @click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None)
 def population_cmd(out: Path, n: int, seed: int, template_path: Path | None) -> None:
     """Sample a body population from anny for a template (extra 'template'; ~90 s per 1,000 bodies)."""

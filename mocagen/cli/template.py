@@ -15,7 +15,7 @@ def template() -> None:
 @template.command("build")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
               help="Output .npz (default: $MOCAGEN_CACHE/template-v2.npz; the shipped template is never overwritten).")
-@click.option("--seed", type=int, default=None, help="Population seed (default: the fixed built-in one).")
+@click.option("--seed", type=click.IntRange(min=0), default=None, help="Population seed (default: the fixed built-in one).")
 @click.option("--n-fit", type=int, default=None, help="Bodies the PCA is fitted on (default 1500).")
 @click.option("--force", is_flag=True, help="Rebuild even if the file exists.")
 def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool) -> None:
@@ -60,7 +60,7 @@ def rechart_cmd(file: Path, out: Path | None) -> None:
 @template.command("check")
 @click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
-@click.option("--n-heldout", type=int, default=200, show_default=True, help="New bodies to measure (0: use the build record).")
+@click.option("--n-heldout", type=click.IntRange(min=0), default=200, show_default=True, help="New bodies to measure (0: use the build record).")
 @click.option("--charts", is_flag=True, help="Also render the template (GL) and compare its charts' along-axis "
               "statistics with the figures measured on DensePose's images, part by part.")
 def check_cmd(file: Path | None, as_json: bool, n_heldout: int, charts: bool) -> None:

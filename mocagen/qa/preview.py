@@ -148,10 +148,14 @@ def write_png(path: Path, img: np.ndarray) -> Path:
     """Write ``img`` (BGR) as a PNG; MocagenError naming the path when it cannot be written."""
     import cv2
 
+    from mocagen.files import write_atomic
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        ok = bool(cv2.imwrite(str(path), img))
+        ok, buf = cv2.imencode(".png", img)
         reason = "the PNG encoder refused it"
+        if ok:
+            write_atomic(path, buf.tobytes())
     except (OSError, cv2.error) as exc:
         ok, reason = False, str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     if not ok:

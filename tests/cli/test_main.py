@@ -58,4 +58,22 @@ def test_template_check_and_show(template, tmp_path):
     img = cv2.imread(str(png))
     assert img.shape[0] > 500 and img.shape[1] > 500
     assert (img < 250).any(axis=2).mean() > 0.2  # a picture, not a blank page
+    odd = tmp_path / "atlas.noext"  # a PNG whatever the name says
+    r = CliRunner().invoke(cli, ["template", "show", "--out", str(odd)])
+    assert r.exit_code == 0, r.output
+    assert odd.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and odd.stat().st_size == png.stat().st_size
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 24  # at least the 24 part colours
+
+
+def test_a_path_the_system_refuses_is_one_line(tmp_path):
+    (tmp_path / "afile").write_text("")
+    r = subprocess.run([sys.executable, "-m", "mocagen", "motions", "synth", "--out", str(tmp_path / "afile" / "x")],
+                       capture_output=True, text=True)  # fmt: skip
+    err = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(err) == 1, r.stderr
+    assert err[0].startswith(f"error: {tmp_path / 'afile'}") and "directory" in err[0].lower(), err
+
+
+def test_a_nan_option_is_refused():
+    r = subprocess.run([sys.executable, "-m", "mocagen", "match", "x.png", "--tau", "nan"], capture_output=True, text=True)
+    assert r.returncode == 2 and "'--tau': expected a finite number in 0.01<=x<=0.1, found 'nan'" in r.stderr
