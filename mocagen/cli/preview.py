@@ -67,6 +67,8 @@ def preview(target: str, n: int, clip_id: str | None, gif: bool, out_path: str |
     path = Path(target)
     ctx = None
     if path.is_dir():
+        if overrides:
+            raise click.UsageError(f"--set: expected a RECIPE to override, found the built dataset {target}")
         frames, template, ctx = _dataset_frames(path, n, clip_id)
         default = path / "preview.png"
         if out_path is None and not pv.writable_dir(path):  # a finished dataset on read-only storage

@@ -32,6 +32,8 @@ def sample_cmd(n: int, seed: int, from_anny: bool, ages: str, out: Path, templat
         save_identity_bank,
     )
 
+    if out.suffix.lower() not in (".npz", ".csv"):
+        raise click.UsageError(f"--out: expected a bank file name ending .npz or .csv, found {out.name!r}")
     t = load_template(template_path)
     bank = sample_identity_bank(n, seed, t, ages=ages) if from_anny else draw_identities(n, seed, t)
     save_identity_bank(bank, out)

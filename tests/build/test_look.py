@@ -78,6 +78,11 @@ def test_preview_sheet_and_gif(built: Path) -> None:
     assert img is not None and img.shape[0] == 2 * (48 + 30 + 2)  # 2 rows of IUV + caption
     assert img.shape[1] == 3 * (2 * 48 + 2)  # IUV + shaded view per tile
     assert (built / "preview.gif").stat().st_size > 100
+    for bad, says in ((["--set", "seed=3"], "--set: expected a RECIPE to override, found the built dataset"),
+                      (["--cols", "0"], "'--cols': 0 is not in the range 1<=x<=64"), (["--n", "0"], "'--n': 0 is not in the range")):
+        proc = _run("preview", str(built), *bad, "--out", str(built / "bad.png"))
+        assert proc.returncode == 2 and says in proc.stderr, proc.stderr
+        assert not (built / "bad.png").exists()
 
 
 def test_preview_recipe_renders_without_building(tmp_path: Path, motion_dir: Path, tiny_template_path: Path) -> None:

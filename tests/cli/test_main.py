@@ -77,3 +77,13 @@ def test_a_path_the_system_refuses_is_one_line(tmp_path):
 def test_a_nan_option_is_refused():
     r = subprocess.run([sys.executable, "-m", "mocagen", "match", "x.png", "--tau", "nan"], capture_output=True, text=True)
     assert r.returncode == 2 and "'--tau': expected a finite number in 0.01<=x<=0.1, found 'nan'" in r.stderr
+
+
+def test_shapes_sample_writes_a_bank_that_shapes_show_reads(template, tmp_path):
+    r = CliRunner().invoke(cli, ["shapes", "sample", "--n", "5", "--out", str(tmp_path / "bank.txt")])
+    assert r.exit_code == 2 and "--out: expected a bank file name ending .npz or .csv, found 'bank.txt'" in r.output
+    assert not (tmp_path / "bank.txt").exists()
+    r = CliRunner().invoke(cli, ["shapes", "sample", "--n", "5", "--out", str(tmp_path / "bank.csv")])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(cli, ["shapes", "show", str(tmp_path / "bank.csv")])
+    assert r.exit_code == 0 and "5" in r.output, r.output
