@@ -86,6 +86,7 @@ def export_spin(dataset: str | os.PathLike[str], dest: str | os.PathLike[str], s
     img_dir.mkdir(parents=True, exist_ok=True)
     cols: dict[str, list[Any]] = {}
     done = 0
+    written: set[str] = set()
     for clip in sp.clips():
         block = sp.read_clip(clip, _FIELDS)
         n = clip.num_frames if limit is None else min(clip.num_frames, limit - done)
@@ -94,6 +95,7 @@ def export_spin(dataset: str | os.PathLike[str], dest: str | os.PathLike[str], s
             rel = f"iuv/{split}/{index:07d}.png"
             if not cv2.imwrite(str(dest / rel), block["iuv"][i]):
                 raise ShardError(f"{dest / rel}: cv2.imwrite failed")
+            written.add(Path(rel).name)
             centre, scale = foreground_box(block["iuv"][i, ..., 0])
             for k, v in (("imgname", rel), ("center", centre), ("scale", scale), ("sequence_id", clip.sequence_id),
                          ("identity_id", clip.identity_id)):  # fmt: skip
@@ -115,7 +117,11 @@ def export_spin(dataset: str | os.PathLike[str], dest: str | os.PathLike[str], s
             progress(n)
         if limit is not None and done >= limit:
             break
-    return _write_npz(dest / f"{split}.npz", cols, done)
+    out = _write_npz(dest / f"{split}.npz", cols, done)
+    for stale in img_dir.glob("[0-9]" * 7 + ".png"):  # an earlier export's frames the new npz does not name
+        if stale.name not in written:
+            stale.unlink()
+    return out
 
 
 def _write_npz(path: Path, cols: dict[str, list[Any]], n: int) -> Path:

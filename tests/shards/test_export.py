@@ -49,6 +49,15 @@ def test_spin_npz_fields_and_pngs(ds_root, tmp_path):
     assert np.abs(npz["S"][:, 0, :3]).max() < 1e-6  # SMPL joint 0 is the pelvis: root-centred
 
 
+def test_a_second_export_into_the_same_folder_leaves_only_its_own_frames(ds_root, tmp_path):
+    export_spin(ds_root, tmp_path, "test")
+    assert len(list((tmp_path / "iuv" / "test").glob("*.png"))) == 8
+    (tmp_path / "iuv" / "test" / "notes.png").write_bytes(b"x")  # not an exported frame: kept
+    npz = np.load(export_spin(ds_root, tmp_path, "test", limit=3))
+    left = sorted(q.name for q in (tmp_path / "iuv" / "test").glob("*.png"))
+    assert left == sorted([Path(n).name for n in npz["imgname"]] + ["notes.png"]) and len(npz["imgname"]) == 3
+
+
 def test_smpl24_pose_recomposes_global_rotations(ds_root, tmp_path):
     npz = np.load(export_spin(ds_root, tmp_path, "test"))
     local = axis_angle_to_matrix(npz["pose"].reshape(-1, 24, 3).astype(np.float64))
