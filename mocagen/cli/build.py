@@ -35,6 +35,17 @@ def _print_plan(summary: dict, out_dir: str) -> None:
                f"{gb:.3f} GB, ~{summary['est_seconds'] / 60:.1f} min at the planning rate; skipped inputs: {summary['skipped']}")
 
 
+def _check_workers(recipe_path: str, workers: int | None) -> None:
+    """``--workers`` obeys the bound of the recipe key it overrides (parallel.workers)."""
+    from mocagen.errors import RecipeError
+    from mocagen.recipe.schema import LIMITS
+
+    bound = LIMITS["parallel.workers"]
+    if workers is not None and not bound.holds(workers):
+        raise RecipeError(f"{recipe_path}: --workers: expected an int {bound.describe(True)} "
+                          f"(parallel.workers; 0 = one per CPU), found {workers}")
+
+
 def _build_log(out_dir: object) -> dict:
     from pathlib import Path
 
@@ -66,6 +77,7 @@ def build(recipe_path: str, overrides: tuple[str, ...], dry_run: bool, strict: b
     from mocagen.recipe import load_recipe
     from mocagen.report.jsonout import JsonOutput
 
+    _check_workers(recipe_path, workers)
     with JsonOutput(as_json) as out:
         recipe = load_recipe(recipe_path, overrides)
         res = run_build(recipe, dry_run=dry_run, scheduler=scheduler, workers=workers, backend=backend,

@@ -1,4 +1,4 @@
-"""``mocagen validate OUT``: hashes, schema, split disjointness, ground-truth checks."""
+"""``mocagen validate OUT``: manifest keys, hashes, schema, split disjointness, ground-truth checks."""
 
 from __future__ import annotations
 

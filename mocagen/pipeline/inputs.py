@@ -218,9 +218,10 @@ def write_motion_manifest(path: Path, motions: list[MotionInput], root: str, lic
     write_atomic(path, json.dumps(doc, indent=1) + "\n")
 
 
-def resolve_identities(recipe: Recipe, template: Template | None = None, out_dir: Path | None = None) -> IdentityInput:
+def resolve_identities(recipe: Recipe, template: Template | None = None, out_dir: Path | None = None,
+                       write_cache: bool = True) -> IdentityInput:
     """The identity bank of a recipe: a bank file, sampled with anny (cached in
-    ``OUT/inputs/``), or N(0, 1) betas."""
+    ``OUT/inputs/``; read, not written, with ``write_cache=False``), or N(0, 1) betas."""
     ident = recipe.sources.identities
     if ident.random is not None:
         if ident.random < 1:
@@ -231,10 +232,10 @@ def resolve_identities(recipe: Recipe, template: Template | None = None, out_dir
     if ident.sample is not None:
         if ident.sample < 1:
             raise RecipeError(f"{recipe.source_path}: sources.identities.sample: expected an int >= 1, found {ident.sample}")
-        bank = _sampled_bank(ident.sample, ident.seed, template, out_dir)
+        bank = _sampled_bank(ident.sample, ident.seed, template, out_dir, write_cache)
         source = f"sample:{ident.sample}:{ident.seed}"
     elif str(ident.path).lower().endswith(".json"):
-        return _identity_spec(recipe, resolve_input_path(recipe, str(ident.path)), template, out_dir)
+        return _identity_spec(recipe, resolve_input_path(recipe, str(ident.path)), template, out_dir, write_cache)
     else:
         assert ident.path is not None  # guaranteed by recipe validation
         bank_path = resolve_input_path(recipe, ident.path)
@@ -254,7 +255,8 @@ def resolve_identities(recipe: Recipe, template: Template | None = None, out_dir
 IDENTITY_SPEC_FORMAT = "mocagen-identity-spec"
 
 
-def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_dir: Path | None) -> IdentityInput:
+def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_dir: Path | None,
+                   write_cache: bool = True) -> IdentityInput:
     """An identity-bank specification (manifests/*_identities.json): ``{"format":
     "mocagen-identity-spec", "version": 1, "sample": N, "seed": S, "template_hash": H,
     "betas_sha256": X}``. Sampled like ``{sample: N, seed: S}``; with template H the betas'
@@ -269,7 +271,7 @@ def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_di
         raise InputFileError(path, None, "a JSON identity spec", f"unreadable ({exc})") from exc
     if not isinstance(spec, dict) or spec.get("format") != IDENTITY_SPEC_FORMAT or not isinstance(spec.get("sample"), int):
         raise InputFileError(path, "format", f"{IDENTITY_SPEC_FORMAT!r} with an int 'sample'", repr(spec)[:80])
-    bank = _sampled_bank(spec["sample"], int(spec.get("seed", 0)), template, out_dir)
+    bank = _sampled_bank(spec["sample"], int(spec.get("seed", 0)), template, out_dir, write_cache)
     betas = np.asarray(bank.betas, np.float32)
     betas = np.pad(betas, ((0, 0), (0, max(0, NUM_BETAS - betas.shape[1]))))
     digest = hashlib.sha256(np.ascontiguousarray(betas).tobytes()).hexdigest()
@@ -281,7 +283,8 @@ def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_di
     return IdentityInput([str(i) for i in bank.ids], betas, source, {})
 
 
-def _sampled_bank(n: int, seed: int, template: Template | None, out_dir: Path | None) -> IdentityBank:
+def _sampled_bank(n: int, seed: int, template: Template | None, out_dir: Path | None,
+                  write_cache: bool = True) -> IdentityBank:
     """``{sample: N, seed: S}``: N bodies of the shipped population (draw_identities), the
     same on every machine. A template of one's own has no shipped population: its bodies
     are sampled from anny (needs the 'template' extra), cached in OUT/inputs."""
@@ -296,7 +299,7 @@ def _sampled_bank(n: int, seed: int, template: Template | None, out_dir: Path | 
         if cached.is_file():
             return load_identity_bank(cached)
     bank = sample_identity_bank(n, seed=seed, template=template)
-    if cached is not None:
+    if cached is not None and write_cache:
         cached.parent.mkdir(parents=True, exist_ok=True)
         save_identity_bank(bank, cached)
     return bank

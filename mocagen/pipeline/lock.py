@@ -116,6 +116,24 @@ class BuildLock:
         self._beat.start()
         return link
 
+    def check_free(self) -> None:
+        """Raise BuildLockedError while another build holds the lock, creating and changing
+        nothing (``--dry-run``): a missing lock file is a free lock."""
+        try:
+            fd = os.open(self.path, os.O_RDONLY | os.O_CLOEXEC)
+        except FileNotFoundError:
+            return
+        try:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except OSError as exc:
+                if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise
+                raise BuildLockedError(self._busy_message(_read_holder(fd))) from None
+            fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
     def _heartbeat(self, fd: int) -> None:
         while not self._stop.wait(HEARTBEAT_S):
             try:

@@ -59,8 +59,9 @@ def clean_partials(out: Path) -> None:
                 p.unlink(missing_ok=True)
 
 
-def unwritable(out: Path) -> str | None:
-    """Why nothing can be written into ``out`` (or created there), or None when it can."""
+def unwritable(out: Path, write_test: bool = True) -> str | None:
+    """Why nothing can be written into ``out`` (or created there), or None when it can.
+    ``write_test=False`` (``--dry-run``): permission bits only, no file is created."""
     probe = out
     while not probe.exists() and probe != probe.parent:
         probe = probe.parent
@@ -72,6 +73,8 @@ def unwritable(out: Path) -> str | None:
         return "on a read-only file system" + ("" if probe == out else f" (at {probe})")
     if probe != out:  # created by the build: its nearest existing parent must take new entries
         return None if os.access(probe, os.W_OK | os.X_OK) else f"not creatable: {probe} is not writable"
+    if not write_test:
+        return None if os.access(out, os.W_OK | os.X_OK) else "not writable (permission denied)"
     try:  # a real write: permission bits do not stop root, an ACL or a full quota may
         fd, name = tempfile.mkstemp(prefix=".mocagen-write-test-", dir=out)
         os.close(fd)
@@ -81,10 +84,12 @@ def unwritable(out: Path) -> str | None:
     return None
 
 
-def check_output_dir(recipe: Recipe, out: Path, force: bool) -> None:
+def check_output_dir(recipe: Recipe, out: Path, force: bool, write_test: bool = True) -> None:
+    """Refuse, in one RecipeError line, an output.dir a build may not write (module docstring);
+    ``write_test=False`` (``--dry-run``) creates nothing there."""
     if out.exists() and not out.is_dir():
         raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory, found the file {out}")
-    why = unwritable(out)
+    why = unwritable(out, write_test)
     if why:
         raise RecipeError(f"{recipe.source_path}: output.dir: expected a directory mocagen can write, found {out} {why}; "
                           "build into another output.dir (a finished dataset on read-only storage is read as is: "

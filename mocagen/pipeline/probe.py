@@ -1,5 +1,6 @@
 """Probing a motion input: its sha256, frame count and how far it moves, retargeted once
-into the output's clip cache. A bad input is reported, never raised (the plan skips it)."""
+into the output's clip cache (read, never written, by ``--dry-run``). A bad input is
+reported, never raised (the plan skips it)."""
 
 from __future__ import annotations
 
@@ -12,10 +13,11 @@ import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError
 from mocagen.files import sha256_file
+from mocagen.motion.clip import RetargetedClip
 from mocagen.pipeline.disk_full import disk_full_error
 from mocagen.pipeline.lock import DriverLink, guard_driver, release_driver
 from mocagen.pipeline.worker import worker_template
-from mocagen.retarget.cache import cache_path, clip_key, read_or_retarget, used_map
+from mocagen.retarget.cache import cache_path, clip_key, load_clip, read_or_retarget, used_map
 
 CLIP_CACHE_DIR = Path("inputs") / "clips"  # the output's retargeted-clip cache (mocagen.retarget.cache)
 
@@ -31,6 +33,7 @@ class ProbeTask:
     template_hash: str
     joint_map: str
     driver: DriverLink | None = None
+    write_cache: bool = True  # False (--dry-run): a cached clip is read, a missing one retargeted in memory
 
 
 def probe_motion(task: ProbeTask) -> dict[str, Any]:
@@ -51,7 +54,11 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
         template = worker_template(task.template_path, task.template_hash)
         key = clip_key(digest, task.template_hash, task.joint_map)
         target = cache_path(key, Path(task.out_dir) / CLIP_CACHE_DIR)
-        clip = read_or_retarget(task.path, template, key, target, task.joint_map)
+        cached = None if task.write_cache else _cached_clip(target)
+        if cached is None:
+            clip = read_or_retarget(task.path, template, key, target if task.write_cache else None, task.joint_map)
+        else:
+            clip = cached
     except MocagenError as exc:
         return {"ok": False, "reason": str(exc)}
     except OSError as exc:
@@ -65,6 +72,14 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
         release_driver(task.driver)
     return {"ok": True, "sha256": digest, "clip_frames": clip.num_frames, "source_fps": clip.source_fps,
             "joint_map": used_map(clip), "cache": str(target), "motion_deg": motion_range_deg(clip.theta)}
+
+
+def _cached_clip(path: Path) -> RetargetedClip | None:
+    """The clip cached at ``path``, None when it is missing or unreadable (left as it is)."""
+    try:
+        return load_clip(path) if path.is_file() else None
+    except InputFileError:
+        return None
 
 
 def motion_range_deg(theta: np.ndarray) -> float:

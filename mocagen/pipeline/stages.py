@@ -12,15 +12,20 @@ lock throughout (``lock.BuildLock``; a directory with other files is refused unl
 4. run the shard jobs (``shard_job``; serial, joblib processes or Dask, ``executors``),
    reusing published shards;
 5. ``manifest.json`` (deterministic) and ``build_log.json`` (timings, memory), ``manifest``.
+
+``build(recipe, dry_run=True)`` stops after step 3 and writes nothing: no lock is taken
+(a build holding it is still refused), the output's caches are read but not written, and
+built-in clips missing there are synthesized into a temporary folder that is removed.
 """
 
 from __future__ import annotations
 
 import fnmatch
+import tempfile
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -108,10 +113,12 @@ def _template_path(recipe: Recipe) -> str:
     return str(path.resolve())
 
 
-def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageClock | None = None) -> BuildPlan:
+def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageClock | None = None,
+                 dry_run: bool = False) -> BuildPlan:
     """Stages 1-3 without writing the plan: resolve inputs, probe motions, plan. Under
     ``strict`` the first bad input raises InputFileError. ``driver``: the build's lock
-    (probing workers exit when its driver dies); ``clock`` records each stage's time."""
+    (probing workers exit when its driver dies); ``clock`` records each stage's time;
+    ``dry_run``: nothing is written into the output directory (module docstring)."""
     from mocagen.body.template import load_template
 
     clock = clock or StageClock()
@@ -120,24 +127,33 @@ def prepare_plan(recipe: Recipe, driver: DriverLink | None = None, clock: StageC
         tpath = _template_path(recipe)
         template = load_template(tpath)
         worker_template(tpath, template.content_hash)
-    with clock.stage("motions"):
-        motions = resolve_motions(recipe, out)
-    with clock.stage("identities"):
-        identities = resolve_identities(recipe, template, out)
-    tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map,
-                       driver) for m in motions]
-    workers = effective_workers(recipe.parallel.workers)
-    parallel = len(tasks) > 8 and workers > 1
-    with clock.stage("probe"):
-        probes = list(run_local(probe_motion, tasks, workers, ordered=True) if parallel else run_serial(probe_motion, tasks))
+    with ExitStack() as scratch:
+        with clock.stage("motions"):
+            motions = resolve_motions(recipe, _motion_base(out, dry_run, scratch))
+        with clock.stage("identities"):
+            identities = resolve_identities(recipe, template, out, write_cache=not dry_run)
+        tasks = [ProbeTask(m.path, m.expected_sha256, str(out), tpath, template.content_hash, recipe.sources.joint_map,
+                           driver, write_cache=not dry_run) for m in motions]
+        workers = effective_workers(recipe.parallel.workers)
+        parallel = len(tasks) > 8 and workers > 1
+        with clock.stage("probe"):
+            probes = list(run_local(probe_motion, tasks, workers, ordered=True) if parallel else run_serial(probe_motion, tasks))
     with clock.stage("plan"):
         plan = make_plan(recipe, out, tpath, template.content_hash, motions, identities, probes)
     if recipe.strict and plan.skipped:
         first = plan.skipped[0]
         raise InputFileError(first["input"], None, None, f"{first['reason']} (strict build)")
     with clock.stage("tolerances"):
-        plan.tolerances = plan_tolerances(plan, workers)
+        plan.tolerances = plan_tolerances(plan, workers, write_cache=not dry_run)
     return plan
+
+
+def _motion_base(out: Path, dry_run: bool, scratch: ExitStack) -> Path:
+    """Where the built-in clips live (``BASE/inputs/motions``): the output directory, or for a
+    dry run whose output holds none yet, a temporary folder removed when ``scratch`` closes."""
+    if not dry_run or any((out / "inputs" / "motions").glob("*.bvh")):
+        return out
+    return Path(scratch.enter_context(tempfile.TemporaryDirectory(prefix="mocagen-dry-run-")))
 
 
 def shard_tasks(plan: BuildPlan, driver: DriverLink | None = None) -> list[ShardTask]:
@@ -202,14 +218,16 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
                   scheduler=scheduler or recipe.parallel.scheduler)
     recipe = replace(recipe, parallel=par, strict=recipe.strict if strict is None else strict)
     out = Path(recipe.output.dir).resolve()
-    check_output_dir(recipe, out, force)
-    if par.scheduler and not dry_run:
+    check_output_dir(recipe, out, force, write_test=not dry_run)
+    if dry_run:
+        return _plan_only(recipe, out)
+    if par.scheduler:
         where = f"{recipe.source_path}: parallel.scheduler" + (" (--scheduler)" if scheduler else "")
         check_scheduler(par.scheduler, where=where)  # before planning: an unreachable scheduler fails in seconds
     lock = BuildLock(out)
     try:
         link = lock.acquire()
-        return _build_locked(recipe, out, link, dry_run, progress, only)
+        return _build_locked(recipe, out, link, progress, only)
     except OSError as exc:
         full = disk_full_error(exc, out)
         if full is None:
@@ -217,6 +235,22 @@ def build(recipe: Recipe, *, dry_run: bool = False, scheduler: str | None = None
         raise full from exc
     finally:
         lock.release()
+
+
+def _plan_only(recipe: Recipe, out: Path) -> BuildResult:
+    """``--dry-run``: the plan of ``recipe``, with ``out`` only read (module docstring)."""
+    BuildLock(out).check_free()
+    t0 = time.monotonic()
+    clock = StageClock()
+    try:
+        plan = prepare_plan(recipe, None, clock, dry_run=True)
+    except OSError as exc:
+        full = disk_full_error(exc, out)
+        if full is None:
+            raise
+        raise full from exc
+    stages = clock.seconds | {"driver_max_rss_mb": driver_max_rss_mb()}
+    return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0, stages)
 
 
 def _selected(recipe: Recipe, tasks: list[ShardTask], only: tuple[str, ...]) -> list[ShardTask]:
@@ -231,15 +265,12 @@ def _selected(recipe: Recipe, tasks: list[ShardTask], only: tuple[str, ...]) -> 
     return chosen
 
 
-def _build_locked(recipe: Recipe, out: Path, link: DriverLink, dry_run: bool, progress: bool,
+def _build_locked(recipe: Recipe, out: Path, link: DriverLink, progress: bool,
                   only: tuple[str, ...] = ()) -> BuildResult:
     par = recipe.parallel
     t0 = time.monotonic()
     clock = StageClock()
     plan = prepare_plan(recipe, link, clock)
-    if dry_run:
-        stages = clock.seconds | {"driver_max_rss_mb": driver_max_rss_mb()}
-        return BuildResult(out, plan, None, list(plan.skipped), time.monotonic() - t0, 0, stages)
     _check_existing(out, plan)
     tasks = _selected(recipe, shard_tasks(plan, link), only)  # a bad --shards before anything is written
     with clock.stage("write_plan"):

@@ -18,9 +18,10 @@ if TYPE_CHECKING:
     from mocagen.pipeline.plan import BuildPlan
 
 
-def plan_tolerances(plan: BuildPlan, workers: int) -> np.ndarray:
+def plan_tolerances(plan: BuildPlan, workers: int, write_cache: bool = True) -> np.ndarray:
     """(N, 58) joint depth tolerances of the identities the plan renders (0 for the others),
-    cached in ``OUT/inputs`` (a resumed MOCA-size build skips ~1 CPU-minute)."""
+    cached in ``OUT/inputs`` (a resumed MOCA-size build skips ~1 CPU-minute); the cache is
+    read, not written, with ``write_cache=False`` (``--dry-run``)."""
     used = sorted({c.identity_index for s in plan.shards for c in s.clips})
     key = hashlib.sha256(plan.template_hash.encode() + np.asarray(used, np.int64).tobytes()
                          + np.ascontiguousarray(plan.betas, np.float32).tobytes()).hexdigest()[:16]  # fmt: skip
@@ -37,6 +38,8 @@ def plan_tolerances(plan: BuildPlan, workers: int) -> np.ndarray:
     out = np.zeros((len(plan.identity_ids), 58))
     for chunk, tol in zip(chunks, runner, strict=True):
         out[chunk] = tol
+    if not write_cache:
+        return out
     try:
         buf = io.BytesIO()
         np.save(buf, out, allow_pickle=False)

@@ -3,6 +3,8 @@ and, on a sample of frames, its own pixels.
 
 Checks (each yields Findings; any failed one makes validate exit non-zero):
 
+0. manifest: the keys of ``manifest.json`` that inspect and the reader use, each of its
+   type, and the per-split counts agreeing with the shard list.
 1. files: every shard the manifest lists exists with its sha256 and size; no
    ``*.incomplete`` left; no unlisted shard.
 2. schema: what the reader checks when it opens a shard (``mocagen.shards.header``: metadata
@@ -17,6 +19,9 @@ Checks (each yields Findings; any failed one makes validate exit non-zero):
    ranges, and the render checks of ``mocagen.render.groundtruth`` (joints on their
    parts; face_id + barycentrics reproject to their pixel; visibility vs depth).
    Pixel checks are skipped for ``render.engine: stub`` builds (not IUV renderings).
+
+A ``template_path`` that is missing, unreadable or another template than the dataset's is
+one InputFileError naming it, before any check runs.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from mocagen.errors import MocagenError, ShardError
+from mocagen.errors import InputFileError, MocagenError, ShardError, TemplateError
 from mocagen.files import sha256_file
 from mocagen.qa.findings import Finding
 from mocagen.qa.gtchecks import check_ground_truth
@@ -48,6 +53,33 @@ def _joined(bad: list[str], out: Path) -> str:
     hint = repair_hint(out)
     shown = [b.replace(f"; {hint}", "") for b in bad[:5]]
     return "; ".join(shown) + (f" (and {len(bad) - 5} more)" if len(bad) > 5 else "") + f"; {hint}"
+
+
+# The manifest keys inspect reads (mocagen.report.summary), with their types.
+MANIFEST_KINDS: dict[str, type] = {
+    "schema_version": int, "mocagen_version": str, "recipe_hash": str, "template_hash": str, "resolution": list,
+    "channels": list, "compression": dict, "frames": int, "bytes": int, "splits": dict, "skipped": list}
+_SPLIT_COUNTS = ("frames", "clips", "shards", "bytes")
+
+
+def check_manifest(out: Path, manifest: dict[str, Any]) -> list[Finding]:
+    """Each key of MANIFEST_KINDS of its type; each split's shard and frame counts those of
+    the shards the manifest lists for it."""
+    path = out / "manifest.json"
+    bad = [f"{path}: {key}: expected {kind.__name__}, found {manifest.get(key)!r}"[:240]
+           for key, kind in MANIFEST_KINDS.items() if not isinstance(manifest.get(key), kind)]
+    splits = manifest.get("splits")
+    for name, v in (splits.items() if isinstance(splits, dict) else ()):
+        if not isinstance(v, dict) or not all(isinstance(v.get(k), int) for k in _SPLIT_COUNTS):
+            bad.append(f"{path}: splits.{name}: expected {', '.join(_SPLIT_COUNTS)} counts, found {str(v)[:80]!r}")
+            continue
+        mine = [s for s in manifest["shards"] if s.get("split") == name]
+        frames = sum(s.get("num_frames", 0) for s in mine if isinstance(s.get("num_frames"), int))
+        if (v["shards"], v["frames"]) != (len(mine), frames):
+            bad.append(f"{path}: splits.{name}: expected {len(mine)} shards and {frames} frames (the shards listed), "
+                       f"found {v['shards']} shards and {v['frames']} frames")
+    detail = _joined(bad, out) if bad else f"{len(MANIFEST_KINDS)} keys of their types, split counts agree with the shards"
+    return [Finding("manifest", not bad, detail)]
 
 
 def check_files(out: Path, manifest: dict[str, Any]) -> list[Finding]:
@@ -129,14 +161,15 @@ def check_groups(out: Path, dataset: Any) -> list[Finding]:
     sequences the shards' frames hold; nothing to check for a plan without the column."""
     import csv
 
+    path = out / PLAN_DIR / "sequences.csv"
     try:
-        with open(out / PLAN_DIR / "sequences.csv", newline="", encoding="utf-8") as fh:
-            rows = list(csv.DictReader(fh))
+        group = read_sequence_groups(path)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        return [Finding("split.groups", False, f"{out / PLAN_DIR / 'sequences.csv'}: unreadable ({exc})")]
-    if not rows or "group" not in rows[0]:
+        return [Finding("split.groups", False, f"{path}: unreadable ({exc})")]
+    except ShardError as exc:
+        return [Finding("split.groups", False, f"{exc}; {repair_hint(out)}")]
+    if group is None:
         return []
-    group = {int(r["index"]): r["group"] for r in rows}
     seen: dict[str, set[str]] = {}
     for split in dataset.splits:
         seen[split] = {group.get(c.sequence_index, f"<sequence {c.sequence_index} not in the plan>")
@@ -150,6 +183,36 @@ def check_groups(out: Path, dataset: Any) -> list[Finding]:
                 bad.append(f"{a}/{b} share {len(shared)} groups ({', '.join(shared[:3])}{' ...' if len(shared) > 3 else ''})")
     counts = ", ".join(f"{s}: {len(seen[s])}" for s in names)
     return [Finding("split.groups", not bad, "; ".join(bad) or f"no group on both sides (groups {counts})")]
+
+
+def read_sequence_groups(path: Path) -> dict[int, str] | None:
+    """Sequence index -> split group of a plan's ``sequences.csv``; None when it has no
+    ``group`` column. A row that does not parse is a ShardError naming its line and column."""
+    import csv
+
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        columns = reader.fieldnames
+        if not columns:
+            raise ShardError(f"{path}:1: expected a header row (index,id,split,...), found an empty file")
+        if "group" not in columns:
+            return None
+        if "index" not in columns:
+            raise ShardError(f"{path}:1: expected an 'index' column, found the columns {list(columns)}")
+        groups: dict[int, str] = {}
+        for row in reader:
+            text = row.get("index")
+            try:
+                index = int(str(text))
+            except ValueError:
+                raise ShardError(f"{path}:{reader.line_num}: column 'index': expected a sequence index (int), "
+                                 f"found {text!r}") from None
+            if row.get("group") is None:
+                fields = sum(v is not None for k, v in row.items() if k is not None)
+                raise ShardError(f"{path}:{reader.line_num}: column 'group': expected a row of {len(columns)} "
+                                 f"fields, found {fields}")
+            groups[index] = str(row["group"])
+    return groups
 
 
 def load_recipe_of(out: Path) -> dict[str, Any]:
@@ -176,19 +239,40 @@ def find_template(out: Path, manifest: dict[str, Any], path: str | None = None) 
     return None
 
 
+def given_template(path: str, manifest: dict[str, Any]) -> Any:
+    """The template file named by ``--template``: InputFileError naming it when it is missing,
+    unreadable, or not the template the dataset was built with (manifest template_hash)."""
+    from mocagen.body.template import load_template
+
+    what = "a body template file (--template)"
+    if not Path(path).is_file():
+        raise InputFileError(path, None, what, "a directory" if Path(path).is_dir() else "no such file")
+    try:
+        template = load_template(path)
+    except TemplateError as exc:
+        raise InputFileError(path, None, what, str(exc).removeprefix(f"{path}: ")) from None
+    want = manifest.get("template_hash")
+    if isinstance(want, str) and template.content_hash != want:
+        raise InputFileError(path, "template_hash", f"{want[:12]}... (the template of this dataset, manifest.json)",
+                             f"{template.content_hash[:12]}...", "pass the template it was built with, or leave "
+                             "--template out")  # fmt: skip
+    return template
+
+
 def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str | None = None) -> list[Finding]:
     """Run every check; see the module docstring."""
     from mocagen.shards.reader import open_dataset
 
     out = Path(out_dir)
     manifest = read_manifest(out)
-    findings = check_files(out, manifest) + check_schema(out, manifest)
+    given = given_template(template_path, manifest) if template_path is not None else None
+    findings = check_manifest(out, manifest) + check_files(out, manifest) + check_schema(out, manifest)
     if not all(f.ok for f in findings):
         return findings
     ds = open_dataset(out)
     try:
         findings += check_split(ds) + check_groups(out, ds)
-        template = find_template(out, manifest, template_path)
+        template = given if given is not None else find_template(out, manifest)
         engine = (load_recipe_of(out).get("render") or {}).get("engine", "gl")
         findings += check_ground_truth(ds, template, sample, pixels=engine != "stub")
     finally:

@@ -34,6 +34,7 @@ from mocagen.recipe.schema import (
     IdentitySource,
     Recipe,
 )
+from mocagen.recipe.yaml_text import DuplicateKeyError, load_yaml, yaml_problem
 
 _MAX_RECIPE_BYTES = 1 << 20
 # A recipe's YAML once aliases are expanded (what the loader deep-copies): at most this many
@@ -92,13 +93,17 @@ def read_yaml_mapping(path: str | os.PathLike[str], what: str = "recipe") -> dic
 
 
 def _parse_yaml(text: str, where: str) -> Any:
-    """yaml.safe_load, then the expansion bound; errors are one line starting ``where``."""
+    """yaml.safe_load (a key given twice refused), then the expansion bound; errors are one
+    line starting ``where:LINE:COLUMN``."""
     try:
-        raw = yaml.safe_load(text)
+        raw = load_yaml(text)
+    except DuplicateKeyError as exc:
+        at, _ = yaml_problem(exc)
+        raise RecipeError(f"{where}:{at}: expected each key once in a mapping, found {exc.key!r} again "
+                          f"(first at line {exc.first_line}); remove one of them") from None
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        raise RecipeError(f"{where}{line}: not valid YAML ({getattr(exc, 'problem', None) or exc})") from None
+        at, problem = yaml_problem(exc)
+        raise RecipeError(f"{where}{':' + at if at else ''}: not valid YAML ({problem})") from None
     except RecursionError:
         raise RecipeError(f"{where}: expected at most {MAX_NESTING} levels of nesting, found more") from None
     except ValueError as exc:  # e.g. an int of more than 4,300 digits
@@ -158,10 +163,17 @@ def apply_override(raw: dict[str, Any], item: str, origin: str) -> None:
         raise RecipeError(f"{origin}: --set {item!r}: expected KEY=VALUE, e.g. render.resolution=[224,224]")
     key, _, text = item.partition("=")
     key = key.strip()
+    if not key or "" in key.split("."):
+        raise RecipeError(f"{origin}: --set {item!r}: expected KEY=VALUE with a dotted key such as "
+                          f"render.resolution, found key {key!r}")
     try:
-        value = yaml.safe_load(text)
+        value = load_yaml(text)
+    except DuplicateKeyError as exc:
+        raise RecipeError(f"{origin}: --set {key}: value {text!r} names key {exc.key!r} twice") from None
     except yaml.YAMLError as exc:
-        raise RecipeError(f"{origin}: --set {key}: value {text!r} is not valid YAML ({exc})") from None
+        at, problem = yaml_problem(exc)
+        raise RecipeError(f"{origin}: --set {key}: value {text!r}{' at ' + at if at else ''} is not valid YAML "
+                          f"({problem})") from None
     except RecursionError:
         raise RecipeError(f"{origin}: --set {key}: expected at most {MAX_NESTING} levels of nesting") from None
     _check_expanded(value, f"{origin}: --set {key}")

@@ -90,7 +90,7 @@ def test_range_accepts_scalar_and_rejects_reversed() -> None:
 
 def test_yaml_syntax_error_names_line(tmp_path: Path) -> None:
     p = _write(tmp_path, "sources:\n  motions: [a\nseed: 1\n")
-    with pytest.raises(RecipeError, match=r"r\.yaml:\d+: not valid YAML"):
+    with pytest.raises(RecipeError, match=r"r\.yaml:3:5: not valid YAML \(expected .,. or .\]., but got .:.\)$"):
         load_recipe(p)
 
 
