@@ -34,7 +34,7 @@ from typing import Any
 import click
 import numpy as np
 
-from mocagen.cli.types import FiniteRange
+from mocagen.report.options import FiniteRange
 
 FIT_KEYS = ("fg_iou", "part_iou", "match_share", "fit")
 TARGETS = {"part_iou_real_over_built": 0.6, "part_iou_model_over_mean_pose": 2.0}

@@ -11,9 +11,9 @@ from typing import Any
 
 import click
 
-from mocagen.cli.types import FiniteRange
 from mocagen.errors import ShardError
 from mocagen.pipeline import TIMELINE_NAME
+from mocagen.report.options import FiniteRange
 
 
 def read_timeline(path: Path) -> list[tuple[float, int, int]]:

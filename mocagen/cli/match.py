@@ -6,8 +6,8 @@ from pathlib import Path
 
 import click
 
-from mocagen.cli.types import FiniteRange
 from mocagen.report.jsonout import JsonOutput
+from mocagen.report.options import FiniteRange
 
 
 @click.command("match")

@@ -10,10 +10,11 @@ import click
 
 from mocagen.errors import MocagenError
 from mocagen.report.jsonout import JsonOutput
+from mocagen.report.options import FiniteRange
 
 _map_option = click.option("--map", "joint_map", default=None, metavar="NAME|FILE.yaml",
                            help="Joint map: a built-in name or a YAML file (default: detect).")  # fmt: skip
-_unit_option = click.option("--unit-scale", type=float, default=None, metavar="M",
+_unit_option = click.option("--unit-scale", type=FiniteRange(min=0.0, min_open=True), default=None, metavar="M",
                             help="Metres per file unit (default: inferred).")  # fmt: skip
 _template_option = click.option("--template", "template_path", type=click.Path(dir_okay=False), default=None,
                                 help="Body template .npz (default: the cached one).")  # fmt: skip
@@ -91,23 +92,44 @@ def inspect_cmd(files: tuple[str, ...], joint_map: str | None, unit_scale: float
 def convert(files: tuple[str, ...], out_dir: str, joint_map: str | None, unit_scale: float | None,
             template_path: str | None) -> None:  # fmt: skip
     """Retarget FILES onto the template and write OUT/<name>.npz (docs/retarget.md, 'Retargeted clip')."""
-    from mocagen.retarget.cache import retarget_file, save_clip
+    from mocagen.retarget.cache import save_clip
 
     template = _template(template_path)
     failures: list[tuple[str, str]] = []
     for path in files:
         try:
-            clip = retarget_file(path, template, joint_map, unit_scale)
+            clip = _finite_clip(path, template, joint_map, unit_scale)
             dest = save_clip(clip, Path(out_dir) / (Path(path).stem + ".npz"))
             click.echo(f"{path} -> {dest} ({clip.num_frames} frames, map {clip.joint_map}, "
                        f"{int(clip.coverage.sum())}/58 joints)")  # fmt: skip
         except MocagenError as exc:
             failures.append((path, str(exc)))
+    if len(files) == 1 and failures:
+        click.echo(f"error: {failures[0][1]}", err=True)
+        sys.exit(2)
     if failures:
         click.echo(f"{len(failures)} of {len(files)} files failed:", err=True)
         for path, reason in failures:
-            click.echo(f"  {path}: {reason}", err=True)
+            click.echo(f"  {reason if reason.startswith(path) else f'{path}: {reason}'}", err=True)
         sys.exit(2)
+
+
+def _finite_clip(path: str, template: Any, joint_map: str | None = None, unit_scale: float | None = None) -> Any:
+    """The retargeted clip of ``path`` (through the clip cache), InputFileError naming the file and
+    the first frame when it holds NaN or infinite values (never written, never counted)."""
+    import numpy as np
+
+    from mocagen.errors import InputFileError
+    from mocagen.retarget.cache import retarget_file
+
+    with np.errstate(all="ignore"):  # a non-finite result is refused below in one line
+        clip = retarget_file(path, template, joint_map, unit_scale)
+    ok = np.isfinite(clip.theta).all(axis=(1, 2)) & np.isfinite(clip.root_translation).all(axis=1)
+    if not ok.all():
+        frame = int(np.argmin(ok))
+        raise InputFileError(path, f"frame {frame}", "a finite retargeted motion (theta, root_translation)",
+                             f"NaN or infinite values in {int((~ok).sum())} of {len(ok)} frames at {clip.fps:g} fps")  # fmt: skip
+    return clip
 
 
 @motions.command("check")
@@ -154,11 +176,11 @@ def check(files: tuple[str, ...], joint_map: str | None, unit_scale: float | Non
 
 @motions.command("synth")
 @click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output directory.")
-@click.option("--n", "count", type=int, default=None, metavar="N",
+@click.option("--n", "count", type=click.IntRange(min=1), default=None, metavar="N",
               help="Generate N clips of a motion set (synth-SEED-00000.bvh ...) instead of the 8 built-in clips.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Motion set seed (with --n).")
-@click.option("--start", type=int, default=0, show_default=True, help="First clip index (with --n).")
-@click.option("--workers", type=int, default=1, show_default=True, help="Processes (with --n; same bytes).")
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Motion set seed (with --n).")
+@click.option("--start", type=click.IntRange(min=0), default=0, show_default=True, help="First clip index (with --n).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True, help="Processes (with --n; same bytes).")
 def synth(out_dir: str, count: int | None, seed: int, start: int, workers: int) -> None:  # fmt: skip
     """Write the built-in procedural clips (walk, run, jump, ...) as BVH into OUT, or with
     --n N the clips START .. START+N-1 of generated motion set SEED (docs/motion.md, 'Generated motion sets')."""
@@ -170,10 +192,6 @@ def synth(out_dir: str, count: int | None, seed: int, start: int, workers: int) 
         for path in write_synth_clips(out_dir):
             click.echo(str(path))
         return
-    if count < 1 or start < 0 or workers < 1:
-        click.echo(f"error: motions synth: expected --n >= 1, --start >= 0, --workers >= 1, found "
-                   f"--n {count} --start {start} --workers {workers}", err=True)  # fmt: skip
-        sys.exit(2)
     from mocagen.motion.synth import write_generated
 
     t0 = time.perf_counter()
@@ -206,7 +224,7 @@ def _source_files(spec: str) -> tuple[str, list[str]]:
 @motions.command("stats")
 @click.argument("sources", nargs=-1, required=True, metavar="[LABEL=]SRC...")
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False), help="The sheet (.png).")
-@click.option("--max-clips", type=int, default=200, show_default=True, help="Clips per source, evenly spaced.")
+@click.option("--max-clips", type=click.IntRange(min=1), default=200, show_default=True, help="Clips per source, evenly spaced.")
 @_template_option
 @click.option("--json", "as_json", is_flag=True, help="One JSON document: the per-source numbers.")
 def stats(sources: tuple[str, ...], out_path: str, max_clips: int, template_path: str | None, as_json: bool) -> None:
@@ -218,7 +236,6 @@ def stats(sources: tuple[str, ...], out_path: str, max_clips: int, template_path
 
     import numpy as np
 
-    from mocagen.retarget.cache import retarget_file
     from mocagen.retarget.stats import draw_sheet, source_stats
 
     if max_clips < 1:
@@ -237,10 +254,12 @@ def stats(sources: tuple[str, ...], out_path: str, max_clips: int, template_path
         for i, path in enumerate(picked):
             click.echo(f"\r{label}: {i + 1}/{len(picked)} clips", err=True, nl=False)
             try:
-                clips.append(retarget_file(path, template))
+                clips.append(_finite_clip(path, template))
             except MocagenError as exc:
                 failures.append((path, str(exc)))
         click.echo("", err=True)
+        for _, reason in failures:
+            click.echo(f"skipped: {reason}", err=True)
         results.append(source_stats(label, clips, rest, failures))
     if not any(len(s.clip_seconds) for s in results):
         click.echo("error: motions stats: no clip of any source could be read", err=True)

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
 from mocagen.report.jsonout import JsonOutput
+from mocagen.report.options import FiniteRange
 
 
 @click.command("predict")
 @click.argument("ckpt", type=click.Path(exists=True, dir_okay=False))
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Write NAME-K.json/.obj, NAME-overlay.png here.")
-@click.option("--min-score", type=click.FloatRange(0.0, 1.0), default=0.8, show_default=True,
+@click.option("--min-score", type=FiniteRange(0.0, 1.0), default=0.8, show_default=True,
               help="Skip detections scoring lower (COCO results JSON; DensePose's apply_net shows from 0.8).")
 @click.option("--min-pixels", type=click.IntRange(min=1), default=200, show_default=True,
               help="Skip people with fewer foreground pixels.")
@@ -27,7 +29,7 @@ from mocagen.report.jsonout import JsonOutput
               help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")
 @click.option("--crop-size", type=click.IntRange(16, 1024), default=None,
               help="Crop side in pixels (default: the checkpoint's input_res).")
-@click.option("--person-px", type=click.FloatRange(1.0, 1024.0), default=None,
+@click.option("--person-px", type=FiniteRange(1.0, 1024.0), default=None,
               help="The person's box side in the crop (default: 165/224 of the crop, the builder's default).")
 @click.option("--image", "photo", type=click.Path(exists=True, dir_okay=False), default=None,
               help="The photograph under the overlay (one INPUT; default: the IUV's parts).")
@@ -60,7 +62,9 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
     pr = load_predictor(ckpt, template_path, crop_size, person_px, flip_test=flip_test)
     base = read_image(photo, 1, "a photograph (PNG, JPEG)") if photo else None
     size = (base.shape[1], base.shape[0]) if base is not None else None  # a results JSON takes the photograph's size
-    people_per_input = [(name, select_people(read_people(name, merge, size), *select)) for name in inputs]  # read all before writing
+    read = [(name, read_people(name, merge, size)) for name in inputs]  # read all before writing
+    _check_names(read, out_dir)
+    people_per_input = [(name, select_people(people, *select)) for name, people in read]
     if base is not None and people_per_input[0][1] and base.shape[:2] != people_per_input[0][1][0].iuv.shape[:2]:
         shape = people_per_input[0][1][0].iuv.shape
         raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "
@@ -83,3 +87,16 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
                 who = f"{rec['image']}-{rec['person']}"
                 click.echo(f"{who[-32:]:32s} {f['fg_iou']:7.3f} {f['part_iou']:8.3f} {f['match_share']:6.3f} {f['fit']:6.3f}")
         click.echo(f"{name}: {len(res.records)} people, {len(files)} files in {out_dir}", err=True)
+
+
+def _check_names(read: list[tuple[str, list[Any]]], out_dir: Path) -> None:
+    """InputFileError when two inputs give people of one NAME: their NAME-K files would overwrite each other."""
+    from mocagen.errors import InputFileError
+
+    owner: dict[str, str] = {}
+    for path, people in read:
+        for name in dict.fromkeys(q.name for q in people):
+            if owner.setdefault(name, path) != path:
+                raise InputFileError(path, None, f"an output NAME of its own in {out_dir}",
+                                     f"NAME '{name}' of {owner[name]} too",
+                                     "rename one of them; predict writes NAME-K.json, NAME-K.obj and NAME-overlay.png")  # fmt: skip

@@ -9,7 +9,8 @@ Policies (docs/motion.md, "BVH reader"):
 - Frame count: more data rows than ``Frames:`` declares -> all complete rows are
   used and a warning naming the file and both numbers is logged (and kept in
   ``meta["warnings"]``). Fewer rows than declared -> InputFileError (truncated).
-- Every data row must hold exactly one value per channel, all finite numbers.
+- Every data row must hold exactly one value per channel, all finite numbers within
+  ±MAX_VALUE (as every OFFSET value).
 """
 
 from __future__ import annotations
@@ -42,6 +43,9 @@ _MOTION_RE = re.compile(r"^[ \t]*MOTION[ \t]*\r?$", re.MULTILINE)
 _FRAMES_RE = re.compile(r"^\s*Frames\s*:\s*(\S*)\s*$", re.IGNORECASE)
 _FRAME_TIME_RE = re.compile(r"^\s*Frame\s+Time\s*:\s*(\S*)\s*$", re.IGNORECASE)
 _UNIT_SAMPLE_FRAMES = 64
+# Largest magnitude of an OFFSET or MOTION value (file units, degrees): 100 km in centimetres,
+# so that lengths in metres and their products stay far from float overflow downstream.
+MAX_VALUE = 1e7
 
 
 @dataclass
@@ -90,6 +94,8 @@ class _Tokens:
             raise InputFileError(self.path, line, what, _show(tok)) from None
         if not np.isfinite(value):
             raise InputFileError(self.path, line, f"{what} (finite)", _show(tok))
+        if abs(value) > MAX_VALUE:
+            raise InputFileError(self.path, line, f"{what} within ±{MAX_VALUE:g}", _show(tok))
         return value
 
 
@@ -205,7 +211,7 @@ def _parse_rows(path: str, lines: list[str], first_line: int, num_channels: int)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 data = np.loadtxt(io.StringIO(block), dtype=np.float64, ndmin=2, comments=None)
-            if data.shape[1] == num_channels and np.isfinite(data).all():
+            if data.shape[1] == num_channels and np.isfinite(data).all() and np.abs(data).max() <= MAX_VALUE:
                 return data
         except ValueError:
             pass
@@ -224,6 +230,11 @@ def _parse_rows(path: str, lines: list[str], first_line: int, num_channels: int)
     if bad.any():
         r, c = np.argwhere(bad)[0]
         raise InputFileError(path, rows[r][0], f"finite numbers (value {c + 1})", _show(rows[r][1][c]))
+    big = np.abs(data) > MAX_VALUE
+    if big.any():
+        r, c = np.argwhere(big)[0]
+        raise InputFileError(path, rows[r][0], f"numbers within ±{MAX_VALUE:g} (frame {r + 1}, value {c + 1})",
+                             _show(rows[r][1][c]))  # fmt: skip
     return data
 
 

@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 from mocagen.errors import RecipeError
 from mocagen.recipe.load import dataclass_from_mapping, read_yaml_mapping
+from mocagen.recipe.schema import Bound
 from mocagen.train.data import AugmentConfig
 from mocagen.train.losses import LossWeights
 
@@ -124,10 +125,64 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
 
-def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str, Any] | None = None) -> TrainConfig:
-    """Read a YAML training config (None: all defaults) and apply ``section.key`` overrides."""
+SEED_MAX = 2**63 - 1
+
+# Every int / number key of the config and its bound (ints: lo..hi; numbers: finite and within);
+# tests/train/test_config.py checks that every such key is here. augment.densepose, .recrop and
+# .densepose_params have their own checks (AugmentConfig.check).
+TRAIN_LIMITS: dict[str, Bound] = {
+    "data.batch_size": Bound(1, 65536),
+    "data.workers": Bound(0, 1024),
+    "data.input_res": Bound(16, 4096),
+    "data.render_res": Bound(4, 4096),
+    "data.correspondences": Bound(0, 65536),
+    "augment.flip_prob": Bound(0.0, 1.0),
+    "augment.scale": Bound(0.0, 1.0, open_hi=True),
+    "augment.translate": Bound(0.0, 2.0),
+    "augment.occlusion_prob": Bound(0.0, 1.0),
+    "augment.occlusion_max": Bound(0.0, 1.0),
+    "model.iterations": Bound(1, 100),
+    "model.hidden": Bound(1, 65536),
+    "model.dropout": Bound(0.0, 1.0, open_hi=True),
+    "render.samples": Bound(1, 1 << 24),
+    "render.ramp": Bound(0.0),
+    "render.sigma": Bound(0.0, open_lo=True),
+    "render.radius": Bound(0, 64),
+    "render.gamma": Bound(0.0, open_lo=True),
+    **{f"loss.{f.name}": Bound(0.0) for f in dataclasses.fields(LossWeights)},
+    "optim.lr_generator": Bound(0.0),
+    "optim.lr_discriminator": Bound(0.0),
+    "optim.warmup_steps": Bound(0),
+    "optim.weight_decay": Bound(0.0),
+    "optim.disc_every": Bound(1),
+    "optim.disc_r1": Bound(0.0),
+    "optim.epochs": Bound(0),
+    "optim.steps": Bound(0),
+    "optim.seed": Bound(0, SEED_MAX),
+    "output.checkpoint_every": Bound(1),
+    "output.log_every": Bound(1),
+    "output.keep": Bound(0),
+}
+
+
+def _check_limits(cfg: TrainConfig, source: str) -> None:
+    """RecipeError naming ``source`` and the key of the first value outside TRAIN_LIMITS."""
+    for key, bound in TRAIN_LIMITS.items():
+        section, name = key.split(".")
+        value = getattr(getattr(cfg, section), name)
+        if value is not None and not bound.holds(value):
+            integer = isinstance(value, int)
+            raise RecipeError(f"{source}: {key}: expected {'an int' if integer else 'a finite number'} "
+                              f"{bound.describe(integer)}, found {value!r}")  # fmt: skip
+
+
+def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str, Any] | None = None,
+                source: str | None = None) -> TrainConfig:  # fmt: skip
+    """Read a YAML training config (None: all defaults) and apply ``section.key`` overrides;
+    ``source``: the file errors name (default: ``path``), e.g. the checkpoint a config came from.
+    Every value is checked (types, TRAIN_LIMITS) before anything is written."""
     raw: dict[str, Any] = {}
-    source = str(path) if path is not None else "<defaults>"
+    source = source or (str(path) if path is not None else "<defaults>")
     if path is not None:
         raw = read_yaml_mapping(path, "config")  # bounded, UTF-8, one-line errors (as recipes)
     for dotted, value in (overrides or {}).items():
@@ -140,4 +195,5 @@ def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str,
     bad = cfg.augment.check()
     if bad is not None:
         raise RecipeError(f"{source}: {bad}")
+    _check_limits(cfg, source)
     return cfg

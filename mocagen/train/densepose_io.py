@@ -25,7 +25,9 @@ from __future__ import annotations
 import base64
 import binascii
 import json
+import math
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -53,7 +55,7 @@ class Person:
     """One person of one input image.
 
     Attributes:
-        name: the image's name (file stem, or JSON stem + image id); index: K in NAME-K.
+        name: the image's name (file stem, or JSON stem + image id, ``image_name``); index: K in NAME-K.
         iuv: (H, W, 3) uint8 (I, U * 255, V * 255) of the whole image, this person's pixels only.
         score: detector score (1.0 for PNG input); pixels: foreground pixel count.
         saliency: ``match``'s s = |m| / ||m_c - I_c|| (area over centroid distance to the image centre).
@@ -259,10 +261,19 @@ def _field(det: Any, key: str, path: Path, where: str) -> Any:
     return det[key]
 
 
+def _number(value: Any) -> bool:
+    """A JSON number that is finite (``json`` reads NaN and Infinity; a bool is not a number)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def decode_uv_data(det: Any, path: Path, where: str) -> np.ndarray:
-    """A detection's ``uv_data`` -> (h, w, 3) uint8 (I, U * 255, V * 255) (PNG RGB order reversed)."""
+    """A detection's ``uv_data`` -> (h, w, 3) uint8 (I, U * 255, V * 255) (PNG RGB order reversed),
+    checked against its ``uv_shape`` [3, h, w]."""
+    text = _field(det, "uv_data", path, where)
+    if not isinstance(text, str):
+        raise InputFileError(path, f"{where}.uv_data", "base64 text of a PNG", type(text).__name__)
     try:
-        raw = base64.b64decode(str(_field(det, "uv_data", path, where)), validate=True)
+        raw = base64.b64decode(text, validate=True)
     except (binascii.Error, ValueError):
         raise InputFileError(path, f"{where}.uv_data", "base64 text of a PNG", "text that is not base64") from None
     img = decode_image(raw, path, f"{where}.uv_data", cv2.IMREAD_UNCHANGED, "a base64 PNG")
@@ -270,19 +281,71 @@ def decode_uv_data(det: Any, path: Path, where: str) -> np.ndarray:
         raise InputFileError(path, f"{where}.uv_data", "an RGB PNG of (I, U, V)", f"an image of shape {img.shape}")
     iuv = np.ascontiguousarray(img[..., ::-1])
     shape = _field(det, "uv_shape", path, where)
-    if list(shape)[1:] != list(iuv.shape[:2]):
+    if not (isinstance(shape, list) and len(shape) == 3 and all(isinstance(v, int) and not isinstance(v, bool) for v in shape)
+            and shape[0] == 3):  # fmt: skip
+        raise InputFileError(path, f"{where}.uv_shape", "[3, h, w] ints", _shown(shape))
+    if shape[1:] != list(iuv.shape[:2]):
         raise InputFileError(path, f"{where}.uv_shape", f"[3, {iuv.shape[0]}, {iuv.shape[1]}] (the decoded uv_data)",
-                             list(shape))  # fmt: skip
+                             shape)  # fmt: skip
     return check_iuv(iuv, path, f"{where}.uv_data")
 
 
-def _bbox(det: Any, path: Path, where: str) -> tuple[int, int]:
+def _shown(value: Any) -> str:
+    text = json.dumps(value) if isinstance(value, (list, dict)) else repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _bbox(det: Any, path: Path, where: str) -> tuple[int, int, float, float]:
+    """(x, y) integer top-left and (w, h) of a detection's ``bbox`` [x, y, w, h]: finite, x, y >= 0, w, h > 0."""
     box = _field(det, "bbox", path, where)
-    if not (isinstance(box, list) and len(box) == 4 and all(isinstance(v, (int, float)) for v in box)):
-        raise InputFileError(path, f"{where}.bbox", "[x, y, w, h] numbers", box)
+    if not (isinstance(box, list) and len(box) == 4 and all(_number(v) for v in box)):
+        raise InputFileError(path, f"{where}.bbox", "[x, y, w, h] finite numbers", _shown(box))
     if box[0] < 0 or box[1] < 0:
         raise InputFileError(path, f"{where}.bbox", "x, y >= 0", box[:2])
-    return int(box[0]), int(box[1])
+    if box[2] <= 0 or box[3] <= 0:
+        raise InputFileError(path, f"{where}.bbox", "w, h > 0", box[2:])
+    return int(box[0]), int(box[1]), float(box[2]), float(box[3])
+
+
+def _score(det: Any, path: Path, where: str) -> float:
+    score = _field(det, "score", path, where)
+    if not (_number(score) and 0.0 <= score <= 1.0):
+        raise InputFileError(path, f"{where}.score", "a number in [0, 1]", _shown(score))
+    return float(score)
+
+
+_UNSAFE_NAME = re.compile(r"[^A-Za-z0-9_-]+")
+MAX_ID_CHARS = 64  # of an image id in an output file name
+
+
+def _image_id(det: Any, path: Path, where: str) -> str | int:
+    """A detection's ``image_id`` (0 when absent): a str or an int."""
+    image_id = det.get("image_id", 0)
+    if isinstance(image_id, bool) or not isinstance(image_id, (str, int)):
+        raise InputFileError(path, f"{where}.image_id", "a string or an int", _shown(image_id))
+    return image_id
+
+
+def image_name(stem: str, image_id: str | int) -> str:
+    """The NAME of an image of a results JSON ``stem`` with several images: ``stem-ID``, ID
+    with every run of characters other than letters, digits, ``_`` and ``-`` (path
+    separators, dots) as one ``_``, at most MAX_ID_CHARS of it."""
+    safe = _UNSAFE_NAME.sub("_", str(image_id))[:MAX_ID_CHARS]
+    return f"{stem}-{safe}"
+
+
+def _image_names(images: list[str | int], path: Path) -> dict[str | int, str]:
+    """Each image id's NAME (the file stem alone for one image, else ``image_name``),
+    InputFileError when two ids give one NAME."""
+    names: dict[str | int, str] = {}
+    owner: dict[str, str | int] = {}
+    for image_id in images:
+        name = path.stem if len(images) == 1 else image_name(path.stem, image_id)
+        if owner.setdefault(name, image_id) != image_id:
+            raise InputFileError(path, "image_id", f"image ids with distinct output names ({name}-K)",
+                                 f"{owner[name]!r} and {image_id!r}")  # fmt: skip
+        names[image_id] = name
+    return names
 
 
 def coco_duplicates(patches: list[tuple[int, int, np.ndarray]], scores: list[float]) -> list[list[int]]:
@@ -341,21 +404,23 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
         if held > MAX_PEOPLE_BYTES:
             raise InputFileError(p, where, f"detections of at most {MAX_PEOPLE_BYTES >> 30} GiB of decoded IUV in all",
                                  f"{held >> 20} MiB by this one")  # fmt: skip
-        x, y = _bbox(det, p, where)
-        score = _field(det, "score", p, where)
-        if not isinstance(score, (int, float)):
-            raise InputFileError(p, f"{where}.score", "a number", score)
+        x, y, w, h = _bbox(det, p, where)
+        if abs(iuv.shape[1] - w) > 1 or abs(iuv.shape[0] - h) > 1:  # a box of float size, rounded either way
+            raise InputFileError(p, f"{where}.uv_shape", f"[3, h, w] of the bbox's {h:g} x {w:g} px (within 1 px)",
+                                 [3, *iuv.shape[:2]])  # fmt: skip
+        score = _score(det, p, where)
         if image_size is not None and (x >= image_size[0] or y >= image_size[1]):
             raise InputFileError(p, f"{where}.bbox", f"a box starting inside the {image_size[0]} x {image_size[1]} px image",
                                  [x, y])  # fmt: skip
-        decoded.append((det.get("image_id", 0), x, y, iuv, float(score), k))
+        decoded.append((_image_id(det, p, where), x, y, iuv, score, k))
     images = list(dict.fromkeys(d[0] for d in decoded))
+    names = _image_names(images, p)
     people: list[Person] = []
     for image_id in images:
         mine = [d for d in decoded if d[0] == image_id]
         W = max(x + iuv.shape[1] for _, x, _, iuv, _, _ in mine) if image_size is None else image_size[0]
         H = max(y + iuv.shape[0] for _, _, y, iuv, _, _ in mine) if image_size is None else image_size[1]
-        name = p.stem if len(images) == 1 else f"{p.stem}-{image_id}"
+        name = names[image_id]
         groups = [[k] for k in range(len(mine))]
         if merge:
             groups = coco_duplicates([(x, y, iuv) for _, x, y, iuv, _, _ in mine], [d[4] for d in mine])

@@ -70,6 +70,7 @@ from mocagen.train.trainer import (
     build_parts,
     load_checkpoint,
     load_run_template,
+    load_weights,
     make_loader,
     pick_device,
 )
@@ -160,7 +161,7 @@ def config_from_json(text: str, overrides: dict[str, Any] | None = None, source:
     known = {f"{sec}.{k}" for sec, d in TrainConfig().to_dict().items() if isinstance(d, dict) for k in d}
     flat = {k: v for k, v in flat.items() if k in known or k == "device"}  # keys of an older/newer trainer
     flat.update(overrides or {})
-    return load_config(None, flat)
+    return load_config(None, flat, source)
 
 
 def _plan_hash(dataset: str | Path) -> str | None:
@@ -220,7 +221,7 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
     template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
     width = ds.split.image_size[1]
     p = build_parts(cfg, template, width)
-    p.model.load_state_dict(state["model"])
+    load_weights(p.model, state, "model", ckpt)
     p.model.eval()
     net = predictor(p.model, template, width, cfg.model.flip_test)
     out = _run(cfg, template, loader, p.body, p.device, lambda b: net(b["image"]))

@@ -38,7 +38,7 @@ from mocagen.train.match import Matcher
 from mocagen.train.model import NUM_BETAS, NUM_JOINTS, DenseRaC, Discriminators, Regressor
 from mocagen.train.render_torch import SoftRenderer
 from mocagen.train.rotations_torch import rot6d_to_matrix
-from mocagen.train.trainer import load_checkpoint
+from mocagen.train.trainer import load_checkpoint, load_weights
 
 torch: Any = require("torch", "train", "mocagen predict")
 
@@ -85,12 +85,12 @@ def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size
                          "pass --template with the one it was trained on")  # fmt: skip
     m = cfg.model
     model = DenseRaC(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats)
-    model.load_state_dict(state["model"])
+    load_weights(model, state, "model", ckpt)
     model.eval()
     disc = None
     if "disc" in state:
         disc = Discriminators()
-        disc.load_state_dict(state["disc"])
+        load_weights(disc, state, "disc", ckpt)
         disc.eval()
         for p in disc.parameters():
             p.requires_grad_(False)

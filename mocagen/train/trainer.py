@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.body.template import Template, load_template
-from mocagen.errors import RecipeError, ShardError, first_line, require
+from mocagen.errors import InputFileError, RecipeError, ShardError, first_line, require
 from mocagen.files import atomic_path, write_atomic
 from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
@@ -211,14 +211,73 @@ def save_step_checkpoint(run_dir: Path, p: Parts, cfg: TrainConfig, step: int, e
 
 
 def load_checkpoint(path: str | os.PathLike[str], device: Any = "cpu") -> dict[str, Any]:
-    """Tensors and plain values only (``weights_only``): no code runs from the file."""
+    """Tensors and plain values only (``weights_only``): no code runs from the file. The
+    structure is checked (``check_checkpoint``) before any caller reads it."""
     try:
-        return dict(torch.load(path, map_location=device, weights_only=True))
+        state = torch.load(path, map_location=device, weights_only=True)
     except Exception as exc:  # noqa: BLE001 - pickle/zip/runtime errors of a damaged or foreign file
-        raise ShardError(
-            f"{path}: expected a checkpoint written by 'mocagen train' (tensors only), found an unreadable "
-            f"file ({type(exc).__name__})"
-        ) from exc
+        raise InputFileError(path, None, "a checkpoint written by 'mocagen train' (tensors only)",
+                             f"an unreadable file ({type(exc).__name__})") from exc  # fmt: skip
+    return check_checkpoint(state, path)
+
+
+CHECKPOINT_KEYS = ("model", "config_json")  # what every reader of a checkpoint needs
+
+
+def check_checkpoint(state: Any, path: str | os.PathLike[str]) -> dict[str, Any]:
+    """``state`` as ``save_checkpoint`` writes it, else InputFileError naming ``path`` and the key:
+    a mapping with CHECKPOINT_KEYS, ``config_json`` a JSON object, ``model`` (and ``disc``)
+    state dicts of finite tensors, ``step`` and ``epoch`` ints when present."""
+    if not isinstance(state, dict):
+        raise InputFileError(path, None, "a checkpoint mapping written by 'mocagen train'", type(state).__name__)
+    missing = [k for k in CHECKPOINT_KEYS if k not in state]
+    if missing:
+        raise InputFileError(path, None, f"a checkpoint with keys {', '.join(CHECKPOINT_KEYS)}",
+                             f"no '{missing[0]}' (keys: {', '.join(sorted(map(str, state)))[:120]})")  # fmt: skip
+    text = state["config_json"]
+    if not isinstance(text, str):
+        raise InputFileError(path, "config_json", "the run's config as JSON text", type(text).__name__)
+    try:
+        config = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputFileError(path, "config_json", "the run's config as JSON", f"text that is not JSON ({exc})") from None
+    if not isinstance(config, dict):
+        raise InputFileError(path, "config_json", "the run's config as a JSON object", type(config).__name__)
+    for key in ("step", "epoch"):
+        if key in state and (isinstance(state[key], bool) or not isinstance(state[key], int)):
+            raise InputFileError(path, key, "an int", repr(state[key])[:40])
+    for key in ("model", "disc"):
+        if key in state:
+            _check_state_dict(state[key], path, key)
+    return dict(state)
+
+
+def _check_state_dict(sd: Any, path: str | os.PathLike[str], key: str) -> None:
+    if not isinstance(sd, dict) or not all(isinstance(v, torch.Tensor) for v in sd.values()):
+        found = type(sd).__name__ if not isinstance(sd, dict) else "a mapping holding other values than tensors"
+        raise InputFileError(path, key, "a state dict (parameter name -> tensor)", found)
+    for name, t in sd.items():
+        if t.is_floating_point() and not bool(torch.isfinite(t).all()):
+            bad = int((~torch.isfinite(t)).sum())
+            raise InputFileError(path, f"{key}.{name}", "finite weights", f"{bad} of {t.numel()} values NaN or infinite")
+
+
+def load_weights(module: Any, state: dict[str, Any], key: str, path: str | os.PathLike[str]) -> None:
+    """``module.load_state_dict(state[key])``, an InputFileError naming ``path`` and ``key`` when the
+    checkpoint's tensors do not fit the model its own config describes (names, shapes)."""
+    want, got = module.state_dict(), state[key]
+    missing, extra = [k for k in want if k not in got], [k for k in got if k not in want]
+    shaped = [k for k in want if k in got and tuple(got[k].shape) != tuple(want[k].shape)]
+    if missing or extra or shaped:
+        first = (f"'{shaped[0]}' of shape {list(got[shaped[0]].shape)} for {list(want[shaped[0]].shape)}" if shaped
+                 else f"'{(missing or extra)[0]}' {'missing' if missing else 'unexpected'}")  # fmt: skip
+        raise InputFileError(path, key, "the weights of the model its config_json describes",
+                             f"tensors: {len(shaped)} of another shape, {len(missing)} missing, {len(extra)} unexpected "
+                             f"(first: {first})")  # fmt: skip
+    try:
+        module.load_state_dict(got)
+    except (RuntimeError, ValueError) as exc:  # dtypes torch cannot copy
+        raise InputFileError(path, key, "the weights of the model its config_json describes", first_line(exc)[:200]) from None
 
 
 class _Logger:

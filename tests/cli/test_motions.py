@@ -79,3 +79,50 @@ def test_convert_writes_clips_and_lists_failures(setup, tmp_path: Path) -> None:
         assert float(npz["fps"]) == 30.0 and npz["coverage"].sum() >= 20 and str(npz["joint_map"]) == "mixamo"
     ok = _run("convert", walk, "--out", str(out), "--template", str(setup["template"]), "--map", "mixamo")
     assert ok.exit_code == 0, ok.output
+
+
+def _far_root(walk: Path, dest: Path) -> Path:
+    """walk.bvh with the root 1e308 cm away in its first frame (finite, but not in metres squared)."""
+    lines = walk.read_text().split("\n")
+    row = next(i for i, line in enumerate(lines) if line.strip().startswith("Frame Time")) + 1
+    lines[row] = " ".join(["1e308", *lines[row].split()[1:]])
+    dest.write_text("\n".join(lines))
+    return dest
+
+
+def test_convert_and_stats_refuse_a_root_beyond_float_range(setup, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    far = _far_root(setup["synth"] / "walk.bvh", tmp_path / "far.bvh")
+    out = tmp_path / "out"
+    result = _run("convert", str(far), "--out", str(out), "--template", str(setup["template"]))
+    assert result.exit_code == 2
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"error: {far}:") and "(frame 1, value 1), found '1e308'" in lines[0], lines
+    assert not out.exists()
+    (tmp_path / "src").mkdir()
+    _far_root(setup["synth"] / "walk.bvh", tmp_path / "src" / "far.bvh")
+    (tmp_path / "src" / "run.bvh").write_text((setup["synth"] / "run.bvh").read_text())
+    result = _run("stats", str(tmp_path / "src"), "--out", str(tmp_path / "s.png"), "--template", str(setup["template"]), "--json")
+    assert result.exit_code == 0, result.output
+    assert f"skipped: {tmp_path / 'src' / 'far.bvh'}:" in result.output
+    (summary,) = json.loads(result.output.strip().splitlines()[-1])["sources"]
+    assert summary["clips"] == 1 and summary["failed"] == 1 and "nan" not in result.output.lower()
+
+
+def test_convert_refuses_a_non_finite_retargeted_clip(setup, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """Whatever makes a retargeted clip non-finite, convert writes nothing and names the file and the frame."""
+    import mocagen.retarget.cache as cache
+
+    real = cache.retarget_file
+
+    def broken(*args, **kwargs):  # type: ignore[no-untyped-def]
+        clip = real(*args, **kwargs)
+        clip.root_translation[7] = np.inf
+        return clip
+
+    monkeypatch.setattr(cache, "retarget_file", broken)
+    walk, out = setup["synth"] / "walk.bvh", tmp_path / "out"
+    result = _run("convert", str(walk), "--out", str(out), "--template", str(setup["template"]))
+    assert result.exit_code == 2
+    assert result.output == (f"error: {walk}:frame 7: expected a finite retargeted motion (theta, root_translation), "
+                             "found NaN or infinite values in 1 of 121 frames at 30 fps\n")
+    assert not out.exists()

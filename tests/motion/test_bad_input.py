@@ -154,3 +154,13 @@ def test_resampling_is_bounded_for_every_reader(small_bvh):
     clip.fps = 1 / 300
     rot, root, _ = resample_source(clip)
     assert rot.shape[0] == root.shape[0] == 18001
+
+
+@pytest.mark.parametrize("big", ["1e308", "-2e7"])
+def test_value_beyond_float_safe_range_names_line_and_frame(small_bvh, big):
+    """A finite value so large that lengths in metres overflow later (1e308 cm) is refused by the reader."""
+    msg = _err(small_bvh.replace("1 92 2", f"1 {big} 2"))
+    assert msg == f"bad.bvh:35: expected numbers within ±1e+07 (frame 3, value 2), found '{big}'"
+    msg = _err(small_bvh.replace("OFFSET 5 -40 0", f"OFFSET 5 {big} 0"))
+    assert msg.startswith("bad.bvh:") and msg.endswith(f": expected an OFFSET value within ±1e+07, found '{big}'")
+    assert parse_bvh("ok.bvh", small_bvh.replace("1 92 2", "1 9999999 2").encode()).num_frames == 3

@@ -185,7 +185,8 @@ def test_cli_writes_a_set_and_rejects_bad_counts(tmp_path: Path) -> None:
     assert names == ["synth-4-00010.bvh", "synth-4-00011.bvh", "synth-4-00012.bvh"]
     assert (tmp_path / "s" / names[1]).read_bytes() == write_generated(tmp_path / "w", 1, seed=4, start=11)[0].read_bytes()
     bad = CliRunner().invoke(cli, ["motions", "synth", "--n", "0", "--out", str(tmp_path / "t")])
-    assert bad.exit_code == 2 and "expected --n >= 1" in bad.output
+    assert bad.exit_code == 2 and "'--n': 0 is not in the range x>=1" in bad.output
+    assert not (tmp_path / "t").exists()
 
 
 def test_knee_and_pelvis_show_the_activity(sample) -> None:  # type: ignore[no-untyped-def]

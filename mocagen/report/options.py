@@ -1,4 +1,4 @@
-"""Option types of the command line that click's own lack."""
+"""Option types of the command line (cli/ and bench/) that click's own lack."""
 
 from __future__ import annotations
 
