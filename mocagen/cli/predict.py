@@ -65,6 +65,10 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
     read = [(name, read_people(name, merge, size)) for name in inputs]  # read all before writing
     _check_names(read, out_dir)
     people_per_input = [(name, select_people(people, *select)) for name, people in read]
+    names = {q.name for q in people_per_input[0][1]}
+    if base is not None and len(names) > 1:
+        raise click.UsageError(f"--image {photo}: expected an INPUT of one image, found {len(names)} image ids in "
+                               f"{people_per_input[0][0]}")  # fmt: skip
     if base is not None and people_per_input[0][1] and base.shape[:2] != people_per_input[0][1][0].iuv.shape[:2]:
         shape = people_per_input[0][1][0].iuv.shape
         raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "

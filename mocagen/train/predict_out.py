@@ -5,6 +5,7 @@ shaded over it). Every file goes through ``mocagen.files`` (atomic)."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -83,7 +84,8 @@ def overlay(pr: Predictor, pred: Prediction, base: np.ndarray) -> np.ndarray:
 
 
 def write_prediction(pr: Predictor, pred: Prediction, out_dir: Path, base: np.ndarray | None, mesh_ext: str = "obj") -> list[Path]:
-    """NAME-K.json, NAME-K.obj per person and NAME-overlay.png per image; the paths written."""
+    """NAME-K.json, NAME-K.obj per person and NAME-overlay.png per image (NAME), each with
+    that image's people only; the paths written."""
     out_dir.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     faces = np.asarray(pr.template.faces, np.int64)
@@ -93,9 +95,14 @@ def write_prediction(pr: Predictor, pred: Prediction, out_dir: Path, base: np.nd
         write_atomic(files[-1], json.dumps(rec, indent=1))
         files.append(out_dir / f"{stem}.{mesh_ext}")
         write_mesh(files[-1], pred.vertices[b], faces)
-    if pred.records:
-        pic = iuv_picture(np.max(np.stack([q.iuv for q in pred.people]), axis=0)) if base is None else base
-        files.append(out_dir / f"{pred.records[0]['image']}-overlay.png")
-        _, buf = cv2.imencode(".png", overlay(pr, pred, pic))
+    images: dict[str, list[int]] = {}  # a results JSON may hold the people of several images
+    for b, rec in enumerate(pred.records):
+        images.setdefault(rec["image"], []).append(b)
+    for image, idx in images.items():
+        one = replace(pred, records=[pred.records[b] for b in idx], vertices=pred.vertices[idx], crops=pred.crops[idx],
+                      boxes=pred.boxes[idx], people=[pred.people[b] for b in idx])  # fmt: skip
+        pic = iuv_picture(np.max(np.stack([q.iuv for q in one.people]), axis=0)) if base is None else base
+        files.append(out_dir / f"{image}-overlay.png")
+        _, buf = cv2.imencode(".png", overlay(pr, one, pic))
         write_atomic(files[-1], buf.tobytes())
     return files

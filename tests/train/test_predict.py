@@ -560,6 +560,29 @@ def test_cli_skips_detections_below_the_score_densepose_shows(tmp_path, frames, 
             assert recs[0]["score"] == 0.95 and recs[0]["instances"] == [1, 0]
 
 
+def test_cli_results_of_several_images_give_an_overlay_each(tmp_path, frames, ckpt):
+    a, b = frames[0][1], frames[1][1]
+    dets = json.loads(_coco(tmp_path, a, [_fg_box(a)], image_id="a").read_text())
+    x, y, w, h = _fg_box(b)
+    dets += json.loads(_coco(tmp_path, b[: y + h + 7, : x + w + 5], [(x, y, w, h)], image_id="b").read_text())
+    path = tmp_path / "two.json"
+    path.write_text(json.dumps(dets))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(path), "--out", str(out), "--json",
+                           "--min-pixels", "50", "--refine", "0"], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert [json.loads(line)["image"] for line in proc.stdout.splitlines()] == ["two-a", "two-b"]
+    assert sorted(q.name for q in out.glob("*-overlay.png")) == ["two-a-overlay.png", "two-b-overlay.png"]
+    sizes = [cv2.imread(str(out / f"two-{k}-overlay.png")).shape[:2] for k in "ab"]
+    assert sizes[0] != sizes[1]  # each image's own canvas: the smallest that holds its boxes, twice as wide
+    photo = tmp_path / "photo.png"
+    cv2.imwrite(str(photo), np.zeros((FULL, FULL, 3), np.uint8))
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(path), "--out", str(tmp_path / "o2"),
+                           "--image", str(photo)], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2 and "expected an INPUT of one image, found 2 image ids" in proc.stderr
+    assert not (tmp_path / "o2").exists()
+
+
 def test_cli_bad_input_is_one_line(tmp_path, ckpt):
     bad = tmp_path / "x.png"
     bad.write_bytes(b"nope")
