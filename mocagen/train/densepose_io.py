@@ -235,7 +235,11 @@ def read_iuv_people(path: str | os.PathLike[str], inds: str | os.PathLike[str] |
     name = p.stem[: -len("_IUV")] if p.stem.endswith("_IUV") else p.stem
     if ipath is not None:
         ids = read_image(ipath)
-        if ids.ndim == 3:
+        if ids.ndim == 3:  # a gray picture saved as colour holds one id in every channel
+            if not (ids == ids[..., :1]).all():
+                differ = int((ids != ids[..., :1]).any(-1).sum())
+                raise InputFileError(ipath, None, "an instance image of one channel (as DensePose writes it) or of equal "
+                                     "channels", f"{ids.shape[2]} channels that differ at {differ} pixels")  # fmt: skip
             ids = ids[..., 0]
         if ids.shape != fg.shape:
             raise InputFileError(ipath, None, f"an instance image of {fg.shape[1]} x {fg.shape[0]} px (as {p.name})",

@@ -153,6 +153,13 @@ def test_instance_png_separates_touching_people(frames, tmp_path):
     assert len(people) == 2
     assert [q.pixels for q in people] == [int((ids == 7).sum()), int((ids == 12).sum())]
     assert sum(q.pixels for q in people) == int((canvas[..., 0] > 0).sum())
+    cv2.imwrite(str(tmp_path / "two_INDS.png"), np.repeat(ids[..., None], 3, -1))  # gray saved as colour: the same people
+    assert [q.pixels for q in read_iuv_people(tmp_path / "two_IUV.png")] == [q.pixels for q in people]
+    colour = np.stack([ids, ids, np.where(ids == 12, 5, ids)], -1)
+    cv2.imwrite(str(tmp_path / "two_INDS.png"), colour)
+    with pytest.raises(InputFileError, match=rf"two_INDS.png: expected an instance image of one channel .* found 3 channels "
+                                             rf"that differ at {int((ids == 12).sum())} pixels"):  # fmt: skip
+        read_iuv_people(tmp_path / "two_IUV.png")
 
 
 def test_instance_png_joins_the_fragments_of_one_person(frames, tmp_path):
