@@ -76,7 +76,9 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
     header = not out.enabled
     for name, people in people_per_input:
         if not people:
-            click.echo(f"{name}: no person above --min-score / --min-pixels", err=True)
+            found = len(dict(read)[name])
+            click.echo(f"{name}: no person above --min-score / --min-pixels" if found else f"{name}: no person in it",
+                       err=True)  # fmt: skip
             continue
         res = predict_people(pr, people, refine_steps)
         files = write_prediction(pr, res, out_dir, base, mesh_ext)

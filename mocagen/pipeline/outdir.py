@@ -72,6 +72,8 @@ def unwritable(out: Path, write_test: bool = True) -> str | None:
     if readonly:
         return "on a read-only file system" + ("" if probe == out else f" (at {probe})")
     if probe != out:  # created by the build: its nearest existing parent must take new entries
+        if not probe.is_dir():
+            return f"not creatable: {probe} is a file, not a directory"
         return None if os.access(probe, os.W_OK | os.X_OK) else f"not creatable: {probe} is not writable"
     if not write_test:
         return None if os.access(out, os.W_OK | os.X_OK) else "not writable (permission denied)"

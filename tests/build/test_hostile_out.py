@@ -103,3 +103,12 @@ def test_rerun_repairs(finished: tuple[Path, Path], tmp_path: Path, tiny_templat
     assert (out / "manifest.json").read_bytes() == want
     for s in json.loads(want)["shards"]:
         assert sha256_file(out / "shards" / s["name"]) == s["sha256"]
+
+
+@pytest.mark.parametrize("write_test", [True, False], ids=["build", "dry-run"])
+def test_output_dir_under_a_file_names_the_file(tmp_path: Path, write_test: bool) -> None:
+    from mocagen.pipeline.outdir import unwritable
+
+    (tmp_path / "afile").write_text("")
+    assert unwritable(tmp_path / "afile" / "sub" / "out", write_test) == f"not creatable: {tmp_path / 'afile'} is a file, not a directory"
+    assert unwritable(tmp_path / "new" / "out", write_test) is None

@@ -588,6 +588,14 @@ def test_cli_results_of_several_images_give_an_overlay_each(tmp_path, frames, ck
                            "--image", str(photo)], capture_output=True, text=True)  # fmt: skip
     assert proc.returncode == 2 and "expected an INPUT of one image, found 2 image ids" in proc.stderr
     assert not (tmp_path / "o2").exists()
+    (tmp_path / "none.json").write_text("[]")
+    dets[1]["score"] = dets[0]["score"] = 0.5
+    (tmp_path / "weak.json").write_text(json.dumps(dets))
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(tmp_path / "none.json"),
+                           str(tmp_path / "weak.json"), "--out", str(tmp_path / "o3")], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 0 and proc.stderr.splitlines() == [f"{tmp_path / 'none.json'}: no person in it",
+                                                                 f"{tmp_path / 'weak.json'}: no person above --min-score / --min-pixels"]
+    assert not (tmp_path / "o3").exists()
 
 
 def test_cli_bad_input_is_one_line(tmp_path, ckpt):
