@@ -165,7 +165,7 @@ def run_bench(backbone: str, batch: int, res: int, render_res: int, repeat: int,
 
 @click.command("bench")
 @click.option("--backbone", default="resnet50", show_default=True, type=click.Choice(["resnet50", "resnet18", "tiny"]))
-@click.option("--batch", default=16, show_default=True, help="Batch size (the paper: 128).")
+@click.option("--batch", type=click.IntRange(min=1), default=16, show_default=True, help="Batch size (the paper: 128).")
 @click.option("--res", default=224, show_default=True, help="Input side, px.")
 @click.option("--render-res", default=56, show_default=True)
 @click.option("--repeat", default=3, show_default=True)

@@ -126,8 +126,8 @@ def _baseline(path: Path, dataset: str | None, split: str, batch_size: int | Non
             raise click.UsageError(f"{path}: a run directory carries its config.json; --config applies to a dataset")
         if dataset is not None:
             overrides["data.dataset"] = dataset
-        text = (path / "config.json").read_text()
-        trained_on = trained_dataset(text)
+        text = (path / "config.json").read_text(errors="replace")
+        trained_on = trained_dataset(text, str(path / "config.json"))
         cfg = config_from_json(text, overrides, str(path / "config.json"))
     elif path.is_dir() and (path / "manifest.json").is_file():
         if dataset is not None:

@@ -46,14 +46,23 @@ class IdentityBank:
         return IdentityBank(self.ids[index], self.betas[index], {k: v[index] for k, v in self.meta.items()}, self.template_hash, self.source)
 
 
+BETA_LIMIT = 100.0  # |beta| in standard deviations of the shape space; real bodies stay within about 5
+
+
 def _validate(path: str, ids: np.ndarray, betas: np.ndarray, where: str) -> None:
     if betas.ndim != 2 or betas.shape[1] != NUM_BETAS:
         raise InputFileError(path, where, f"{NUM_BETAS} shape coefficients per identity", f"shape {betas.shape}")
     if len(ids) == 0:
         raise InputFileError(path, where, "at least one identity", "none")
+    if betas.shape[0] != len(ids):
+        raise InputFileError(path, where, f"one row of coefficients per id ({len(ids)})", f"{betas.shape[0]} rows")
     bad = np.flatnonzero(~np.isfinite(betas).all(axis=1))
     if bad.size:
         raise InputFileError(path, where, "finite coefficients", f"NaN/inf in identity '{ids[bad[0]]}' ({bad.size} rows)")
+    far = np.flatnonzero((np.abs(betas) > BETA_LIMIT).any(axis=1))
+    if far.size:
+        raise InputFileError(path, where, f"coefficients within +-{BETA_LIMIT:g} (standard deviations of the shape space)",
+                             f"{float(np.abs(betas[far[0]]).max()):.3g} in identity '{ids[far[0]]}' ({far.size} rows)")  # fmt: skip
     uniq, counts = np.unique(ids, return_counts=True)
     if (counts > 1).any():
         raise InputFileError(path, where, "unique ids", f"duplicate id '{uniq[counts > 1][0]}' ({int((counts > 1).sum())} duplicated)")
@@ -69,7 +78,11 @@ def _load_npz(path: str) -> IdentityBank:
         if key not in data:
             raise InputFileError(path, key, f"an array '{key}'", f"keys {sorted(data)}")
     ids = data.pop("ids").astype(str)
-    betas = data.pop("betas").astype(np.float32)
+    raw = data.pop("betas")
+    try:
+        betas = raw.astype(np.float32)
+    except (TypeError, ValueError) as exc:
+        raise InputFileError(path, "betas", "numeric coefficients", f"an array of {raw.dtype} ({exc})") from None
     _validate(path, ids, betas, "betas")
     th = str(data.pop("template_hash", ""))
     meta = {k: v for k, v in data.items() if v.ndim >= 1 and v.shape[0] == len(ids)}
@@ -80,6 +93,15 @@ def _load_csv(path: str) -> IdentityBank:
     size = os.path.getsize(path)
     if size > 4 << 30:
         raise InputFileError(path, None, "a CSV under 4 GiB", f"{size} bytes")
+    try:
+        return _read_csv(path)
+    except UnicodeDecodeError as exc:
+        raise InputFileError(path, None, "UTF-8 text", f"byte 0x{exc.object[exc.start]:02x} at offset {exc.start}") from None
+    except csv.Error as exc:
+        raise InputFileError(path, None, "a CSV identity bank", f"a field the CSV reader refuses ({exc})") from None
+
+
+def _read_csv(path: str) -> IdentityBank:
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = next(reader, None)

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.body.skeleton import SMPL24_NAMES
-from mocagen.errors import RecipeError, ShardError, require
+from mocagen.errors import InputFileError, RecipeError, ShardError, require
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
@@ -155,7 +155,7 @@ def seg_scores(conf: np.ndarray) -> tuple[float, float]:
 
 def config_from_json(text: str, overrides: dict[str, Any] | None = None, source: str = "config.json") -> TrainConfig:
     """The TrainConfig of a run's resolved config (``config.json`` or a checkpoint's), plus overrides."""
-    raw = json.loads(text)
+    raw = _config_object(text, source)
     flat = {f"{sec}.{k}": v for sec, d in raw.items() if isinstance(d, dict) for k, v in d.items()}
     flat["device"] = raw.get("device", "auto")
     known = {f"{sec}.{k}" for sec, d in TrainConfig().to_dict().items() if isinstance(d, dict) for k in d}
@@ -188,9 +188,23 @@ def dataset_tag(dataset: str | Path | None, trained_on: str | Path | None) -> st
     return f"-on-{Path(dataset).resolve().name}" + (f"-{mine[:8]}" if mine else "")
 
 
-def trained_dataset(config_json: str) -> str | None:
+def _config_object(text: str, source: str) -> dict[str, Any]:
+    """A run's resolved config as a JSON object of sections, else one InputFileError naming ``source``."""
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputFileError(source, f"{exc.lineno}:{exc.colno}", "the run's resolved config as JSON", exc.msg) from None
+    if not isinstance(raw, dict):
+        raise InputFileError(source, None, "a JSON object of config sections", type(raw).__name__)
+    for sec, d in raw.items():
+        if sec != "device" and not isinstance(d, dict):
+            raise InputFileError(source, sec, "a section (a JSON object of keys)", repr(d)[:40])
+    return raw
+
+
+def trained_dataset(config_json: str, source: str = "config.json") -> str | None:
     """The ``data.dataset`` a run's config names (as written at training time)."""
-    data = json.loads(config_json).get("data", {})
+    data = _config_object(config_json, source).get("data", {})
     return data.get("dataset") if isinstance(data, dict) else None
 
 

@@ -70,7 +70,41 @@ def prune_step_checkpoints(run_dir: Path, keep: int | None) -> list[Path]:
 def pick_device(name: str) -> Any:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
+    try:
+        dev = torch.device(name)
+    except RuntimeError:
+        raise RecipeError(f"device: expected auto, cpu, cuda, cuda:N or mps, found {name!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise RecipeError(f"device: {name!r}, but this torch sees no CUDA GPU; use device: auto or cpu") from None
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise RecipeError(f"device: {name!r}, but this machine has {torch.cuda.device_count()} CUDA GPU(s)") from None
+    if dev.type == "mps" and not (hasattr(torch.backends, "mps") and torch.backends.mps.is_available()):
+        raise RecipeError(f"device: {name!r}, but this torch has no MPS device; use device: auto or cpu") from None
+    return dev
+
+
+# keys a resumed run may change: how long, where and on what it runs, not what it learns
+RESUME_MAY_CHANGE = ("optim.steps", "optim.epochs", "output.", "data.dataset", "data.workers", "data.pin_memory", "device")
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(d, dict):
+        return {prefix[:-1]: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}."))
+    return out
+
+
+def config_change(trained: dict[str, Any], now: dict[str, Any]) -> str | None:
+    """The first key (dotted) whose value ``now`` differs from the checkpoint's config,
+    outside RESUME_MAY_CHANGE, as ``KEY: OLD -> NEW``; None when none does."""
+    a, b = _flat(trained), _flat(now)
+    for key in sorted(set(a) | set(b)):
+        if key.startswith(RESUME_MAY_CHANGE) or a.get(key) == b.get(key):
+            continue
+        return f"{key}: {a.get(key, '(absent)')!r} -> {b.get(key, '(absent)')!r}"
+    return None
 
 
 def load_run_template(cfg: TrainConfig, split_meta: Any = None) -> Template:
@@ -281,10 +315,15 @@ def load_weights(module: Any, state: dict[str, Any], key: str, path: str | os.Pa
 
 
 class _Logger:
-    def __init__(self, run_dir: Path, columns: list[str], resume: bool) -> None:
+    """``losses.csv``; resumed at step N, the rows after N (logged by a run killed before its
+    next checkpoint) are dropped first, so every step has one row."""
+
+    def __init__(self, run_dir: Path, columns: list[str], resume: bool, resume_step: int = 0) -> None:
         self.path = run_dir / "losses.csv"
         self.columns = ["step", "epoch", *columns, "seconds"]
         new = not (resume and self.path.exists())
+        if not new:
+            self._cut_after(resume_step)
         self.fh = open(self.path, "w" if new else "a", newline="")
         self.writer = csv.DictWriter(self.fh, fieldnames=self.columns, extrasaction="ignore")
         if new:
@@ -296,6 +335,12 @@ class _Logger:
             self.tb = SummaryWriter(str(run_dir / "tb"))
         except Exception:  # noqa: BLE001 - tensorboard is optional
             self.tb = None
+
+    def _cut_after(self, step: int) -> None:
+        lines = self.path.read_text().splitlines(keepends=True)
+        kept = lines[:1] + [ln for ln in lines[1:] if _row_step(ln) <= step]
+        if len(kept) != len(lines):
+            write_atomic(self.path, "".join(kept))
 
     def write(self, row: dict[str, Any]) -> None:
         self.writer.writerow(row)
@@ -309,6 +354,12 @@ class _Logger:
         self.fh.close()
         if self.tb is not None:
             self.tb.close()
+
+
+def _row_step(line: str) -> int:
+    """A losses.csv row's step; a row that is not one (cut by a kill mid-write) sorts after every step."""
+    head = line.split(",", 1)[0].strip()
+    return int(head) if head.isdigit() and line.endswith("\n") else 1 << 62
 
 
 def make_loader(cfg: TrainConfig, template: Template, split_name: str, augment: AugmentConfig | None,
@@ -330,15 +381,23 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
     if cfg.output.keep is not None and cfg.output.keep < 0:
         raise RecipeError(f"output.keep: expected a count >= 0 (or null for all), found {cfg.output.keep}")
     run_dir = Path(cfg.output.dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = run_dir / CKPT_NAME
+    if not resume and (ckpt.exists() or (run_dir / "losses.csv").exists()):
+        raise RecipeError(f"{run_dir}: output.dir holds a run already ({CKPT_NAME if ckpt.exists() else 'losses.csv'}); "
+                          "--resume to continue it, or train into a new output.dir (or delete this one)")  # fmt: skip
+    pick_device(cfg.device)
     split = open_dataset(cfg.data.dataset)[cfg.data.split]
     template = load_run_template(cfg, split)
     loader, ds = make_loader(cfg, template, cfg.data.split, cfg.augment, shuffle=True)
     p = build_parts(cfg, template, split.image_size[1])
-    ckpt = run_dir / CKPT_NAME
     step = epoch = 0
     if resume and ckpt.exists():
         state = load_checkpoint(ckpt, p.device)
+        changed = config_change(json.loads(state["config_json"]), json.loads(json.dumps(cfg.to_dict())))
+        if changed is not None:
+            raise RecipeError(f"{ckpt}: --resume with a config that changes what the run learns ({changed}); resume "
+                              f"with the config it was trained with (only {', '.join(RESUME_MAY_CHANGE)} may change), "
+                              "or train into a new output.dir")  # fmt: skip
         for key, obj in (("model", p.model), ("disc", p.disc), ("opt_g", p.opt_g), ("opt_d", p.opt_d)):
             try:
                 obj.load_state_dict(state[key])
@@ -349,10 +408,11 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
         log.info("resumed %s at step %d", ckpt, step)
     elif (weights := load_pretrained(p.model.backbone, cfg.model.backbone, cfg.model.pretrained)) is not None:
         log.info("backbone initialised from %s", weights)
+    run_dir.mkdir(parents=True, exist_ok=True)
     write_atomic(run_dir / "config.json", json.dumps(cfg.to_dict(), indent=1))
     total_steps = cfg.optim.steps if cfg.optim.steps is not None else cfg.optim.epochs * len(loader)
     columns = [t for t in TERMS if cfg.loss.enabled(t)] + ["total"] + (["disc", "d_real", "d_fake"] if cfg.loss.enabled("adv") else [])
-    logger = _Logger(run_dir, columns, resume)
+    logger = _Logger(run_dir, columns, resume, step)
     t0 = time.perf_counter()
     if step == 0 and not (run_dir / step_checkpoint_name(0)).exists():
         save_step_checkpoint(run_dir, p, cfg, 0, epoch, template.content_hash)

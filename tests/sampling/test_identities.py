@@ -80,3 +80,22 @@ def test_sampled_bank_is_a_realistic_population(template, tmp_path):
     assert np.median(d[np.triu_indices(40, 1)]) > 3.0
     again = sample_identity_bank(40, seed=3, template=template)
     assert np.array_equal(again.betas, bank.betas)  # deterministic for a seed
+
+
+def test_banks_that_do_not_hold_one_body_per_id_are_refused(tmp_path):
+    p = tmp_path / "b.npz"
+    np.savez(p, ids=np.array(["a", "b"]), betas=np.zeros((5, 50)))
+    with pytest.raises(InputFileError, match=r"b.npz:betas: expected one row of coefficients per id \(2\), found 5 rows"):
+        load_identity_bank(p)
+    np.savez(p, ids=np.array(["a", "b"]), betas=np.full((2, 50), 1e30))
+    with pytest.raises(InputFileError, match=r"b.npz:betas: expected coefficients within \+-100 .*, found 1e\+30 in identity 'a' \(2 rows\)"):
+        load_identity_bank(p)
+    np.savez(p, ids=np.array(["a"]), betas=np.array([["x"] * 50]))
+    with pytest.raises(InputFileError, match=r"b.npz:betas: expected numeric coefficients, found an array of <U1"):
+        load_identity_bank(p)
+    wide = _write_csv(tmp_path / "wide.csv", ["a," + ",".join(["0"] * 49) + "," + "1" * 200_000])
+    with pytest.raises(InputFileError, match=r"wide.csv: expected a CSV identity bank, found a field the CSV reader refuses"):
+        load_identity_bank(wide)
+    (tmp_path / "latin.csv").write_bytes(b"\xffid,beta_0\n")
+    with pytest.raises(InputFileError, match=r"latin.csv: expected UTF-8 text, found byte 0xff at offset 0"):
+        load_identity_bank(tmp_path / "latin.csv")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -123,13 +124,26 @@ def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path)
     from mocagen.train.trainer import step_checkpoints
 
     assert [s for s, _ in step_checkpoints(tmp_path)] == [0, 3, 6, 9]  # the resumed run keeps the first's
-    # resuming with another model (part_stats adds layers): one line naming the checkpoint, nothing written
+    # resuming with another model or other losses: one line naming the checkpoint and the key, nothing written
     before = (tmp_path / "losses.csv").read_bytes()
-    o["model.part_stats"] = True
     o["optim.steps"] = 12
-    with pytest.raises(RecipeError, match=r"ckpt-last.pt: its model state does not fit this config \(.*\); resume with"):
-        train(load_config(None, o), resume=True)
+    for key, value, says in (("model.part_stats", True, "model.part_stats: False -> True"), ("loss.rpj", 7.0, "loss.rpj: ")):
+        with pytest.raises(RecipeError, match=rf"ckpt-last.pt: --resume with a config that changes what the run learns "
+                                              rf"\({re.escape(says)}"):  # fmt: skip
+            train(load_config(None, {**o, key: value}), resume=True)
     assert (tmp_path / "losses.csv").read_bytes() == before
+    # training into it again without --resume would overwrite its history: refused
+    with pytest.raises(RecipeError, match=r"output.dir holds a run already \(ckpt-last.pt\); --resume to continue it"):
+        train(load_config(None, o))
+    assert (tmp_path / "losses.csv").read_bytes() == before
+    # a run killed after logging steps 10, 11 and half a row, before its next checkpoint (step 9)
+    with open(tmp_path / "losses.csv", "a") as fh:
+        fh.write(before.decode().splitlines()[-1].replace("9,", "10,", 1) + "\n")
+        fh.write(before.decode().splitlines()[-1].replace("9,", "11,", 1) + "\n")
+        fh.write("12,0,0.")
+    train(load_config(None, o), resume=True)
+    rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
+    assert [int(r["step"]) for r in rows] == list(range(1, 13))  # one row a step
 
 
 def test_config_errors_name_key_and_near_miss(tmp_path):
@@ -219,3 +233,27 @@ def test_train_refuses_shards_of_another_or_mixed_atlas_versions(fake_dataset, t
     with pytest.raises(ShardError, match=r"train-00000.h5: atlas_version 1, the template loaded .* has atlas version 2"):
         train(load_config(None, o))
     assert not (tmp_path / "run" / "losses.csv").exists()
+
+
+def test_a_bad_device_or_a_damaged_run_config_is_one_line(fake_dataset, template_file, tmp_path):
+    import torch
+
+    from mocagen.errors import InputFileError
+    from mocagen.train.evaluate import config_from_json, trained_dataset
+    from mocagen.train.trainer import pick_device, train
+
+    with pytest.raises(RecipeError, match=r"device: expected auto, cpu, cuda, cuda:N or mps, found 'gpu9'"):
+        pick_device("gpu9")
+    if not torch.cuda.is_available():
+        with pytest.raises(RecipeError, match=r"device: 'cuda', but this torch sees no CUDA GPU"):
+            pick_device("cuda")
+    o = _overrides(fake_dataset, template_file, tmp_path / "run", 2)
+    with pytest.raises(RecipeError, match="device: expected auto"):
+        train(load_config(None, {**o, "device": "gpu9"}))
+    assert not (tmp_path / "run").exists()  # checked before the run directory is made
+    for text, says in (('{"data": 5', r"run/config.json:1:11: expected the run's resolved config as JSON"),
+                       ("[1]", r"run/config.json: expected a JSON object of config sections, found list"),
+                       ('{"data": 5}', r"run/config.json:data: expected a section \(a JSON object of keys\), found 5")):  # fmt: skip
+        for read in (trained_dataset, config_from_json):
+            with pytest.raises(InputFileError, match=says):
+                read(text, source="run/config.json")  # type: ignore[operator]
