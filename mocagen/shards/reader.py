@@ -346,6 +346,8 @@ def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     schema version, not a mocagen dataset's, or without a list of shard entries."""
     root = Path(out_dir)
     path = root / MANIFEST_NAME
+    if root.exists() and not root.is_dir():
+        raise ShardError(f"{root}: expected a dataset directory (a finished 'mocagen build' output), found a file")
     if not path.is_file():
         found = "a directory" if path.is_dir() else "none"
         raise ShardError(f"{path}: expected a dataset manifest, found {found}; is {root} a finished 'mocagen build' "

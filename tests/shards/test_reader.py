@@ -94,6 +94,9 @@ def test_schema_version_mismatch_names_both(fake_root, tmp_path):
 def test_missing_manifest_and_missing_shard(fake_root, tmp_path):
     with pytest.raises(ShardError, match="manifest"):
         open_dataset(tmp_path)
+    (tmp_path / "t.yaml").write_text("seed: 1\n")
+    with pytest.raises(ShardError, match=r"t.yaml: expected a dataset directory \(a finished 'mocagen build' output\), found a file$"):
+        open_dataset(tmp_path / "t.yaml")
     root = tmp_path / "partial"
     shutil.copytree(fake_root, root)
     (root / "shards" / "train-00001.h5").unlink()
