@@ -117,7 +117,7 @@ def _baseline(path: Path, dataset: str | None, split: str, batch_size: int | Non
     from mocagen.train.config import load_config
     from mocagen.train.evaluate import config_from_json, evaluate_mean, trained_dataset
 
-    overrides = _overrides(sets)
+    overrides = _overrides(sets, str(path))
     trained_on = None
     if batch_size is not None:
         overrides["data.batch_size"] = batch_size
@@ -176,7 +176,7 @@ def _corruption_stats(path: Path, real_path: str | None, split: str, max_frames:
 
     if real_path is None:
         raise click.UsageError("--corruption-stats needs --real PNG (a DensePose IUV image)")
-    overrides = _overrides(sets)
+    overrides = _overrides(sets, str(path))
     bad = [k for k in overrides if not k.startswith("augment.densepose_params.")]
     if bad:
         raise click.UsageError(f"--corruption-stats: --set takes augment.densepose_params.KEY=VALUE, found {bad[0]!r}")

@@ -5,17 +5,13 @@ from __future__ import annotations
 from typing import Any
 
 import click
-import yaml
 
 
-def _overrides(pairs: tuple[str, ...]) -> dict[str, object]:
-    out: dict[str, object] = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep:
-            raise click.BadParameter(f"expected key=value, found {pair!r}", param_hint="--set")
-        out[key.strip()] = yaml.safe_load(value)
-    return out
+def _overrides(pairs: tuple[str, ...], origin: str) -> dict[str, object]:
+    """``--set KEY=VALUE`` pairs as the recipes read them (``recipe.load.parse_override``)."""
+    from mocagen.recipe.load import parse_override
+
+    return dict(parse_override(pair, origin) for pair in pairs)
 
 
 @click.command("train")
@@ -34,7 +30,7 @@ def train(config: str, sets: tuple[str, ...], resume: bool, ablation_dir: str | 
     """Train on the shards named in CONFIG (docs/training.md)."""
     from mocagen.train.config import load_config
 
-    overrides = _overrides(sets)
+    overrides = _overrides(sets, config)
     if keep is not None:
         overrides["output.keep"] = keep
     cfg = load_config(config, overrides)

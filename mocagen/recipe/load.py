@@ -157,8 +157,9 @@ def recipe_from_dict(raw: dict[str, Any], origin: str = "<recipe>", overrides: l
     return _check_values(recipe, origin)
 
 
-def apply_override(raw: dict[str, Any], item: str, origin: str) -> None:
-    """Apply one ``a.b.c=value`` (value parsed as YAML) to the nested dict ``raw``."""
+def parse_override(item: str, origin: str) -> tuple[str, Any]:
+    """One ``--set a.b.c=value``: the dotted key and the value parsed as YAML (safe, a key
+    given twice refused, bounded once expanded); errors are one RecipeError line starting ``origin``."""
     if "=" not in item:
         raise RecipeError(f"{origin}: --set {item!r}: expected KEY=VALUE, e.g. render.resolution=[224,224]")
     key, _, text = item.partition("=")
@@ -177,6 +178,12 @@ def apply_override(raw: dict[str, Any], item: str, origin: str) -> None:
     except RecursionError:
         raise RecipeError(f"{origin}: --set {key}: expected at most {MAX_NESTING} levels of nesting") from None
     _check_expanded(value, f"{origin}: --set {key}")
+    return key, value
+
+
+def apply_override(raw: dict[str, Any], item: str, origin: str) -> None:
+    """Apply one ``a.b.c=value`` (value parsed as YAML, ``parse_override``) to the nested dict ``raw``."""
+    key, value = parse_override(item, origin)
     parts = key.split(".")
     node = raw
     for i, part in enumerate(parts[:-1]):

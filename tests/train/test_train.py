@@ -7,6 +7,8 @@ import csv
 import json
 import math
 import re
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -157,6 +159,15 @@ def test_config_errors_name_key_and_near_miss(tmp_path):
     p.write_text("loss:\n  msk: 0\n  adv: 1\n")
     cfg = load_config(p)
     assert cfg.loss.msk == 0.0 and not cfg.loss.enabled("msk") and cfg.loss.adv == 1.0
+    # --set values are read as a recipe's are: one line naming the config and the key, no run directory
+    for item, says in (("optim.seed=[1,", "--set optim.seed: value '[1,' at 1:4 is not valid YAML"),
+                       ("optimseed", "--set 'optimseed': expected KEY=VALUE"),
+                       ("data={a: 1, a: 2}", "--set data: value '{a: 1, a: 2}' names key 'a' twice")):  # fmt: skip
+        r = subprocess.run([sys.executable, "-m", "mocagen", "train", str(p), "--set", item, "--set",
+                            f"output.dir={tmp_path / 'run'}"], capture_output=True, text=True)  # fmt: skip
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"error: {p}: {says}"), r.stderr
+    assert not (tmp_path / "run").exists()
 
 
 def test_cli_train_progress_and_ablation(fake_dataset, template_file, tmp_path):
