@@ -15,7 +15,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from train_fakes import train_one_thread
+from train_fakes import train_tiny
 
 from mocagen.shards.reader import open_dataset
 from mocagen.train.densepose_io import read_iuv_people
@@ -28,15 +28,10 @@ MAX_FRAMES, REFINE = 6, 3
 
 @pytest.fixture(scope="module")
 def ckpt(fake_dataset, template_file, tmp_path_factory):
-    from mocagen.train.config import load_config
-    out = tmp_path_factory.mktemp("bench_pred_run")
-    cfg = load_config(None, {
-        "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 8,
-        "data.input_res": 64, "data.render_res": 32, "data.correspondences": 64, "model.backbone": "tiny",
-        "model.hidden": 128, "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5,
-        "optim.lr_generator": 1e-3, "optim.steps": 20, "output.dir": str(out), "output.checkpoint_every": 100,
+    return train_tiny(fake_dataset, template_file, tmp_path_factory.mktemp("bench_pred_run"), {
+        "data.batch_size": 8, "data.correspondences": 64, "model.hidden": 128, "render.samples": 2048,
+        "optim.lr_generator": 1e-3, "optim.steps": 20, "output.checkpoint_every": 100,
     })  # fmt: skip
-    return train_one_thread(cfg)
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-from train_fakes import train_one_thread
+from train_fakes import train_tiny
 
 from mocagen.errors import RecipeError
 from mocagen.qa import iuv_stats
@@ -392,16 +392,10 @@ def test_fixed_corruption_does_not_depend_on_seed_or_epoch(fake_dataset, synth_t
 
 @pytest.fixture(scope="module")
 def tiny_ckpt(fake_dataset, template_file, tmp_path_factory):
-    from mocagen.train.config import load_config
-
-    out = tmp_path_factory.mktemp("dp_run")
-    cfg = load_config(None, {
-        "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 4,
-        "data.input_res": 64, "data.render_res": 32, "data.correspondences": 32, "model.backbone": "tiny",
-        "model.hidden": 64, "render.samples": 512, "render.radius": 1, "render.sigma": 0.5, "optim.steps": 3,
-        "optim.lr_generator": 1e-3, "output.dir": str(out), "output.checkpoint_every": 3, "output.log_every": 1,
+    return train_tiny(fake_dataset, template_file, tmp_path_factory.mktemp("dp_run"), {
+        "data.batch_size": 4, "data.correspondences": 32, "model.hidden": 64, "render.samples": 512, "optim.steps": 3,
+        "optim.lr_generator": 1e-3, "output.checkpoint_every": 3, "output.log_every": 1,
     })  # fmt: skip
-    return train_one_thread(cfg)
 
 
 def test_evaluate_on_corrupted_frames_differs_and_repeats(tiny_ckpt, fake_dataset):

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 from scipy.stats import spearmanr
-from train_fakes import rasterize, surface_points, train_one_thread
+from train_fakes import rasterize, surface_points, train_tiny
 
 from mocagen.body.lbs import pose_body
 from mocagen.errors import InputFileError
@@ -68,15 +68,10 @@ def frames(synth_template):
 
 @pytest.fixture(scope="module")
 def ckpt(fake_dataset, template_file, tmp_path_factory):
-    from mocagen.train.config import load_config
-    out = tmp_path_factory.mktemp("pred_run")
-    cfg = load_config(None, {
-        "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 8,
-        "data.input_res": 64, "data.render_res": 32, "data.correspondences": 64, "model.backbone": "tiny",
-        "model.hidden": 128, "render.samples": 2048, "render.radius": 1, "render.sigma": 0.5,
-        "optim.lr_generator": 1e-3, "optim.steps": 30, "output.dir": str(out), "output.checkpoint_every": 100,
+    return train_tiny(fake_dataset, template_file, tmp_path_factory.mktemp("pred_run"), {
+        "data.batch_size": 8, "data.correspondences": 64, "model.hidden": 128, "render.samples": 2048,
+        "optim.lr_generator": 1e-3, "optim.steps": 30, "output.checkpoint_every": 100,
     })  # fmt: skip
-    return train_one_thread(cfg)
 
 
 def _coco(tmp_path, full, boxes, image_id=1):

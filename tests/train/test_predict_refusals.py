@@ -12,22 +12,17 @@ import cv2
 import numpy as np
 import pytest
 import torch
-from train_fakes import train_one_thread
+from train_fakes import train_tiny
 
 from mocagen.errors import InputFileError, MocagenError, RecipeError
-from mocagen.train.config import load_config
 
 
 @pytest.fixture(scope="module")
 def ckpt(fake_dataset, template_file, tmp_path_factory):
-    out = tmp_path_factory.mktemp("refusal_run")
-    cfg = load_config(None, {
-        "data.dataset": str(fake_dataset), "data.template": str(template_file), "data.batch_size": 8,
-        "data.input_res": 64, "data.render_res": 32, "data.correspondences": 64, "model.backbone": "tiny",
-        "model.hidden": 64, "render.samples": 512, "render.radius": 1, "render.sigma": 0.5, "optim.steps": 0,
-        "output.dir": str(out), "device": "cpu",
+    return train_tiny(fake_dataset, template_file, tmp_path_factory.mktemp("refusal_run"), {
+        "data.batch_size": 8, "data.correspondences": 64, "model.hidden": 64, "render.samples": 512, "optim.steps": 0,
+        "device": "cpu",
     })  # fmt: skip
-    return train_one_thread(cfg)
 
 
 def _person_iuv(h=40, w=30):

@@ -325,3 +325,16 @@ def train_one_thread(cfg):
         return train(cfg)
     finally:
         torch.set_num_threads(threads)
+
+
+# what every tiny checkpoint of the predict and evaluate tests shares: 64 px crops, the tiny backbone
+TINY_RUN = {"data.input_res": 64, "data.render_res": 32, "model.backbone": "tiny", "render.radius": 1, "render.sigma": 0.5}
+
+
+def train_tiny(dataset, template, out, settings):
+    """``train_one_thread`` of a TINY_RUN config on ``dataset`` with ``template`` into ``out``,
+    ``settings`` (dotted keys) on top; returns the last checkpoint's path."""
+    from mocagen.train.config import load_config
+
+    return train_one_thread(load_config(None, {"data.dataset": str(dataset), "data.template": str(template), **TINY_RUN,
+                                               "output.dir": str(out), **settings}))  # fmt: skip
