@@ -46,6 +46,26 @@ def sha256_file(path: str | os.PathLike[str], block: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
+def not_a_file(path: str | os.PathLike[str]) -> str:
+    """What stands at ``path`` when it is not a regular file, for an error's 'found' part:
+    "a directory", "a FIFO (named pipe)", "a device", "a socket", "a symbolic link that loops or
+    points nowhere" or "no such file"."""
+    p = os.fspath(path)
+    try:
+        mode = os.stat(p).st_mode
+    except OSError:
+        return "a symbolic link that loops or points nowhere" if os.path.islink(p) else "no such file"
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    return "a regular file"
+
+
 def fsync_dir(path: str | os.PathLike[str]) -> None:
     """fsync a directory so a rename inside it survives a crash (no-op where unsupported)."""
     try:

@@ -16,7 +16,7 @@ import pytest
 
 import mocagen
 from mocagen import files
-from mocagen.files import atomic_path, fsync_dir, publish, sha256_file, write_atomic
+from mocagen.files import atomic_path, fsync_dir, not_a_file, publish, sha256_file, write_atomic
 
 PACKAGE = Path(mocagen.__file__).parent
 
@@ -215,3 +215,25 @@ def test_a_device_is_written_in_place_and_stays_a_device() -> None:
     with pytest.raises(OSError) as full:
         write_atomic("/dev/full", "x" * 100)
     assert full.value.filename == "/dev/full" and stat.S_ISCHR(os.stat("/dev/full").st_mode)
+
+
+def test_not_a_file_says_what_stands_there(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "pipe.bvh")
+    (tmp_path / "loop.bvh").symlink_to(tmp_path / "loop.bvh")
+    (tmp_path / "dangling.bvh").symlink_to(tmp_path / "gone.bvh")
+    (tmp_path / "dir.bvh").mkdir()
+    (tmp_path / "file.bvh").write_text("x")
+    found = {name: not_a_file(tmp_path / name) for name in ("pipe.bvh", "loop.bvh", "dangling.bvh", "dir.bvh",
+                                                             "file.bvh", "missing.bvh")}  # fmt: skip
+    assert found == {"pipe.bvh": "a FIFO (named pipe)", "loop.bvh": "a symbolic link that loops or points nowhere",
+                     "dangling.bvh": "a symbolic link that loops or points nowhere", "dir.bvh": "a directory",
+                     "file.bvh": "a regular file", "missing.bvh": "no such file"}  # fmt: skip
+    assert not_a_file("/dev/null") == "a device"
+
+
+def test_motions_check_names_a_fifo_without_reading_it(tmp_path: Path) -> None:
+    os.mkfifo(tmp_path / "walk.bvh")
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "motions", "check", str(tmp_path / "walk.bvh")],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode != 0
+    assert f"{tmp_path / 'walk.bvh'}: expected an existing motion file, found a FIFO (named pipe)" in proc.stdout + proc.stderr

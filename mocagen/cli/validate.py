@@ -7,7 +7,8 @@ import click
 
 @click.command("validate")
 @click.argument("out_dir", metavar="OUT", type=click.Path(file_okay=False, exists=True))
-@click.option("--sample", default=24, show_default=True, help="Frames checked against their pixels.")
+@click.option("--sample", default=24, show_default=True, type=click.IntRange(min=1),
+              help="Frames checked against their pixels (at most every frame of the dataset).")
 @click.option("--template", "template_path", default=None, help="Template file (default: the recipe's or the cached one).")
 @click.option("--json", "as_json", is_flag=True, help="Print the findings as JSON.")
 def validate(out_dir: str, sample: int, template_path: str | None, as_json: bool) -> None:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from mocagen.errors import InputFileError
+from mocagen.files import not_a_file
 from mocagen.motion import bvh, fbx
 from mocagen.motion.clip import SourceClip
 
@@ -44,8 +45,7 @@ def load_motion(path: str | os.PathLike[str], unit_scale: float | None = None) -
         choices = ", ".join(sorted(LOADERS))
         raise InputFileError(p, None, f"a motion file with suffix {choices}", f"suffix {p.suffix or '(none)'!r}")
     if not p.is_file():
-        found = "a directory" if p.is_dir() else "no such file"
-        raise InputFileError(p, None, "an existing motion file", found)
+        raise InputFileError(p, None, "an existing motion file", not_a_file(p))
     return loader(p, unit_scale=unit_scale)
 
 

@@ -37,6 +37,7 @@ from mocagen.sampling.population import fits_population
 from mocagen.sampling.split import derive_rng
 
 BUILTIN_SYNTH = "builtin:synth"
+MAX_GENERATED_CLIPS = 100_000  # builtin:synth:N: 40 times MOCA's 2,446 sequences
 MANIFEST_FORMAT = "mocagen-motion-manifest"
 MOTION_SUFFIXES = (".bvh", ".fbx", ".npz")
 NUM_BETAS = 50
@@ -84,9 +85,9 @@ def generated_motions(spec: str, origin: str) -> tuple[int, list[Path]]:
         count, seed = int(parts[0]), int(parts[1]) if len(parts) == 2 else 0
     except (ValueError, IndexError):
         count, seed = 0, 0
-    if count < 1 or len(parts) > 2:
+    if not 1 <= count <= MAX_GENERATED_CLIPS or not 0 <= seed < 2**63 or len(parts) > 2:
         raise RecipeError(f"{origin}: sources.motions: expected 'builtin:synth:N' or 'builtin:synth:N:SEED' "
-                          f"with N >= 1, found {spec!r}")  # fmt: skip
+                          f"with N in 1..{MAX_GENERATED_CLIPS} and SEED >= 0, found {spec!r}")  # fmt: skip
     folder = cache_dir() / "synth" / f"v{GENERATOR_VERSION}-seed{seed}"
     return seed, write_generated(folder, count, seed, workers=os.cpu_count() or 1, skip_existing=True)
 

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError
-from mocagen.files import sha256_file
+from mocagen.files import not_a_file, sha256_file
 from mocagen.motion.clip import RetargetedClip
 from mocagen.pipeline.disk_full import disk_full_error
 from mocagen.pipeline.lock import DriverLink, guard_driver, release_driver
@@ -47,7 +47,7 @@ def probe_motion(task: ProbeTask) -> dict[str, Any]:
     target: Path | None = None
     try:
         if not os.path.isfile(task.path):
-            raise InputFileError(task.path, None, "an existing motion file", "no such file")
+            raise InputFileError(task.path, None, "an existing motion file", not_a_file(task.path))
         digest = sha256_file(task.path)
         if task.expected_sha256 and digest != task.expected_sha256:
             raise InputFileError(task.path, "sha256", f"{task.expected_sha256[:16]}... (manifest)", f"{digest[:16]}...")

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, ShardError, TemplateError
-from mocagen.files import sha256_file
+from mocagen.files import not_a_file, sha256_file
 from mocagen.qa.findings import Finding
 from mocagen.qa.gtchecks import check_ground_truth
 from mocagen.shards.integrity import damaged, read_rows, repair_hint
@@ -246,7 +246,7 @@ def given_template(path: str, manifest: dict[str, Any]) -> Any:
 
     what = "a body template file (--template)"
     if not Path(path).is_file():
-        raise InputFileError(path, None, what, "a directory" if Path(path).is_dir() else "no such file")
+        raise InputFileError(path, None, what, not_a_file(path))
     try:
         template = load_template(path)
     except TemplateError as exc:

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError
-from mocagen.files import atomic_path, write_atomic
+from mocagen.files import atomic_path, not_a_file, write_atomic
 
 NUM_BETAS = 50
 MAX_IDENTITIES = 5_000_000  # refuse banks a malformed file could make us allocate beyond
@@ -149,7 +149,7 @@ def load_identity_bank(path: str | os.PathLike[str]) -> IdentityBank:
     """Read a bank (.npz or .csv). Raises InputFileError naming the file and the problem."""
     p = str(path)
     if not os.path.isfile(p):
-        raise InputFileError(p, None, "an identity bank file", "no such file")
+        raise InputFileError(p, None, "an identity bank file", not_a_file(p))
     loader = _LOADERS.get(Path(p).suffix.lower())
     if loader is None:
         raise InputFileError(p, None, f"one of {sorted(_LOADERS)}", f"suffix '{Path(p).suffix}'")

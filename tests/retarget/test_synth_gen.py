@@ -159,9 +159,13 @@ def test_recipe_source_builds_the_set_once_into_the_cache(tmp_path: Path, monkey
     assert [m.id for m in again] == [m.id for m in motions[:3]]
     assert [Path(m.path).stat().st_mtime_ns for m in motions] == mtimes  # reused, not rewritten
     assert Path(motions[2].path).read_bytes() == write_generated(tmp_path / "x", 1, seed=7, start=2)[0].read_bytes()
-    for bad in ("builtin:synth:0:7", "builtin:synth:x", "builtin:synth:3:7:1"):
-        with pytest.raises(RecipeError, match="builtin:synth:N:SEED"):
+    for bad in ("builtin:synth:0:7", "builtin:synth:x", "builtin:synth:3:7:1", "builtin:synth:2:-1",
+                "builtin:synth:100001", f"builtin:synth:2:{2**63}"):  # fmt: skip
+        with pytest.raises(RecipeError) as info:
             resolve_motions(recipe_from_dict({**raw, "sources": {**raw["sources"], "motions": bad}}), tmp_path / "o3")
+        assert str(info.value).endswith("expected 'builtin:synth:N' or 'builtin:synth:N:SEED' with N in 1..100000 "
+                                        f"and SEED >= 0, found {bad!r}"), str(info.value)
+    assert not (tmp_path / "cache" / "synth" / "v1-seed-1").exists()
 
 
 def test_rehearsal_recipe_is_full_pointed_at_2446_generated_clips() -> None:
