@@ -7,6 +7,7 @@ found, and a near miss when there is one. Every key is documented in docs/traini
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 from dataclasses import dataclass, field
@@ -141,6 +142,7 @@ TRAIN_LIMITS: dict[str, Bound] = {
     "augment.translate": Bound(0.0, 2.0),
     "augment.occlusion_prob": Bound(0.0, 1.0),
     "augment.occlusion_max": Bound(0.0, 1.0),
+    "augment.rotate": Bound(0.0, 180.0),
     "model.iterations": Bound(1, 100),
     "model.hidden": Bound(1, 65536),
     "model.dropout": Bound(0.0, 1.0, open_hi=True),
@@ -180,17 +182,34 @@ def load_config(path: str | os.PathLike[str] | None = None, overrides: dict[str,
                 source: str | None = None) -> TrainConfig:  # fmt: skip
     """Read a YAML training config (None: all defaults) and apply ``section.key`` overrides;
     ``source``: the file errors name (default: ``path``), e.g. the checkpoint a config came from.
-    Every value is checked (types, TRAIN_LIMITS) before anything is written."""
+    Every value is checked (types, TRAIN_LIMITS) before anything is written. When the file alone
+    is valid, an override's fault reads ``SOURCE: --set KEY: ...``."""
     raw: dict[str, Any] = {}
     source = source or (str(path) if path is not None else "<defaults>")
     if path is not None:
         raw = read_yaml_mapping(path, "config")  # bounded, UTF-8, one-line errors (as recipes)
+    given = copy.deepcopy(raw)
     for dotted, value in (overrides or {}).items():
         node = raw
         *heads, last = dotted.split(".")
         for h in heads:
             node = node.setdefault(h, {})
         node[last] = value
+    try:
+        return _checked_config(raw, source)
+    except RecipeError as exc:
+        if path is None or not overrides or not str(exc).startswith(f"{source}: "):
+            raise
+        try:
+            _checked_config(given, source)
+        except RecipeError:
+            raise exc from None
+        # the file alone is fine: the fault is in an override
+        raise RecipeError(f"{source}: --set {str(exc)[len(source) + 2 :]}") from None
+
+
+def _checked_config(raw: dict[str, Any], source: str) -> TrainConfig:
+    """``raw`` as a TrainConfig, every value checked (types, augment, TRAIN_LIMITS)."""
     cfg: TrainConfig = dataclass_from_mapping(TrainConfig, raw, source)
     bad = cfg.augment.check()
     if bad is not None:

@@ -26,7 +26,7 @@ import numpy as np
 from mocagen.body.regressors import COCO17_NAMES, LSP14_JOINTS
 from mocagen.body.skeleton import SMPL24_NAMES
 from mocagen.body.template import Template, load_template
-from mocagen.errors import ShardError, require
+from mocagen.errors import InputFileError, require
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.train.data import network_image
 from mocagen.train.densepose_io import PERSON_SHARE, Person, crop_person
@@ -80,9 +80,9 @@ def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size
     template = load_template(template_path or cfg.data.template)
     want = str(state.get("template_hash", ""))
     if want and template.content_hash and want != template.content_hash:
-        raise ShardError(f"{ckpt}: trained on template {want[:12]}..., the template loaded "
-                         f"({template_path or cfg.data.template or 'default'}) is {template.content_hash[:12]}...; "
-                         "pass --template with the one it was trained on")  # fmt: skip
+        raise InputFileError(ckpt, "template_hash", f"the template it was trained on ({want[:12]}...)",
+                             f"{template_path or cfg.data.template or 'the default template'} "
+                             f"({template.content_hash[:12]}...)", "Pass --template with the one it was trained on")  # fmt: skip
     m = cfg.model
     model = DenseRaC(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats)
     load_weights(model, state, "model", ckpt)

@@ -1,5 +1,6 @@
 """What ``predict`` and ``evaluate`` refuse in one line before writing anything: damaged
-checkpoints, two inputs of one output NAME; and image ids that would name files outside --out."""
+checkpoints, checkpoints of another template, two inputs of one output NAME; and image ids
+that would name files outside --out."""
 
 from __future__ import annotations
 
@@ -137,3 +138,20 @@ def test_image_ids_name_files_inside_out(ckpt, tmp_path):
     proc = _predict(ckpt, path, "--out", tmp_path / "o2")
     assert proc.returncode == 2
     assert proc.stderr == f"error: {path}:[0].image_id: expected a string or an int, found [1]\n"
+
+
+def test_checkpoint_of_another_template_is_refused_exit_2(ckpt, tmp_path):
+    """A checkpoint whose template_hash is not the loaded template's: one line naming the
+    checkpoint, both hashes and the --template fix, exit 2, nothing written."""
+    state = torch.load(ckpt, weights_only=True)
+    state["template_hash"] = "f" * 64
+    path = tmp_path / "other.pt"
+    torch.save(state, path)
+    cv2.imwrite(str(tmp_path / "a_IUV.png"), _person_iuv())
+    out = tmp_path / "out"
+    proc = _predict(path, tmp_path / "a_IUV.png", "--out", out)
+    assert proc.returncode == 2, proc.stderr
+    line = proc.stderr.strip()
+    assert line.startswith(f"error: {path}:template_hash: expected the template it was trained on (ffffffffffff...), found ")
+    assert line.endswith("Pass --template with the one it was trained on") and proc.stderr.count("\n") == 1, line
+    assert not out.exists()

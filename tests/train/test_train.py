@@ -168,6 +168,19 @@ def test_config_errors_name_key_and_near_miss(tmp_path):
         lines = r.stderr.strip().splitlines()
         assert r.returncode == 2 and len(lines) == 1 and lines[0].startswith(f"error: {p}: {says}"), r.stderr
     assert not (tmp_path / "run").exists()
+    # a bad value given with --set is named as --set's; the file's own faults stay the file's
+    p.write_text("optim:\n  steps: 2\n")
+    for key, value, says in (("data.batch_size", -5, "data.batch_size: expected an int in 1..65536, found -5"),
+                             ("optim.lr_generatr", 1, "unknown key 'optim.lr_generatr'; did you mean 'optim.lr_generator'"),
+                             ("augment.densepose", 7, "augment.densepose: expected true, false or a probability")):  # fmt: skip
+        with pytest.raises(RecipeError) as info:
+            load_config(p, {key: value})
+        assert str(info.value).startswith(f"{p}: --set {says}"), str(info.value)
+    p.write_text("data:\n  batch_size: 0\n")
+    with pytest.raises(RecipeError) as info:
+        load_config(p, {"data.workers": -1})
+    assert str(info.value) == f"{p}: data.batch_size: expected an int in 1..65536, found 0"
+    assert load_config(p, {"data.batch_size": 4}).data.batch_size == 4  # --set may mend the file's value
 
 
 def test_cli_train_progress_and_ablation(fake_dataset, template_file, tmp_path):
