@@ -7,8 +7,11 @@ maps them to normalised crop coordinates ``x = 2 u / W - 1`` (schema v1).
 
 Augmentations (all applied consistently to the image and every target):
 
-* scale ``a`` and translation ``d`` in normalised coordinates: ``x' = a x + d``
-  (image warped with nearest-neighbour sampling; ``s' = a s``, ``t' = a t + d``);
+* scale ``a``, in-plane rotation ``R`` by an angle drawn from [-rotate, rotate] degrees
+  (``augment.rotate``, default off) and translation ``d`` in normalised coordinates:
+  ``x' = a R x + d``, one nearest-neighbour warp of the image; ``s' = a s``, ``t' = a R t + d``;
+  3-D joints and the root rotation turn about the camera's optical axis by the same angle
+  (the crop's axes are the camera's: x right, y down), the other joints' rotations stay;
 * horizontal reflection ``u -> W - 1 - u``: part labels through ``template.part_flip``,
   U, V through mocagen.body.atlas.flip_iuv and ``template.uv_flip`` (per-part axis flips), 2-D/3-D joints through
   ``template.joint_flip`` (3-D x negated), pose permuted with y, z axis-angle components
@@ -65,6 +68,8 @@ class AugmentConfig:
         translate: shift drawn from [-translate, translate] in normalised coordinates (2 = image width).
         occlusion_prob: probability of a blacked-out rectangle.
         occlusion_max: its largest side as a fraction of the image side (smallest 0.1).
+        rotate: largest in-plane rotation, degrees; the angle is drawn uniformly from
+            [-rotate, rotate] (0: none, and no draw, so the other draws stay as they are).
         densepose: DensePose-like corruption of the input: false (off), true (every frame) or
             the probability that a frame is corrupted.
         densepose_params: the corruption's parameters (:class:`CorruptionParams`; default the
@@ -79,6 +84,7 @@ class AugmentConfig:
     translate: float = 0.1
     occlusion_prob: float = 0.3
     occlusion_max: float = 0.4
+    rotate: float = 0.0
     densepose: bool | float = False
     densepose_params: CorruptionParams = field(default_factory=CorruptionParams)
     recrop: float = 0.0
@@ -240,19 +246,31 @@ class ShardDataset:
             s.update(corr_tri=tri, corr_bary=bary, corr_px=px, corr_w=wt)
         return s
 
-    def apply_affine(self, s: dict[str, np.ndarray], a: float, d: np.ndarray) -> None:
-        """x' = a x + d in normalised coordinates, in place."""
+    def apply_affine(self, s: dict[str, np.ndarray], a: float, d: np.ndarray, angle_deg: float = 0.0) -> None:
+        """x' = a R x + d in normalised coordinates, R the in-plane rotation by ``angle_deg``
+        (x towards y: clockwise on screen), in place."""
         W, H = s["size"]
         size = np.array([W, H])
-        b = size / 2.0 * (1.0 - a + d)  # pixel offset: u' = a u + b
-        M = np.array([[a, 0, b[0]], [0, a, b[1]]], np.float64)
+        c, sn = np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))
+        rot = np.array([[c, -sn], [sn, c]])
+        # pixels: x = 2 u / W - 1 (square crop), so u' = A u + b, A = a R, b = W / 2 (1 + d) - A W / 2
+        # (written so that with R = I every value is the plain scale-and-shift's, bit for bit)
+        A = a * rot
+        b = size / 2.0 * (1.0 - a + d) + (a * np.eye(2) - A) @ (size / 2.0)
+        M = np.concatenate([A, b[:, None]], 1)
         for key in ("iuv", "labels"):  # labels: the clean part labels of a corrupted frame
             if key in s:
                 s[key] = cv2.warpAffine(s[key], M, (int(W), int(H)), flags=cv2.INTER_NEAREST, borderValue=0)
-        s["joints2d"] = a * s["joints2d"] + b
+        s["joints2d"] = s["joints2d"] @ A.T + b
         if "corr_px" in s:
-            s["corr_px"] = a * s["corr_px"] + b
-        s["cam"] = np.concatenate([[a * s["cam"][0]], a * s["cam"][1:] + d])
+            s["corr_px"] = s["corr_px"] @ A.T + b
+        s["cam"] = np.concatenate([[a * s["cam"][0]], A @ s["cam"][1:] + d])
+        if angle_deg:
+            rz = np.eye(3)
+            rz[:2, :2] = rot
+            s["joints3d"] = s["joints3d"] @ rz.T
+            s["pose"] = s["pose"].copy()
+            s["pose"][0] = matrix_to_axis_angle(rz @ axis_angle_to_matrix(s["pose"][0]))
 
     def apply_recrop(self, s: dict[str, np.ndarray]) -> None:
         """``mocagen predict``'s crop of the visible person (``crop_person``), in place: the pixel box
@@ -300,7 +318,8 @@ class ShardDataset:
         if cfg.enabled:
             a = 1.0 + rng.uniform(-cfg.scale, cfg.scale)
             d = rng.uniform(-cfg.translate, cfg.translate, size=2)
-            self.apply_affine(s, a, d)
+            angle = rng.uniform(-cfg.rotate, cfg.rotate) if cfg.rotate > 0 else 0.0
+            self.apply_affine(s, a, d, angle)
         do_flip = (cfg.enabled and rng.random() < cfg.flip_prob) if flip is None else flip
         if do_flip:
             self.apply_flip(s)

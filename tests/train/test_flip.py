@@ -1,5 +1,5 @@
 """Augmentation consistency: rendering the flipped ground truth reproduces the flipped image,
-and every target moves with the image under reflection, scale and translation."""
+and every target moves with the image under reflection, scale, rotation and translation."""
 
 from __future__ import annotations
 
@@ -115,6 +115,54 @@ def test_scale_translate_keep_projection(fake_dataset, synth_template):
     c0 = 2 * np.array([xs0.mean(), ys0.mean()]) / SIZE - 1
     c1 = 2 * np.array([xs.mean(), ys.mean()]) / SIZE - 1
     np.testing.assert_allclose(c1, 1.15 * c0 + np.array([0.1, -0.08]), atol=0.05)
+
+
+@pytest.mark.parametrize("angle", [30.0, -90.0])
+def test_rotation_turns_image_and_every_target_alike(fake_dataset, synth_template, angle):
+    """In-plane rotation (augment.rotate): the rendered rotated ground truth is the warped image,
+    and the 2-D joints, correspondences and pelvis-relative 3-D joints follow the rotated pose."""
+    ds, body, rend = _setup(synth_template, fake_dataset)
+    index = 13
+    plain = ds.to_tensors(ds.raw(index))
+    s = ds.raw(index)
+    ds.apply_affine(s, 0.9, np.array([0.05, -0.03]), angle)
+    rot = ds.to_tensors(s)
+    I0, _, _, _ = _render(body, rend, plain)
+    I1, _, v1, j1 = _render(body, rend, rot)
+    img0 = (plain["image"][0].numpy() * 24).round().astype(int)
+    img1 = (rot["image"][0].numpy() * 24).round().astype(int)
+    a0, a1 = _agree(I0, img0), _agree(I1, img1)
+    assert a0 >= 0.75 and a1 >= a0 - 0.1, (a0, a1)  # nearest-neighbour resampling of a 64 px crop costs <= 0.08
+    cam = rot["cam"][None].float()
+    err_j = (weak_perspective(j1[None], cam)[0] - rot["joints2d"]).norm(dim=-1) * SIZE / 2
+    assert err_j[rot["vis"] > 0].max() < 1.5
+    pts = (v1[rot["corr_tri"]] * rot["corr_bary"][..., None]).sum(1)
+    err_c = (weak_perspective(pts[None], cam)[0] - rot["corr_xy"]).norm(dim=-1) * SIZE / 2
+    assert err_c[rot["corr_w"] > 0].mean() < 1.0
+    j1 = j1.numpy()
+    np.testing.assert_allclose(j1 - j1[1], rot["joints3d"].numpy(), atol=2e-4)  # pelvis-relative, metres
+    # the image really turned: the foreground's principal axis moved by the angle (mod 180)
+    def axis(img):
+        ys, xs = np.nonzero(img)
+        w, v = np.linalg.eigh(np.cov(np.stack([xs, ys])))
+        return np.degrees(np.arctan2(v[1, -1], v[0, -1]))
+    turn = (axis(img1) - axis(img0) - angle + 90.0) % 180.0 - 90.0
+    assert abs(turn) < 8.0, turn
+    # the pose rule matters: the unrotated root renders a body that misses the rotated image
+    wrong = dict(rot, rotmat=rot["rotmat"].clone())
+    wrong["rotmat"][0] = plain["rotmat"][0]
+    assert _agree(_render(body, rend, wrong)[0], img1) < 0.5  # 0.02-0.15 at these angles
+
+
+def test_rotation_draw_is_off_by_default(fake_dataset, synth_template):
+    """rotate 0 draws nothing: the other augmentations of every frame stay as they were."""
+    cfg = AugmentConfig(enabled=True)
+    ds = ShardDataset(open_dataset(fake_dataset)["train"], synth_template, input_res=SIZE, render_res=32, augment=cfg)
+    rot = ShardDataset(open_dataset(fake_dataset)["train"], synth_template, input_res=SIZE, render_res=32,
+                       augment=AugmentConfig(enabled=True, rotate=20.0))  # fmt: skip
+    a, b = ds.augmented(3), rot.augmented(3)
+    np.testing.assert_allclose(a["cam"][0], b["cam"][0])  # same scale drawn first
+    assert np.abs(a["joints2d"] - b["joints2d"]).max() > 0.5  # the rotation moved the joints
 
 
 def test_occlusion_blacks_out_and_drops_correspondences(fake_dataset, synth_template):
