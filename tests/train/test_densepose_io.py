@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from mocagen.errors import InputFileError
-from mocagen.train.densepose_io import image_name, read_people
+from mocagen.train.densepose_coco import image_name
+from mocagen.train.densepose_io import read_people
 
 H, W = 12, 8
 

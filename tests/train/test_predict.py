@@ -24,7 +24,8 @@ from mocagen.errors import InputFileError
 from mocagen.geometry.projection import frame_camera, make_camera
 from mocagen.train import densepose_io
 from mocagen.train.data import camera_pose
-from mocagen.train.densepose_io import crop_person, read_coco_people, read_iuv_people, read_people
+from mocagen.train.densepose_coco import read_coco_people
+from mocagen.train.densepose_io import crop_person, read_iuv_people, read_people
 from mocagen.train.fit import fit_scores, refine
 from mocagen.train.losses import posed
 from mocagen.train.predict import (
