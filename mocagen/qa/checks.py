@@ -41,10 +41,12 @@ from mocagen.shards.reader import read_manifest
 from mocagen.shards.schema import (
     FRAME_FIELDS,
     INCOMPLETE_SUFFIX,
+    MANIFEST_KEYS,
     PLAN_DIR,
     SCHEMA_VERSION,
     SHARD_DIR,
     SHARD_SUFFIX,
+    SPLIT_COUNTS,
 )
 
 
@@ -56,29 +58,25 @@ def _joined(bad: list[str], out: Path) -> str:
 
 
 # The manifest keys inspect reads (mocagen.report.summary), with their types.
-MANIFEST_KINDS: dict[str, type] = {
-    "schema_version": int, "mocagen_version": str, "recipe_hash": str, "template_hash": str, "resolution": list,
-    "channels": list, "compression": dict, "frames": int, "bytes": int, "splits": dict, "skipped": list}
-_SPLIT_COUNTS = ("frames", "clips", "shards", "bytes")
 
 
 def check_manifest(out: Path, manifest: dict[str, Any]) -> list[Finding]:
-    """Each key of MANIFEST_KINDS of its type; each split's shard and frame counts those of
+    """Each key of MANIFEST_KEYS of its type; each split's shard and frame counts those of
     the shards the manifest lists for it."""
     path = out / "manifest.json"
     bad = [f"{path}: {key}: expected {kind.__name__}, found {manifest.get(key)!r}"[:240]
-           for key, kind in MANIFEST_KINDS.items() if not isinstance(manifest.get(key), kind)]
+           for key, kind in MANIFEST_KEYS.items() if not isinstance(manifest.get(key), kind)]
     splits = manifest.get("splits")
     for name, v in (splits.items() if isinstance(splits, dict) else ()):
-        if not isinstance(v, dict) or not all(isinstance(v.get(k), int) for k in _SPLIT_COUNTS):
-            bad.append(f"{path}: splits.{name}: expected {', '.join(_SPLIT_COUNTS)} counts, found {str(v)[:80]!r}")
+        if not isinstance(v, dict) or not all(isinstance(v.get(k), int) for k in SPLIT_COUNTS):
+            bad.append(f"{path}: splits.{name}: expected {', '.join(SPLIT_COUNTS)} counts, found {str(v)[:80]!r}")
             continue
         mine = [s for s in manifest["shards"] if s.get("split") == name]
         frames = sum(s.get("num_frames", 0) for s in mine if isinstance(s.get("num_frames"), int))
         if (v["shards"], v["frames"]) != (len(mine), frames):
             bad.append(f"{path}: splits.{name}: expected {len(mine)} shards and {frames} frames (the shards listed), "
                        f"found {v['shards']} shards and {v['frames']} frames")
-    detail = _joined(bad, out) if bad else f"{len(MANIFEST_KINDS)} keys of their types, split counts agree with the shards"
+    detail = _joined(bad, out) if bad else f"{len(MANIFEST_KEYS)} keys of their types, split counts agree with the shards"
     return [Finding("manifest", not bad, detail)]
 
 

@@ -12,11 +12,9 @@ def _summary_fields(m: dict[str, Any], out: Path) -> dict[str, Any]:
     """The manifest keys inspect shows, each checked for its type."""
     from mocagen.errors import ShardError
     from mocagen.shards.integrity import repair_hint
+    from mocagen.shards.schema import MANIFEST_KEYS, SPLIT_COUNTS
 
-    kinds = {"schema_version": int, "mocagen_version": str, "recipe_hash": str, "template_hash": str,
-             "resolution": list, "channels": list, "compression": dict, "frames": int, "bytes": int,
-             "splits": dict, "skipped": list}
-    for key, kind in kinds.items():
+    for key, kind in MANIFEST_KEYS.items():
         if not isinstance(m.get(key), kind):
             raise ShardError(f"{out / 'manifest.json'}: {key}: expected {kind.__name__}, found {m.get(key)!r}; "
                              f"{repair_hint(out)}")
@@ -24,11 +22,11 @@ def _summary_fields(m: dict[str, Any], out: Path) -> dict[str, Any]:
         raise ShardError(f"{out / 'manifest.json'}: resolution: expected [width, height], found {m['resolution']!r}; "
                          f"{repair_hint(out)}")
     for name, v in m["splits"].items():
-        if not isinstance(v, dict) or not all(isinstance(v.get(k), int) for k in ("frames", "clips", "shards", "bytes")) \
+        if not isinstance(v, dict) or not all(isinstance(v.get(k), int) for k in SPLIT_COUNTS) \
                 or not all(isinstance(v.get(k), list) for k in ("sequences", "identities")):
             raise ShardError(f"{out / 'manifest.json'}: splits.{name}: expected frames, clips, shards, bytes counts "
                              f"and sequences, identities lists, found {str(v)[:80]!r}; {repair_hint(out)}")
-    return {k: m[k] for k in kinds}
+    return {k: m[k] for k in MANIFEST_KEYS}
 
 
 def dataset_summary(out_dir: str | Path) -> dict[str, Any]:

@@ -172,6 +172,11 @@ SHARD_SUFFIX = ".h5"
 INCOMPLETE_SUFFIX = ".incomplete"
 MANIFEST_NAME = "manifest.json"
 DATASET_FORMAT = "mocagen-dataset"  # manifest.json "format"
+# manifest.json keys every reader of it needs, and their JSON types (inspect refuses, validate fails others)
+MANIFEST_KEYS: dict[str, type] = {
+    "schema_version": int, "mocagen_version": str, "recipe_hash": str, "template_hash": str, "resolution": list,
+    "channels": list, "compression": dict, "frames": int, "bytes": int, "splits": dict, "skipped": list}  # fmt: skip
+SPLIT_COUNTS = ("frames", "clips", "shards", "bytes")  # manifest.json splits.NAME.KEY, ints
 PLAN_DIR = "plan"
 
 
