@@ -90,8 +90,12 @@ def main(argv: list[str] | None = None) -> Any:
         return cli.main(args=args, prog_name="mocagen", standalone_mode=False)
     except click.exceptions.Exit as exc:
         return exc.exit_code
+    except click.UsageError as exc:  # a bad option value, an unknown option, a missing argument
+        cmd = exc.ctx.command_path if exc.ctx is not None else "mocagen"
+        click.echo(f"error: {cmd}: {_one_line(exc.format_message())} (see '{cmd} --help')", err=True)
+        sys.exit(exc.exit_code)
     except click.ClickException as exc:
-        exc.show()
+        click.echo(f"error: {_one_line(exc.format_message())}", err=True)
         sys.exit(exc.exit_code)
     except (click.exceptions.Abort, KeyboardInterrupt):
         click.echo("Aborted.", err=True)
@@ -108,6 +112,10 @@ def main(argv: list[str] | None = None) -> Any:
             raise
         click.echo(f"error: {os_error_line(exc)}", err=True)
         sys.exit(2)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
 
 
 def os_error_line(exc: OSError) -> str:

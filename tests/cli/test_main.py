@@ -87,3 +87,16 @@ def test_shapes_sample_writes_a_bank_that_shapes_show_reads(template, tmp_path):
     assert r.exit_code == 0, r.output
     r = CliRunner().invoke(cli, ["shapes", "show", str(tmp_path / "bank.csv")])
     assert r.exit_code == 0 and "5" in r.output, r.output
+
+
+def test_usage_errors_are_one_line_naming_the_command(tmp_path):
+    """click's own refusals (a bad option value, an unknown option, a missing argument) are one
+    line naming the command, the option and the value, exit 2."""
+    cases = ((["preview", str(tmp_path), "--n", "0"], "error: mocagen preview: Invalid value for '--n': 0 is not in the range 1<=x<=4096."),
+             (["train", "--stps", "3"], "error: mocagen train: No such option '--stps'. Did you mean '--set'?"),
+             (["predict"], "error: mocagen predict: Missing argument 'CKPT'."),
+             (["bench", "predict", "x.pt", "--cut", "nan"], "error: mocagen bench predict: Invalid value for '--cut':"))  # fmt: skip
+    for args, start in cases:
+        r = subprocess.run([sys.executable, "-m", "mocagen", *args], capture_output=True, text=True)
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith(start), (args, r.stderr)
+        assert r.stderr.rstrip().endswith(f"(see '{start.split(': ')[1]} --help')") and not r.stdout, r.stderr
