@@ -253,17 +253,19 @@ class ShardDataset:
         size = np.array([W, H])
         c, sn = np.cos(np.radians(angle_deg)), np.sin(np.radians(angle_deg))
         rot = np.array([[c, -sn], [sn, c]])
-        # pixels: x = 2 u / W - 1 (square crop), so u' = A u + b, A = a R, b = W / 2 (1 + d) - A W / 2
-        # (written so that with R = I every value is the plain scale-and-shift's, bit for bit)
-        A = a * rot
-        b = size / 2.0 * (1.0 - a + d) + (a * np.eye(2) - A) @ (size / 2.0)
-        M = np.concatenate([A, b[:, None]], 1)
+        A = a * rot  # normalised coordinates: x' = A x + d
+        # pixels (x = 2 u / size - 1 per axis): u' = P u + b, P = D A D^-1 with D = diag(size / 2), and
+        # b = D (1 + d) - P size / 2; written so that with R = I every value is the plain scale-and-
+        # shift's, bit for bit
+        P = A * (size[:, None] / size[None, :])
+        b = size / 2.0 * (1.0 - a + d) + (a * np.eye(2) - P) @ (size / 2.0)
+        M = np.concatenate([P, b[:, None]], 1)
         for key in ("iuv", "labels"):  # labels: the clean part labels of a corrupted frame
             if key in s:
                 s[key] = cv2.warpAffine(s[key], M, (int(W), int(H)), flags=cv2.INTER_NEAREST, borderValue=0)
-        s["joints2d"] = s["joints2d"] @ A.T + b
+        s["joints2d"] = s["joints2d"] @ P.T + b
         if "corr_px" in s:
-            s["corr_px"] = s["corr_px"] @ A.T + b
+            s["corr_px"] = s["corr_px"] @ P.T + b
         s["cam"] = np.concatenate([[a * s["cam"][0]], A @ s["cam"][1:] + d])
         if angle_deg:
             rz = np.eye(3)
