@@ -106,3 +106,5 @@ def test_bad_template_option_is_one_error_line(dataset: Path, tmp_path: Path, ti
     assert "(the template of this dataset, manifest.json), found " in lines[0] and "--template out" in lines[0]
     good = _cli("validate", str(dataset), "--sample", "2", "--template", str(tiny_template_path))
     assert good.returncode == 0, good.stdout + good.stderr
+    res = _cli("validate", str(dataset), "--sample", "0")
+    assert res.returncode == 2 and res.stderr.startswith("error: mocagen validate: Invalid value for '--sample': 0 is not in"), res.stderr
