@@ -238,9 +238,6 @@ def stats(sources: tuple[str, ...], out_path: str, max_clips: int, template_path
 
     from mocagen.retarget.stats import draw_sheet, source_stats
 
-    if max_clips < 1:
-        click.echo(f"error: motions stats: expected --max-clips >= 1, found {max_clips}", err=True)
-        sys.exit(2)
     template = _template(template_path)
     rest = np.asarray(template.rest_joints(None))
     results = []

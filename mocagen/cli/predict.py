@@ -74,10 +74,10 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
         raise click.UsageError(f"--image {photo}: {base.shape[1]} x {base.shape[0]} px, expected the input's "
                                f"{shape[1]} x {shape[0]} px")  # fmt: skip
     header = not out.enabled
+    found = {name: len(people) for name, people in read}
     for name, people in people_per_input:
         if not people:
-            found = len(dict(read)[name])
-            click.echo(f"{name}: no person above --min-score / --min-pixels" if found else f"{name}: no person in it",
+            click.echo(f"{name}: no person above --min-score / --min-pixels" if found[name] else f"{name}: no person in it",
                        err=True)  # fmt: skip
             continue
         res = predict_people(pr, people, refine_steps)

@@ -57,9 +57,6 @@ def _joined(bad: list[str], out: Path) -> str:
     return "; ".join(shown) + (f" (and {len(bad) - 5} more)" if len(bad) > 5 else "") + f"; {hint}"
 
 
-# The manifest keys inspect reads (mocagen.report.summary), with their types.
-
-
 def check_manifest(out: Path, manifest: dict[str, Any]) -> list[Finding]:
     """Each key of MANIFEST_KEYS of its type; each split's shard and frame counts those of
     the shards the manifest lists for it."""
