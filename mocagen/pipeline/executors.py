@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
 import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
@@ -39,7 +40,36 @@ def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int, ordered:
     _mute_resource_tracker()
     parallel = Parallel(n_jobs=min(workers, len(items)), backend="loky",
                         return_as="generator" if ordered else "generator_unordered")
-    yield from parallel(delayed(fn)(item) for item in items)
+    with _sigint_held():
+        results = parallel(delayed(fn)(item) for item in items)  # starts the workers
+    yield from results
+
+
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Block SIGINT in this thread while it starts worker processes.
+
+    Ctrl-C goes to the whole process group. A worker still importing joblib and numpy would
+    print a KeyboardInterrupt traceback of its own, and no code of ours runs there yet to stop
+    it. A signal mask is inherited by threads and processes started under it (through exec
+    too), so the workers, and the loky threads that restart them, never take SIGINT: the
+    driver alone does, and stopping the driver stops its workers. A Ctrl-C meanwhile is not
+    lost: it waits for the block to lift, or another thread of the driver takes it.
+
+    multiprocessing's resource tracker, which loky starts before its first worker, unblocks
+    SIGINT in the thread that starts it (Python 3.11-3.13), so it is started first.
+    """
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class SchedulerError(MocagenError):
@@ -69,7 +99,7 @@ def check_scheduler(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S, where:
 def _quiet_distributed() -> Iterator[None]:
     """distributed logs every lost connection with tracebacks; we report one line instead
     (its logs stay on with --debug)."""
-    if logging.getLogger().isEnabledFor(logging.DEBUG):
+    if _debug():
         yield
         return
     names = ["distributed"] + [n for n in logging.root.manager.loggerDict if n.startswith("distributed.")]
@@ -81,6 +111,10 @@ def _quiet_distributed() -> Iterator[None]:
     finally:
         for n, level in saved.items():
             logging.getLogger(n).setLevel(level)
+
+
+def _debug() -> bool:
+    return logging.getLogger().isEnabledFor(logging.DEBUG)
 
 
 def _mute_resource_tracker() -> None:
@@ -111,8 +145,10 @@ def run_dask(fn: Callable[[Any], Any], items: list[Any], scheduler: str | None, 
             except (OSError, TimeoutError) as exc:
                 raise SchedulerError(f"{scheduler}: cannot connect to the dask scheduler ({exc})") from None
         else:
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, host="127.0.0.1")
+            with _sigint_held():  # its loop thread starts (and restarts) the worker processes
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, host="127.0.0.1",
+                                       silence_logs=False if _debug() else logging.CRITICAL)
             client = Client(cluster)
         try:
             futures = client.map(fn, items, pure=False)
@@ -143,6 +179,3 @@ def run_tasks(tasks: list[ShardTask], backend: str, workers: int, scheduler: str
         yield from run_serial(run_shard_task, order)
     else:
         yield from run_local(run_shard_task, order, effective_workers(workers))
-
-
-
