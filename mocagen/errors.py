@@ -7,7 +7,10 @@ frame lines were read.``
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
+from collections.abc import Iterator
 from typing import Any
 
 
@@ -95,3 +98,28 @@ def require(module: str, extra: str, what: str) -> Any:
             f"{what} needs the Python package '{module}' ({exc}); "
             f"install it with: pip install 'mocagen[{extra}]'"
         ) from exc
+
+
+@contextlib.contextmanager
+def sigint_held() -> Iterator[None]:
+    """Block SIGINT in this thread while it starts worker processes (build, loader workers).
+
+    Ctrl-C goes to the whole process group. A worker still starting (importing, or a forked
+    loader worker before its loop) would print a KeyboardInterrupt traceback of its own, and
+    no code of ours runs there yet to stop it. A signal mask is inherited by the threads and
+    processes started under it (through fork and exec), so the workers, and the threads that
+    restart them, never take SIGINT: the driver alone does, and stopping the driver stops its
+    workers. A Ctrl-C meanwhile is not lost: it waits for the block to lift, or another thread
+    of the driver takes it.
+
+    multiprocessing's resource tracker unblocks SIGINT in the thread that starts it (Python
+    3.11-3.13): a caller whose workers start one starts it first (``executors.run_local``).
+    """
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)

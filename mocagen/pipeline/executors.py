@@ -10,12 +10,11 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
-import signal
 import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from mocagen.errors import DependencyError, MocagenError, RecipeError
+from mocagen.errors import DependencyError, MocagenError, RecipeError, sigint_held
 from mocagen.pipeline.shard_job import ShardTask, run_shard_task
 from mocagen.recipe.load import scheduler_address
 
@@ -40,36 +39,18 @@ def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int, ordered:
     _mute_resource_tracker()
     parallel = Parallel(n_jobs=min(workers, len(items)), backend="loky",
                         return_as="generator" if ordered else "generator_unordered")
-    with _sigint_held():
+    _start_resource_tracker()
+    with sigint_held():
         results = parallel(delayed(fn)(item) for item in items)  # starts the workers
     yield from results
 
 
-@contextlib.contextmanager
-def _sigint_held() -> Iterator[None]:
-    """Block SIGINT in this thread while it starts worker processes.
-
-    Ctrl-C goes to the whole process group. A worker still importing joblib and numpy would
-    print a KeyboardInterrupt traceback of its own, and no code of ours runs there yet to stop
-    it. A signal mask is inherited by threads and processes started under it (through exec
-    too), so the workers, and the loky threads that restart them, never take SIGINT: the
-    driver alone does, and stopping the driver stops its workers. A Ctrl-C meanwhile is not
-    lost: it waits for the block to lift, or another thread of the driver takes it.
-
-    multiprocessing's resource tracker, which loky starts before its first worker, unblocks
-    SIGINT in the thread that starts it (Python 3.11-3.13), so it is started first.
-    """
-    if not hasattr(signal, "pthread_sigmask"):
-        yield
-        return
+def _start_resource_tracker() -> None:
+    """Start multiprocessing's resource tracker now: loky and distributed start it with their
+    first worker, and starting it unblocks SIGINT (``sigint_held``)."""
     from multiprocessing import resource_tracker
 
     resource_tracker.ensure_running()
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 class SchedulerError(MocagenError):
@@ -145,7 +126,8 @@ def run_dask(fn: Callable[[Any], Any], items: list[Any], scheduler: str | None, 
             except (OSError, TimeoutError) as exc:
                 raise SchedulerError(f"{scheduler}: cannot connect to the dask scheduler ({exc})") from None
         else:
-            with _sigint_held():  # its loop thread starts (and restarts) the worker processes
+            _start_resource_tracker()
+            with sigint_held():  # its loop thread starts (and restarts) the worker processes
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, host="127.0.0.1",
                                        silence_logs=False if _debug() else logging.CRITICAL)

@@ -44,7 +44,7 @@ import numpy as np
 
 from mocagen.body.atlas import flip_iuv
 from mocagen.body.template import Template
-from mocagen.errors import MocagenError, first_line, require
+from mocagen.errors import MocagenError, first_line, require, sigint_held
 from mocagen.geometry.rotations import axis_angle_to_matrix, matrix_to_axis_angle
 from mocagen.shards.reader import SplitReader
 from mocagen.train.corrupt import CorruptionParams, corrupt_iuv
@@ -380,8 +380,10 @@ class ShardDataset:
 def worker_errors(loader: Any) -> Any:
     """Iterate ``loader`` (a ``torch.utils.data.DataLoader``); a mocagen error raised in one of its
     worker processes comes back as the worker's own one-line error (torch re-raises it with the
-    worker's traceback folded into the message)."""
-    it = iter(loader)
+    worker's traceback folded into the message). Its workers start with SIGINT blocked, so a
+    Ctrl-C is the driver's alone (``sigint_held``)."""
+    with sigint_held():
+        it = iter(loader)  # starts the workers
     while True:
         try:
             batch = next(it)

@@ -14,7 +14,8 @@ from pathlib import Path
 import pytest
 from stand_ins import smoke_recipe, write_motion
 
-from mocagen.pipeline.executors import _sigint_held, run_local
+from mocagen.errors import sigint_held
+from mocagen.pipeline.executors import run_local
 
 MOCAGEN = str(Path(sys.executable).with_name("mocagen"))
 needs_proc = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads signal masks from /proc (Linux)")
@@ -66,7 +67,7 @@ def test_workers_start_with_sigint_blocked_and_the_driver_unblocked() -> None:
 def test_a_sigint_while_workers_start_is_delivered_after() -> None:
     reached = False
     with pytest.raises(KeyboardInterrupt):
-        with _sigint_held():
+        with sigint_held():
             signal.pthread_kill(threading.main_thread().ident or 0, signal.SIGINT)
             time.sleep(0.05)
             reached = True

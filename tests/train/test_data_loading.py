@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import os
 import pickle
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -107,3 +109,29 @@ def test_damaged_chunk_in_a_loader_worker_is_the_workers_one_line(fake_dataset, 
     msg = str(err.value)
     assert "\n" not in msg and msg.startswith(f"{path}: dataset 'iuv' rows ") and "fletcher32" in msg
     assert "mocagen build" in msg
+
+
+class _SignalMasks(torch.utils.data.Dataset):
+    """Each item: the blocked-signal mask of the process that reads it (bit n-1 is signal n)."""
+
+    def __len__(self) -> int:
+        return 4
+
+    def __getitem__(self, i: int) -> int:
+        line = next(ln for ln in Path("/proc/self/status").read_text().splitlines() if ln.startswith("SigBlk:"))
+        return int(line.split()[1], 16)
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="reads signal masks from /proc (Linux)")
+def test_loader_workers_start_with_sigint_blocked():
+    """Ctrl-C is the driver's alone: a loader worker never takes SIGINT, so none prints a
+    traceback while it starts; the driver's own mask is as it was."""
+    import signal
+
+    from mocagen.train.data import worker_errors
+
+    loader = torch.utils.data.DataLoader(_SignalMasks(), batch_size=1, num_workers=2)
+    masks = [int(b) for batch in worker_errors(loader) for b in batch]
+    assert len(masks) == 4
+    assert all(m & (1 << (signal.SIGINT - 1)) for m in masks), [hex(m) for m in masks]
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, set())
