@@ -1,4 +1,4 @@
-"""Publishing files atomically, and hashing them.
+"""Publishing files atomically, hashing them, and parsing the JSON in them.
 
 Every file mocagen publishes (shards and their sidecars, manifests, plan files, caches,
 templates, checkpoints, reports) goes through this module, so a reader never sees a
@@ -20,19 +20,22 @@ replace. ``NAME`` a directory: ``IsADirectoryError``.
 ``write_atomic(path, data)`` writes bytes or text; ``atomic_path(path)`` yields the
 temporary path for writers that need a file name (``torch.save``, ``np.savez``,
 h5py); ``publish(tmp, path)`` is steps 2-4 for a file written elsewhere (the shard
-writer names its own partial files); ``sha256_file(path)`` hashes a file. This module
-imports only the standard library.
+writer names its own partial files); ``sha256_file(path)`` hashes a file; ``json_loads``
+parses the JSON of a file that may be damaged or hostile. This module imports only the
+standard library.
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import secrets
 import stat
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 INCOMPLETE_SUFFIX = ".incomplete"
 
@@ -44,6 +47,17 @@ def sha256_file(path: str | os.PathLike[str], block: int = 1 << 20) -> str:
         while chunk := fh.read(block):
             h.update(chunk)
     return h.hexdigest()
+
+
+def json_loads(text: str | bytes) -> Any:
+    """``json.loads``, except that a document nested deeper than the parser can follow (json
+    raises RecursionError, e.g. at 100,000 '[') is a ``json.JSONDecodeError`` like any other
+    malformed JSON, so each reader names the file in its one-line error."""
+    try:
+        return json.loads(text)
+    except RecursionError:
+        doc = text if isinstance(text, str) else text.decode("utf-8", "replace")
+        raise json.JSONDecodeError("arrays or objects nested too deeply", doc, 0) from None
 
 
 def not_a_file(path: str | os.PathLike[str]) -> str:

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from mocagen.errors import TemplateError
-from mocagen.files import atomic_path
+from mocagen.files import atomic_path, json_loads
 
 FORMAT_VERSION = 2  # 2: DensePose's chart layout (atlas version 2) and its uv_flip table
 READABLE_VERSIONS = (1, 2)  # format 1 holds the atlas of version 1 (V along every part)
@@ -272,7 +272,7 @@ def load_template(path: str | os.PathLike[str] | None = None, verify: bool = Fal
         kw[name] = sp.csr_matrix(
             (raw[f"{name}.data"], raw[f"{name}.indices"], raw[f"{name}.indptr"]), shape=(rows, n_vert)
         )
-    kw["meta"] = json.loads(str(raw.get("meta_json", "{}")))
+    kw["meta"] = json_loads(str(raw.get("meta_json", "{}")))
     kw["content_hash"] = str(raw["content_hash"])
     t = Template(**kw)
     _check_shapes(t, path)

@@ -8,9 +8,9 @@ full, dask scheduler unreachable or lost, ...).
 
 from __future__ import annotations
 
-import json
-
 import click
+
+from mocagen.files import json_loads
 
 EXIT_SKIPPED = 3
 
@@ -50,7 +50,7 @@ def _build_log(out_dir: object) -> dict:
     from pathlib import Path
 
     try:
-        return dict(json.loads((Path(str(out_dir)) / "build_log.json").read_text()))
+        return dict(json_loads((Path(str(out_dir)) / "build_log.json").read_text()))
     except (OSError, ValueError):
         return {}
 

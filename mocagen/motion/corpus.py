@@ -21,10 +21,11 @@ dataset-2 are one content). ``none``: every sequence is its own group.
 
 from __future__ import annotations
 
-import json
 import logging
 import re
 from pathlib import Path, PurePosixPath
+
+from mocagen.files import json_loads
 
 GROUP_MODES = ("none", "source", "subject", "content")
 _CMU = re.compile(r"^(\d{1,3})_(\d{1,3})$")
@@ -42,7 +43,7 @@ def _bandai_content(path: Path, prefix: str, from_name: str) -> str:
         labels = path.parent.parent / "cfg" / "content_label.txt"
         if not (ann.is_file() and labels.is_file()) or ann.stat().st_size > _MAX_ANNOTATION_BYTES:
             return from_name
-        index = json.loads(ann.read_text(encoding="utf-8")).get("content")
+        index = json_loads(ann.read_text(encoding="utf-8")).get("content")
         names = labels.read_text(encoding="utf-8").split()
         if isinstance(index, int) and 0 <= index < len(names) and names[index].startswith(prefix + "_"):
             label = names[index][len(prefix) + 1 :]

@@ -24,7 +24,7 @@ import numpy as np
 
 from mocagen.body.template import Template, cache_dir, load_template
 from mocagen.errors import InputFileError, RecipeError
-from mocagen.files import sha256_file, write_atomic
+from mocagen.files import json_loads, sha256_file, write_atomic
 from mocagen.recipe.schema import Recipe
 from mocagen.sampling.identities import (
     IdentityBank,
@@ -194,7 +194,7 @@ def _read_motion_manifest(path: Path, out_dir: Path, origin: str) -> list[Motion
     if path.stat().st_size > _MAX_MANIFEST_BYTES:
         raise InputFileError(path, None, "a manifest under 64 MiB", f"{path.stat().st_size} bytes")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json_loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputFileError(path, None, "JSON", f"invalid JSON ({exc})") from exc
     if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
@@ -267,7 +267,7 @@ def _identity_spec(recipe: Recipe, path: Path, template: Template | None, out_di
     if not path.is_file():
         raise RecipeError(f"{recipe.source_path}: sources.identities: expected an identity spec file, found no file {str(path)!r}")
     try:
-        spec = json.loads(path.read_text(encoding="utf-8"))
+        spec = json_loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputFileError(path, None, "a JSON identity spec", f"unreadable ({exc})") from exc
     if not isinstance(spec, dict) or spec.get("format") != IDENTITY_SPEC_FORMAT or not isinstance(spec.get("sample"), int):

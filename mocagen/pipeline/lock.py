@@ -41,6 +41,7 @@ from types import FrameType
 from typing import Any
 
 from mocagen.errors import MocagenError
+from mocagen.files import json_loads
 
 LOCK_NAME = ".mocagen.lock"
 HEARTBEAT_S = 2.0
@@ -69,7 +70,7 @@ class DriverLink:
 
 def _read_holder(fd: int) -> dict[str, Any]:
     try:
-        data = json.loads(os.pread(fd, 4096, 0) or b"{}")
+        data = json_loads(os.pread(fd, 4096, 0) or b"{}")
     except (OSError, ValueError):
         return {}
     return data if isinstance(data, dict) else {}

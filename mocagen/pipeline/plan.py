@@ -27,7 +27,7 @@ import numpy as np
 
 from mocagen.body import ground
 from mocagen.errors import InputFileError, ShardError
-from mocagen.files import atomic_path, write_atomic
+from mocagen.files import atomic_path, json_loads, write_atomic
 from mocagen.motion.corpus import sequence_group
 from mocagen.pipeline.inputs import IdentityInput, MotionInput, resolve_input_path
 from mocagen.recipe.load import recipe_hash, recipe_to_dict
@@ -275,7 +275,7 @@ def check_existing_plan(out_dir: Path, plan_hash: str, parts: dict[str, str] | N
     if not existing.is_file():
         return
     try:
-        stored = json.loads(existing.read_text())
+        stored = json_loads(existing.read_text())
         stored = stored if isinstance(stored, dict) else {}
     except (OSError, ValueError):
         stored = {}
@@ -291,7 +291,7 @@ def check_existing_plan(out_dir: Path, plan_hash: str, parts: dict[str, str] | N
         )
     manifest = out_dir / MANIFEST_NAME
     try:
-        if manifest.is_file() and json.loads(manifest.read_text()).get("plan_hash") != plan_hash:
+        if manifest.is_file() and json_loads(manifest.read_text()).get("plan_hash") != plan_hash:
             manifest.unlink()
     except (OSError, ValueError, AttributeError):
         manifest.unlink(missing_ok=True)

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from mocagen.errors import InputFileError, RenderError, ShardError, first_line
-from mocagen.files import sha256_file, write_atomic
+from mocagen.files import json_loads, sha256_file, write_atomic
 from mocagen.motion.clip import RetargetedClip
 from mocagen.pipeline.disk_full import disk_full_error, keep_broken_file, mute_freed_h5py_errors
 from mocagen.pipeline.lock import DriverLink, ensure_driver, guard_driver, release_driver
@@ -66,7 +66,7 @@ class ShardTask:
 
 def read_sidecar(path: Path) -> dict[str, Any] | None:
     try:
-        data = json.loads(path.read_text())
+        data = json_loads(path.read_text())
     except (OSError, json.JSONDecodeError):
         return None
     return data if isinstance(data, dict) else None
@@ -107,7 +107,7 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
             info = {"name": final.name, "sha256": digest, "bytes": final.stat().st_size,
                     "num_frames": int(f.attrs["num_frames"]), "num_clips": int(f.attrs["num_clips"]),
                     "sequences": sorted({int(s) for s in seq}), "identities": sorted({int(i) for i in ident}),
-                    "skipped": json.loads(f.attrs.get("skipped", "[]"))}
+                    "skipped": json_loads(f.attrs.get("skipped", "[]"))}
         info["meta_sha256"] = metadata_digest(final)
     except Exception as exc:  # noqa: BLE001 - any failure of a damaged file: render it again
         log.warning("%s: unreadable (%s); rendering it again", final, first_line(exc))
@@ -120,7 +120,7 @@ def _reuse(final: Path, sidecar: Path) -> dict[str, Any] | None:
 def _manifest_record(final: Path) -> dict[str, Any] | None:
     """The entry of shard ``final`` in its dataset's ``manifest.json``, when there is one."""
     try:
-        doc = json.loads((final.parent.parent / "manifest.json").read_text())
+        doc = json_loads((final.parent.parent / "manifest.json").read_text())
         return next((s for s in doc["shards"] if isinstance(s, dict) and s.get("name") == final.name), None)
     except (OSError, ValueError, KeyError, TypeError):
         return None

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, RecipeError
-from mocagen.files import write_atomic
+from mocagen.files import json_loads, write_atomic
 
 SPLITS = ("train", "test")
 
@@ -189,7 +189,7 @@ def read_split_lists(path: str | Path) -> dict[str, dict[str, Any]]:
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        data = json_loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputFileError(path, None, "a JSON split-list file", f"unreadable ({exc})") from exc
     if not isinstance(data, dict) or data.get("format") != SPLIT_LISTS_FORMAT:

@@ -18,7 +18,6 @@ what could not be read, ending with the repair text; never an h5py exception.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
+from mocagen.files import json_loads
 from mocagen.shards.integrity import (
     REBUILD,
     damaged,
@@ -206,7 +206,7 @@ def _explain(path: Path, record: dict[str, Any] | None, manifest: dict[str, Any]
         return
     _check_version(attrs, path, repair=True)
     try:
-        channels = json.loads(attrs.get("channels", "null"))
+        channels = json_loads(attrs.get("channels", "null"))
     except (TypeError, ValueError):
         channels = attrs.get("channels")
     compare(path, {**attrs, "channels": channels}, record, manifest)
@@ -243,7 +243,7 @@ def _shard_meta(fh: Any, path: Path, split_hint: str | None) -> ShardMeta:
 def _channels(attrs: dict[str, Any], path: Path) -> tuple[str, ...]:
     raw = attrs.get("channels", '["iuv"]')
     try:
-        channels = json.loads(raw)
+        channels = json_loads(raw)
     except (TypeError, ValueError):
         channels = None
     if not isinstance(channels, list) or "iuv" not in channels or any(c not in CHANNELS for c in channels):

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
+from mocagen.files import json_loads
 from mocagen.shards.header import Clip, ShardMeta, read_shard_meta, single_atlas_version
 from mocagen.shards.integrity import (
     REBUILD,
@@ -146,7 +147,7 @@ class SplitReader(SkeletonNames, Sequence[dict[str, np.ndarray]]):
     def gl_renderers(self) -> list[dict[str, str]]:
         """The distinct GL contexts (vendor, renderer, version) that rendered the split's shards."""
         seen = {json.dumps(s.gl, sort_keys=True) for s in self.shards}
-        return [json.loads(g) for g in sorted(seen)]
+        return [json_loads(g) for g in sorted(seen)]
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -314,7 +315,7 @@ class Dataset(SkeletonNames):
     def gl_renderers(self) -> list[dict[str, str]]:
         """The distinct GL contexts (vendor, renderer, version) that rendered the dataset."""
         seen = {json.dumps(g, sort_keys=True) for s in self._splits.values() for g in s.gl_renderers}
-        return [json.loads(g) for g in sorted(seen)]
+        return [json_loads(g) for g in sorted(seen)]
 
     def stored_bytes(self) -> dict[str, int]:
         """Stored (compressed) bytes of each frame field, summed over every shard: field ->
@@ -353,7 +354,7 @@ def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
         raise ShardError(f"{path}: expected a dataset manifest, found {found}; is {root} a finished 'mocagen build' "
                          f"output? {repair_hint(root)}")
     try:
-        doc = json.loads(path.read_bytes().decode("utf-8"))
+        doc = json_loads(path.read_bytes().decode("utf-8"))
     except (OSError, ValueError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         raise ShardError(f"{path}: expected the build's JSON manifest, found unreadable bytes ({exc}); "
                          f"{repair_hint(root)}") from None

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from mocagen.errors import InputFileError
+from mocagen.files import json_loads
 from mocagen.images import decode_image
 from mocagen.train.densepose_io import (
     MAX_MERGE_INSTANCES,
@@ -174,7 +175,7 @@ def read_coco_people(path: str | os.PathLike[str], image_size: tuple[int, int] |
     (``coco_duplicates``). ``instances``: the detections' positions in the list."""
     p = Path(path)
     try:
-        dets = json.loads(p.read_text())
+        dets = json_loads(p.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputFileError(p, None, "a COCO DensePose results JSON", f"unreadable JSON ({exc})") from None
     if not isinstance(dets, list):

@@ -55,6 +55,7 @@ import numpy as np
 
 from mocagen.body.skeleton import SMPL24_NAMES
 from mocagen.errors import InputFileError, RecipeError, ShardError, require
+from mocagen.files import json_loads
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
@@ -166,7 +167,7 @@ def config_from_json(text: str, overrides: dict[str, Any] | None = None, source:
 
 def _plan_hash(dataset: str | Path) -> str | None:
     try:
-        doc = json.loads((Path(dataset) / "manifest.json").read_text())
+        doc = json_loads((Path(dataset) / "manifest.json").read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return None
     h = doc.get("plan_hash") if isinstance(doc, dict) else None
@@ -191,7 +192,7 @@ def dataset_tag(dataset: str | Path | None, trained_on: str | Path | None) -> st
 def _config_object(text: str, source: str) -> dict[str, Any]:
     """A run's resolved config as a JSON object of sections, else one InputFileError naming ``source``."""
     try:
-        raw = json.loads(text)
+        raw = json_loads(text)
     except json.JSONDecodeError as exc:
         raise InputFileError(source, f"{exc.lineno}:{exc.colno}", "the run's resolved config as JSON", exc.msg) from None
     if not isinstance(raw, dict):

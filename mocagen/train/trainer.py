@@ -28,7 +28,7 @@ from typing import Any
 
 from mocagen.body.template import Template, load_template
 from mocagen.errors import InputFileError, RecipeError, ShardError, first_line, require
-from mocagen.files import atomic_path, write_atomic
+from mocagen.files import atomic_path, json_loads, write_atomic
 from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
@@ -272,7 +272,7 @@ def check_checkpoint(state: Any, path: str | os.PathLike[str]) -> dict[str, Any]
     if not isinstance(text, str):
         raise InputFileError(path, "config_json", "the run's config as JSON text", type(text).__name__)
     try:
-        config = json.loads(text)
+        config = json_loads(text)
     except json.JSONDecodeError as exc:
         raise InputFileError(path, "config_json", "the run's config as JSON", f"text that is not JSON ({exc})") from None
     if not isinstance(config, dict):

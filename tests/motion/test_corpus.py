@@ -50,5 +50,6 @@ def test_bandai_annotation_decides_content(tmp_path: Path, caplog: pytest.LogCap
     for bad in (7, "walk"):  # out of range, not an index: the file name decides
         odd = _bandai(root, "dataset-1_walk_old_003.bvh", bad)
         assert sequence_group("content", "x", odd) == "bandai:walk"
-    odd.with_suffix(".json").write_text("{not json")
-    assert sequence_group("content", "x", odd) == "bandai:walk"
+    for text in ("{not json", '{"content": ' * 5_000 + "1" + "}" * 5_000):  # malformed, nested too deeply
+        odd.with_suffix(".json").write_text(text)
+        assert sequence_group("content", "x", odd) == "bandai:walk"

@@ -159,6 +159,8 @@ MANIFEST_FAULTS = {
     "truncated": (lambda p: p.write_text(p.read_text()[:200]), "expected the build's JSON manifest, found unreadable"),
     "not utf-8": (lambda p: p.write_bytes(b"\xff\xfe" + p.read_bytes()), "found unreadable bytes"),
     "a list": (lambda p: p.write_text("[]"), "expected a JSON object, found list"),
+    "nested too deeply": (lambda p: p.write_text("[" * 100_000 + "]" * 100_000),
+                          "expected the build's JSON manifest, found unreadable"),
     "a directory": (lambda p: (p.unlink(), p.mkdir()), "expected a dataset manifest, found a directory"),
 }
 

@@ -104,3 +104,16 @@ def test_image_ids_of_one_name_are_refused(tmp_path):
     assert msg == f"{tmp_path / 'res.json'}:image_id: expected image ids with distinct output names (res-a_b-K), found 'a/b' and 'a_b'"
     msg = _error(tmp_path, [_detection(image_id=1), _detection(image_id="1")])
     assert msg.endswith("found 1 and '1'")
+
+
+@pytest.mark.parametrize(("text", "found"), [
+    ("[" * 100_000 + "]" * 100_000, "unreadable JSON (arrays or objects nested too deeply: line 1 column 1 (char 0))"),
+    ('{"a": ' * 50_000 + "1" + "}" * 50_000, "unreadable JSON (arrays or objects nested too deeply: line 1 column 1 (char 0))"),
+    ("[{not json", "unreadable JSON (Expecting property name enclosed in double quotes: line 1 column 3 (char 2))"),
+])  # fmt: skip
+def test_unreadable_json_is_one_line(tmp_path, text, found):
+    path = tmp_path / "res.json"
+    path.write_text(text)
+    with pytest.raises(InputFileError) as info:
+        read_people(path)
+    assert str(info.value) == f"{path}: expected a COCO DensePose results JSON, found {found}"
