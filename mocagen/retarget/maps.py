@@ -231,11 +231,16 @@ def load_map(path: str | os.PathLike[str]) -> JointMap:
         raise InputFileError(p, None, "a readable YAML joint map", exc.strerror or str(exc)) from None
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         raise InputFileError(p, None, "valid YAML", str(exc).splitlines()[0]) from None
+    except RecursionError:
+        raise InputFileError(p, None, "a joint map of plain keys and names", "lists or mappings nested too deeply") from None
     if not isinstance(data, dict) or not isinstance(data.get("joints"), dict):
         raise InputFileError(p, "joints", "a mapping 'joints: {template_joint: source_joint}'", type(data).__name__)
     unknown = sorted(set(data) - {"name", "joints", "description"})
     if unknown:
         raise InputFileError(p, unknown[0], "keys name, joints, description", f"unknown key {unknown[0]!r}")
+    for key in ("name", "description"):  # text, never a structure (a YAML alias bomb prints forever)
+        if data.get(key) is not None and not isinstance(data[key], str):
+            raise InputFileError(p, key, "text", type(data[key]).__name__)
     joints: dict[str, str] = {}
     for key, value in data["joints"].items():
         if key not in JOINT_INDEX:

@@ -57,6 +57,11 @@ def test_yaml_map(tmp_path: Path) -> None:
     ("joints:\n  pelvis: 3\n", "joints.pelvis"),
     ("joints: {pelvis: Hips}\nextra: 1\n", "extra"),
     ("joints: {pelvis: [\n", None),
+    ("joints: {pelvis: Hips}\nname: [1]\n", "name"),
+    # an alias bomb: 9 levels of 9 references, 387 million strings when printed
+    ("joints: {pelvis: Hips}\ndescription:\n  - &a [x, x, x, x, x, x, x, x, x]\n"
+     + "".join(f"  - &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi", strict=True)), "description"),
+    ("joints: " + "[" * 5000 + "]" * 5000 + "\n", None),
 ])  # fmt: skip
 def test_yaml_map_errors_name_file_and_key(tmp_path: Path, text: str, where: str | None) -> None:
     path = tmp_path / "bad.yaml"
