@@ -18,12 +18,13 @@ from typing import Any
 
 import click
 
+from mocagen.cli.params import InputFile
 from mocagen.cli.train import _overrides
 from mocagen.files import write_atomic
 
 
 @click.command("evaluate")
-@click.argument("target", type=click.Path(exists=True))
+@click.argument("target", type=InputFile(dir_okay=True))
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False), required=False)
 @click.option("--split", default="test", show_default=True)
 @click.option("--batch-size", type=click.IntRange(min=1), default=None, help="Default: the training batch size.")
@@ -34,7 +35,7 @@ from mocagen.files import write_atomic
                    "with --curve, drawn as dashed lines.")  # fmt: skip
 @click.option("--curve", is_flag=True, help="TARGET is a run directory: evaluate every ckpt-STEP.pt, write "
               "curve-SPLIT.csv/.json/.png and losses.png there.")  # fmt: skip
-@click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False), default=None,
+@click.option("--config", "config_path", type=InputFile(), default=None,
               help="--baseline on a dataset directory: the training config whose data settings to use.")
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="--baseline: override a config key.")
 @click.option("--corrupt", type=click.Choice(["densepose"]), default=None,
@@ -44,7 +45,7 @@ from mocagen.files import write_atomic
               help="--corrupt, --corruption-stats: seed of the corruption (with the frame index).")
 @click.option("--corruption-stats", is_flag=True, help="TARGET is a dataset: statistics of real DensePose "
               "output (--real), of the split's frames and of the same frames corrupted (docs/predict.md).")  # fmt: skip
-@click.option("--real", "real_path", type=click.Path(exists=True, dir_okay=False), default=None,
+@click.option("--real", "real_path", type=InputFile(), default=None,
               help="--corruption-stats: a DensePose IUV PNG (its *_INDS.png beside it separates people).")
 @click.option("--min-pixels", type=click.IntRange(min=1), default=2000, show_default=True,
               help="--corruption-stats: people of the real PNG with at least this many pixels.")

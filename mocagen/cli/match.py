@@ -6,16 +6,17 @@ from pathlib import Path
 
 import click
 
+from mocagen.cli.params import InputFile
 from mocagen.report.jsonout import JsonOutput
 from mocagen.report.options import FiniteRange
 
 
 @click.command("match")
-@click.argument("images", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("images", nargs=-1, required=True, type=InputFile())
 @click.option("--tau", type=FiniteRange(0.01, 0.1), default=0.05, show_default=True,
               help="Largest (U, V) distance of a match.")
 @click.option("--min-pairs", type=click.IntRange(min=1), default=200, show_default=True, help="Reject images with fewer pairs.")
-@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False), default=None,
+@click.option("--template", "template_path", type=InputFile(), default=None,
               help="Template .npz (default: the cached one).")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None,
               help="Write NAME.match.npz per image here.")

@@ -7,13 +7,14 @@ from typing import Any
 
 import click
 
+from mocagen.cli.params import InputFile
 from mocagen.report.jsonout import JsonOutput
 from mocagen.report.options import FiniteRange
 
 
 @click.command("predict")
-@click.argument("ckpt", type=click.Path(exists=True, dir_okay=False))
-@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("ckpt", type=InputFile())
+@click.argument("inputs", nargs=-1, required=True, type=InputFile())
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Write NAME-K.json/.obj, NAME-overlay.png here.")
 @click.option("--min-score", type=FiniteRange(0.0, 1.0), default=0.8, show_default=True,
               help="Skip detections scoring lower (COCO results JSON; DensePose's apply_net shows from 0.8).")
@@ -31,9 +32,9 @@ from mocagen.report.options import FiniteRange
               help="Crop side in pixels (default: the checkpoint's input_res).")
 @click.option("--person-px", type=FiniteRange(1.0, 1024.0), default=None,
               help="The person's box side in the crop (default: 165/224 of the crop, the builder's default).")
-@click.option("--image", "photo", type=click.Path(exists=True, dir_okay=False), default=None,
+@click.option("--image", "photo", type=InputFile(), default=None,
               help="The photograph under the overlay (one INPUT; default: the IUV's parts).")
-@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False), default=None,
+@click.option("--template", "template_path", type=InputFile(), default=None,
               help="Template .npz (default: the checkpoint's).")
 @click.option("--mesh", "mesh_ext", type=click.Choice(["obj", "ply"]), default="obj", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="JSON lines on stdout: one object per person.")

@@ -8,6 +8,8 @@ from typing import Any
 import click
 import numpy as np
 
+from mocagen.cli.params import InputFile
+
 
 def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[dict, str]], Any, Any]:
     from mocagen.errors import ShardError
@@ -47,7 +49,7 @@ def _dataset_frames(out: Path, n: int, clip_id: str | None) -> tuple[list[tuple[
 
 
 @click.command("preview")
-@click.argument("target", metavar="OUT|RECIPE", type=click.Path(exists=True))
+@click.argument("target", metavar="OUT|RECIPE", type=InputFile(dir_okay=True))
 @click.option("--n", "n", type=click.IntRange(1, 4096), default=16, show_default=True, help="Frames on the sheet.")
 @click.option("--clip", "clip_id", default=None, help="Only this clip: SEQUENCE_ID, SEQUENCE_ID:IDENTITY_ID or SEQ:ID indices.")
 @click.option("--gif", is_flag=True, help="Also write an animated GIF of the clip (--clip, or the first one).")

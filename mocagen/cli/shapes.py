@@ -7,6 +7,8 @@ from pathlib import Path
 import click
 import numpy as np
 
+from mocagen.cli.params import InputFile
+
 
 @click.group()
 def shapes() -> None:
@@ -21,7 +23,7 @@ def shapes() -> None:
 @click.option("--ages", type=click.Choice(["adult", "child", "elder"]), default="adult", show_default=True,
               help="Age range of --anny bodies (the shipped population is adult).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Bank file (.npz or .csv).")
-@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None)
+@click.option("--template", "template_path", type=InputFile(path_type=Path), default=None)
 def sample_cmd(n: int, seed: int, from_anny: bool, ages: str, out: Path, template_path: Path | None) -> None:
     """Draw identities from the shipped population (the same on every machine), or sample
     new ones from anny with --anny, projected onto the template."""
@@ -45,7 +47,7 @@ def sample_cmd(n: int, seed: int, from_anny: bool, ages: str, out: Path, templat
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="Population .npz to write.")
 @click.option("--n", "n", type=click.IntRange(1, 200_000), default=20_000, show_default=True, help="Bodies.")
 @click.option("--seed", type=click.IntRange(min=0), default=20191027, show_default=True)
-@click.option("--template", "template_path", type=click.Path(exists=True, dir_okay=False, path_type=Path), default=None)
+@click.option("--template", "template_path", type=InputFile(path_type=Path), default=None)
 def population_cmd(out: Path, n: int, seed: int, template_path: Path | None) -> None:
     """Sample a body population from anny for a template (extra 'template'; ~90 s per 1,000 bodies)."""
     from mocagen.body.template import load_template
@@ -56,7 +58,7 @@ def population_cmd(out: Path, n: int, seed: int, template_path: Path | None) -> 
 
 
 @shapes.command("show")
-@click.argument("bank_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("bank_path", type=InputFile(path_type=Path))
 def show_cmd(bank_path: Path) -> None:
     """Summarize a bank: count, sexes, stature and BMI ranges."""
     from mocagen.sampling.identities import load_identity_bank

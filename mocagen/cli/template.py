@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from mocagen.cli.params import InputFile
+
 
 @click.group()
 def template() -> None:
@@ -41,7 +43,7 @@ def build_cmd(out: Path | None, seed: int | None, n_fit: int | None, force: bool
 
 
 @template.command("rechart")
-@click.argument("file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("file", type=InputFile(path_type=Path))
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), help="Output .npz (default: $MOCAGEN_CACHE/template-v2.npz).")
 def rechart_cmd(file: Path, out: Path | None) -> None:
     """Rebuild the atlas of a template file (e.g. a format-1 template-v1.npz) in DensePose's
@@ -58,7 +60,7 @@ def rechart_cmd(file: Path, out: Path | None) -> None:
 
 
 @template.command("check")
-@click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("file", required=False, type=InputFile(path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--n-heldout", type=click.IntRange(min=0), default=200, show_default=True, help="New bodies to measure (0: use the build record).")
 @click.option("--charts", is_flag=True, help="Also render the template (GL) and compare its charts' along-axis "
@@ -107,7 +109,7 @@ def check_cmd(file: Path | None, as_json: bool, n_heldout: int, charts: bool) ->
 
 
 @template.command("show")
-@click.argument("file", required=False, type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("file", required=False, type=InputFile(path_type=Path))
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=Path("template.png"), show_default=True)
 def show_cmd(file: Path | None, out: Path) -> None:
     """Write a PNG: the template coloured by part (front, back) and the 24 UV charts."""

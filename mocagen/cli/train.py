@@ -6,6 +6,8 @@ from typing import Any
 
 import click
 
+from mocagen.cli.params import InputFile
+
 
 def _overrides(pairs: tuple[str, ...], origin: str) -> dict[str, object]:
     """``--set KEY=VALUE`` pairs as the recipes read them (``recipe.load.parse_override``)."""
@@ -15,7 +17,7 @@ def _overrides(pairs: tuple[str, ...], origin: str) -> dict[str, object]:
 
 
 @click.command("train")
-@click.argument("config", type=click.Path(exists=True, dir_okay=False))
+@click.argument("config", type=InputFile())
 @click.option("--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a config key, e.g. optim.steps=200.")
 @click.option("--resume", is_flag=True, help="Continue from OUTPUT_DIR/ckpt-last.pt when it exists.")
 @click.option("--ablation", "ablation_dir", type=click.Path(file_okay=False), default=None,

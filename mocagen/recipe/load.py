@@ -22,6 +22,7 @@ from typing import Any, Literal, get_args, get_origin
 import yaml
 
 from mocagen.errors import RecipeError
+from mocagen.files import not_a_file
 from mocagen.recipe.schema import (
     CHANNEL_CHOICES,
     CHOICES,
@@ -70,7 +71,9 @@ def read_yaml_mapping(path: str | os.PathLike[str], what: str = "recipe") -> dic
     line naming the file (recipes and the trainer's configs)."""
     path = Path(path)
     if not path.is_file():
-        raise RecipeError(f"{path}: {what} file not found")
+        found = not_a_file(path)
+        raise RecipeError(f"{path}: {what} file not found" if found == "no such file"
+                          else f"{path}: expected a {what} file, found {found}")  # fmt: skip
     try:
         size = path.stat().st_size
         if size > _MAX_RECIPE_BYTES:

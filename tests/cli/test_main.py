@@ -100,3 +100,27 @@ def test_usage_errors_are_one_line_naming_the_command(tmp_path):
         r = subprocess.run([sys.executable, "-m", "mocagen", *args], capture_output=True, text=True)
         assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith(start), (args, r.stderr)
         assert r.stderr.rstrip().endswith(f"(see '{start.split(': ')[1]} --help')") and not r.stdout, r.stderr
+
+
+def test_a_fifo_given_as_an_input_file_is_one_line(tmp_path):
+    """Opening a FIFO to read waits for a writer: every file argument refuses one (and a
+    device or socket) at once, naming it, exit 2."""
+    import os
+
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    real = tmp_path / "real.pt"
+    real.write_bytes(b"x")
+    f = str(fifo)
+    cases = ((["predict", f, str(real), "--out", str(tmp_path / "o")], "CKPT"),
+             (["predict", str(real), f, "--out", str(tmp_path / "o")], "INPUTS..."),
+             (["predict", str(real), str(real), "--image", f, "--out", str(tmp_path / "o")], "--image"),
+             (["evaluate", f], "TARGET"), (["match", f], "IMAGES..."), (["train", f], "CONFIG"),
+             (["preview", f], "OUT|RECIPE"), (["template", "check", f], "[FILE]"),
+             (["shapes", "show", f], "BANK_PATH"))  # fmt: skip
+    for args, name in cases:
+        r = subprocess.run([sys.executable, "-m", "mocagen", *args], capture_output=True, text=True, timeout=120)
+        want = f"Invalid value for '{name}': '{f}': expected a regular file, found a FIFO (named pipe)"
+        assert r.returncode == 2 and r.stderr.count("\n") == 1 and want in r.stderr, (args, r.stderr)
+    r = subprocess.run([sys.executable, "-m", "mocagen", "build", f], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr == f"error: {f}: expected a recipe file, found a FIFO (named pipe)\n", r.stderr
