@@ -248,7 +248,8 @@ def load_map(path: str | os.PathLike[str]) -> JointMap:
             raise InputFileError(p, f"joints.{key}", "a template joint name (docs/template.md, 'The 58 joints')",
                                  repr(key), f"did you mean {close}?" if close else None)  # fmt: skip
         if not isinstance(value, str) or not value:
-            raise InputFileError(p, f"joints.{key}", "a source joint name (string)", repr(value))
+            found = type(value).__name__ if isinstance(value, (list, dict)) else repr(value)  # a list may be a bomb
+            raise InputFileError(p, f"joints.{key}", "a source joint name (string)", found)
         joints[str(key)] = value
     name = str(data.get("name") or p.stem)
     return JointMap(name, joints, str(data.get("description", "")), origin=str(p))

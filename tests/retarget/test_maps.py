@@ -62,6 +62,12 @@ def test_yaml_map(tmp_path: Path) -> None:
     ("joints: {pelvis: Hips}\ndescription:\n  - &a [x, x, x, x, x, x, x, x, x]\n"
      + "".join(f"  - &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi", strict=True)), "description"),
     ("joints: " + "[" * 5000 + "]" * 5000 + "\n", None),
+    ("bomb:\n  - &a [x, x, x, x, x, x, x, x, x]\n"
+     + "".join(f"  - &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi", strict=True))
+     + "joints: {pelvis: *i}\n", "bomb"),  # an unknown key is refused before any value is printed
+    ("joints:\n  pelvis:\n    - &a [x, x, x, x, x, x, x, x, x]\n"
+     + "".join(f"    - &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi", strict=True)),
+     "joints.pelvis"),
 ])  # fmt: skip
 def test_yaml_map_errors_name_file_and_key(tmp_path: Path, text: str, where: str | None) -> None:
     path = tmp_path / "bad.yaml"
