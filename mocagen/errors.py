@@ -113,7 +113,7 @@ def sigint_held() -> Iterator[None]:
     of the driver takes it.
 
     multiprocessing's resource tracker unblocks SIGINT in the thread that starts it (Python
-    3.11-3.13): a caller whose workers start one starts it first (``executors.run_local``).
+    3.11-3.13): a caller whose workers start one starts it first (``executors._starting_workers``).
     """
     if not hasattr(signal, "pthread_sigmask"):
         yield

@@ -39,18 +39,21 @@ def run_local(fn: Callable[[Any], Any], items: list[Any], workers: int, ordered:
     _mute_resource_tracker()
     parallel = Parallel(n_jobs=min(workers, len(items)), backend="loky",
                         return_as="generator" if ordered else "generator_unordered")
-    _start_resource_tracker()
-    with sigint_held():
+    with _starting_workers():
         results = parallel(delayed(fn)(item) for item in items)  # starts the workers
     yield from results
 
 
-def _start_resource_tracker() -> None:
-    """Start multiprocessing's resource tracker now: loky and distributed start it with their
-    first worker, and starting it unblocks SIGINT (``sigint_held``)."""
+@contextlib.contextmanager
+def _starting_workers() -> Iterator[None]:
+    """``sigint_held`` for starting loky or distributed workers. multiprocessing's resource
+    tracker, which both start with their first worker, unblocks SIGINT in the thread that
+    starts it, so it is started first."""
     from multiprocessing import resource_tracker
 
     resource_tracker.ensure_running()
+    with sigint_held():
+        yield
 
 
 class SchedulerError(MocagenError):
@@ -126,8 +129,7 @@ def run_dask(fn: Callable[[Any], Any], items: list[Any], scheduler: str | None, 
             except (OSError, TimeoutError) as exc:
                 raise SchedulerError(f"{scheduler}: cannot connect to the dask scheduler ({exc})") from None
         else:
-            _start_resource_tracker()
-            with sigint_held():  # its loop thread starts (and restarts) the worker processes
+            with _starting_workers():  # its loop thread starts (and restarts) the worker processes
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, host="127.0.0.1",
                                        silence_logs=False if _debug() else logging.CRITICAL)

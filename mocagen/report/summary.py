@@ -24,7 +24,7 @@ def _summary_fields(m: dict[str, Any], out: Path) -> dict[str, Any]:
     for name, v in m["splits"].items():
         if not isinstance(v, dict) or not all(isinstance(v.get(k), int) for k in SPLIT_COUNTS) \
                 or not all(isinstance(v.get(k), list) for k in ("sequences", "identities")):
-            raise ShardError(f"{out / 'manifest.json'}: splits.{name}: expected frames, clips, shards, bytes counts "
+            raise ShardError(f"{out / 'manifest.json'}: splits.{name}: expected {', '.join(SPLIT_COUNTS)} counts "
                              f"and sequences, identities lists, found {str(v)[:80]!r}; {repair_hint(out)}")
     return {k: m[k] for k in MANIFEST_KEYS}
 

@@ -147,7 +147,7 @@ class SplitReader(SkeletonNames, Sequence[dict[str, np.ndarray]]):
     def gl_renderers(self) -> list[dict[str, str]]:
         """The distinct GL contexts (vendor, renderer, version) that rendered the split's shards."""
         seen = {json.dumps(s.gl, sort_keys=True) for s in self.shards}
-        return [json_loads(g) for g in sorted(seen)]
+        return [json.loads(g) for g in sorted(seen)]
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -315,7 +315,7 @@ class Dataset(SkeletonNames):
     def gl_renderers(self) -> list[dict[str, str]]:
         """The distinct GL contexts (vendor, renderer, version) that rendered the dataset."""
         seen = {json.dumps(g, sort_keys=True) for s in self._splits.values() for g in s.gl_renderers}
-        return [json_loads(g) for g in sorted(seen)]
+        return [json.loads(g) for g in sorted(seen)]
 
     def stored_bytes(self) -> dict[str, int]:
         """Stored (compressed) bytes of each frame field, summed over every shard: field ->
