@@ -22,6 +22,7 @@ model:
   encoding: onehot
   dropout: 0.1
   part_stats: true
+  pose_reader: stats   # as recipes/train-cpu-real.yaml
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192

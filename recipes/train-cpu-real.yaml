@@ -24,7 +24,14 @@
 #   bodies as retargeted).
 # - flip_test: evaluate and predict average with the mirrored prediction: 136.3 / 85.3 mm
 #   MPJPE / PA-MPJPE, body-23 15.5 deg on the same frames; 135.4 / 84.9 mm, 15.3 deg on the
-#   data's joint offsets (sampling.pose_offsets: 1, docs/retarget.md), as shipped.
+#   data's joint offsets (sampling.pose_offsets: 1, docs/retarget.md), with the regressor's
+#   rotations.
+# - pose_reader stats: a second pose reader, an MLP from the part statistics alone, trained
+#   beside the regressor, gives every joint rotation but the root's at evaluation. On held-out
+#   clips of the training sources (CMU trial 03, Bandai take 002) it read MPJPE / PA-MPJPE
+#   95.7 / 51.8 mm, body-23 8.2 deg against the regressor's 106.6 / 62.4 mm, 9.1 deg (the
+#   chordal mean of the two: 98.3 / 54.1, 8.3); on the unseen sources of the test split
+#   118.1 / 71.1 mm, 14.0 deg against 136.2 / 85.2 mm, 15.3 deg (docs/results.md).
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
@@ -42,6 +49,7 @@ model:
   encoding: onehot
   dropout: 0.1
   part_stats: true
+  pose_reader: stats   # joint rotations from the part-statistics reader (docs/training.md, "Model")
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192

@@ -49,6 +49,9 @@ class ModelConfig:
     names); channels_last: NHWC memory layout for the backbone (auto: on CUDA); part_stats:
     also feed the regressor each part's (U, V) -> image affine fit, area, centroid and spread
     (model.part_stats; what makes body shape learnable at 128 px, docs/training.md, "Why these settings");
+    pose_reader: regressor | stats | mean: where evaluation's joint rotations (all but the root)
+    come from: the regressor, a second reader trained on the part statistics alone, or the
+    chordal mean of the two (stats and mean need part_stats; docs/training.md, "Model");
     flip_test: ``evaluate`` and ``predict`` average each prediction with the mirrored prediction
     on the mirrored image (mocagen.train.fliptest); training is unchanged."""
 
@@ -60,6 +63,7 @@ class ModelConfig:
     pretrained: str = "none"
     channels_last: Literal["auto"] | bool = "auto"
     part_stats: bool = False
+    pose_reader: Literal["regressor", "stats", "mean"] = "regressor"
     flip_test: bool = False
 
 
@@ -215,4 +219,7 @@ def _checked_config(raw: dict[str, Any], source: str) -> TrainConfig:
     if bad is not None:
         raise RecipeError(f"{source}: {bad}")
     _check_limits(cfg, source)
+    if cfg.model.pose_reader != "regressor" and not cfg.model.part_stats:
+        raise RecipeError(f"{source}: model.pose_reader: {cfg.model.pose_reader} expects model.part_stats: true "
+                          "beside it (that reader reads the part statistics), found part_stats: false")  # fmt: skip
     return cfg

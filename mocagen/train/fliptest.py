@@ -22,16 +22,9 @@ import numpy as np
 from mocagen.body.template import Template
 from mocagen.errors import require
 from mocagen.train.data import shape_flip_signs
+from mocagen.train.rotations_torch import chordal_mean
 
 torch: Any = require("torch", "train", "the flip test")
-
-
-def chordal_mean(a: Any, b: Any) -> Any:
-    """(..., 3, 3) the rotation nearest (Frobenius) to a + b: the mean of two rotations."""
-    U, _, Vt = torch.linalg.svd(a + b)
-    d = torch.det(U @ Vt)
-    D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
-    return U @ D @ Vt
 
 
 class FlipTest:

@@ -7,6 +7,8 @@ FC(1024) - ReLU - dropout - FC(1024) - ReLU - dropout - FC(P); the output is add
 parameters; the same weights are applied ``iterations`` times starting from the mean
 parameters. Parameters: pose as 58 rotations in 6-D form (348), beta (50), camera
 (s, tx, ty) (3): P = 401 (the paper's 227-D vector carries the pose as axis-angle).
+With ``model.pose_reader`` stats or mean, a second pose reader of the part statistics alone
+gives the joint rotations at evaluation (see DenseRaC.__init__).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import Any
 
 from mocagen.errors import require
 from mocagen.train.backbone import build_backbone
-from mocagen.train.rotations_torch import matrix_to_rot6d, rot6d_to_matrix
+from mocagen.train.rotations_torch import chordal_mean, matrix_to_rot6d, rot6d_to_matrix
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 nn: Any = torch.nn
@@ -53,6 +55,7 @@ class Regressor(nn.Module):
 
 
 ENCODINGS = ("iuv", "onehot")
+POSE_READERS = ("regressor", "stats", "mean")  # where evaluation's joint rotations come from (model.pose_reader)
 
 
 def part_labels(image: Any) -> Any:
@@ -133,11 +136,17 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
 
 
 class DenseRaC(nn.Module):
-    """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3)."""
+    """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3);
+    with ``pose_reader`` stats or mean also rotmat_stats (B, 58, 3, 3), the second reader's."""
 
     def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024,
-                 encoding: str = "iuv", dropout: float = 0.5, part_stats: bool = False) -> None:  # fmt: skip
+                 encoding: str = "iuv", dropout: float = 0.5, part_stats: bool = False,
+                 pose_reader: str = "regressor") -> None:  # fmt: skip
         super().__init__()
+        if pose_reader not in POSE_READERS:
+            raise ValueError(f"model.pose_reader: expected one of {POSE_READERS}, found {pose_reader!r}")
+        if pose_reader != "regressor" and not part_stats:
+            raise ValueError(f"model.pose_reader: {pose_reader} needs model.part_stats: true")
         if encoding not in ENCODINGS:
             raise ValueError(f"model.encoding: expected one of {ENCODINGS}, found {encoding!r}")
         self.backbone_name = backbone
@@ -159,12 +168,27 @@ class DenseRaC(nn.Module):
             nn.init.zeros_(self.shape_head.bias)
             dim += 512
         self.regressor = Regressor(dim, iterations, hidden, dropout)
+        # pose_reader stats | mean: a second pose reader, from the standardised part statistics
+        # alone (its own 2 FC of 512, no image features), trained beside the regressor
+        # (``rotmat_stats``, its own L_rgr rotation term). In eval mode every rotation but the
+        # root's is that reader's (stats) or the chordal mean of the two readers' (mean). On
+        # held-out clips of the training sources and on motion sources it never saw, it reads
+        # the joints better than the regressor (docs/training.md, "Why these settings")
+        self.pose_reader = pose_reader
+        self.stats_pose: Any = None
+        if pose_reader != "regressor":
+            n = 24 * PART_STATS
+            self.stats_pose = nn.Sequential(nn.Linear(n, 512), nn.ReLU(), nn.Linear(512, 512), nn.ReLU(),
+                                            nn.Linear(512, NUM_JOINTS * 6))  # fmt: skip
+            nn.init.zeros_(self.stats_pose[-1].weight)
+            nn.init.zeros_(self.stats_pose[-1].bias)
 
     def forward(self, image: Any) -> dict[str, Any]:
         feat = self.backbone(encode_iuv(image, self.encoding))
-        stats = None
+        stats = normed = None
         if self.stats is not None:
-            stats = self.stats(part_stats(image).to(feat.dtype))
+            normed = self.stats[0](part_stats(image).to(feat.dtype))
+            stats = self.stats[1:](normed)
             feat = torch.cat([feat, stats], 1)
         p = self.regressor(feat)
         B = p.shape[0]
@@ -172,7 +196,18 @@ class DenseRaC(nn.Module):
         beta = p[:, NUM_JOINTS * 6 : NUM_JOINTS * 6 + NUM_BETAS]
         if stats is not None:
             beta = beta + self.shape_head(stats)
-        return {"rotmat": rot, "beta": beta, "cam": p[:, -3:]}
+        out = {"rotmat": rot, "beta": beta, "cam": p[:, -3:]}
+        if self.stats_pose is not None:
+            mean = self.regressor.mean_params[: NUM_JOINTS * 6]
+            second = rot6d_to_matrix((mean + self.stats_pose(normed)).reshape(B, NUM_JOINTS, 6))
+            out["rotmat_stats"] = second
+            if not self.training and self.pose_reader == "stats":
+                out["rotmat"] = torch.cat([rot[:, :1], second[:, 1:]], 1)
+            elif not self.training:
+                with torch.autocast(rot.device.type, enabled=False):  # an SVD and a det: float32 only
+                    mean_rot = chordal_mean(rot[:, 1:].float(), second[:, 1:].float())
+                out["rotmat"] = torch.cat([rot[:, :1], mean_rot.to(rot.dtype)], 1)
+        return out
 
 
 class Discriminators(nn.Module):

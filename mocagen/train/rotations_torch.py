@@ -41,3 +41,11 @@ def rot6d_to_matrix(d6: Any) -> Any:
 def matrix_to_rot6d(m: Any) -> Any:
     """(..., 3, 3) -> (..., 6): first column then second column."""
     return torch.cat([m[..., :, 0], m[..., :, 1]], dim=-1)
+
+
+def chordal_mean(a: Any, b: Any) -> Any:
+    """(..., 3, 3) the rotation nearest (Frobenius) to a + b: the mean of two rotations."""
+    U, _, Vt = torch.linalg.svd(a + b)
+    d = torch.det(U @ Vt)
+    D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
+    return U @ D @ Vt

@@ -59,6 +59,19 @@ def test_defaults_and_edges_load():
     assert load_config(None).data.batch_size == 128
 
 
+def test_second_pose_reader_needs_part_stats(tmp_path):
+    p = tmp_path / "c.yaml"
+    p.write_text("model:\n  pose_reader: mean\n")
+    with pytest.raises(RecipeError) as info:
+        load_config(p)
+    assert str(info.value) == (f"{p}: model.pose_reader: mean expects model.part_stats: true beside it (that "
+                               "reader reads the part statistics), found part_stats: false")  # fmt: skip
+    assert load_config(p, {"model.part_stats": True}).model.pose_reader == "mean"
+    with pytest.raises(RecipeError) as info:
+        load_config(None, {"model.pose_reader": "cnn"})
+    assert str(info.value) == "<defaults>: model.pose_reader: expected 'regressor' or 'stats' or 'mean', found 'cnn'"
+
+
 def test_train_cli_refuses_before_the_run_directory_exists(tmp_path):
     out = tmp_path / "run"
     p = tmp_path / "c.yaml"

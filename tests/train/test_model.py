@@ -4,9 +4,11 @@ and HMR's per-joint adversarial prior."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from mocagen.train.model import NUM_JOINTS, PART_STATS, DenseRaC, Discriminators, part_stats
+from mocagen.train.rotations_torch import chordal_mean
 
 H = W = 128
 
@@ -61,6 +63,62 @@ def test_part_stats_branch_joins_the_regressor_and_moves_beta():
     assert out["beta"].shape == (2, 50) and out["rotmat"].shape == (2, NUM_JOINTS, 3, 3)
     out["beta"].sum().backward()
     assert net.stats[1].weight.grad.abs().sum() > 0  # the statistics reach beta
+
+
+def _rot_x(deg: float) -> torch.Tensor:
+    c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+    return torch.tensor([[1.0, 0, 0], [0, c, -s], [0, s, c]], dtype=torch.float32)
+
+
+def test_chordal_mean_of_two_rotations_about_one_axis_halves_the_angle():
+    m = chordal_mean(_rot_x(10.0), _rot_x(50.0))
+    torch.testing.assert_close(m, _rot_x(30.0), atol=1e-6, rtol=0)
+
+
+def _geodesic_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    c = ((a.transpose(-1, -2) @ b).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
+    return torch.rad2deg(torch.arccos(c.clamp(-1, 1)))
+
+
+def test_second_pose_reader_trains_on_its_own_and_gives_the_rotations_in_eval_mode():
+    torch.manual_seed(0)
+    net = DenseRaC("tiny", hidden=64, encoding="onehot", dropout=0.0, part_stats=True, pose_reader="mean")
+    img = torch.cat([_rect_image(), _rect_image(rows=(10, 71))])
+    out = net(img)  # training: the regressor's rotations, the second reader's beside them
+    net.stats_pose, reader = None, net.stats_pose
+    torch.testing.assert_close(out["rotmat"], net(img)["rotmat"])  # not averaged while training
+    net.stats_pose = reader
+    out["rotmat_stats"].sum().backward()
+    assert net.regressor.fc1.weight.grad is None  # the second reader has its own loss and layers
+    assert net.stats_pose[-1].weight.grad.abs().sum() > 0
+    with torch.no_grad():  # the second reader turns the left elbow (joint 15) by 40 deg about x
+        j = 15
+        net.stats_pose[-1].bias[6 * j : 6 * j + 6] = torch.cat([_rot_x(40.0)[:, 0], _rot_x(40.0)[:, 1]]) - net.regressor.mean_params[6 * j : 6 * j + 6]
+        net.stats_pose[-1].bias[0:6] = torch.tensor([0.0, 1.0, 0.0, 1.0, 0.0, 0.0])  # and the root
+    net.eval()
+    with torch.no_grad():
+        both = net(img)
+        net.stats_pose, reader = None, net.stats_pose
+        alone = net(img)["rotmat"]
+        net.stats_pose = reader
+    second = both["rotmat_stats"]
+    torch.testing.assert_close(both["rotmat"][:, 0], alone[:, 0])  # the root is the regressor's
+    torch.testing.assert_close(both["rotmat"][:, 1:], chordal_mean(alone[:, 1:], second[:, 1:]))
+    apart = _geodesic_deg(alone[:, j], second[:, j])
+    assert bool((apart > 20).all())
+    torch.testing.assert_close(_geodesic_deg(both["rotmat"][:, j], alone[:, j]), apart / 2, atol=0.05, rtol=0)
+    net.pose_reader = "stats"  # the second reader's rotations, the regressor's root
+    with torch.no_grad():
+        own = net(img)["rotmat"]
+    torch.testing.assert_close(own[:, 0], alone[:, 0])
+    torch.testing.assert_close(own[:, 1:], second[:, 1:])
+    assert float(_geodesic_deg(own[:, j], alone[:, j]).min()) > 20
+
+
+def test_second_pose_reader_needs_part_stats():
+    with pytest.raises(ValueError) as info:
+        DenseRaC("tiny", hidden=64, pose_reader="stats")
+    assert str(info.value) == "model.pose_reader: stats needs model.part_stats: true"
 
 
 def test_per_joint_scores_see_only_their_joint():

@@ -175,6 +175,23 @@ def test_bf16_forward_with_part_stats_matches_float32(fake_dataset, template_fil
     assert max(rel.values()) < 5e-2, rel
 
 
+def test_bf16_eval_forward_with_two_pose_readers_matches_float32(fake_dataset, template_file, synth_template, tmp_path):
+    """model.pose_reader: mean in eval mode under autocast: the two readers' rotations are averaged by an
+    SVD in float32, and come out within a degree of the float32 forward."""
+    torch.manual_seed(0)
+    cfg, batch, p = _fixed_batch_parts(fake_dataset, template_file, synth_template, tmp_path, "tiny",
+                                       **{"model.part_stats": True, "model.pose_reader": "mean",
+                                          "model.encoding": "onehot"})  # fmt: skip
+    torch.nn.init.normal_(p.model.stats_pose[-1].weight, std=0.05)  # zero at the start: make it count
+    p.model.eval()
+    with torch.no_grad():
+        ref, bf = Precision("off").forward(p.model, batch["image"]), Precision("bf16").forward(p.model, batch["image"])
+    assert ref["rotmat"].dtype == bf["rotmat"].dtype == torch.float32
+    cos = ((ref["rotmat"].transpose(-1, -2) @ bf["rotmat"]).diagonal(dim1=-2, dim2=-1).sum(-1) - 1) / 2
+    worst = float(torch.rad2deg(torch.arccos(cos.clamp(-1, 1))).max())
+    assert 1e-4 < worst < 1.0, worst  # > 0: bf16 really ran
+
+
 @pytest.mark.parametrize("backbone", ["tiny", "resnet18"])
 def test_bf16_training_step_matches_float32(fake_dataset, template_file, synth_template, tmp_path, backbone):
     """One step (Adam, lr 1e-5) from the same start lowers the float32 loss by the same amount and

@@ -96,6 +96,29 @@ def test_evaluate_on_other_data_keeps_the_runs_own_metrics(trained, fake_dataset
     assert mean["frames"] == 2 and mean["dataset"] == str(other) and mean["trained_on"] == str(fake_dataset)
 
 
+def test_second_pose_reader_learns_and_each_reader_evaluates(fake_dataset, template_file, tmp_path):
+    """model.pose_reader stats: the reader of the part statistics learns the training frames'
+    rotations, and one checkpoint evaluates with stats and with mean (same weights)."""
+    import torch
+
+    from mocagen.train.evaluate import evaluate
+    from mocagen.train.trainer import load_checkpoint
+
+    over = {**_overrides(fake_dataset, template_file, tmp_path / "run", STEPS), "model.part_stats": True,
+            "model.encoding": "onehot", "model.pose_reader": "stats"}  # fmt: skip
+    ckpt = train_one_thread(load_config(None, over))
+    start = evaluate(tmp_path / "run" / "ckpt-0000000.pt", split="train", flip_test=False)
+    end = evaluate(ckpt, split="train", flip_test=False)  # body rotations from the second reader alone
+    assert end["body23_rot_deg"] < 0.6 * start["body23_rot_deg"], (start["body23_rot_deg"], end["body23_rot_deg"])
+    state = load_checkpoint(ckpt)
+    cfg = json.loads(state["config_json"])
+    cfg["model"]["pose_reader"] = "mean"
+    state["config_json"] = json.dumps(cfg)
+    torch.save(state, tmp_path / "mean.pt")
+    both = evaluate(tmp_path / "mean.pt", split="train", flip_test=False)
+    assert both["body23_rot_deg"] != end["body23_rot_deg"] and both["root_orient_deg"] == pytest.approx(end["root_orient_deg"])
+
+
 def test_dataset_tag_names_other_data_by_folder_and_plan(tmp_path, monkeypatch):
     from mocagen.train.evaluate import dataset_tag
 
