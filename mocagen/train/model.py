@@ -13,11 +13,14 @@ gives the joint rotations at evaluation (see DenseRaC.__init__).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mocagen.errors import require
 from mocagen.train.backbone import build_backbone
 from mocagen.train.rotations_torch import chordal_mean, matrix_to_rot6d, rot6d_to_matrix
+
+if TYPE_CHECKING:
+    from mocagen.train.config import ModelConfig
 
 torch: Any = require("torch", "train", "the DenseRaC trainer")
 nn: Any = torch.nn
@@ -182,6 +185,11 @@ class DenseRaC(nn.Module):
                                             nn.Linear(512, NUM_JOINTS * 6))  # fmt: skip
             nn.init.zeros_(self.stats_pose[-1].weight)
             nn.init.zeros_(self.stats_pose[-1].bias)
+
+    @classmethod
+    def from_config(cls, m: ModelConfig) -> DenseRaC:
+        """The network a config's ``model`` section describes (the trainer's and predict's)."""
+        return cls(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats, m.pose_reader)
 
     def forward(self, image: Any) -> dict[str, Any]:
         feat = self.backbone(encode_iuv(image, self.encoding))

@@ -83,8 +83,7 @@ def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size
         raise InputFileError(ckpt, "template_hash", f"the template it was trained on ({want[:12]}...)",
                              f"{template_path or cfg.data.template or 'the default template'} "
                              f"({template.content_hash[:12]}...)", "Pass --template with the one it was trained on")  # fmt: skip
-    m = cfg.model
-    model = DenseRaC(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats, m.pose_reader)
+    model = DenseRaC.from_config(cfg.model)
     load_weights(model, state, "model", ckpt)
     model.eval()
     disc = None

@@ -145,8 +145,7 @@ class Parts:
 def build_parts(cfg: TrainConfig, template: Template, image_size: int) -> Parts:
     device = pick_device(cfg.device)
     torch.manual_seed(cfg.optim.seed)
-    m = cfg.model
-    model = DenseRaC(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats, m.pose_reader).to(device)
+    model = DenseRaC.from_config(cfg.model).to(device)
     disc = Discriminators().to(device)
     body = BodyModel(template).to(device)
     r = cfg.render
