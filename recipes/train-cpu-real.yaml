@@ -1,5 +1,5 @@
 # The real-motion CPU proof: recipes/train-cpu.yaml (same model, losses and 2,000 steps, about
-# 20-30 minutes on 2 cores) on
+# 40 minutes on 2 cores) on
 # recipes/train-cpu-real-data.yaml (CMU + Bandai train, held-out sources as test):
 #   mocagen build recipes/train-cpu-real-data.yaml    # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real.yaml         # runs/train-cpu-real
@@ -32,6 +32,9 @@
 #   95.7 / 51.8 mm, body-23 8.2 deg against the regressor's 106.6 / 62.4 mm, 9.1 deg (the
 #   chordal mean of the two: 98.3 / 54.1, 8.3); on the unseen sources of the test split
 #   118.1 / 71.1 mm, 14.0 deg against 136.2 / 85.2 mm, 15.3 deg (docs/results.md).
+# - stats_readers 8: that reader is eight MLPs from their own initial weights, averaged. Held-out
+#   clips 89.4 / 49.4 mm, 8.0 deg against 91.8 / 51.7 mm, 8.2 deg for one of the eight alone;
+#   unseen sources 111.2 / 68.4 mm, 13.9 deg against 113.2 / 69.6 mm, 14.0 deg (docs/results.md).
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
@@ -50,6 +53,7 @@ model:
   dropout: 0.1
   part_stats: true
   pose_reader: stats   # joint rotations from the part-statistics reader (docs/training.md, "Model")
+  stats_readers: 8     # that reader as the mean of eight MLPs
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192

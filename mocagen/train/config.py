@@ -52,6 +52,8 @@ class ModelConfig:
     pose_reader: regressor | stats | mean: where evaluation's joint rotations (all but the root)
     come from: the regressor, a second reader trained on the part statistics alone, or the
     chordal mean of the two (stats and mean need part_stats; docs/training.md, "Model");
+    stats_readers: how many MLPs that second reader is, each trained on its own from its own
+    initial weights; it gives their chordal mean (more than 1 needs pose_reader stats or mean);
     flip_test: ``evaluate`` and ``predict`` average each prediction with the mirrored prediction
     on the mirrored image (mocagen.train.fliptest); training is unchanged."""
 
@@ -64,6 +66,7 @@ class ModelConfig:
     channels_last: Literal["auto"] | bool = "auto"
     part_stats: bool = False
     pose_reader: Literal["regressor", "stats", "mean"] = "regressor"
+    stats_readers: int = 1
     flip_test: bool = False
 
 
@@ -150,6 +153,7 @@ TRAIN_LIMITS: dict[str, Bound] = {
     "model.iterations": Bound(1, 100),
     "model.hidden": Bound(1, 65536),
     "model.dropout": Bound(0.0, 1.0, open_hi=True),
+    "model.stats_readers": Bound(1, 64),
     "render.samples": Bound(1, 1 << 24),
     "render.ramp": Bound(0.0),
     "render.sigma": Bound(0.0, open_lo=True),
@@ -222,4 +226,7 @@ def _checked_config(raw: dict[str, Any], source: str) -> TrainConfig:
     if cfg.model.pose_reader != "regressor" and not cfg.model.part_stats:
         raise RecipeError(f"{source}: model.pose_reader: {cfg.model.pose_reader} expects model.part_stats: true "
                           "beside it (that reader reads the part statistics), found part_stats: false")  # fmt: skip
+    if cfg.model.stats_readers > 1 and cfg.model.pose_reader == "regressor":
+        raise RecipeError(f"{source}: model.stats_readers: {cfg.model.stats_readers} expects model.pose_reader: stats "
+                          "or mean beside it (the part-statistics reader it sizes), found pose_reader: regressor")  # fmt: skip
     return cfg

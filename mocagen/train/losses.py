@@ -105,8 +105,9 @@ def generator_losses(pred: dict[str, Any], batch: dict[str, Any], body: Any, ren
         out["rec"] = _masked_mean(err, batch["has_3d"])
     if weights.enabled("rgr"):
         e_rot = ((pred["rotmat"] - batch["rotmat"]) ** 2).sum((-1, -2)).mean(-1)
-        if "rotmat_stats" in pred:  # model.pose_reader stats | mean: the second reader's own rotation error
-            e_rot = e_rot + ((pred["rotmat_stats"] - batch["rotmat"]) ** 2).sum((-1, -2)).mean(-1)
+        if "rotmat_stats_heads" in pred:  # model.pose_reader stats | mean: each of the second reader's MLPs' own
+            heads = pred["rotmat_stats_heads"]  # rotation error, averaged over them
+            e_rot = e_rot + ((heads - batch["rotmat"][:, None]) ** 2).sum((-1, -2)).mean((-1, -2))
         e_beta = ((pred["beta"] - batch["beta"]) ** 2).mean(-1)
         e_cam = ((pred["cam"] - batch["cam"]) ** 2).mean(-1)
         e = weights.rgr_pose * e_rot + weights.rgr_shape * e_beta + weights.rgr_cam * e_cam

@@ -140,16 +140,20 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
 
 class DenseRaC(nn.Module):
     """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3);
-    with ``pose_reader`` stats or mean also rotmat_stats (B, 58, 3, 3), the second reader's."""
+    with ``pose_reader`` stats or mean also rotmat_stats (B, 58, 3, 3), the second reader's, and
+    rotmat_stats_heads (B, K, 58, 3, 3), each of its ``stats_readers`` MLPs' (their chordal mean
+    is rotmat_stats)."""
 
     def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024,
                  encoding: str = "iuv", dropout: float = 0.5, part_stats: bool = False,
-                 pose_reader: str = "regressor") -> None:  # fmt: skip
+                 pose_reader: str = "regressor", stats_readers: int = 1) -> None:  # fmt: skip
         super().__init__()
         if pose_reader not in POSE_READERS:
             raise ValueError(f"model.pose_reader: expected one of {POSE_READERS}, found {pose_reader!r}")
         if pose_reader != "regressor" and not part_stats:
             raise ValueError(f"model.pose_reader: {pose_reader} needs model.part_stats: true")
+        if stats_readers < 1 or (stats_readers > 1 and pose_reader == "regressor"):
+            raise ValueError(f"model.stats_readers: {stats_readers} needs 1, or model.pose_reader stats or mean")
         if encoding not in ENCODINGS:
             raise ValueError(f"model.encoding: expected one of {ENCODINGS}, found {encoding!r}")
         self.backbone_name = backbone
@@ -177,19 +181,30 @@ class DenseRaC(nn.Module):
         # root's is that reader's (stats) or the chordal mean of the two readers' (mean). On
         # held-out clips of the training sources and on motion sources it never saw, it reads
         # the joints better than the regressor (docs/training.md, "Why these settings")
+        # stats_readers K > 1: K such MLPs from their own initial weights, each with its own
+        # rotation term, averaged (chordal mean): on held-out clips and unseen sources the mean
+        # of several reads the joints better than any one (docs/results.md). K = 1 keeps the
+        # single Sequential, so its checkpoints keep their parameter names.
         self.pose_reader = pose_reader
         self.stats_pose: Any = None
         if pose_reader != "regressor":
-            n = 24 * PART_STATS
-            self.stats_pose = nn.Sequential(nn.Linear(n, 512), nn.ReLU(), nn.Linear(512, 512), nn.ReLU(),
-                                            nn.Linear(512, NUM_JOINTS * 6))  # fmt: skip
-            nn.init.zeros_(self.stats_pose[-1].weight)
-            nn.init.zeros_(self.stats_pose[-1].bias)
+            heads = [self._stats_head() for _ in range(stats_readers)]
+            self.stats_pose = heads[0] if stats_readers == 1 else nn.ModuleList(heads)
+
+    @staticmethod
+    def _stats_head() -> Any:
+        n = 24 * PART_STATS
+        head = nn.Sequential(nn.Linear(n, 512), nn.ReLU(), nn.Linear(512, 512), nn.ReLU(),
+                             nn.Linear(512, NUM_JOINTS * 6))  # fmt: skip
+        nn.init.zeros_(head[-1].weight)
+        nn.init.zeros_(head[-1].bias)
+        return head
 
     @classmethod
     def from_config(cls, m: ModelConfig) -> DenseRaC:
         """The network a config's ``model`` section describes (the trainer's and predict's)."""
-        return cls(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats, m.pose_reader)
+        return cls(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats, m.pose_reader,
+                   m.stats_readers)
 
     def forward(self, image: Any) -> dict[str, Any]:
         feat = self.backbone(encode_iuv(image, self.encoding))
@@ -207,8 +222,15 @@ class DenseRaC(nn.Module):
         out = {"rotmat": rot, "beta": beta, "cam": p[:, -3:]}
         if self.stats_pose is not None:
             mean = self.regressor.mean_params[: NUM_JOINTS * 6]
-            second = rot6d_to_matrix((mean + self.stats_pose(normed)).reshape(B, NUM_JOINTS, 6))
+            heads = self.stats_pose if isinstance(self.stats_pose, nn.ModuleList) else [self.stats_pose]
+            each = torch.stack([rot6d_to_matrix((mean + h(normed)).reshape(B, NUM_JOINTS, 6)) for h in heads], 1)
+            if len(heads) == 1:
+                second = each[:, 0]
+            else:
+                with torch.autocast(rot.device.type, enabled=False):  # an SVD and a det: float32 only
+                    second = chordal_mean(each.float().sum(1)).to(rot.dtype)
             out["rotmat_stats"] = second
+            out["rotmat_stats_heads"] = each
             if not self.training and self.pose_reader == "stats":
                 out["rotmat"] = torch.cat([rot[:, :1], second[:, 1:]], 1)
             elif not self.training:

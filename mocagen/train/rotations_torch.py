@@ -43,9 +43,9 @@ def matrix_to_rot6d(m: Any) -> Any:
     return torch.cat([m[..., :, 0], m[..., :, 1]], dim=-1)
 
 
-def chordal_mean(a: Any, b: Any) -> Any:
-    """(..., 3, 3) the rotation nearest (Frobenius) to a + b: the mean of two rotations."""
-    U, _, Vt = torch.linalg.svd(a + b)
+def chordal_mean(*rots: Any) -> Any:
+    """(..., 3, 3) the rotation nearest (Frobenius) to the sum of ``rots``: their chordal mean."""
+    U, _, Vt = torch.linalg.svd(sum(rots[1:], rots[0]))
     d = torch.det(U @ Vt)
     D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
     return U @ D @ Vt

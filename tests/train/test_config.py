@@ -72,6 +72,19 @@ def test_second_pose_reader_needs_part_stats(tmp_path):
     assert str(info.value) == "<defaults>: model.pose_reader: expected 'regressor' or 'stats' or 'mean', found 'cnn'"
 
 
+def test_several_stats_readers_need_the_second_reader():
+    with pytest.raises(RecipeError) as info:
+        load_config(None, {"model.part_stats": True, "model.stats_readers": 4})
+    assert str(info.value) == ("<defaults>: model.stats_readers: 4 expects model.pose_reader: stats or mean "
+                               "beside it (the part-statistics reader it sizes), found pose_reader: regressor")  # fmt: skip
+    with pytest.raises(RecipeError) as info:
+        load_config(None, {"model.part_stats": True, "model.pose_reader": "stats", "model.stats_readers": 0})
+    assert str(info.value).startswith("<defaults>: model.stats_readers: expected an int")
+    cfg = load_config(None, {"model.part_stats": True, "model.pose_reader": "stats", "model.stats_readers": 8})
+    assert cfg.model.stats_readers == 8
+    assert load_config(None).model.stats_readers == 1
+
+
 def test_train_cli_refuses_before_the_run_directory_exists(tmp_path):
     out = tmp_path / "run"
     p = tmp_path / "c.yaml"

@@ -115,6 +115,39 @@ def test_second_pose_reader_trains_on_its_own_and_gives_the_rotations_in_eval_mo
     assert float(_geodesic_deg(own[:, j], alone[:, j]).min()) > 20
 
 
+def test_several_stats_readers_each_learn_on_their_own_and_are_averaged():
+    """model.stats_readers 3: three MLPs of their own initial weights; rotmat_stats is their chordal
+    mean (10, 30 and 50 deg about one axis at a joint: 30 deg), each gets the gradient of its own
+    rotation error only, and one reader keeps the parameter names of a single Sequential."""
+    torch.manual_seed(0)
+    net = DenseRaC("tiny", hidden=64, encoding="onehot", dropout=0.0, part_stats=True, pose_reader="stats",
+                   stats_readers=3)  # fmt: skip
+    assert [k for k in net.state_dict() if k.startswith("stats_pose.")][:2] == ["stats_pose.0.0.weight", "stats_pose.0.0.bias"]
+    one = DenseRaC("tiny", hidden=64, encoding="onehot", dropout=0.0, part_stats=True, pose_reader="stats")
+    assert [k for k in one.state_dict() if k.startswith("stats_pose.")][:2] == ["stats_pose.0.weight", "stats_pose.0.bias"]
+    first = [h[0].weight.detach().clone() for h in net.stats_pose]
+    assert float((first[0] - first[1]).abs().max()) > 1e-3  # their own initial weights
+    img = torch.cat([_rect_image(), _rect_image(rows=(10, 71))])
+    j = 15
+    with torch.no_grad():
+        for h, deg in zip(net.stats_pose, (10.0, 30.0, 50.0), strict=True):
+            h[-1].bias[6 * j : 6 * j + 6] = torch.cat([_rot_x(deg)[:, 0], _rot_x(deg)[:, 1]]) - net.regressor.mean_params[6 * j : 6 * j + 6]
+    net.eval()
+    with torch.no_grad():
+        out = net(img)
+    assert tuple(out["rotmat_stats_heads"].shape) == (2, 3, NUM_JOINTS, 3, 3)
+    torch.testing.assert_close(out["rotmat_stats"][:, j], _rot_x(30.0).expand(2, 3, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(out["rotmat"][:, j], out["rotmat_stats"][:, j])
+    net.train()
+    out = net(img)
+    out["rotmat_stats_heads"][:, 1].sum().backward()  # the second MLP's output alone
+    grads = [float(h[-1].weight.grad.abs().sum()) if h[-1].weight.grad is not None else 0.0 for h in net.stats_pose]
+    assert grads[0] == 0.0 and grads[2] == 0.0 and grads[1] > 0
+    with pytest.raises(ValueError) as info:
+        DenseRaC("tiny", hidden=64, part_stats=True, stats_readers=2)
+    assert str(info.value) == "model.stats_readers: 2 needs 1, or model.pose_reader stats or mean"
+
+
 def test_second_pose_reader_needs_part_stats():
     with pytest.raises(ValueError) as info:
         DenseRaC("tiny", hidden=64, pose_reader="stats")

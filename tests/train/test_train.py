@@ -97,15 +97,16 @@ def test_evaluate_on_other_data_keeps_the_runs_own_metrics(trained, fake_dataset
 
 
 def test_second_pose_reader_learns_and_each_reader_evaluates(fake_dataset, template_file, tmp_path):
-    """model.pose_reader stats: the reader of the part statistics learns the training frames'
-    rotations, and one checkpoint evaluates with stats and with mean (same weights)."""
+    """model.pose_reader stats with two MLPs (model.stats_readers 2): the reader of the part
+    statistics learns the training frames' rotations, and one checkpoint evaluates with stats and
+    with mean (same weights)."""
     import torch
 
     from mocagen.train.evaluate import evaluate
     from mocagen.train.trainer import load_checkpoint
 
     over = {**_overrides(fake_dataset, template_file, tmp_path / "run", STEPS), "model.part_stats": True,
-            "model.encoding": "onehot", "model.pose_reader": "stats"}  # fmt: skip
+            "model.encoding": "onehot", "model.pose_reader": "stats", "model.stats_readers": 2}  # fmt: skip
     ckpt = train_one_thread(load_config(None, over))
     start = evaluate(tmp_path / "run" / "ckpt-0000000.pt", split="train", flip_test=False)
     end = evaluate(ckpt, split="train", flip_test=False)  # body rotations from the second reader alone
