@@ -3,8 +3,9 @@
 # for the synthetic-motion proof: half the training frames get the DensePose-like
 # corruption (augment.densepose), half are cropped as predict crops, on the visible person
 # (augment.recrop). On its test sources it reads clean frames a little worse than
-# train-cpu-real (PA-MPJPE 87.9 / 85.7 mm), corrupted and cut ones better, and real DensePose
-# output about as well as train-cpu-densepose (docs/results.md, "Predicting on DensePose output").
+# train-cpu-real (PA-MPJPE 73.5 / 68.4 mm), corrupted ones better (83.7 / 90.1 mm), and real
+# DensePose output about as well as train-cpu-densepose (docs/results.md, "Predicting on
+# DensePose output").
 #   mocagen build recipes/train-cpu-real-data.yaml     # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real-densepose.yaml  # runs/train-cpu-real-densepose
 data:
@@ -23,6 +24,7 @@ model:
   dropout: 0.1
   part_stats: true
   pose_reader: stats   # as recipes/train-cpu-real.yaml
+  stats_readers: 8
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192
