@@ -52,6 +52,10 @@ from mocagen.files import write_atomic
 @click.option("--flip-test/--no-flip-test", default=None,
               help="Average each prediction with the mirrored prediction on the mirrored frame "
                    "(default: the checkpoint's model.flip_test).")  # fmt: skip
+@click.option("--pose-reader", type=click.Choice(["regressor", "stats", "mean"]), default=None,
+              help="Where a checkpoint's joint rotations come from (default: its model.pose_reader; stats "
+                   "and mean need one trained with the second reader); default JSON "
+                   "metrics-SPLIT-READER.json.")  # fmt: skip
 @click.option("--per-joint", is_flag=True, help="Also print the body-23 rotation error of each joint "
               "(the JSON always has it: body23_rot_deg_by_joint).")  # fmt: skip
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
@@ -61,7 +65,7 @@ from mocagen.files import write_atomic
 def evaluate(target: str, dataset: str | None, split: str, batch_size: int | None, max_frames: int | None,
              baseline: str | None, curve: bool, config_path: str | None, sets: tuple[str, ...], corrupt: str | None,
              corrupt_seed: int, corruption_stats: bool, real_path: str | None, min_pixels: int,
-             flip_test: bool | None, per_joint: bool, json_path: str | None) -> None:  # fmt: skip
+             flip_test: bool | None, pose_reader: str | None, per_joint: bool, json_path: str | None) -> None:  # fmt: skip
     """MPJPE (all, per joint group), PA-MPJPE, MPVPE (mm), rotation errors (deg), beta errors,
     MSE(theta, beta), part segmentation and foreground scores (docs/training.md, "Evaluation")."""
     from mocagen.train.evaluate import dataset_tag, format_table
@@ -77,6 +81,8 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
                                "(the mean pose does not read the frames)")  # fmt: skip
     if flip_test is not None and baseline and not curve:
         raise click.UsageError("--flip-test applies to a checkpoint (the mean pose does not read the frames)")
+    if pose_reader and (baseline or curve):
+        raise click.UsageError("--pose-reader applies to one checkpoint, not to --curve or --baseline")
     if curve:
         if per_joint:
             raise click.UsageError("--per-joint applies to one checkpoint or --baseline mean; --curve writes "
@@ -94,11 +100,12 @@ def evaluate(target: str, dataset: str | None, split: str, batch_size: int | Non
                                    "its ckpt-STEP.pt files, or --baseline mean")  # fmt: skip
         from mocagen.train.evaluate import evaluate as run
 
-        res = run(path, dataset, split, batch_size, max_frames, corrupt, corrupt_seed, flip_test)
+        res = run(path, dataset, split, batch_size, max_frames, corrupt, corrupt_seed, flip_test, pose_reader)
         name = path.parent.name or "run"
         if res["flip_test"]:
             click.echo("flip test: each prediction averaged with the mirrored one on the mirrored frame")
-        suffix = dataset_tag(dataset, res.get("trained_on")) + (f"-{corrupt}" if corrupt else "")
+        suffix = (dataset_tag(dataset, res.get("trained_on")) + (f"-{corrupt}" if corrupt else "")
+                  + (f"-{pose_reader}" if pose_reader else ""))  # fmt: skip
         out = Path(json_path) if json_path else path.with_name(f"metrics-{split}{suffix}.json")
         if corrupt:
             name = f"{name} ({corrupt}-corrupted)"

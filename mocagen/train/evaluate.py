@@ -64,7 +64,7 @@ from mocagen.train.corrupt import CorruptionParams
 from mocagen.train.data import worker_errors
 from mocagen.train.fliptest import predictor
 from mocagen.train.losses import posed
-from mocagen.train.model import NUM_BETAS, NUM_JOINTS, Regressor
+from mocagen.train.model import NUM_BETAS, NUM_JOINTS, POSE_READERS, Regressor
 from mocagen.train.render_torch import SoftRenderer
 from mocagen.train.rotations_torch import rot6d_to_matrix
 from mocagen.train.trainer import (
@@ -215,11 +215,13 @@ CORRUPTIONS: dict[str, CorruptionParams] = {"densepose": CorruptionParams()}
 
 def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", batch_size: int | None = None,
              max_frames: int | None = None, corrupt: str | None = None, corrupt_seed: int = 0,
-             flip_test: bool | None = None) -> dict[str, Any]:  # fmt: skip
+             flip_test: bool | None = None, pose_reader: str | None = None) -> dict[str, Any]:  # fmt: skip
     """Metrics of checkpoint ``ckpt`` on ``dataset`` (default: the one it was trained on);
     ``corrupt``: a name of CORRUPTIONS, the frames corrupted from ``corrupt_seed``;
     ``flip_test``: average with the mirrored prediction (default: the checkpoint's
-    ``model.flip_test``)."""
+    ``model.flip_test``); ``pose_reader``: regressor | stats | mean, where the joint rotations
+    come from (default: the checkpoint's ``model.pose_reader``; stats and mean need a checkpoint
+    trained with the second reader)."""
     if corrupt is not None and corrupt not in CORRUPTIONS:
         raise RecipeError(f"--corrupt: expected one of {', '.join(CORRUPTIONS)}, found {corrupt!r}")
     params = CORRUPTIONS[corrupt] if corrupt is not None else None
@@ -233,15 +235,22 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
         overrides["model.flip_test"] = bool(flip_test)
     trained_on = trained_dataset(state["config_json"])
     cfg = config_from_json(state["config_json"], overrides, str(ckpt))
+    if pose_reader is not None and pose_reader not in POSE_READERS:
+        raise RecipeError(f"--pose-reader: expected one of {', '.join(POSE_READERS)}, found {pose_reader!r}")
+    if pose_reader not in (None, "regressor") and cfg.model.pose_reader == "regressor":
+        raise RecipeError(f"{ckpt}: --pose-reader {pose_reader}: the checkpoint has no second pose reader "
+                          "(it was trained with model.pose_reader: regressor)")  # fmt: skip
     template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
     width = ds.split.image_size[1]
     p = build_parts(cfg, template, width)
     load_weights(p.model, state, "model", ckpt)
     p.model.eval()
+    p.model.pose_reader = pose_reader or cfg.model.pose_reader
     net = predictor(p.model, template, width, cfg.model.flip_test)
     out = _run(cfg, template, loader, p.body, p.device, lambda b: net(b["image"]))
     out.update(_extras(ds, idx), split=split, checkpoint=str(ckpt), step=int(state["step"]),
-               flip_test=bool(cfg.model.flip_test), dataset=str(cfg.data.dataset), trained_on=trained_on)  # fmt: skip
+               flip_test=bool(cfg.model.flip_test), dataset=str(cfg.data.dataset), trained_on=trained_on,
+               pose_reader=p.model.pose_reader)  # fmt: skip
     if params is not None:
         out["corrupt"] = {"model": corrupt, "seed": int(corrupt_seed), "params": dataclasses.asdict(params)}
     return out

@@ -233,7 +233,7 @@ class DenseRaC(nn.Module):
             out["rotmat_stats_heads"] = each
             if not self.training and self.pose_reader == "stats":
                 out["rotmat"] = torch.cat([rot[:, :1], second[:, 1:]], 1)
-            elif not self.training:
+            elif not self.training and self.pose_reader == "mean":
                 with torch.autocast(rot.device.type, enabled=False):  # an SVD and a det: float32 only
                     mean_rot = chordal_mean(rot[:, 1:].float(), second[:, 1:].float())
                 out["rotmat"] = torch.cat([rot[:, :1], mean_rot.to(rot.dtype)], 1)

@@ -118,6 +118,24 @@ def test_second_pose_reader_learns_and_each_reader_evaluates(fake_dataset, templ
     torch.save(state, tmp_path / "mean.pt")
     both = evaluate(tmp_path / "mean.pt", split="train", flip_test=False)
     assert both["body23_rot_deg"] != end["body23_rot_deg"] and both["root_orient_deg"] == pytest.approx(end["root_orient_deg"])
+    # --pose-reader picks the reader of the same weights without touching the checkpoint
+    as_mean = evaluate(ckpt, split="train", flip_test=False, pose_reader="mean")
+    assert as_mean["body23_rot_deg"] == pytest.approx(both["body23_rot_deg"]) and as_mean["pose_reader"] == "mean"
+    alone = evaluate(ckpt, split="train", flip_test=False, pose_reader="regressor")
+    assert alone["body23_rot_deg"] not in (pytest.approx(end["body23_rot_deg"]), pytest.approx(both["body23_rot_deg"]))
+    assert alone["root_orient_deg"] == pytest.approx(end["root_orient_deg"]) and end["pose_reader"] == "stats"
+    from mocagen.cli.evaluate import evaluate as cmd
+
+    res = CliRunner().invoke(cmd, [str(ckpt), "--split", "train", "--no-flip-test", "--pose-reader", "regressor"])
+    assert res.exit_code == 0, res.output
+    written = json.loads((tmp_path / "run" / "metrics-train-regressor.json").read_text())
+    assert written["pose_reader"] == "regressor" and written["body23_rot_deg"] == pytest.approx(alone["body23_rot_deg"])
+    plain = train_one_thread(load_config(None, {**_overrides(fake_dataset, template_file, tmp_path / "plain", 0),
+                                                "model.part_stats": True, "model.encoding": "onehot"}))  # fmt: skip
+    with pytest.raises(RecipeError) as info:
+        evaluate(plain, split="train", pose_reader="stats")
+    assert str(info.value) == (f"{plain}: --pose-reader stats: the checkpoint has no second pose reader (it was "
+                               "trained with model.pose_reader: regressor)")  # fmt: skip
 
 
 def test_dataset_tag_names_other_data_by_folder_and_plan(tmp_path, monkeypatch):
