@@ -140,9 +140,9 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
 
 class DenseRaC(nn.Module):
     """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3);
-    with ``pose_reader`` stats or mean also rotmat_stats (B, 58, 3, 3), the second reader's, and
-    rotmat_stats_heads (B, K, 58, 3, 3), each of its ``stats_readers`` MLPs' (their chordal mean
-    is rotmat_stats)."""
+    with ``pose_reader`` stats or mean also rotmat_stats_heads (B, K, 58, 3, 3), each of the
+    second reader's ``stats_readers`` MLPs', and rotmat_stats (B, 58, 3, 3), the second reader's
+    (their chordal mean; with K > 1 in eval mode only, as training's loss reads each MLP's)."""
 
     def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024,
                  encoding: str = "iuv", dropout: float = 0.5, part_stats: bool = False,
@@ -224,20 +224,24 @@ class DenseRaC(nn.Module):
             mean = self.regressor.mean_params[: NUM_JOINTS * 6]
             heads = self.stats_pose if isinstance(self.stats_pose, nn.ModuleList) else [self.stats_pose]
             each = torch.stack([rot6d_to_matrix((mean + h(normed)).reshape(B, NUM_JOINTS, 6)) for h in heads], 1)
-            if len(heads) == 1:
-                second = each[:, 0]
-            else:
-                with torch.autocast(rot.device.type, enabled=False):  # an SVD and a det: float32 only
-                    second = chordal_mean(each.float().sum(1)).to(rot.dtype)
-            out["rotmat_stats"] = second
             out["rotmat_stats_heads"] = each
-            if not self.training and self.pose_reader == "stats":
-                out["rotmat"] = torch.cat([rot[:, :1], second[:, 1:]], 1)
-            elif not self.training and self.pose_reader == "mean":
-                with torch.autocast(rot.device.type, enabled=False):  # an SVD and a det: float32 only
-                    mean_rot = chordal_mean(rot[:, 1:].float(), second[:, 1:].float())
-                out["rotmat"] = torch.cat([rot[:, :1], mean_rot.to(rot.dtype)], 1)
+            if len(heads) == 1:
+                out["rotmat_stats"] = each[:, 0]
+            elif not self.training:  # the loss reads each MLP's own rotations: no average while training
+                out["rotmat_stats"] = _chordal_mean_float32(*each.unbind(1))
+            if not self.training:
+                second = out["rotmat_stats"]
+                if self.pose_reader == "stats":
+                    out["rotmat"] = torch.cat([rot[:, :1], second[:, 1:]], 1)
+                elif self.pose_reader == "mean":
+                    out["rotmat"] = torch.cat([rot[:, :1], _chordal_mean_float32(rot[:, 1:], second[:, 1:])], 1)
         return out
+
+
+def _chordal_mean_float32(*rots: Any) -> Any:
+    """:func:`chordal_mean` outside autocast (an SVD and a det: float32 only), in the inputs' dtype."""
+    with torch.autocast(rots[0].device.type, enabled=False):
+        return chordal_mean(*(r.float() for r in rots)).to(rots[0].dtype)
 
 
 class Discriminators(nn.Module):
