@@ -28,6 +28,9 @@ from mocagen.report.options import FiniteRange
               help="Test-time optimisation steps against the input (0: the network's prediction alone).")
 @click.option("--flip-test/--no-flip-test", default=None,
               help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")
+@click.option("--pose-reader", type=click.Choice(["regressor", "stats", "mean"]), default=None,
+              help="Where the joint rotations come from (default: the checkpoint's model.pose_reader; stats "
+                   "and mean need a checkpoint trained with the second reader).")
 @click.option("--crop-size", type=click.IntRange(16, 1024), default=None,
               help="Crop side in pixels (default: the checkpoint's input_res).")
 @click.option("--person-px", type=FiniteRange(1.0, 1024.0), default=None,
@@ -39,8 +42,8 @@ from mocagen.report.options import FiniteRange
 @click.option("--mesh", "mesh_ext", type=click.Choice(["obj", "ply"]), default="obj", show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="JSON lines on stdout: one object per person.")
 def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, min_pixels: int, salient: bool,
-            keep_fragments: bool, refine_steps: int, flip_test: bool | None, crop_size: int | None, person_px: float | None, photo: str | None,
-            template_path: str | None, mesh_ext: str, as_json: bool) -> None:  # fmt: skip
+            keep_fragments: bool, refine_steps: int, flip_test: bool | None, pose_reader: str | None, crop_size: int | None,
+            person_px: float | None, photo: str | None, template_path: str | None, mesh_ext: str, as_json: bool) -> None:  # fmt: skip
     """Pose, shape, camera, joints and a fit score per person of each DensePose IUV PNG
     (with *_INDS.png beside it) or COCO DensePose results JSON (docs/predict.md)."""
     if photo and len(inputs) > 1:
@@ -49,18 +52,19 @@ def predict(ckpt: str, inputs: tuple[str, ...], out_dir: str, min_score: float, 
         raise click.UsageError(f"--person-px {person_px}: expected at most --crop-size {crop_size}")
     with JsonOutput(as_json) as out:
         _predict(ckpt, inputs, Path(out_dir), (min_score, min_pixels, salient), refine_steps, crop_size, person_px,
-                 photo, template_path, mesh_ext, out, flip_test, not keep_fragments)  # fmt: skip
+                 photo, template_path, mesh_ext, out, flip_test, not keep_fragments, pose_reader)  # fmt: skip
 
 
 def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[float, int, bool], refine_steps: int,
              crop_size: int | None, person_px: float | None, photo: str | None, template_path: str | None,
-             mesh_ext: str, out: JsonOutput, flip_test: bool | None = None, merge: bool = True) -> None:  # fmt: skip
+             mesh_ext: str, out: JsonOutput, flip_test: bool | None = None, merge: bool = True,
+             pose_reader: str | None = None) -> None:  # fmt: skip
     from mocagen.images import read_image
     from mocagen.train.densepose_io import read_people, select_people
     from mocagen.train.predict import load_predictor, predict_people
     from mocagen.train.predict_out import write_prediction
 
-    pr = load_predictor(ckpt, template_path, crop_size, person_px, flip_test=flip_test)
+    pr = load_predictor(ckpt, template_path, crop_size, person_px, flip_test=flip_test, pose_reader=pose_reader)
     base = read_image(photo, 1, "a photograph (PNG, JPEG)") if photo else None
     size = (base.shape[1], base.shape[0]) if base is not None else None  # a results JSON takes the photograph's size
     read = [(name, read_people(name, merge, size)) for name in inputs]  # read all before writing

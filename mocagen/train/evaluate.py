@@ -235,17 +235,13 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
         overrides["model.flip_test"] = bool(flip_test)
     trained_on = trained_dataset(state["config_json"])
     cfg = config_from_json(state["config_json"], overrides, str(ckpt))
-    if pose_reader is not None and pose_reader not in POSE_READERS:
-        raise RecipeError(f"--pose-reader: expected one of {', '.join(POSE_READERS)}, found {pose_reader!r}")
-    if pose_reader not in (None, "regressor") and cfg.model.pose_reader == "regressor":
-        raise RecipeError(f"{ckpt}: --pose-reader {pose_reader}: the checkpoint has no second pose reader "
-                          "(it was trained with model.pose_reader: regressor)")  # fmt: skip
+    reader = checked_pose_reader(cfg, pose_reader, ckpt)
     template, loader, ds, idx = _prepare(cfg, split, max_frames, params, corrupt_seed)
     width = ds.split.image_size[1]
     p = build_parts(cfg, template, width)
     load_weights(p.model, state, "model", ckpt)
     p.model.eval()
-    p.model.pose_reader = pose_reader or cfg.model.pose_reader
+    p.model.pose_reader = reader
     net = predictor(p.model, template, width, cfg.model.flip_test)
     out = _run(cfg, template, loader, p.body, p.device, lambda b: net(b["image"]))
     out.update(_extras(ds, idx), split=split, checkpoint=str(ckpt), step=int(state["step"]),
@@ -254,6 +250,18 @@ def evaluate(ckpt: str | Path, dataset: str | None = None, split: str = "test", 
     if params is not None:
         out["corrupt"] = {"model": corrupt, "seed": int(corrupt_seed), "params": dataclasses.asdict(params)}
     return out
+
+
+def checked_pose_reader(cfg: TrainConfig, pose_reader: str | None, ckpt: str | Path) -> str:
+    """The pose reader ``--pose-reader`` asks of checkpoint ``ckpt`` (default: its
+    ``model.pose_reader``); RecipeError when it is not one of POSE_READERS, or asks for the
+    second reader of a checkpoint trained without it."""
+    if pose_reader is not None and pose_reader not in POSE_READERS:
+        raise RecipeError(f"--pose-reader: expected one of {', '.join(POSE_READERS)}, found {pose_reader!r}")
+    if pose_reader not in (None, "regressor") and cfg.model.pose_reader == "regressor":
+        raise RecipeError(f"{ckpt}: --pose-reader {pose_reader}: the checkpoint has no second pose reader "
+                          "(it was trained with model.pose_reader: regressor)")  # fmt: skip
+    return pose_reader or cfg.model.pose_reader
 
 
 def evaluate_mean(cfg: TrainConfig, split: str = "test", max_frames: int | None = None) -> dict[str, Any]:

@@ -30,7 +30,7 @@ from mocagen.errors import InputFileError, require
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.train.data import network_image
 from mocagen.train.densepose_io import PERSON_SHARE, Person, crop_person
-from mocagen.train.evaluate import _joint_sets, _prepare, config_from_json
+from mocagen.train.evaluate import _joint_sets, _prepare, checked_pose_reader, config_from_json
 from mocagen.train.fit import Target, correspondence_cameras, fit_scores, make_target, refine_crops
 from mocagen.train.fliptest import FlipTest
 from mocagen.train.losses import posed
@@ -67,16 +67,21 @@ class Predictor:
 
 def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size: int | None = None,
                    person_px: float | None = None, k_px: float | None = None,
-                   state: dict[str, Any] | None = None, flip_test: bool | None = None) -> Predictor:  # fmt: skip
+                   state: dict[str, Any] | None = None, flip_test: bool | None = None,
+                   pose_reader: str | None = None) -> Predictor:  # fmt: skip
     """The checkpoint's model on CPU, with the template it was trained on (or ``template_path``).
 
     crop_size: crop side (default: the network's input_res); person_px: the person's box side
     in it (default: PERSON_SHARE of it); k_px: match_share radius in crop pixels (default 4%);
     state: ``load_checkpoint(ckpt)`` when the caller has it already; flip_test: average with the
-    mirrored prediction on the mirrored crop (default: the checkpoint's ``model.flip_test``).
+    mirrored prediction on the mirrored crop (default: the checkpoint's ``model.flip_test``);
+    pose_reader: regressor | stats | mean, where the joint rotations come from (default: the
+    checkpoint's ``model.pose_reader``; stats and mean need a checkpoint trained with the
+    second reader, as ``evaluate --pose-reader``).
     """
     state = state if state is not None else load_checkpoint(ckpt)
     cfg = config_from_json(state["config_json"], {"device": "cpu"}, str(ckpt))
+    reader = checked_pose_reader(cfg, pose_reader, ckpt)
     template = load_template(template_path or cfg.data.template)
     want = str(state.get("template_hash", ""))
     if want and template.content_hash and want != template.content_hash:
@@ -86,6 +91,7 @@ def load_predictor(ckpt: str | Path, template_path: str | None = None, crop_size
     model = DenseRaC.from_config(cfg.model)
     load_weights(model, state, "model", ckpt)
     model.eval()
+    model.pose_reader = reader
     disc = None
     if "disc" in state:
         disc = Discriminators()
@@ -150,7 +156,7 @@ def person_record(pr: Predictor, person: Person, box: np.ndarray, pred: dict[str
         "image": person.name, "person": person.index, "score": person.score, "pixels": person.pixels,
         **({"instances": list(person.instances)} if person.instances else {}),
         "crop_box": [round(float(v), 3) for v in box], "crop_size": S, "person_px": pr.person_px,
-        "flip_test": pr.flip_test,
+        "flip_test": pr.flip_test, "pose_reader": pr.model.pose_reader,
         "pose": np.round(matrix_to_axis_angle(pred["rotmat"][b].cpu().numpy().astype(np.float64)), 6).tolist(),
         "betas": np.round(pred["beta"][b].cpu().numpy().astype(np.float64), 6).tolist(),
         "camera": {"weak_perspective": [float(v) for v in cam], **crop_cameras(cam, box, S)},

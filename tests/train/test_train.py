@@ -136,6 +136,29 @@ def test_second_pose_reader_learns_and_each_reader_evaluates(fake_dataset, templ
         evaluate(plain, split="train", pose_reader="stats")
     assert str(info.value) == (f"{plain}: --pose-reader stats: the checkpoint has no second pose reader (it was "
                                "trained with model.pose_reader: regressor)")  # fmt: skip
+    # predict --pose-reader: the same choice on a frame exported as DensePose writes it
+    import cv2
+
+    from mocagen.cli.predict import predict
+    from mocagen.shards.reader import open_dataset
+
+    png = tmp_path / "f_IUV.png"
+    cv2.imwrite(str(png), open_dataset(fake_dataset)["train"].read(0, ["iuv"])["iuv"])  # array channel 0 = I
+    poses = {}
+    for reader in ("regressor", "stats"):
+        res = CliRunner().invoke(predict, [str(ckpt), str(png), "--out", str(tmp_path / reader), "--refine", "0",
+                                           "--pose-reader", reader, "--json"])  # fmt: skip
+        assert res.exit_code == 0, res.output
+        (rec,) = [json.loads(line) for line in res.stdout.splitlines()]
+        assert rec["pose_reader"] == reader
+        poses[reader] = np.asarray(rec["pose"])
+    assert poses["regressor"].shape == (58, 3) and np.allclose(poses["regressor"][0], poses["stats"][0])
+    assert np.abs(poses["regressor"][1:] - poses["stats"][1:]).max() > 1e-3
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(plain), str(png), "--out", str(tmp_path / "p"),
+                           "--pose-reader", "mean"], capture_output=True, text=True)  # fmt: skip
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert f"{plain}: --pose-reader mean: the checkpoint has no second pose reader" in proc.stderr
+    assert not (tmp_path / "p").exists()
 
 
 def test_dataset_tag_names_other_data_by_folder_and_plan(tmp_path, monkeypatch):
