@@ -80,6 +80,32 @@ def not_a_file(path: str | os.PathLike[str]) -> str:
     return "a regular file"
 
 
+def special_files(root: str | os.PathLike[str], names: list[str] | None = None) -> list[Path]:
+    """The FIFOs, sockets and devices (a link followed to one too) at ``root/NAME`` for each of
+    ``names`` (default: every entry of ``root``) and anywhere below those that are directories,
+    in walk order (a directory's files by name, then its subdirectories). Reading or writing one would wait for another process (a FIFO without a writer);
+    only names are listed and stat-ed here, nothing is opened."""
+    top = Path(root)
+    paths = []
+    for name in sorted(os.listdir(top)) if names is None else names:
+        p = top / name
+        if p.is_dir() and not p.is_symlink():
+            for base, dirs, files in os.walk(p):
+                dirs.sort()
+                paths += [Path(base) / f for f in sorted(files)]
+        else:
+            paths.append(p)
+    return [p for p in paths if _is_special(p)]
+
+
+def _is_special(path: Path) -> bool:
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:  # missing, or a link that leads nowhere
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
 def fsync_dir(path: str | os.PathLike[str]) -> None:
     """fsync a directory so a rename inside it survives a crash (no-op where unsupported)."""
     try:

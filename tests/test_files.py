@@ -237,3 +237,18 @@ def test_motions_check_names_a_fifo_without_reading_it(tmp_path: Path) -> None:
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     assert proc.returncode != 0
     assert f"{tmp_path / 'walk.bvh'}: expected an existing motion file, found a FIFO (named pipe)" in proc.stdout + proc.stderr
+
+
+def test_special_files_finds_fifos_and_links_to_them_without_opening(tmp_path):
+    from mocagen.files import special_files
+
+    (tmp_path / "plan" / "deep").mkdir(parents=True)
+    (tmp_path / "ok.json").write_text("{}")
+    (tmp_path / "plan" / "a.csv").write_text("x")
+    for p in (tmp_path / "top.fifo", tmp_path / "plan" / "deep" / "b.csv"):
+        os.mkfifo(p)
+    (tmp_path / "plan" / "link").symlink_to(tmp_path / "top.fifo")
+    (tmp_path / "plan" / "dangling").symlink_to(tmp_path / "nowhere")
+    found = special_files(tmp_path)  # a read of any of them would wait: none is opened
+    assert found == [tmp_path / "plan" / "link", tmp_path / "plan" / "deep" / "b.csv", tmp_path / "top.fifo"]
+    assert special_files(tmp_path, ["ok.json", "plan", "missing"]) == found[:2]  # the link below plan/ too

@@ -2,7 +2,9 @@
 
 A build refuses, in one line before any work, a directory it cannot write, one whose
 build entries are of the wrong kind (the lock or the manifest a directory, ``shards/``
-a file) and, without ``force``, one holding files no build writes.
+a file, a FIFO, socket or device anywhere in the build's tree: reading or writing one would
+wait for another process) and, without ``force``, one holding files no build writes.
+``validate`` refuses the same entries in the same words.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 from mocagen.errors import RecipeError
+from mocagen.files import not_a_file, special_files
 from mocagen.pipeline.lock import LOCK_NAME
 from mocagen.pipeline.progress import PROGRESS_DIR
 from mocagen.recipe.schema import Recipe
@@ -45,7 +48,13 @@ def misplaced_entries(out_dir: Path) -> list[tuple[Path, str]]:
     shards = out / "shards"
     if shards.is_dir():
         bad += [(p, "a file") for p in sorted(shards.iterdir()) if p.name.endswith((".h5", ".h5.json")) and p.is_dir()]
-    return bad
+    return bad + [(p, "a file") for p in special_entries(out)]
+
+
+def special_entries(out_dir: Path) -> list[Path]:
+    """The FIFOs, sockets and devices among the build's files of ``out_dir`` (the lock, the
+    manifest, the build log) and anywhere below its build directories (``special_files``)."""
+    return special_files(out_dir, sorted(BUILD_ENTRIES))
 
 
 def clean_partials(out: Path) -> None:
@@ -99,7 +108,7 @@ def check_output_dir(recipe: Recipe, out: Path, force: bool, write_test: bool = 
     misplaced = misplaced_entries(out) if out.is_dir() else []
     if misplaced:
         path, want = misplaced[0]
-        found = "a directory" if path.is_dir() else "a file" if path.is_file() else "something else"
+        found = "a file" if path.is_file() else not_a_file(path)
         raise RecipeError(f"{recipe.source_path}: output.dir: expected {want} at {path} (a build writes it), found "
                           f"{found}; move it away and rerun the same command, or build into another output.dir")
     other = [] if force else foreign_entries(out)

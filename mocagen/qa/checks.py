@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, ShardError, TemplateError
-from mocagen.files import json_loads, not_a_file, sha256_file
+from mocagen.files import json_loads, not_a_file, sha256_file, special_files
 from mocagen.qa.findings import Finding
 from mocagen.qa.gtchecks import check_ground_truth
 from mocagen.shards.integrity import damaged, read_rows, repair_hint
@@ -259,6 +259,10 @@ def validate_dataset(out_dir: str | Path, sample: int = 24, template_path: str |
     from mocagen.shards.reader import open_dataset
 
     out = Path(out_dir)
+    special = special_files(out) if out.is_dir() else []
+    if special:  # reading it would wait for a writer that never comes
+        raise ShardError(f"{special[0]}: expected a file (a build writes it), found {not_a_file(special[0])}; "
+                         f"move it away; {repair_hint(out)}")  # fmt: skip
     manifest = read_manifest(out)
     given = given_template(template_path, manifest) if template_path is not None else None
     findings = check_manifest(out, manifest) + check_files(out, manifest) + check_schema(out, manifest)

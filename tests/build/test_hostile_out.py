@@ -4,12 +4,15 @@ before any work; damaged shards, records and plan files are repaired by rerunnin
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from procs import run_build
+from procs import mocagen_env, run_build
 from stand_ins import smoke_recipe
 
 from mocagen.files import sha256_file
@@ -62,6 +65,39 @@ def test_entry_of_the_wrong_kind_is_one_line(finished: tuple[Path, Path], tmp_pa
     assert lines[0] == (f"error: {recipe}: output.dir: expected {want} at {out / name} (a build writes it), found "
                         f"{found}; move it away and rerun the same command, or build into another output.dir")
     assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+
+
+SPECIAL = ["manifest.json", "build_log.json", "plan/plan.json", "plan/sequences.csv", "shards/train-00000.h5.json",
+           "inputs/clips/stray.npz"]  # fmt: skip
+
+
+@pytest.mark.parametrize("name", SPECIAL)
+def test_fifo_in_the_build_tree_is_one_line_not_a_wait(finished: tuple[Path, Path], tmp_path: Path,
+                                                       tiny_template_path: Path, name: str) -> None:  # fmt: skip
+    """A FIFO where a build keeps a file would make a read or a write wait for another process:
+    build, dry run and validate refuse it in one line, within seconds, and change nothing."""
+    recipe, out = _copy(finished, tmp_path, tiny_template_path)
+    (out / name).unlink(missing_ok=True)
+    os.mkfifo(out / name)
+    before = sorted(str(p.relative_to(out)) for p in out.rglob("*"))
+    for args in ([str(recipe), "--no-progress"], [str(recipe), "--no-progress", "--dry-run"]):
+        res = run_build(*args, timeout=60)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2 and len(lines) == 1, res.stderr
+        assert lines[0] == (f"error: {recipe}: output.dir: expected a file at {out / name} (a build writes it), found "
+                            "a FIFO (named pipe); move it away and rerun the same command, or build into another output.dir")  # fmt: skip
+    res = subprocess.run([sys.executable, "-m", "mocagen", "validate", str(out)], capture_output=True, text=True,
+                         env=mocagen_env(), timeout=60)  # fmt: skip
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 1 and len(lines) == 1, res.stderr
+    assert lines[0].startswith(f"error: {out / name}: expected a file (a build writes it), found a FIFO (named pipe); "
+                               "move it away; repair: run 'mocagen build RECIPE")  # fmt: skip
+    assert sorted(str(p.relative_to(out)) for p in out.rglob("*")) == before
+    (out / name).unlink()  # the FIFO moved away, the build repairs the directory
+    if name != "inputs/clips/stray.npz":
+        res = run_build(str(recipe), "--no-progress")
+        assert res.returncode == 0, res.stderr
+        assert (out / name).is_file()
 
 
 def _garbage(p: Path) -> None:
