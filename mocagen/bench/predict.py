@@ -60,14 +60,14 @@ def _summary(rows: list[dict[str, Any]], keys: tuple[str, ...]) -> dict[str, dic
 
 
 def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, bool], refine_steps: int,
-               flip_test: bool | None = None, merge: bool = True) -> dict[str, Any]:  # fmt: skip
+               flip_test: bool | None = None, merge: bool = True, pose_reader: str | None = None) -> dict[str, Any]:  # fmt: skip
     """Table A: per person and summarised, the fit of the network, refined and mean pose."""
     from mocagen.train.densepose_io import read_people, select_people
     from mocagen.train.fit import fit_scores
     from mocagen.train.losses import posed
     from mocagen.train.predict import load_predictor, mean_pose, predict_people
 
-    pr = load_predictor(ckpt, flip_test=flip_test)
+    pr = load_predictor(ckpt, flip_test=flip_test, pose_reader=pose_reader)
     per_input = [(name, select_people(read_people(name, merge), *select)) for name in inputs]  # all read before work
     people: list[dict[str, Any]] = []
     for name, chosen in per_input:
@@ -91,7 +91,7 @@ def real_input(ckpt: str, inputs: tuple[str, ...], select: tuple[float, int, boo
     sources = ["model", *(["refined"] if refine_steps > 0 else []), "mean_pose"]
     summary = {s: _summary([p[s] for p in people], FIT_KEYS) for s in sources}
     return {"inputs": [str(n) for n in inputs], "crop_size": pr.crop_size, "person_px": pr.person_px,
-            "flip_test": pr.flip_test, "people": people, "summary": summary}  # fmt: skip
+            "flip_test": pr.flip_test, "pose_reader": pr.model.pose_reader, "people": people, "summary": summary}  # fmt: skip
 
 
 def cut_frames(crops: np.ndarray, cut: float, person_px: float) -> np.ndarray:
@@ -269,10 +269,12 @@ def format_report(doc: dict[str, Any]) -> str:
               help="Table D: the built frames cut below this share of the person's height, cropped as predict crops.")
 @click.option("--flip-test/--no-flip-test", default=None,
               help="Average with the mirrored prediction on the mirrored crop (default: the checkpoint's model.flip_test).")
+@click.option("--pose-reader", type=click.Choice(["regressor", "stats", "mean"]), default=None,
+              help="Where the joint rotations come from (default: the checkpoint's model.pose_reader), as predict's flag.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None, help="Also write the tables as JSON here.")
 def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, max_frames: int, refine_steps: int,
           min_score: float, min_pixels: int, salient: bool, keep_fragments: bool, cut: float | None, flip_test: bool | None,
-          json_path: str | None) -> None:  # fmt: skip
+          pose_reader: str | None, json_path: str | None) -> None:  # fmt: skip
     """Fit of CKPT's predictions on real DensePose output (table A) and on built frames
     (table B), against the mean pose, and their ratios (table C)."""
     if not inputs and dataset is None:
@@ -284,11 +286,15 @@ def bench(ckpt: str, inputs: tuple[str, ...], dataset: str | None, split: str, m
     require("torch", "train", "mocagen bench predict")
     from mocagen.train.predict import eval_frames
 
-    real = real_input(ckpt, inputs, (min_score, min_pixels, salient), refine_steps, flip_test, not keep_fragments) if inputs else None
-    ev = eval_frames(ckpt, dataset, split, max_frames, flip_test) if dataset is not None else None  # tables B and D
+    select = (min_score, min_pixels, salient)
+    real = real_input(ckpt, inputs, select, refine_steps, flip_test, not keep_fragments, pose_reader) if inputs else None
+    ev = eval_frames(ckpt, dataset, split, max_frames, flip_test, pose_reader) if dataset is not None else None  # tables B, D
     built = built_frames(ev, str(dataset), split, refine_steps) if ev is not None else None
-    flip = ev.predictor.flip_test if ev is not None else bool(real and real["flip_test"])
-    doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "flip_test": flip, "real": real, "built": built,
+    pr = ev.predictor if ev is not None else None
+    flip = pr.flip_test if pr is not None else bool(real and real["flip_test"])
+    reader = pr.model.pose_reader if pr is not None else real["pose_reader"] if real else None
+    doc = {"checkpoint": str(ckpt), "refine_steps": refine_steps, "flip_test": flip, "pose_reader": reader,
+           "real": real, "built": built,
            "cut": built_frames(ev, str(dataset), split, refine_steps, cut) if ev is not None and cut is not None else None,
            "ratios": ratios(real, built, refine_steps)}  # fmt: skip
     click.echo(format_report(doc))

@@ -293,11 +293,13 @@ class EvalFrames:
 
 
 def eval_frames(ckpt: str | Path, dataset: str | Path, split: str = "test", max_frames: int | None = None,
-                flip_test: bool | None = None) -> EvalFrames:  # fmt: skip
-    """The ``split`` frames of ``dataset`` that ``evaluate ckpt`` scores, on CPU in this process."""
+                flip_test: bool | None = None, pose_reader: str | None = None) -> EvalFrames:  # fmt: skip
+    """The ``split`` frames of ``dataset`` that ``evaluate ckpt`` scores, on CPU in this process
+    (``flip_test``, ``pose_reader``: as :func:`load_predictor`'s)."""
     state = load_checkpoint(ckpt)
     cfg = config_from_json(state["config_json"], {"data.dataset": str(dataset), "data.workers": 0, "device": "cpu"},
                            str(ckpt))  # fmt: skip
     template, loader, ds, idx = _prepare(cfg, split, max_frames)
-    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]), state=state, flip_test=flip_test)
+    pr = load_predictor(ckpt, crop_size=int(ds.split.image_size[1]), state=state, flip_test=flip_test,
+                        pose_reader=pose_reader)  # fmt: skip
     return EvalFrames(pr, loader, ds, idx, _joint_sets(template))

@@ -167,6 +167,7 @@ def test_real_input_only_leaves_the_built_ratios_empty(ckpt, two_people_png, tmp
     assert proc.returncode == 0, proc.stderr
     doc = json.loads(path.read_text())
     assert doc["built"] is None and len(doc["real"]["people"]) == 2
+    assert doc["pose_reader"] == doc["real"]["pose_reader"] == "regressor"  # the checkpoint's model.pose_reader
     assert doc["ratios"]["part_iou_real_over_built"] is None
     assert doc["ratios"]["part_iou_model_over_mean_pose"] > 0
     assert "refined" not in doc["real"]["summary"]
@@ -185,6 +186,9 @@ def test_bad_input_is_one_line(ckpt, tmp_path, fake_dataset):
     assert proc.returncode != 0 and proc.stderr.strip().count("\n") == 0 and "no split 'val'" in proc.stderr
     proc = _bench(bad, "--dataset", fake_dataset)
     assert proc.returncode != 0 and proc.stderr.strip().count("\n") == 0 and "x.png: expected a checkpoint" in proc.stderr
+    proc = _bench(ckpt, "--dataset", fake_dataset, "--pose-reader", "stats")  # a checkpoint without the second reader
+    assert proc.returncode == 2 and proc.stdout == "" and proc.stderr.strip().count("\n") == 0
+    assert f"{ckpt}: --pose-reader stats: the checkpoint has no second pose reader" in proc.stderr
 
 
 def test_cut_frames_keep_the_top_and_fill_predicts_crop(fake_dataset):
