@@ -83,8 +83,9 @@ def not_a_file(path: str | os.PathLike[str]) -> str:
 def special_files(root: str | os.PathLike[str], names: list[str] | None = None) -> list[Path]:
     """The FIFOs, sockets and devices (a link followed to one too) at ``root/NAME`` for each of
     ``names`` (default: every entry of ``root``) and anywhere below those that are directories,
-    in walk order (a directory's files by name, then its subdirectories). Reading or writing one would wait for another process (a FIFO without a writer);
-    only names are listed and stat-ed here, nothing is opened."""
+    in walk order (a directory's files by name, then its subdirectories). Reading or writing
+    one would wait for another process (a FIFO without a writer); only names are listed and
+    stat-ed here, nothing is opened."""
     top = Path(root)
     paths = []
     for name in sorted(os.listdir(top)) if names is None else names:
