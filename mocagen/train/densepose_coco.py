@@ -35,6 +35,7 @@ from mocagen.train.densepose_io import (
     new_person,
 )
 
+MAX_IMAGE_SIDE = 65535  # px: a box reaching farther is no photograph's
 DUPLICATE_SHARE = 0.8  # of a detection's pixels that a larger detection also claims ...
 DUPLICATE_AGREE = 0.5  # ... with the same part on at least this share of them: one person twice
 
@@ -89,6 +90,9 @@ def _bbox(det: Any, path: Path, where: str) -> tuple[int, int, float, float]:
         raise InputFileError(path, f"{where}.bbox", "x, y >= 0", box[:2])
     if box[2] <= 0 or box[3] <= 0:
         raise InputFileError(path, f"{where}.bbox", "w, h > 0", box[2:])
+    if max(box[0] + box[2], box[1] + box[3]) > MAX_IMAGE_SIDE:
+        raise InputFileError(path, f"{where}.bbox", f"a box inside an image of at most {MAX_IMAGE_SIDE} px a side "
+                             "(JPEG's largest)", f"x + w = {box[0] + box[2]:g}, y + h = {box[1] + box[3]:g}")  # fmt: skip
     return int(box[0]), int(box[1]), float(box[2]), float(box[3])
 
 

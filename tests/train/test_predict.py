@@ -539,6 +539,14 @@ def test_bad_inputs_name_the_file(tmp_path, frames):
     path.write_text(json.dumps(dets))
     with pytest.raises(InputFileError, match=r"\[0\].uv_shape: expected \[3, "):
         read_people(path)
+    dets = json.loads(_coco(tmp_path, frames[0][1], [_fg_box(frames[0][1])]).read_text())
+    dets[0]["bbox"][0] = 1e12  # the image it would need: one line, not a 4 GiB refusal
+    path.write_text(json.dumps(dets))
+    with pytest.raises(InputFileError) as info:
+        read_people(path)
+    assert str(info.value) == (f"{path}:[0].bbox: expected a box inside an image of at most 65535 px a side (JPEG's "
+                               f"largest), found x + w = {1e12 + dets[0]['bbox'][2]:g}, y + h = "
+                               f"{dets[0]['bbox'][1] + dets[0]['bbox'][3]:g}")  # fmt: skip
     cv2.imwrite(str(tmp_path / "s_IUV.png"), frames[0][0])
     cv2.imwrite(str(tmp_path / "s_INDS.png"), np.zeros((10, 10), np.uint8))
     with pytest.raises(InputFileError, match="s_INDS.png: expected an instance image of 64 x 64 px"):
