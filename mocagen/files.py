@@ -27,6 +27,7 @@ standard library.
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -78,6 +79,23 @@ def not_a_file(path: str | os.PathLike[str]) -> str:
     if stat.S_ISSOCK(mode):
         return "a socket"
     return "a regular file"
+
+
+def read_regular(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of the regular file at ``path``. A FIFO, device or socket there is an OSError
+    (EINVAL) naming ``path``, raised at once: it is opened without blocking and checked before
+    a byte is read, where ``open`` of a FIFO would wait for a writer."""
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, f"expected a regular file, found {not_a_file(path)}", os.fspath(path))
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb") as fh:
+            fd = -1  # closed by fh
+            return fh.read()
+    finally:
+        if fd >= 0:
+            os.close(fd)
 
 
 def special_files(root: str | os.PathLike[str], names: list[str] | None = None) -> list[Path]:

@@ -252,3 +252,17 @@ def test_special_files_finds_fifos_and_links_to_them_without_opening(tmp_path):
     found = special_files(tmp_path)  # a read of any of them would wait: none is opened
     assert found == [tmp_path / "plan" / "link", tmp_path / "plan" / "deep" / "b.csv", tmp_path / "top.fifo"]
     assert special_files(tmp_path, ["ok.json", "plan", "missing"]) == found[:2]  # the link below plan/ too
+
+
+def test_read_regular_refuses_a_fifo_at_once(tmp_path):
+    import errno
+
+    from mocagen.files import read_regular
+
+    (tmp_path / "a.json").write_bytes(b'{"x": 1}\r\n')
+    assert read_regular(tmp_path / "a.json") == b'{"x": 1}\r\n'  # bytes as stored
+    os.mkfifo(tmp_path / "p.json")
+    with pytest.raises(OSError) as info:  # open() would wait for a writer here
+        read_regular(tmp_path / "p.json")
+    assert info.value.errno == errno.EINVAL and info.value.filename == str(tmp_path / "p.json")
+    assert info.value.strerror == "expected a regular file, found a FIFO (named pipe)"

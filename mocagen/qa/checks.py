@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import InputFileError, MocagenError, ShardError, TemplateError
-from mocagen.files import json_loads, not_a_file, sha256_file, special_files
+from mocagen.files import json_loads, not_a_file, read_regular, sha256_file, special_files
 from mocagen.qa.findings import Finding
 from mocagen.qa.gtchecks import check_ground_truth
 from mocagen.shards.integrity import damaged, read_rows, repair_hint
@@ -212,7 +212,7 @@ def read_sequence_groups(path: Path) -> dict[int, str] | None:
 
 def load_recipe_of(out: Path) -> dict[str, Any]:
     try:
-        return dict(json_loads((out / PLAN_DIR / "recipe.json").read_text())["recipe"])
+        return dict(json_loads(read_regular(out / PLAN_DIR / "recipe.json"))["recipe"])
     except (OSError, KeyError, json.JSONDecodeError):
         return {}
 

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from mocagen.errors import ShardError
-from mocagen.files import json_loads
+from mocagen.files import json_loads, not_a_file, read_regular
 from mocagen.shards.header import Clip, ShardMeta, read_shard_meta, single_atlas_version
 from mocagen.shards.integrity import (
     REBUILD,
@@ -350,11 +350,11 @@ def read_manifest(out_dir: str | os.PathLike[str]) -> dict[str, Any]:
     if root.exists() and not root.is_dir():
         raise ShardError(f"{root}: expected a dataset directory (a finished 'mocagen build' output), found a file")
     if not path.is_file():
-        found = "a directory" if path.is_dir() else "none"
+        found = not_a_file(path) if os.path.lexists(path) else "none"  # a directory, a FIFO, a dangling link
         raise ShardError(f"{path}: expected a dataset manifest, found {found}; is {root} a finished 'mocagen build' "
                          f"output? {repair_hint(root)}")
     try:
-        doc = json_loads(path.read_bytes().decode("utf-8"))
+        doc = json_loads(read_regular(path).decode("utf-8"))
     except (OSError, ValueError) as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         raise ShardError(f"{path}: expected the build's JSON manifest, found unreadable bytes ({exc}); "
                          f"{repair_hint(root)}") from None

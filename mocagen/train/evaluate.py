@@ -55,7 +55,7 @@ import numpy as np
 
 from mocagen.body.skeleton import SMPL24_NAMES
 from mocagen.errors import InputFileError, RecipeError, ShardError, require
-from mocagen.files import json_loads
+from mocagen.files import json_loads, read_regular
 from mocagen.geometry.rotations import matrix_to_axis_angle
 from mocagen.shards.reader import open_dataset
 from mocagen.train.body_torch import BodyModel
@@ -167,7 +167,7 @@ def config_from_json(text: str, overrides: dict[str, Any] | None = None, source:
 
 def _plan_hash(dataset: str | Path) -> str | None:
     try:
-        doc = json_loads((Path(dataset) / "manifest.json").read_text())
+        doc = json_loads(read_regular(Path(dataset) / "manifest.json"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
         return None
     h = doc.get("plan_hash") if isinstance(doc, dict) else None

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -162,6 +163,7 @@ MANIFEST_FAULTS = {
     "nested too deeply": (lambda p: p.write_text("[" * 100_000 + "]" * 100_000),
                           "expected the build's JSON manifest, found unreadable"),
     "a directory": (lambda p: (p.unlink(), p.mkdir()), "expected a dataset manifest, found a directory"),
+    "a FIFO": (lambda p: (p.unlink(), os.mkfifo(p)), "found a FIFO (named pipe)"),  # a read would wait for a writer
 }
 
 
@@ -169,7 +171,7 @@ MANIFEST_FAULTS = {
 def test_hostile_manifest_is_one_line(copy: Path, fault: str) -> None:
     damage, words = MANIFEST_FAULTS[fault]
     damage(copy / "manifest.json")
-    with pytest.raises(ShardError, match=words):
+    with pytest.raises(ShardError, match=re.escape(words)):
         open_dataset(copy)
     for cmd in ("inspect", "validate"):
         line = one_line(cli(cmd, str(copy)))
