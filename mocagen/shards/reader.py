@@ -390,7 +390,8 @@ def open_dataset(root: str | os.PathLike[str], verify: bool = False) -> Dataset:
     if absent:
         raise ShardError(f"{shard_dir / absent[0]}: expected the shard file manifest.json lists "
                          f"({len(absent)} of {len(records)} absent: {absent[:3]}), found "
-                         f"{'a directory' if (shard_dir / absent[0]).is_dir() else 'no file'}; {repair_hint(root)}")
+                         f"{not_a_file(shard_dir / absent[0]) if os.path.lexists(shard_dir / absent[0]) else 'no file'}; "
+                         f"{repair_hint(root)}")  # fmt: skip
     paths = [shard_dir / n for n in records]
     if verify:
         _verify_sha256(paths, records)

@@ -134,8 +134,19 @@ def _symlink_to_other(p: Path) -> None:
     p.symlink_to(p.with_name("test-00000.h5"))
 
 
+def _fifo(p: Path) -> None:
+    p.unlink()
+    os.mkfifo(p)
+
+
+def _to_device(p: Path) -> None:
+    p.unlink()
+    p.symlink_to("/dev/zero")
+
+
 SHARD_FAULTS = {"truncated": (_truncate, "(truncated, or replaced)"), "empty": (_empty, "found an empty file (0 bytes)"),
                 "directory": (_directory, "found a directory"), "garbage": (_garbage, "expected intact data"),
+                "FIFO": (_fifo, "found a FIFO (named pipe)"), "link to a device": (_to_device, "found a device"),
                 "other shard": (_symlink_to_other, "attribute 'split': expected 'train' (manifest.json), found 'test'")}
 
 
@@ -152,7 +163,7 @@ def test_hostile_shard_is_one_line_everywhere(copy: Path, fault: str) -> None:
         line = one_line(cli(*cmd))
         assert line.startswith(f"error: {path}: ") and "mocagen build" in line, (cmd, line)
     proc = cli("validate", str(copy), "--sample", "2")
-    assert proc.returncode == 1 and "Traceback" not in proc.stderr and "train-00000.h5" in proc.stdout
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr and "train-00000.h5" in proc.stdout + proc.stderr
 
 
 MANIFEST_FAULTS = {
