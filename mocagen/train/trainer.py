@@ -28,7 +28,7 @@ from typing import Any
 
 from mocagen.body.template import Template, load_template
 from mocagen.errors import InputFileError, RecipeError, ShardError, first_line, require
-from mocagen.files import atomic_path, json_loads, write_atomic
+from mocagen.files import atomic_path, json_loads, not_a_file, write_atomic
 from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
@@ -245,7 +245,10 @@ def save_step_checkpoint(run_dir: Path, p: Parts, cfg: TrainConfig, step: int, e
 
 def load_checkpoint(path: str | os.PathLike[str], device: Any = "cpu") -> dict[str, Any]:
     """Tensors and plain values only (``weights_only``): no code runs from the file. The
-    structure is checked (``check_checkpoint``) before any caller reads it."""
+    structure is checked (``check_checkpoint``) before any caller reads it. A FIFO, device or
+    socket at ``path`` is refused before it is opened (a read of it would wait for a writer)."""
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise InputFileError(path, None, "a checkpoint written by 'mocagen train'", not_a_file(path))
     try:
         state = torch.load(path, map_location=device, weights_only=True)
     except Exception as exc:  # noqa: BLE001 - pickle/zip/runtime errors of a damaged or foreign file

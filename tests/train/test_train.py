@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -15,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 from train_fakes import train_one_thread
 
-from mocagen.errors import RecipeError
+from mocagen.errors import InputFileError, RecipeError
 from mocagen.train.config import load_config
 
 STEPS = 200
@@ -211,6 +212,13 @@ def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path)
     train(load_config(None, o), resume=True)
     rows = list(csv.DictReader(open(tmp_path / "losses.csv")))
     assert [int(r["step"]) for r in rows] == list(range(1, 13))  # one row a step
+    # a FIFO where the checkpoint was: refused before it is opened, not a wait for a writer
+    (tmp_path / "ckpt-last.pt").unlink()
+    os.mkfifo(tmp_path / "ckpt-last.pt")
+    with pytest.raises(InputFileError) as info:
+        train(load_config(None, {**o, "optim.steps": 15}), resume=True)
+    assert str(info.value) == (f"{tmp_path / 'ckpt-last.pt'}: expected a checkpoint written by 'mocagen train', "
+                               "found a FIFO (named pipe)")  # fmt: skip
 
 
 def test_config_errors_name_key_and_near_miss(tmp_path):
