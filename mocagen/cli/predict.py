@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -101,8 +102,11 @@ def _predict(ckpt: str, inputs: tuple[str, ...], out_dir: Path, select: tuple[fl
 
 
 def _check_names(read: list[tuple[str, list[Any]]], out_dir: Path) -> None:
-    """InputFileError when two inputs give people of one NAME: their NAME-K files would overwrite each other."""
+    """InputFileError when two inputs give people of one NAME: their NAME-K files would overwrite each other;
+    UsageError when a FIFO, device or socket stands at a NAME-* file in ``out_dir`` (a write to it
+    would wait for a reader)."""
     from mocagen.errors import InputFileError
+    from mocagen.files import not_a_file, special_files
 
     owner: dict[str, str] = {}
     for path, people in read:
@@ -111,3 +115,9 @@ def _check_names(read: list[tuple[str, list[Any]]], out_dir: Path) -> None:
                 raise InputFileError(path, None, f"an output NAME of its own in {out_dir}",
                                      f"NAME '{name}' of {owner[name]} too",
                                      "rename one of them; predict writes NAME-K.json, NAME-K.obj and NAME-overlay.png")  # fmt: skip
+    if out_dir.is_dir():
+        mine = [f for f in sorted(os.listdir(out_dir)) if any(f.startswith(f"{name}-") for name in owner)]
+        special = special_files(out_dir, mine)
+        if special:
+            raise click.UsageError(f"--out {out_dir}: expected a file predict may replace at {special[0]}, found "
+                                   f"{not_a_file(special[0])}; move it away or write into another --out")  # fmt: skip

@@ -28,7 +28,7 @@ from typing import Any
 
 from mocagen.body.template import Template, load_template
 from mocagen.errors import InputFileError, RecipeError, ShardError, first_line, require
-from mocagen.files import atomic_path, json_loads, not_a_file, write_atomic
+from mocagen.files import atomic_path, json_loads, not_a_file, special_files, write_atomic
 from mocagen.shards.reader import open_dataset
 from mocagen.train.backbone import load_pretrained
 from mocagen.train.body_torch import BodyModel
@@ -384,6 +384,10 @@ def train(cfg: TrainConfig, resume: bool = False, progress: Callable[[int, dict[
         raise RecipeError(f"output.keep: expected a count >= 0 (or null for all), found {cfg.output.keep}")
     run_dir = Path(cfg.output.dir)
     ckpt = run_dir / CKPT_NAME
+    special = special_files(run_dir) if run_dir.is_dir() else []
+    if special:  # a write or a read of it would wait for another process
+        raise RecipeError(f"{special[0]}: output.dir: expected a file (train writes it), found {not_a_file(special[0])}; "
+                          "move it away, or train into a new output.dir")  # fmt: skip
     if not resume and (ckpt.exists() or (run_dir / "losses.csv").exists()):
         raise RecipeError(f"{run_dir}: output.dir holds a run already ({CKPT_NAME if ckpt.exists() else 'losses.csv'}); "
                           "--resume to continue it, or train into a new output.dir (or delete this one)")  # fmt: skip

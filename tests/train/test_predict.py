@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -600,6 +601,27 @@ def test_cli_results_of_several_images_give_an_overlay_each(tmp_path, frames, ck
     assert proc.returncode == 0 and proc.stderr.splitlines() == [f"{tmp_path / 'none.json'}: no person in it",
                                                                  f"{tmp_path / 'weak.json'}: no person above --min-score / --min-pixels"]
     assert not (tmp_path / "o3").exists()
+
+
+def test_cli_refuses_a_fifo_at_an_output_name(frames, ckpt, tmp_path):
+    """A FIFO where predict would write NAME-overlay.png: one line before any work, nothing
+    written (a write to it would wait for a reader); another NAME's FIFO is left alone."""
+    png = tmp_path / "f_IUV.png"
+    cv2.imwrite(str(png), frames[0][1])
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / "other-overlay.png")
+    os.mkfifo(out / "f-overlay.png")
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(png), "--out", str(out),
+                           "--refine", "0"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert f"--out {out}: expected a file predict may replace at {out / 'f-overlay.png'}, found a FIFO" in proc.stderr
+    assert sorted(os.listdir(out)) == ["f-overlay.png", "other-overlay.png"]
+    (out / "f-overlay.png").unlink()
+    proc = subprocess.run([sys.executable, "-m", "mocagen", "predict", str(ckpt), str(png), "--out", str(out),
+                           "--refine", "0"], capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(os.listdir(out)) == ["f-0.json", "f-0.obj", "f-overlay.png", "other-overlay.png"]
 
 
 def test_cli_bad_input_is_one_line(tmp_path, ckpt):

@@ -215,10 +215,14 @@ def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path)
     # a FIFO where the checkpoint was: refused before it is opened, not a wait for a writer
     (tmp_path / "ckpt-last.pt").unlink()
     os.mkfifo(tmp_path / "ckpt-last.pt")
-    with pytest.raises(InputFileError) as info:
+    with pytest.raises(RecipeError) as info:
         train(load_config(None, {**o, "optim.steps": 15}), resume=True)
-    assert str(info.value) == (f"{tmp_path / 'ckpt-last.pt'}: expected a checkpoint written by 'mocagen train', "
-                               "found a FIFO (named pipe)")  # fmt: skip
+    assert str(info.value) == (f"{tmp_path / 'ckpt-last.pt'}: output.dir: expected a file (train writes it), found a "
+                               "FIFO (named pipe); move it away, or train into a new output.dir")  # fmt: skip
+    with pytest.raises(InputFileError) as info2:  # every reader of a checkpoint refuses it before opening it
+        load_checkpoint(tmp_path / "ckpt-last.pt")
+    assert str(info2.value) == (f"{tmp_path / 'ckpt-last.pt'}: expected a checkpoint written by 'mocagen train', "
+                                "found a FIFO (named pipe)")  # fmt: skip
 
 
 def test_config_errors_name_key_and_near_miss(tmp_path):
