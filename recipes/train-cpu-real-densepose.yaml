@@ -25,6 +25,7 @@ model:
   part_stats: true
   pose_reader: stats   # as recipes/train-cpu-real.yaml
   stats_readers: 8
+  stats_fit: quadratic
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192

@@ -35,6 +35,10 @@
 # - stats_readers 8: that reader is eight MLPs from their own initial weights, averaged. Held-out
 #   clips 89.4 / 49.4 mm, 8.0 deg against 91.8 / 51.7 mm, 8.2 deg for one of the eight alone;
 #   unseen sources 111.2 / 68.4 mm, 13.9 deg against 113.2 / 69.6 mm, 14.0 deg (docs/results.md).
+# - stats_fit quadratic: the part statistics add each part's second-order (U, V) -> image fit,
+#   how its chart bends in the image (a limb's roll, its slant). Held-out clips 85.0 / 46.3 mm,
+#   7.5 deg against 89.4 / 49.4 mm, 7.95 deg with the affine fit alone; unseen sources 107.6 /
+#   67.3 mm, 13.2 deg against 111.2 / 68.4 mm, 13.9 deg (docs/results.md).
 # - rgr_shape 50: beta's part of L_rgr is a mean over 50 coefficients; at 5 beta moved 4% of
 #   the way in 400 steps, at 50 19% (pose 3-7% worse at that length).
 # - adv 0.1, lr_discriminator 1e-3, disc_r1 1: HMR's per-joint discriminators, learning as
@@ -54,6 +58,7 @@ model:
   part_stats: true
   pose_reader: stats   # joint rotations from the part-statistics reader (docs/training.md, "Model")
   stats_readers: 8     # that reader as the mean of eight MLPs
+  stats_fit: quadratic # the statistics with each part's second-order fit (docs/training.md, "Model")
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192

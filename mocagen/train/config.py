@@ -54,6 +54,9 @@ class ModelConfig:
     chordal mean of the two (stats and mean need part_stats; docs/training.md, "Model");
     stats_readers: how many MLPs that second reader is, each trained on its own from its own
     initial weights; it gives their chordal mean (more than 1 needs pose_reader stats or mean);
+    stats_fit: affine | quadratic: the part statistics' fit of each part's (U, V) -> image map;
+    quadratic adds its second-order terms, how the part's chart bends in the image (needs
+    part_stats; docs/training.md, "Model");
     flip_test: ``evaluate`` and ``predict`` average each prediction with the mirrored prediction
     on the mirrored image (mocagen.train.fliptest); training is unchanged."""
 
@@ -67,6 +70,7 @@ class ModelConfig:
     part_stats: bool = False
     pose_reader: Literal["regressor", "stats", "mean"] = "regressor"
     stats_readers: int = 1
+    stats_fit: Literal["affine", "quadratic"] = "affine"
     flip_test: bool = False
 
 
@@ -226,6 +230,9 @@ def _checked_config(raw: dict[str, Any], source: str) -> TrainConfig:
     if cfg.model.pose_reader != "regressor" and not cfg.model.part_stats:
         raise RecipeError(f"{source}: model.pose_reader: {cfg.model.pose_reader} expects model.part_stats: true "
                           "beside it (that reader reads the part statistics), found part_stats: false")  # fmt: skip
+    if cfg.model.stats_fit != "affine" and not cfg.model.part_stats:
+        raise RecipeError(f"{source}: model.stats_fit: {cfg.model.stats_fit} expects model.part_stats: true beside it "
+                          "(the statistics it fits), found part_stats: false")  # fmt: skip
     if cfg.model.stats_readers > 1 and cfg.model.pose_reader == "regressor":
         raise RecipeError(f"{source}: model.stats_readers: {cfg.model.stats_readers} expects model.pose_reader: stats "
                           "or mean beside it (the part-statistics reader it sizes), found pose_reader: regressor")  # fmt: skip

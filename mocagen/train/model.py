@@ -91,6 +91,13 @@ def encoded_channels(encoding: str) -> int:
 
 
 PART_STATS = 12  # per part: present, area, mean x, y, mean U, V, Jacobian d(x, y)/d(U, V) (4), spread of x, y (2)
+QUADRATIC_STATS = 10  # per part: d(x, y)/d(U, V) (4) and the second-order terms U^2, U V, V^2 (6) of a quadratic fit
+STATS_FITS = ("affine", "quadratic")  # model.stats_fit
+# quadratic_stats' 6 terms dU^(d-k) dV^k (d <= 2) and, for each pair of them, the index of their
+# product among the 15 moments dU^(d-k) dV^k (d <= 4), both in order of (d, k)
+_TERMS = [(d - k, k) for d in range(3) for k in range(d + 1)]
+_MOMENTS = [(d - k, k) for d in range(5) for k in range(d + 1)]
+_GRAM_INDEX = [_MOMENTS.index((a + c, b + e)) for a, b in _TERMS for c, e in _TERMS]
 
 
 def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
@@ -138,6 +145,58 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
     return (feats * present[..., None]).reshape(B, 24 * PART_STATS).to(image.dtype)
 
 
+def quadratic_stats(image: Any, min_pixels: float = 8.0, ridge: float = 1e-4) -> Any:
+    """(B, 3, H, W) network input (I/24, U, V) -> (B, 24 * QUADRATIC_STATS): for each part the
+    least-squares quadratic map from its pixels' centred surface coordinates (dU, dV) to their
+    centred image position (dx, dy), without its constant: the two outputs' coefficients of
+    dU, dV, dU^2, dU dV, dV^2, interleaved (x, y).
+
+    The affine fit of :func:`part_stats` says how a part's chart lies in the image; the
+    second-order terms say how it bends there. Across a limb, V runs around the cylinder, and
+    its image position is a sine of V whose phase is the limb's roll; along a foreshortened
+    limb, U's spacing changes with depth. Both are what a joint's twist and bend show in a
+    128-pixel crop (measured: docs/results.md, "Second-order terms in the part statistics").
+    Parts with fewer than ``min_pixels`` pixels give zeros; the ridge keeps a part whose pixels
+    share one U or V solvable. Float32 outside autocast (the 6 x 6 solves).
+    """
+    B, _, H, W = image.shape
+    with torch.autocast(image.device.type, enabled=False):
+        x = image.float()
+        parts = part_labels(x).reshape(B, -1)
+        ys = torch.linspace(-1.0, 1.0, H, device=image.device).view(H, 1).expand(H, W).reshape(-1).expand(B, -1)
+        xs = torch.linspace(-1.0, 1.0, W, device=image.device).view(1, W).expand(H, W).reshape(-1).expand(B, -1)
+        u, v = x[:, 1].reshape(B, -1), x[:, 2].reshape(B, -1)
+
+        def per_part(channels: Any) -> Any:  # (B, C, H W) -> (B, C, 25) sums over each label's pixels
+            out = torch.zeros(B, channels.shape[1], 25, device=image.device)
+            return out.scatter_add_(2, parts[:, None].expand(-1, channels.shape[1], -1), channels)
+
+        first = per_part(torch.stack([torch.ones_like(u), u, v, xs, ys], 1))
+        n = first[:, 0].clamp(min=1.0)
+        du, dv, dx, dy = (c - torch.gather(first[:, k] / n, 1, parts) for k, c in enumerate((u, v, xs, ys), 1))
+        mono = torch.stack([du ** (d - k) * dv**k for d in range(3) for k in range(d + 1)], 1)  # 1, dU, dV, ...
+        # the Gram matrix of those 6 terms from the 15 distinct moments dU^a dV^b, a + b <= 4
+        moments = per_part(torch.stack([du ** (d - k) * dv**k for d in range(5) for k in range(d + 1)], 1)) / n[:, None]
+        gram = moments[:, _GRAM_INDEX].permute(0, 2, 1).reshape(B, 25, 6, 6)[:, 1:]
+        gram = gram + ridge * torch.eye(6, device=image.device)
+        rhs = torch.stack([per_part(mono * dx[:, None]), per_part(mono * dy[:, None])], -1) / n[:, None, :, None]
+        coef = torch.linalg.solve(gram, rhs.permute(0, 2, 1, 3)[:, 1:])  # (B, 24, 6, 2)
+        present = (first[:, 0, 1:] >= min_pixels).float()
+        feats = coef[:, :, 1:].reshape(B, 24, QUADRATIC_STATS).clamp(-20.0, 20.0) * present[..., None]
+    return feats.reshape(B, 24 * QUADRATIC_STATS).to(image.dtype)
+
+
+def stats_features(image: Any, fit: str = "affine") -> Any:
+    """The part statistics the model reads: :func:`part_stats`, and with ``fit`` quadratic
+    :func:`quadratic_stats` after them."""
+    stats = part_stats(image)
+    return stats if fit == "affine" else torch.cat([stats, quadratic_stats(image)], 1)
+
+
+def stats_dim(fit: str = "affine") -> int:
+    return 24 * (PART_STATS + (QUADRATIC_STATS if fit == "quadratic" else 0))
+
+
 class DenseRaC(nn.Module):
     """``forward(image (B, 3, H, W))`` -> dict rotmat (B, 58, 3, 3), beta (B, 50), cam (B, 3);
     with ``pose_reader`` stats or mean also rotmat_stats_heads (B, K, 58, 3, 3), each of the
@@ -146,8 +205,10 @@ class DenseRaC(nn.Module):
 
     def __init__(self, backbone: str = "resnet50", iterations: int = 3, hidden: int = 1024,
                  encoding: str = "iuv", dropout: float = 0.5, part_stats: bool = False,
-                 pose_reader: str = "regressor", stats_readers: int = 1) -> None:  # fmt: skip
+                 pose_reader: str = "regressor", stats_readers: int = 1, stats_fit: str = "affine") -> None:  # fmt: skip
         super().__init__()
+        if stats_fit not in STATS_FITS:
+            raise ValueError(f"model.stats_fit: expected one of {STATS_FITS}, found {stats_fit!r}")
         if pose_reader not in POSE_READERS:
             raise ValueError(f"model.pose_reader: expected one of {POSE_READERS}, found {pose_reader!r}")
         if pose_reader != "regressor" and not part_stats:
@@ -164,10 +225,11 @@ class DenseRaC(nn.Module):
         # 2 FC of 512, joined to the backbone's feature and read by a linear shape head of their
         # own whose output is added to the regressor's beta (zero at the start): a path from the
         # statistics to beta that the pose's share of the regressor's gradient does not dilute
+        self.stats_fit = stats_fit
         self.stats: Any = None
         self.shape_head: Any = None
         if part_stats:
-            n = 24 * PART_STATS
+            n = stats_dim(stats_fit)
             self.stats = nn.Sequential(nn.BatchNorm1d(n, affine=False), nn.Linear(n, 512), nn.ReLU(),
                                        nn.Linear(512, 512), nn.ReLU())  # fmt: skip
             self.shape_head = nn.Linear(512, NUM_BETAS)
@@ -188,12 +250,11 @@ class DenseRaC(nn.Module):
         self.pose_reader = pose_reader
         self.stats_pose: Any = None
         if pose_reader != "regressor":
-            heads = [self._stats_head() for _ in range(stats_readers)]
+            heads = [self._stats_head(stats_dim(stats_fit)) for _ in range(stats_readers)]
             self.stats_pose = heads[0] if stats_readers == 1 else nn.ModuleList(heads)
 
     @staticmethod
-    def _stats_head() -> Any:
-        n = 24 * PART_STATS
+    def _stats_head(n: int) -> Any:
         head = nn.Sequential(nn.Linear(n, 512), nn.ReLU(), nn.Linear(512, 512), nn.ReLU(),
                              nn.Linear(512, NUM_JOINTS * 6))  # fmt: skip
         nn.init.zeros_(head[-1].weight)
@@ -204,13 +265,13 @@ class DenseRaC(nn.Module):
     def from_config(cls, m: ModelConfig) -> DenseRaC:
         """The network a config's ``model`` section describes (the trainer's and predict's)."""
         return cls(m.backbone, m.iterations, m.hidden, m.encoding, m.dropout, m.part_stats, m.pose_reader,
-                   m.stats_readers)
+                   m.stats_readers, m.stats_fit)
 
     def forward(self, image: Any) -> dict[str, Any]:
         feat = self.backbone(encode_iuv(image, self.encoding))
         stats = normed = None
         if self.stats is not None:
-            normed = self.stats[0](part_stats(image).to(feat.dtype))
+            normed = self.stats[0](stats_features(image, self.stats_fit).to(feat.dtype))
             stats = self.stats[1:](normed)
             feat = torch.cat([feat, stats], 1)
         p = self.regressor(feat)

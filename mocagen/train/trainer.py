@@ -98,8 +98,9 @@ def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
 
 def config_change(trained: dict[str, Any], now: dict[str, Any]) -> str | None:
     """The first key (dotted) whose value ``now`` differs from the checkpoint's config,
-    outside RESUME_MAY_CHANGE, as ``KEY: OLD -> NEW``; None when none does."""
-    a, b = _flat(trained), _flat(now)
+    outside RESUME_MAY_CHANGE, as ``KEY: OLD -> NEW``; None when none does. A key that the
+    checkpoint's trainer did not have counts as its default, which trains as that trainer did."""
+    a, b = {**_flat(json.loads(json.dumps(TrainConfig().to_dict()))), **_flat(trained)}, _flat(now)
     for key in sorted(set(a) | set(b)):
         if key.startswith(RESUME_MAY_CHANGE) or a.get(key) == b.get(key):
             continue

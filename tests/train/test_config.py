@@ -72,6 +72,18 @@ def test_second_pose_reader_needs_part_stats(tmp_path):
     assert str(info.value) == "<defaults>: model.pose_reader: expected 'regressor' or 'stats' or 'mean', found 'cnn'"
 
 
+def test_quadratic_stats_fit_needs_part_stats():
+    with pytest.raises(RecipeError) as info:
+        load_config(None, {"model.stats_fit": "quadratic"})
+    assert str(info.value) == ("<defaults>: model.stats_fit: quadratic expects model.part_stats: true beside it "
+                               "(the statistics it fits), found part_stats: false")  # fmt: skip
+    with pytest.raises(RecipeError) as info:
+        load_config(None, {"model.part_stats": True, "model.stats_fit": "cubic"})
+    assert str(info.value) == "<defaults>: model.stats_fit: expected 'affine' or 'quadratic', found 'cubic'"
+    assert load_config(None, {"model.part_stats": True, "model.stats_fit": "quadratic"}).model.stats_fit == "quadratic"
+    assert load_config(None).model.stats_fit == "affine"
+
+
 def test_several_stats_readers_need_the_second_reader():
     with pytest.raises(RecipeError) as info:
         load_config(None, {"model.part_stats": True, "model.stats_readers": 4})

@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 import torch
 
-from mocagen.train.model import NUM_JOINTS, PART_STATS, DenseRaC, Discriminators, part_stats
+from mocagen.train.model import (
+    NUM_JOINTS,
+    PART_STATS,
+    QUADRATIC_STATS,
+    DenseRaC,
+    Discriminators,
+    part_stats,
+    quadratic_stats,
+    stats_dim,
+)
 from mocagen.train.rotations_torch import chordal_mean
 
 H = W = 128
@@ -52,6 +61,54 @@ def test_part_stats_tiny_part_is_absent_and_batch_items_are_independent():
     f = part_stats(both).reshape(2, 24, PART_STATS)
     assert torch.count_nonzero(f[1]) == 0
     torch.testing.assert_close(f[0], part_stats(_rect_image()).reshape(24, PART_STATS))
+
+
+def test_quadratic_stats_of_a_flat_chart_are_its_jacobian_and_no_bend():
+    f = quadratic_stats(_rect_image()).reshape(24, QUADRATIC_STATS).numpy()
+    px = 2.0 / (W - 1)
+    # coefficients of dU, dV, dU^2, dU dV, dV^2 for x, then y: an affine chart has no bend (the
+    # 1e-4 ridge on var(U) ~ 0.086 shrinks the slopes by ~0.1%)
+    np.testing.assert_allclose(f[4, :4], [60 * px, 0.0, 0.0, 30 * px], rtol=2e-3, atol=1e-4)
+    np.testing.assert_allclose(f[4, 4:], 0.0, atol=1e-3)
+    assert np.count_nonzero(np.delete(f, 4, 0)) == 0
+
+
+def test_quadratic_stats_read_a_bent_chart_exactly():
+    """x = s U^2 along the part (U = sqrt of the column's share): centred, x - mean x =
+    2 s mean(U) dU + s dU^2 + const; y = 30 px of V, straight."""
+    img = _rect_image()
+    r0, r1, c0, c1 = 10, 41, 20, 81
+    t = torch.arange(c1 - c0, dtype=torch.float32) / (c1 - 1 - c0)
+    img[0, 1, r0:r1, c0:c1] = t.sqrt()
+    f = quadratic_stats(img, ridge=1e-9).reshape(24, QUADRATIC_STATS).numpy()[4]
+    px = 2.0 / (W - 1)
+    s = 60 * px  # x runs 60 px as U^2 runs 0 -> 1
+    mean_u = float(t.sqrt().mean())
+    np.testing.assert_allclose(f[[0, 4]], [2 * s * mean_u, s], rtol=1e-3)  # x: dU, dU^2
+    np.testing.assert_allclose(f[[2, 6, 8]], 0.0, atol=1e-3)  # x: no dV, dU dV, dV^2
+    np.testing.assert_allclose(f[3], 30 * px, rtol=1e-3)  # y: dV
+    np.testing.assert_allclose(f[[1, 5, 7, 9]], 0.0, atol=1e-3)  # y: nothing else
+    # the default 1e-4 ridge shrinks the bend a little (var(dU^2) here is ~0.004), not the slope
+    g = quadratic_stats(img).reshape(24, QUADRATIC_STATS).numpy()[4]
+    assert 0.95 * s < g[4] < s
+    np.testing.assert_allclose(g[0], f[0], rtol=1e-2)
+    # the affine fit reads the same chart's slope only: one number for x along the part
+    assert abs(float(part_stats(img).reshape(24, PART_STATS)[4, 6]) - 2 * s * mean_u) > 0.05 * s
+
+
+def test_quadratic_stats_skip_tiny_parts_and_join_the_statistics():
+    small = _rect_image(part=7, rows=(60, 62), cols=(60, 63))  # 6 pixels < min_pixels 8
+    both = torch.cat([_rect_image(), small])
+    f = quadratic_stats(both).reshape(2, 24, QUADRATIC_STATS)
+    assert torch.count_nonzero(f[1]) == 0
+    torch.testing.assert_close(f[0], quadratic_stats(_rect_image()).reshape(24, QUADRATIC_STATS))
+    assert stats_dim("quadratic") == 24 * (PART_STATS + QUADRATIC_STATS) == 528
+    net = DenseRaC("tiny", hidden=64, encoding="onehot", part_stats=True, pose_reader="stats", stats_readers=2,
+                   stats_fit="quadratic").eval()  # fmt: skip
+    assert net.stats[1].in_features == 528 and all(h[0].in_features == 528 for h in net.stats_pose)
+    assert net(both)["rotmat"].shape == (2, NUM_JOINTS, 3, 3)
+    with pytest.raises(ValueError, match="model.stats_fit: expected one of"):
+        DenseRaC("tiny", part_stats=True, stats_fit="cubic")
 
 
 def test_part_stats_branch_joins_the_regressor_and_moves_beta():

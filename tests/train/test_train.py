@@ -225,6 +225,18 @@ def test_resume_continues_from_checkpoint(fake_dataset, template_file, tmp_path)
                                 "found a FIFO (named pipe)")  # fmt: skip
 
 
+def test_resume_reads_keys_an_older_trainer_lacked_as_their_defaults():
+    from mocagen.train.trainer import config_change
+
+    now = json.loads(json.dumps(load_config(None, {"model.part_stats": True}).to_dict()))  # as train compares them
+    older = json.loads(json.dumps(now))
+    del older["model"]["stats_fit"]  # a checkpoint written before the key existed
+    assert config_change(older, now) is None
+    quadratic = json.loads(json.dumps(load_config(None, {"model.part_stats": True, "model.stats_fit": "quadratic"}).to_dict()))
+    assert config_change(older, quadratic) == "model.stats_fit: 'affine' -> 'quadratic'"
+    assert config_change(now, {**now, "model": {**now["model"], "hidden": 64}}) == "model.hidden: 1024 -> 64"
+
+
 def test_config_errors_name_key_and_near_miss(tmp_path):
     p = tmp_path / "c.yaml"
     p.write_text("optim:\n  lr_generatr: 0.001\n")
