@@ -55,12 +55,14 @@ def test_part_stats_jacobian_area_and_centroid_of_a_rectangle():
     assert np.count_nonzero(np.delete(f, 4, 0)) == 0
 
 
-def test_part_stats_tiny_part_is_absent_and_batch_items_are_independent():
-    small = _rect_image(part=7, rows=(60, 61), cols=(60, 63))  # 3 pixels < min_pixels 4
+@pytest.mark.parametrize("stats, width, rows", [(part_stats, PART_STATS, (60, 61)),  # 3 pixels < min_pixels 4
+                                               (quadratic_stats, QUADRATIC_STATS, (60, 62))])  # 6 < 8
+def test_part_stats_tiny_part_is_absent_and_batch_items_are_independent(stats, width, rows):
+    small = _rect_image(part=7, rows=rows, cols=(60, 63))
     both = torch.cat([_rect_image(), small])
-    f = part_stats(both).reshape(2, 24, PART_STATS)
+    f = stats(both).reshape(2, 24, width)
     assert torch.count_nonzero(f[1]) == 0
-    torch.testing.assert_close(f[0], part_stats(_rect_image()).reshape(24, PART_STATS))
+    torch.testing.assert_close(f[0], stats(_rect_image()).reshape(24, width))
 
 
 def test_quadratic_stats_of_a_flat_chart_are_its_jacobian_and_no_bend():
@@ -96,12 +98,8 @@ def test_quadratic_stats_read_a_bent_chart_exactly():
     assert abs(float(part_stats(img).reshape(24, PART_STATS)[4, 6]) - 2 * s * mean_u) > 0.05 * s
 
 
-def test_quadratic_stats_skip_tiny_parts_and_join_the_statistics():
-    small = _rect_image(part=7, rows=(60, 62), cols=(60, 63))  # 6 pixels < min_pixels 8
-    both = torch.cat([_rect_image(), small])
-    f = quadratic_stats(both).reshape(2, 24, QUADRATIC_STATS)
-    assert torch.count_nonzero(f[1]) == 0
-    torch.testing.assert_close(f[0], quadratic_stats(_rect_image()).reshape(24, QUADRATIC_STATS))
+def test_quadratic_stats_join_the_statistics_of_both_readers():
+    both = torch.cat([_rect_image(), _rect_image(rows=(10, 71))])
     assert stats_dim("quadratic") == 24 * (PART_STATS + QUADRATIC_STATS) == 528
     net = DenseRaC("tiny", hidden=64, encoding="onehot", part_stats=True, pose_reader="stats", stats_readers=2,
                    stats_fit="quadratic").eval()  # fmt: skip
