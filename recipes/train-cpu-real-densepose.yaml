@@ -25,7 +25,7 @@ model:
   part_stats: true
   pose_reader: stats   # as recipes/train-cpu-real.yaml
   stats_readers: 8
-  stats_fit: quadratic
+  stats_fit: affine   # the quadratic fit reads real DensePose estimates worse (docs/results.md)
   flip_test: true   # evaluate and predict average with the mirrored prediction (docs/training.md)
 render:
   samples: 8192

@@ -331,6 +331,9 @@ def test_shipped_densepose_config_is_the_cpu_proof_with_the_corruption_and_predi
     assert dp["output"]["dir"] != base["output"]["dir"]
     for d in (base, dp):
         d["augment"].pop("densepose"), d["augment"].pop("recrop"), d["output"].pop("dir")
+    # the real-motion proof's second-order part statistics read DensePose's noise: its DensePose
+    # recipe keeps the affine fit, which reads real estimates better (docs/results.md)
+    assert dp["model"].pop("stats_fit") == "affine" and base["model"].pop("stats_fit") in ("affine", "quadratic")
     assert dp == base
 
 
