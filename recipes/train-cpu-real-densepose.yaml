@@ -1,5 +1,5 @@
-# The real-motion CPU proof (recipes/train-cpu-real.yaml: same data, same settings, the
-# reasons are there) trained for mocagen predict, as recipes/train-cpu-densepose.yaml is
+# The real-motion CPU proof (recipes/train-cpu-real.yaml: same data, same settings but the
+# affine part statistics, the reasons are there) trained for mocagen predict, as recipes/train-cpu-densepose.yaml is
 # for the synthetic-motion proof: half the training frames get the DensePose-like
 # corruption (augment.densepose), half are cropped as predict crops, on the visible person
 # (augment.recrop). On its test sources it reads clean frames a little worse than
