@@ -1,11 +1,11 @@
 # The real-motion CPU proof (recipes/train-cpu-real.yaml: same data, same settings but the
-# affine part statistics, the reasons are there) trained for mocagen predict, as recipes/train-cpu-densepose.yaml is
-# for the synthetic-motion proof: half the training frames get the DensePose-like
-# corruption (augment.densepose), half are cropped as predict crops, on the visible person
-# (augment.recrop). On its test sources it reads clean frames a little worse than
-# train-cpu-real (PA-MPJPE 73.5 / 68.4 mm), corrupted ones better (83.7 / 90.1 mm), and real
-# DensePose output about as well as train-cpu-densepose (docs/results.md, "Predicting on
-# DensePose output").
+# affine part statistics, the reasons are there) trained for mocagen predict, as
+# recipes/train-cpu-densepose.yaml is for the synthetic-motion proof: half the training
+# frames get the DensePose-like corruption (augment.densepose), half are cropped as predict
+# crops, on the visible person (augment.recrop). On its test sources it reads clean frames a
+# little worse than train-cpu-real (PA-MPJPE 73.5 / 67.3 mm), corrupted ones better (83.7 /
+# 94.8 mm), and real DensePose output about as well as train-cpu-densepose (docs/results.md,
+# "Predicting on DensePose output").
 #   mocagen build recipes/train-cpu-real-data.yaml     # out/train-cpu-real
 #   mocagen train recipes/train-cpu-real-densepose.yaml  # runs/train-cpu-real-densepose
 data:

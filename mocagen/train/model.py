@@ -100,6 +100,16 @@ _MOMENTS = [(d - k, k) for d in range(5) for k in range(d + 1)]
 _GRAM_INDEX = [_MOMENTS.index((a + c, b + e)) for a, b in _TERMS for c, e in _TERMS]
 
 
+def _part_pixels(image: Any) -> tuple[Any, Any, Any, Any, Any]:
+    """(B, 3, H, W) network input -> per pixel, each (B, H W) in float32: part label, x, y in
+    [-1, 1], U, V."""
+    B, _, H, W = image.shape
+    x = image.float()
+    ys = torch.linspace(-1.0, 1.0, H, device=image.device).view(H, 1).expand(H, W).reshape(-1).expand(B, -1)
+    xs = torch.linspace(-1.0, 1.0, W, device=image.device).view(1, W).expand(H, W).reshape(-1).expand(B, -1)
+    return part_labels(x).reshape(B, -1), xs, ys, x[:, 1].reshape(B, -1), x[:, 2].reshape(B, -1)
+
+
 def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
     """(B, 3, H, W) network input (I/24, U, V) -> (B, 24 * PART_STATS) per-part statistics.
 
@@ -116,12 +126,7 @@ def part_stats(image: Any, min_pixels: float = 4.0, ridge: float = 1e-3) -> Any:
     the same way.
     """
     B, _, H, W = image.shape
-    x = image.float()
-    parts = part_labels(x).reshape(B, -1)  # (B, H W)
-    ys = torch.linspace(-1.0, 1.0, H, device=image.device).view(H, 1).expand(H, W).reshape(-1)
-    xs = torch.linspace(-1.0, 1.0, W, device=image.device).view(1, W).expand(H, W).reshape(-1)
-    u, v = x[:, 1].reshape(B, -1), x[:, 2].reshape(B, -1)
-    xs, ys = xs.expand(B, -1), ys.expand(B, -1)
+    parts, xs, ys, u, v = _part_pixels(image)
     per_pixel = torch.stack([torch.ones_like(u), xs, ys, u, v, u * u, v * v, u * v,
                              xs * u, xs * v, ys * u, ys * v, xs * xs, ys * ys], 1)  # fmt: skip
     # one scatter of the 14 per-pixel moments into 25 label bins (no (B, 25, H, W) one-hot)
@@ -159,13 +164,9 @@ def quadratic_stats(image: Any, min_pixels: float = 8.0, ridge: float = 1e-4) ->
     Parts with fewer than ``min_pixels`` pixels give zeros; the ridge keeps a part whose pixels
     share one U or V solvable. Float32 outside autocast (the 6 x 6 solves).
     """
-    B, _, H, W = image.shape
+    B = image.shape[0]
     with torch.autocast(image.device.type, enabled=False):
-        x = image.float()
-        parts = part_labels(x).reshape(B, -1)
-        ys = torch.linspace(-1.0, 1.0, H, device=image.device).view(H, 1).expand(H, W).reshape(-1).expand(B, -1)
-        xs = torch.linspace(-1.0, 1.0, W, device=image.device).view(1, W).expand(H, W).reshape(-1).expand(B, -1)
-        u, v = x[:, 1].reshape(B, -1), x[:, 2].reshape(B, -1)
+        parts, xs, ys, u, v = _part_pixels(image)
 
         def per_part(channels: Any) -> Any:  # (B, C, H W) -> (B, C, 25) sums over each label's pixels
             out = torch.zeros(B, channels.shape[1], 25, device=image.device)
@@ -174,9 +175,9 @@ def quadratic_stats(image: Any, min_pixels: float = 8.0, ridge: float = 1e-4) ->
         first = per_part(torch.stack([torch.ones_like(u), u, v, xs, ys], 1))
         n = first[:, 0].clamp(min=1.0)
         du, dv, dx, dy = (c - torch.gather(first[:, k] / n, 1, parts) for k, c in enumerate((u, v, xs, ys), 1))
-        mono = torch.stack([du ** (d - k) * dv**k for d in range(3) for k in range(d + 1)], 1)  # 1, dU, dV, ...
+        mono = torch.stack([du**a * dv**b for a, b in _TERMS], 1)  # 1, dU, dV, dU^2, dU dV, dV^2
         # the Gram matrix of those 6 terms from the 15 distinct moments dU^a dV^b, a + b <= 4
-        moments = per_part(torch.stack([du ** (d - k) * dv**k for d in range(5) for k in range(d + 1)], 1)) / n[:, None]
+        moments = per_part(torch.stack([du**a * dv**b for a, b in _MOMENTS], 1)) / n[:, None]
         gram = moments[:, _GRAM_INDEX].permute(0, 2, 1).reshape(B, 25, 6, 6)[:, 1:]
         gram = gram + ridge * torch.eye(6, device=image.device)
         rhs = torch.stack([per_part(mono * dx[:, None]), per_part(mono * dy[:, None])], -1) / n[:, None, :, None]
